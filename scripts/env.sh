@@ -8,11 +8,13 @@ if [ ! -x "$venv/bin/python" ]; then
   echo "[setup] creating venv $venv" >&2
   python3 -m venv "$venv"
 fi
-if [ ! -f "$stamp" ] || [ "$root/setup.py" -nt "$stamp" ]; then
-  echo "[setup] installing intarder_ros and its dependencies (about a minute on a fresh machine)" >&2
+# the stamp names the checkout the venv's editable install points at: a venv shared with another
+# clone (INTARDER_VENV) is re-pointed here, or every node would run the other clone's code
+if [ ! -f "$stamp" ] || [ "$root/setup.py" -nt "$stamp" ] || [ "$(cat "$stamp")" != "$root" ]; then
+  echo "[setup] installing intarder_ros ($root) and its dependencies (about a minute on a fresh machine)" >&2
   "$venv/bin/python" -m pip install -q --upgrade pip >&2
   "$venv/bin/python" -m pip install -q -e "$root[ros,test]" >&2
-  touch "$stamp"
+  echo "$root" > "$stamp"
 fi
 # shellcheck disable=SC1091
 . "$venv/bin/activate"
