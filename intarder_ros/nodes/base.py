@@ -34,6 +34,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from ..models import parameter_set
@@ -54,6 +55,7 @@ def fast_resume(newest_ns: int) -> int:
 def slot_resume(newest_ns: int) -> int:
     """A 1 kHz consumer at step j used our 10 Hz output of slot (j - 1) // 100."""
     return (newest_ns // FAST_NS - 1) // 100
+SPIN_SLICE_S = 0.1  # [s] how often a node's spin loop checks rclpy.ok() and stop_requested
 MAX_CATCHUP = 50  # real time: steps one late tick may catch up (50 ms at 1 kHz)
 STATS_WINDOW = 30_000  # timing statistics cover the last 30 s at 1 kHz (steady state, not start-up)
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -334,9 +336,13 @@ class Inputs:
 def run(node_factory: Callable[[], Node], args=None) -> int:
     """Jazzy-style main: init, spin, clean shutdown on Ctrl-C/SIGTERM; returns the exit code.
 
-    Spins with spin_once in a loop: EventsExecutor.spin() does not return on
-    SIGINT/SIGTERM in this rclpy, the loop does (rclpy.ok() turns false). A
-    node ends its own run by setting `stop_requested` (the harness at the end).
+    Spins in slices of SPIN_SLICE_S: EventsExecutor.spin() does not return on
+    SIGINT/SIGTERM in this rclpy, the loop does (rclpy.ok() turns false). Each
+    slice is one spin_until_future_complete with a timeout, which runs every
+    event that comes in the slice in C++; a loop of spin_once went back to
+    Python after every event (three a millisecond in a 1 kHz node). A signal
+    completes the slice's future, so the loop ends at once. A node ends its
+    own run by setting `stop_requested` (the harness at the end).
     """
     rclpy.init(args=args)
     node = None
@@ -345,12 +351,20 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
         node = node_factory()
         # Ctrl-C / SIGTERM end the spin loop through stop_requested: no KeyboardInterrupt lands
         # inside a callback, and the node is destroyed while the context is still valid
+        slice_done = [Future()]
+
+        def on_signal(signum, frame):
+            node.stop_requested = True
+            slice_done[0].set_result(signum)
+
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda signum, frame, node=node: setattr(node, "stop_requested", True))
+            signal.signal(sig, on_signal)
         executor = _executor()
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "stop_requested", False):
-            executor.spin_once(timeout_sec=0.1)
+            # a fresh future per slice: this rclpy never removes the done callback it adds
+            slice_done[0] = Future()
+            executor.spin_until_future_complete(slice_done[0], timeout_sec=SPIN_SLICE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterError, FileNotFoundError, ValueError) as exc:
@@ -431,6 +445,7 @@ class LoopNode(ModelNode):
             out["ticks"] = str(n)
             out["catch-up ticks"] = str(self.catchup_ticks)
             out["skipped steps"] = str(self.skipped_steps)
+            out["model time skipped [s]"] = f"{self.skipped_steps * self.period_ns * 1e-9:.3f}"
         for topic, smp in self.ages.items():
             a = smp.summary()
             out[f"input age {topic} p50 [ms]"] = f"{a['p50']:.3f}"
@@ -438,7 +453,8 @@ class LoopNode(ModelNode):
         return out
 
     def start(self) -> None:
-        """Publish the initial outputs (step 0) and start stepping."""
+        """Load the model's compiled code, publish the initial outputs (step 0) and start stepping."""
+        self.warm_up()
         self.publish(0, 0 if self.sim_time else self.get_clock().now().nanoseconds)
         if self.sim_time:
             self._watch_consumers()
@@ -462,6 +478,11 @@ class LoopNode(ModelNode):
     def slot(k: int) -> int:
         """Stamp [ns] of the 10 Hz slot that fast step k uses."""
         return ((k - 1) // 100) * SLOW_NS
+
+    def warm_up(self) -> None:
+        """Hook: call the model's steps once on copies of the state. numba loads (or compiles) a
+        function on its first call, 0.1-0.7 s on a 2-core machine: in the first real-time tick that
+        stall would be skipped model time at the start of every run."""
 
     def required(self, k: int) -> dict[str, int]:
         raise NotImplementedError

@@ -66,6 +66,9 @@ class BremsomaticController(LoopNode):
         self.cmd = cdr.layout("/retarder/command")
         self.start()
 
+    def warm_up(self):
+        ecu.step(self.x.copy(), self.vectors["ecu"], 0.0, 0.0, 1e4, 0.0, 0.0, 0.0, 0.0, self.dt, self.y.copy())
+
     def required(self, k):
         return {"/vehicle/joint_states": (k - 1) * FAST_NS, "/cooling/state": self.slot(k),
                 "/harness/inputs": self.slot(k)}

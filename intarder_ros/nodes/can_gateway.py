@@ -43,7 +43,7 @@ from std_msgs.msg import UInt8MultiArray
 from .. import topics
 from ..can import CanLogRecorder, CanLogWriter, ConfigError, Level, load_role_config, make_role, open_bus
 from ..can.bus import DEFAULT_BITRATE, DEFAULT_VIRTUAL_CHANNEL
-from . import harness_io
+from . import cdr, harness_io
 from .base import (
     LOOP_QOS,
     WARN,
@@ -229,6 +229,7 @@ class CanGateway(ModelNode):
         self._warned_at = 0.0
         self._warned: set = set()
         self.cooling = None  # newest parsed /cooling/state
+        self._ecu_cmd = None  # ecu: last (Ip, Ib) stored in the I/O box frame
         self.plant = self.roles.get("plant")
         self.ecu = self.roles.get("ecu")
         if self.plant is not None:
@@ -304,11 +305,11 @@ class CanGateway(ModelNode):
     def _setup_plant(self, fast_speeds: bool, controller_state: bool) -> None:
         self.sub(JointState, "vehicle/state", parse_vehicle_state, self._vehicle_state(fast_speeds))
         if fast_speeds:
-            self.sub(JointState, "vehicle/joint_states", parse_vehicle_joints, lambda kw: self.plant.update(**kw))
+            self.sub(JointState, "vehicle/joint_states", parse_vehicle_joints, lambda kw: self.plant.update(**kw),
+                     raw_layout=cdr.layout("/vehicle/joint_states"))
         self.sub(JointState, "cooling/state", parse_cooling_state, self._on_cooling)
         self.pub_cmd = self.create_publisher(JointState, "retarder/command", LOOP_QOS)
-        self.cmd = JointState()
-        self.cmd.name = list(topics.COMMAND_JOINTS)
+        self.cmd = cdr.layout("/retarder/command")  # 1 kHz: written as CDR bytes, no message object
         rate = float(self.get_parameter("rate_hz").value)
         self.create_timer(1.0 / rate, self._guard(self._publish_command), clock=self._wall)
         self.pub_ctrl = None
@@ -332,10 +333,7 @@ class CanGateway(ModelNode):
 
     def _publish_command(self) -> None:
         c = self.plant.command()
-        msg = self.cmd
-        set_stamp(msg, self.get_clock().now().nanoseconds)
-        msg.effort = [float(c.ip_A), float(c.ib)]
-        self.pub_cmd.publish(msg)
+        self.pub_cmd.publish(self.cmd.encode(self.get_clock().now().nanoseconds, effort=(c.ip_A, c.ib)))
         self.count_step()
         if c.valid != self._valid:
             if self._valid is not None:
@@ -373,7 +371,8 @@ class CanGateway(ModelNode):
     # --- ecu role: controller topics -> bus, bus -> ecu/ topics ------------------------
     def _setup_ecu(self, rate_hz: float) -> None:
         e = self.ecu
-        self.sub(JointState, "ecu/retarder/command", parse_command, lambda v: e.update(ip_A=v[0], ib=v[1]))
+        self.sub(JointState, "ecu/retarder/command", parse_command, self._on_ecu_command,
+                 raw_layout=cdr.layout("/retarder/command"))
         self.sub(JointState, "controller/state", parse_controller_state, lambda kw: e.update(**kw))
         self.sub(JointState, "retarder/state", parse_retarder_torque, lambda m: e.update(actual_torque_Nm=m))
         self.sub(Joy, "harness/inputs", harness_io.parse,
@@ -384,6 +383,12 @@ class CanGateway(ModelNode):
         self.vjs.name = list(topics.VEHICLE_JOINTS)
         self.create_timer(1.0 / rate_hz, self._guard(self._publish_vehicle), clock=self._wall)
         self.create_timer(0.1, self._guard(self._publish_cooling), clock=self._wall)
+
+    def _on_ecu_command(self, v: tuple[float, float]) -> None:
+        # 1 kHz from the controller; the I/O box frame only needs a changed value
+        if v != self._ecu_cmd:
+            self._ecu_cmd = v
+            self.ecu.update(ip_A=v[0], ib=v[1])
 
     def _publish_vehicle(self) -> None:
         i = self.ecu.inputs()
@@ -440,19 +445,20 @@ class CanGateway(ModelNode):
                     raise  # a real error (or an interrupt without rclpy's handler): the executor reports it
         return cb
 
-    def sub(self, msg_type, name: str, parse, apply) -> None:
-        """Subscribe `name`; parse each message, count a rejected one (Health.reject), else apply it."""
+    def sub(self, msg_type, name: str, parse, apply, raw_layout=None) -> None:
+        """Subscribe `name`; parse each message, count a rejected one (Health.reject), else apply it.
+        With raw_layout (a cdr.JointStateLayout) the subscription takes CDR bytes (the 1 kHz topics)."""
         topic = self.resolve_topic_name(name)
 
         def cb(msg):
             try:
-                value = parse(msg)
+                value = parse(msg if raw_layout is None else raw_layout.decode(msg))
             except (InputError, ValueError, IndexError, TypeError) as exc:
                 self.health.reject(topic, str(exc))
                 return
             apply(value)
 
-        self.create_subscription(msg_type, name, self._guard(cb), LOOP_QOS)
+        self.create_subscription(msg_type, name, self._guard(cb), LOOP_QOS, raw=raw_layout is not None)
 
     def _report_transition(self, good: bool, good_text: str, bad_text: str) -> None:
         """Log a silence (warning, at most once a second) and the recovery after it (info)."""

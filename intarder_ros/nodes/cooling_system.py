@@ -157,6 +157,9 @@ class CoolingSystem(LoopNode):
             self.e_prev, self.t_prev_ns = e, now
         super().tick()
 
+    def warm_up(self):
+        cooling.step(self.x.copy(), self.vectors["cooling"], 0.0, 100.0, 0.0, 0.0, 0.0, 20.0, self.dt, self.y.copy())
+
     def step(self, m, v):
         e = v["/retarder/state"]
         if self.sim_time:

@@ -70,6 +70,9 @@ class RetarderPlant(LoopNode):
         if name == "air_pressure_bar":
             self.air_bar = float(value)
 
+    def warm_up(self):
+        retarder.step(self.x.copy(), self.p, 0.0, 0.0, self.air_bar, 0.0, self.dt, self.y.copy())
+
     def required(self, k):
         t = (k - 1) * FAST_NS
         return {"/vehicle/joint_states": t, "/retarder/command": t}

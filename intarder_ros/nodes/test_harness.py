@@ -11,6 +11,12 @@ Sim time: slot n is published once the vehicle's state of time n*0.1 s is
 there (the grade may depend on distance); row n is recorded once every
 expected state of time n*0.1 s is there. Real time: a wall-clock timer, the
 newest states, and the run starts when every expected publisher is up.
+In real time the summary also says whether the run kept real time:
+`real_time` holds, per node, the model time it skipped during the run
+(stalls longer than its catch-up) and its catch-up ticks, from the nodes'
+/diagnostics (1 Hz, so the last second may be missing); a run whose nodes
+skipped model time lost that much heat, travel and control time, and the
+harness logs a warning naming them.
 """
 from __future__ import annotations
 
@@ -19,6 +25,7 @@ import sys
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Joy
@@ -39,6 +46,9 @@ STATE_TOPICS = {
     "/controller/state": ("bremsomatic_controller", topics.CONTROLLER_STATE),
 }
 ALL_NODES = ("vehicle_dynamics", "retarder_plant", "cooling_system", "bremsomatic_controller")
+# /diagnostics values of a LoopNode (base.LoopNode.timing_values) -> summary keys (cumulative counters)
+TIMING = {"model time skipped [s]": ("model_time_skipped_s", float), "catch-up ticks": ("catchup_ticks", int)}
+DIAG_PREFIX = "intarder_ros: "
 
 
 class TestHarness(ModelNode):
@@ -77,6 +87,10 @@ class TestHarness(ModelNode):
         for t in self.state_topics:
             self.create_subscription(JointState, t, lambda m, t=t: self._on_state(t, m), LOOP_QOS)
         self.pub_inputs = self.create_publisher(Joy, "/harness/inputs", LOOP_QOS)
+        self.timing: dict[str, dict] = {}  # node -> newest cumulative timing counters
+        self.timing_at_start: dict[str, dict] = {}
+        if not self.sim_time:
+            self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10) if self.sim_time else None
         self.n_slots = int(round(self.sc.duration_s / scenario_mod.SLOW_DT_S))
         self.next_slot = 0
@@ -109,6 +123,29 @@ class TestHarness(ModelNode):
         self.buffers[topic][t] = v
         if self.sim_time:
             self._advance_sim()
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if not st.name.startswith(DIAG_PREFIX):
+                continue
+            vals = {kv.key: kv.value for kv in st.values}
+            if not all(k in vals for k in TIMING):
+                continue  # not a loop node, or no tick yet
+            try:
+                counters = {key: conv(vals[k]) for k, (key, conv) in TIMING.items()}
+            except ValueError as exc:
+                self.health.reject("/diagnostics", f"{st.name}: {exc}")
+                continue
+            self.timing[st.name[len(DIAG_PREFIX):]] = counters
+
+    def real_time_kept(self) -> dict:
+        """Per node: what it skipped and caught up between the start and now (see the module docstring)."""
+        out = {}
+        for node, end in sorted(self.timing.items()):
+            start = self.timing_at_start.get(node, {k: 0 for k in end})
+            out[node] = {k: end[k] - start[k] for k in end}
+            out[node]["model_time_skipped_s"] = round(out[node]["model_time_skipped_s"], 3)
+        return out
 
     def _slot_values(self, n: int, distance_m: float) -> dict:
         t_s = n * scenario_mod.SLOW_DT_S
@@ -168,6 +205,7 @@ class TestHarness(ModelNode):
                 return
             self.health.level, self.health.message = OK, "running"
             self.t_start = time.monotonic()
+            self.timing_at_start = {n: dict(c) for n, c in self.timing.items()}
             self.n_real = 0
         n = self.n_real
         vs = self.latest.get("/vehicle/state")
@@ -239,6 +277,13 @@ class TestHarness(ModelNode):
         summary.update(figures(sig, e_ret if math.isfinite(e_ret) else 0.0, e_cool if math.isfinite(e_cool) else 0.0,
                                e_stored if math.isfinite(e_stored) else 0.0, nan))
         summary["expect"] = check_expect(self.sc.expect, summary)
+        if not self.sim_time:
+            summary["real_time"] = kept = self.real_time_kept()
+            lost = {n: v["model_time_skipped_s"] for n, v in kept.items() if v["model_time_skipped_s"] > 0}
+            if lost:
+                self.get_logger().warning(
+                    "real time not kept: " + ", ".join(f"{n} skipped {s:.3f} s of model time" for n, s in lost.items())
+                    + " (stalls longer than the catch-up; the run's physics lost that time)")
         out = self.get_parameter("output_dir").value
         files = write_run(out, summary, sig, units, f"{self.sc.name} (node graph)")
         failed = [e for e in summary["expect"] if not e["passed"]]

@@ -67,6 +67,12 @@ class VehicleDynamics(LoopNode):
             return replace(obj, "scenario.vehicle", mass_kg=sc.mass_kg)
         return obj
 
+    def warm_up(self):
+        pv, pd = self.vectors["vehicle"], self.vectors["driver"]
+        x, y = self.x.copy(), self.y.copy()
+        driver.step(self.xd.copy(), pd, pv, y[vehicle.Y_V], y[vehicle.Y_GEAR], 0.0, 0.0, 0.0, self.dt, self.yd.copy())
+        vehicle.step(x, pv, 0.0, 0.0, y[vehicle.Y_GEAR], 0.0, 0.0, self.dt, y)
+
     def required(self, k):
         return {"/retarder/joint_states": (k - 1) * FAST_NS, "/harness/inputs": self.slot(k)}
 

@@ -263,6 +263,11 @@ def test_ecu_role_publishes_the_bus_values_for_the_controller(h):
     # the controller's command goes onto the bus (HILIO from the I/O box) and reaches a PlantSide
     h.probe.publish("ecu/retarder/command", JointState(name=list(topics.COMMAND_JOINTS), effort=[0.7, 1.0]))
     assert wait_for(lambda: abs(plant.command().ip_A - 0.7) < 1e-9 and plant.command().ib == 1)
+    # another layout of the same message (joints swapped, a velocity array) takes the gateway's
+    # deserializing path instead of its fixed-layout CDR read, and means the same
+    other = JointState(name=list(reversed(topics.COMMAND_JOINTS)), velocity=[0.0, 0.0], effort=[0.0, 0.3])
+    h.probe.publish("ecu/retarder/command", other)
+    assert wait_for(lambda: abs(plant.command().ip_A - 0.3) < 1e-9 and plant.command().ib == 0)
 
 
 def test_only_the_configured_tx_messages_at_their_rates(h):

@@ -7,9 +7,11 @@ they run by default and in CI). What is asserted always: both runs complete,
 the full-torque driveshaft torque agrees, the CAN log holds the frames, and
 the ECU cuts back at its threshold in every run that got hot enough. The
 run-to-run comparison of the cutback time and of the mean torque needs both
-runs to have kept real time (a model that fell behind the wall clock heats
-the coolant more slowly); otherwise it is skipped with the measured
-real-time fractions.
+runs to have kept real time: a node that stalls longer than its catch-up
+skips model time (summary.json "real_time"), and a retarder or cooling
+system that skipped time put less heat into the coolant, so its cutback
+comes later by about the time skipped. With more than MAX_SKIPPED_S skipped
+in either run the comparison is skipped, naming the figures.
 """
 from __future__ import annotations
 
@@ -42,10 +44,11 @@ FULL_END_S = 18.0  # before the first cutback in every run seen (19.2-20.6 s)
 TOL_FULL_REL = 0.005
 TOL_MEAN_REL = 0.02
 TOL_CUTBACK_S = 1.0
-# A run whose retarder model still fell behind the wall clock (stalls longer than the loop's catch-up
-# are skipped) heats the coolant more slowly and may not reach the cutback in SHORT_S: the run-to-run
-# comparison needs both runs at >= this fraction of real time.
-MIN_REALTIME = 0.9
+# Model time a run's retarder_plant or cooling_system may have skipped (stalls longer than the loop's
+# catch-up, summary.json "real_time") for the run-to-run comparison: the cutback moves later by about
+# the time skipped, so this uses a quarter of TOL_CUTBACK_S and leaves the rest to the bus.
+MAX_SKIPPED_S = 0.25
+HEAT_NODES = ("retarder_plant", "cooling_system")
 HOT_ENOUGH_K = 0.5  # a run whose retarder sensor got this far above the ECU's cutback start must cut back
 
 
@@ -94,12 +97,9 @@ def _mean_torque(sig, a, b):
     return float(np.mean(sig["torque_ds"][w]))
 
 
-def realtime_fraction(summary, sig) -> float:
-    """Model time per wall second of the retarder: its energy (integrated in model time) over the
-    integral of its power over the recorded wall time."""
-    p, t = np.nan_to_num(sig["retarder_power"]) * 1e3, sig["t"]
-    wall_J = float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))  # trapezoid (numpy 1.x and 2.x)
-    return summary["energy_retarder_J"] / wall_J if wall_J > 0 else float("nan")
+def skipped_s(summary) -> float:
+    """Model time the heat path (retarder, cooling) skipped in a real-time run [s]."""
+    return max(summary["real_time"][n]["model_time_skipped_s"] for n in HEAT_NODES)
 
 
 @pytest.mark.slow
@@ -108,11 +108,14 @@ def test_can_virtual_closed_loop_runs_and_torque_matches(closed_loop):
         assert code in (0, 1), f"{name} run: exit code {code}; logs in {folder / 'logs'}"
     (s_d, sig_d), (s_c, sig_c) = _run(closed_loop["direct"][1]), _run(closed_loop["can"][1])
     assert s_d["engine"] == s_c["engine"] == "node graph, real time"
+    for s in (s_d, s_c):  # every loop node reports what it skipped and caught up during the run
+        assert set(s["real_time"]) == {"vehicle_dynamics", "retarder_plant", "cooling_system", "bremsomatic_controller"}
+        assert all(v["model_time_skipped_s"] >= 0.0 and v["catchup_ticks"] >= 0 for v in s["real_time"].values())
     assert not s_c["nan_detected"]
     f_d, f_c = _mean_torque(sig_d, BRAKE_ON_S, FULL_END_S), _mean_torque(sig_c, BRAKE_ON_S, FULL_END_S)
     print(f"\nfull-torque {BRAKE_ON_S:.0f}-{FULL_END_S:.0f} s: direct {f_d:.0f} Nm, CAN {f_c:.0f} Nm "
-          f"({100 * (f_c / f_d - 1):+.2f} %); real time: direct {realtime_fraction(s_d, sig_d):.3f}, "
-          f"CAN {realtime_fraction(s_c, sig_c):.3f}")
+          f"({100 * (f_c / f_d - 1):+.2f} %); model time skipped: direct {skipped_s(s_d):.3f} s, "
+          f"CAN {skipped_s(s_c):.3f} s")
     assert f_c > 3900.0
     assert f_c == pytest.approx(f_d, rel=TOL_FULL_REL)
 
@@ -148,10 +151,11 @@ def test_cutback_follows_the_ecu_temperature_through_can(closed_loop):
 @pytest.mark.slow
 def test_cutback_and_torque_match_the_direct_run(closed_loop):
     (s_d, sig_d), (s_c, sig_c) = _run(closed_loop["direct"][1]), _run(closed_loop["can"][1])
-    rt = {"direct": realtime_fraction(s_d, sig_d), "can": realtime_fraction(s_c, sig_c)}
-    if min(rt.values()) < MIN_REALTIME:
-        pytest.skip(f"a run fell behind real time (retarder model at {rt['direct']:.2f} / {rt['can']:.2f} of "
-                    f"the wall clock, need {MIN_REALTIME}): the machine is too loaded to compare the runs")
+    lost = {"direct": skipped_s(s_d), "can": skipped_s(s_c)}
+    if max(lost.values()) > MAX_SKIPPED_S:
+        pytest.skip(f"a run did not keep real time: its heat path skipped {lost['direct']:.3f} s (direct) / "
+                    f"{lost['can']:.3f} s (CAN) of model time, limit {MAX_SKIPPED_S} s: the machine is too "
+                    f"loaded to compare the runs ({ {n: s_c['real_time'][n] for n in HEAT_NODES} })")
     start = _ecu_cutback_start_degC()
     hot = {"direct": np.nanmax(sig_d["retarder_sensor_temp"]), "can": np.nanmax(sig_c["retarder_sensor_temp"])}
     if min(hot.values()) < start + HOT_ENOUGH_K:  # as in the test above: a cutback needs a hot sensor

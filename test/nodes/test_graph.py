@@ -43,6 +43,7 @@ def test_graph_agrees_with_engine(graph_runs):
     sc = dataclasses.replace(scenario.load("mountain_sine"), duration_s=SHORT_S)
     e = engine.run(sc, progress=False).summary
     assert g["sim_time_s"] == pytest.approx(SHORT_S)
+    assert "real_time" not in g  # lockstep never skips model time; only real-time runs report it
     assert abs(g["max_retarder_outlet_temp_degC"] - e["max_retarder_outlet_temp_degC"]) < 0.5
     assert abs(g["mean_speed_kmh"] - e["mean_speed_kmh"]) < 0.2
     assert g["cutback_first_s"] is not None and abs(g["cutback_first_s"] - e["cutback_first_s"]) < 1.0
