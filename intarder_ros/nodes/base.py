@@ -56,7 +56,11 @@ def slot_resume(newest_ns: int) -> int:
     """A 1 kHz consumer at step j used our 10 Hz output of slot (j - 1) // 100."""
     return (newest_ns // FAST_NS - 1) // 100
 SPIN_SLICE_S = 0.1  # [s] how often a node's spin loop checks rclpy.ok() and stop_requested
-MAX_CATCHUP = 50  # real time: steps one late tick may catch up (50 ms at 1 kHz)
+# real time: steps one late tick may catch up (0.25 s at 1 kHz). A loaded 2-core machine stalls a
+# 1 kHz node for 50-100 ms now and then; with 50 (the first choice) such stalls were skipped and the
+# retarder lost 0.4 s of model time (heat) in a 40 s run through CAN. Catching up holds the inputs
+# over the stall, as the node saw them; a longer stall (a debugger, a suspend) is skipped and counted.
+MAX_CATCHUP = 250
 STATS_WINDOW = 30_000  # timing statistics cover the last 30 s at 1 kHz (steady state, not start-up)
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
