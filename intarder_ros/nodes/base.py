@@ -4,7 +4,9 @@ checking with counters, /diagnostics, the two time modes, Jazzy-style main.
 Time modes
 ----------
 - real time (default): a wall-clock timer steps the model at `rate_hz` with
-  the newest valid inputs (a bench with a real ECU).
+  the newest valid inputs (a bench with a real ECU). Model time follows the
+  wall clock: a late tick catches up the steps it missed (MAX_CATCHUP), a
+  longer stall is skipped and reported ("model time skipped [s]").
 - sim time (`use_sim_time: true`): a lockstep without a master. Every output
   is stamped with its model time (step k at k * period). A node computes step
   k only when it holds each input at the stamp that step needs (the peers'
