@@ -22,6 +22,13 @@ Parameters (type, default, unit):
   (their publishers are; `intarder graph --bag` sets it so step-0 outputs are kept).
 - duration (double, 0.0, s wall time): stop after this long; 0 = until stopped.
 - compress (bool, true): zstd-compress the MCAP chunks.
+- progress (bool, false): publish ~/recorded_until (builtin_interfaces/Time,
+  reliable, transient local): the oldest of the newest header stamps
+  recorded on the 1 kHz loop topics, every 10 ms of it. In sim time the
+  harness waits for it (`intarder graph --sim-time --bag`), so the lockstep
+  never runs further ahead of the recorder than the publishers' history
+  (200 messages) covers: a recorder that falls behind slows the graph
+  instead of losing messages.
 - use_sim_time (bool, false): the standard ROS parameter.
 
 Exit codes: 0 bag closed, 1 a write error (disk full, ...), 2 the bag could
@@ -34,6 +41,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -61,6 +69,11 @@ from .. import topics as graph_topics
 
 TRANSIENT_LOCAL_TOPICS = {t.name for t in graph_topics.TOPICS} - {"/diagnostics", "/clock"}
 HOUSEKEEPING_PERIOD_S = 0.5  # wall clock: discovery of new topics, QoS check, errors, duration
+# the loop topics whose publishers keep only 0.2 s of history (base.LOOP_QOS depth 200 at 1 kHz)
+FAST_TOPICS = frozenset(t.name for t in graph_topics.TOPICS if t.rate_hz >= graph_topics.FAST)
+PROGRESS_STEP_NS = 10_000_000  # ~/recorded_until is published when it advanced this far
+PROGRESS_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class BagRecorder(Node):
@@ -78,6 +91,11 @@ class BagRecorder(Node):
             "subscribe the graph's loop topics transient local (their publishers are; intarder graph sets it)")
         duration = self._param("duration", 0.0, ParameterType.PARAMETER_DOUBLE, "stop after [s] wall time, 0 = never")
         compress = self._param("compress", True, ParameterType.PARAMETER_BOOL, "zstd-compress MCAP chunks")
+        progress = self._param("progress", False, ParameterType.PARAMETER_BOOL,
+                               "publish ~/recorded_until: how far the 1 kHz loop topics are recorded (header stamps)")
+        self._newest: dict[str, int] = {}  # 1 kHz topic -> newest header stamp handed to the writer
+        self._progress_ns = -1
+        self.pub_progress = self.create_publisher(Time, "~/recorded_until", PROGRESS_QOS) if progress else None
         if self.stamp_source not in STAMP_SOURCES:
             raise BagError(f"parameter timestamp must be one of {STAMP_SOURCES}, got {self.stamp_source!r}")
 
@@ -126,6 +144,7 @@ class BagRecorder(Node):
         put = self.writer.put
         now = self.get_clock().now
         use_header = self.stamp_source == "header" and has_header(msgtype)
+        watch = self.pub_progress is not None and topic in FAST_TOPICS
         first = True
 
         def on_message(data: bytes) -> None:
@@ -133,10 +152,23 @@ class BagRecorder(Node):
             if first:  # the publishers are known now: their QoS goes into the bag
                 first = False
                 self.writer.writer.offered_qos[topic] = self._offered_qos(topic)
-            stamp = header_stamp_ns(data) if use_header else 0
-            put(topic, msgtype, stamp or now().nanoseconds, data)
+            stamp = header_stamp_ns(data) if (use_header or watch) else 0
+            put(topic, msgtype, (stamp if use_header else 0) or now().nanoseconds, data)
+            if watch:
+                self._recorded(topic, stamp)
 
         return on_message
+
+    def _recorded(self, topic: str, stamp_ns: int) -> None:
+        if stamp_ns <= self._newest.get(topic, -1):
+            return  # history delivered out of order, or a restarted publisher
+        self._newest[topic] = stamp_ns
+        until = min(self._newest.values())
+        if until >= self._progress_ns + PROGRESS_STEP_NS:
+            self._progress_ns = until
+            msg = Time()
+            msg.sec, msg.nanosec = until // 1_000_000_000, until % 1_000_000_000
+            self.pub_progress.publish(msg)
 
     def _offered_qos(self, topic: str) -> list:
         return [qos_from_rclpy(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]

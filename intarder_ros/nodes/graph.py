@@ -226,7 +226,8 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
         harness = g.start("test_harness", node_command("test_harness", {
             **common, "output_dir": str(out_dir),
             "expected_nodes": (list(models) + (gateway["expected_extra"] if gateway else [])) or ["vehicle_dynamics"], "duration_s": float(duration_s or 0.0),
-            "start_delay_s": 3.0 if bag else 0.0, **node_params.get("test_harness", {})}))
+            "start_delay_s": 3.0 if bag else 0.0, "wait_for_recorder": bool(bag) and sim_time,
+            **node_params.get("test_harness", {})}))
         if on_started is not None:
             on_started(g)
         say(f"[graph] {sc.name}: {len(g.procs)} processes, {'sim time (lockstep)' if sim_time else 'real time'}, "
@@ -287,8 +288,9 @@ def _start_recorder(g: GraphRun, bag: Path, sim_time: bool, say) -> Proc:
     bag = bag.resolve()
     if bag.exists():
         raise ValueError(f"--bag {bag}: already exists; give a new path")
-    rec = g.start("bag_recorder", recorder_command(bag, sim_time=sim_time, header_stamps=sim_time,
-                                                   params=("transient_local:=true",)))
+    # in sim time the harness paces the lockstep by the recorder's progress: nothing is lost
+    params = ("transient_local:=true",) + (("progress:=true",) if sim_time else ())
+    rec = g.start("bag_recorder", recorder_command(bag, sim_time=sim_time, header_stamps=sim_time, params=params))
     end = time.monotonic() + 30.0
     while time.monotonic() < end:
         if rec.popen.poll() is not None:

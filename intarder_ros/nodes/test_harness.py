@@ -17,6 +17,10 @@ In real time the summary also says whether the run kept real time:
 /diagnostics (1 Hz, so the last second may be missing); a run whose nodes
 skipped model time lost that much heat, travel and control time, and the
 harness logs a warning naming them.
+With `wait_for_recorder` (sim time with a bag) slot n also waits until the
+bag recorder's /bag_recorder/recorded_until reaches n*0.1 s - RECORDER_LEAD:
+a recorder that falls behind slows the lockstep instead of losing the
+messages its publishers' 200-message history no longer holds.
 """
 from __future__ import annotations
 
@@ -25,6 +29,7 @@ import sys
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
@@ -49,6 +54,11 @@ ALL_NODES = ("vehicle_dynamics", "retarder_plant", "cooling_system", "bremsomati
 # /diagnostics values of a LoopNode (base.LoopNode.timing_values) -> summary keys (cumulative counters)
 TIMING = {"model time skipped [s]": ("model_time_skipped_s", float), "catch-up ticks": ("catchup_ticks", int)}
 DIAG_PREFIX = "intarder_ros: "
+# slot n waits for the recorder to hold the 1 kHz topics up to n*0.1 s minus this: the lockstep then
+# runs at most 150 ms (slot n lets the nodes step to (n+1)*0.1 s) ahead of it, inside the 200 ms
+# (200 messages at 1 kHz) of history the publishers keep (base.LOOP_QOS)
+RECORDER_LEAD_NS = 50_000_000
+RECORDER_TOPIC = "/bag_recorder/recorded_until"
 
 
 class TestHarness(ModelNode):
@@ -65,6 +75,9 @@ class TestHarness(ModelNode):
             read_only=True))
         self.declare_parameter("start_timeout_s", 60.0, ParameterDescriptor(
             description="[s] wall time to wait for the expected nodes (real time)", read_only=True))
+        self.declare_parameter("wait_for_recorder", False, ParameterDescriptor(
+            description=f"sim time: pace the slots by the bag recorder's {RECORDER_TOPIC} (intarder graph --bag)",
+            read_only=True))
         self.declare_parameter("duration_s", 0.0, ParameterDescriptor(
             description="[s] run only this long (0: the scenario's duration)", read_only=True))
         self.sc = self.load_scenario()
@@ -91,6 +104,12 @@ class TestHarness(ModelNode):
         self.timing_at_start: dict[str, dict] = {}
         if not self.sim_time:
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+        self.wait_for_recorder = self.sim_time and bool(self.get_parameter("wait_for_recorder").value)
+        self.recorded_until_ns = -1
+        if self.wait_for_recorder:
+            from .bag_recorder import PROGRESS_QOS
+
+            self.create_subscription(Time, RECORDER_TOPIC, self._on_recorded, PROGRESS_QOS)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10) if self.sim_time else None
         self.n_slots = int(round(self.sc.duration_s / scenario_mod.SLOW_DT_S))
         self.next_slot = 0
@@ -123,6 +142,13 @@ class TestHarness(ModelNode):
         self.buffers[topic][t] = v
         if self.sim_time:
             self._advance_sim()
+
+    def _on_recorded(self, msg: Time) -> None:
+        self.recorded_until_ns = max(self.recorded_until_ns, msg.sec * 1_000_000_000 + msg.nanosec)
+        self._advance_sim()
+
+    def _recorder_behind(self, n: int) -> bool:
+        return self.wait_for_recorder and n > 0 and self.recorded_until_ns < n * SLOW_NS - RECORDER_LEAD_NS
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -172,6 +198,8 @@ class TestHarness(ModelNode):
             t = self.next_slot * SLOW_NS
             if vs is not None and t not in vs:
                 break
+            if self._recorder_behind(self.next_slot):
+                break
             dist = float(vs[t][topics.VEHICLE_STATE.index("distance_m")]) if vs is not None else 0.0
             if self.t_start is None:
                 self.t_start = time.monotonic()
@@ -180,6 +208,8 @@ class TestHarness(ModelNode):
             self.last_progress = time.monotonic()
         while self.next_row <= self.n_slots:
             t = self.next_row * SLOW_NS
+            if self.next_row >= self.next_slot and self.next_slot < self.n_slots:
+                break  # slot n (held back for the recorder) still needs the vehicle state of row n
             if not all(t in self.buffers[tp] for tp in self.state_topics):
                 break
             self._record(self.next_row, {tp: self.buffers[tp].pop(t) for tp in self.state_topics})
@@ -303,6 +333,8 @@ class TestHarness(ModelNode):
         if self.sim_time and idle > 5.0:
             t = self.next_row * SLOW_NS
             missing = [tp for tp in self.state_topics if t not in self.buffers[tp]]
+            if self._recorder_behind(self.next_slot):
+                missing.append(f"{RECORDER_TOPIC} (recorded until {self.recorded_until_ns * 1e-9:.3f} s)")
             self.health.level = WARN
             self.health.message = f"waiting {idle:.0f} s for {missing} at t = {t * 1e-9:.1f} s"
         if idle > float(self.get_parameter("stall_timeout_s").value) and (self.sim_time or self.t_start):

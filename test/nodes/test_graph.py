@@ -147,6 +147,41 @@ def test_graph_bag_has_every_message(tmp_path):
         assert counts[t] == 121, t
 
 
+def test_sim_time_graph_waits_for_a_stopped_bag_recorder(tmp_path):
+    """The recorder frozen (SIGSTOP) for 3 s mid-run: in sim time the harness paces the lockstep by
+    the recorder's /bag_recorder/recorded_until, so the graph waits instead of running past the
+    publishers' 0.2 s of history; every message is in the bag. (Without the pacing the graph ran
+    on and the bag missed thousands of 1 kHz messages.)"""
+    from intarder_ros.bags.reader import open_bag
+
+    bag, out = tmp_path / "bag", tmp_path / "out"
+    paused = {}
+
+    def freeze_recorder(g):
+        def run():
+            rec = next(p for p in g.procs if p.name == "bag_recorder")
+            log = out / "logs" / "test_harness.log"
+            end = time.monotonic() + 60.0
+            while time.monotonic() < end and not (log.exists() and "progress:" in log.read_text(errors="replace")):
+                time.sleep(0.05)
+            os.kill(rec.popen.pid, signal.SIGSTOP)
+            paused["at"] = log.read_text(errors="replace").count("progress:")
+            time.sleep(3.0)
+            paused["during"] = log.read_text(errors="replace").count("progress:") - paused["at"]
+            os.kill(rec.popen.pid, signal.SIGCONT)
+        threading.Thread(target=run, daemon=True).start()
+
+    code = run_graph("retarder_step_500rpm_20pct", out, sim_time=True, bag=str(bag), quiet=True,
+                     domain_id=domain(), on_started=freeze_recorder)
+    assert code == 0 and "at" in paused
+    assert paused["during"] <= 1, paused  # the lockstep waited (one progress line is 0.6 s of model time)
+    counts = {}
+    for m in open_bag(bag).messages(None):
+        counts[m.topic] = counts.get(m.topic, 0) + 1
+    assert counts["/vehicle/joint_states"] == 12_001 and counts["/retarder/command"] == 12_001
+    assert counts["/retarder/joint_states"] >= 12_001 and counts["/clock"] == 120
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGKILL])
 def test_a_signal_to_the_supervisor_leaves_no_node_running(tmp_path, sig):
     """`timeout`, a closed terminal or a CI job's kill: the nodes go with the supervisor."""
