@@ -65,6 +65,7 @@ SPIN_SLICE_S = 0.1  # [s] how often a node's spin loop checks rclpy.ok() and sto
 MAX_CATCHUP = 250
 STATS_WINDOW = 30_000  # timing statistics cover the last 30 s at 1 kHz (steady state, not start-up)
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+DIAG_PREFIX = "intarder_ros: "  # a node's /diagnostics status name: prefix + node name
 
 
 class InputError(ValueError):
@@ -139,7 +140,7 @@ class Health:
 
     def status(self) -> DiagnosticStatus:
         st = DiagnosticStatus()
-        st.name = f"intarder_ros: {self.node.get_name()}"
+        st.name = DIAG_PREFIX + self.node.get_name()
         st.hardware_id = "intarder_ros"
         level, message = self.level, self.message
         if self.rejected and level == OK:
