@@ -66,6 +66,9 @@ MAX_CATCHUP = 250
 STATS_WINDOW = 30_000  # timing statistics cover the last 30 s at 1 kHz (steady state, not start-up)
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 DIAG_PREFIX = "intarder_ros: "  # a node's /diagnostics status name: prefix + node name
+# /diagnostics keys of a loop node's cumulative real-time counters (read back by the test harness)
+SKIPPED_KEY = "model time skipped [s]"
+CATCHUP_KEY = "catch-up ticks"
 
 
 class InputError(ValueError):
@@ -450,9 +453,9 @@ class LoopNode(ModelNode):
             n = min(self.missed.n, len(self.missed.buf))
             out["deadline misses"] = str(int(self.missed.buf[:n].sum()))
             out["ticks"] = str(n)
-            out["catch-up ticks"] = str(self.catchup_ticks)
+            out[CATCHUP_KEY] = str(self.catchup_ticks)
             out["skipped steps"] = str(self.skipped_steps)
-            out["model time skipped [s]"] = f"{self.skipped_steps * self.period_ns * 1e-9:.3f}"
+            out[SKIPPED_KEY] = f"{self.skipped_steps * self.period_ns * 1e-9:.3f}"
         for topic, smp in self.ages.items():
             a = smp.summary()
             out[f"input age {topic} p50 [ms]"] = f"{a['p50']:.3f}"

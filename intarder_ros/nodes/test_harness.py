@@ -41,7 +41,19 @@ from ..sim.engine import LOG_COLUMNS
 from ..sim.output import write_run
 from ..sim.summary import check_expect, figures
 from . import harness_io
-from .base import DIAG_PREFIX, ERROR, LOOP_QOS, OK, SLOW_NS, WARN, ModelNode, named_vector, run
+from .base import (
+    CATCHUP_KEY,
+    DIAG_PREFIX,
+    ERROR,
+    LOOP_QOS,
+    OK,
+    SKIPPED_KEY,
+    SLOW_NS,
+    WARN,
+    ModelNode,
+    named_vector,
+    run,
+)
 
 RPM = 60.0 / (2.0 * math.pi)
 STATE_TOPICS = {
@@ -52,7 +64,7 @@ STATE_TOPICS = {
 }
 ALL_NODES = ("vehicle_dynamics", "retarder_plant", "cooling_system", "bremsomatic_controller")
 # /diagnostics values of a LoopNode (base.LoopNode.timing_values) -> summary keys (cumulative counters)
-TIMING = {"model time skipped [s]": ("model_time_skipped_s", float), "catch-up ticks": ("catchup_ticks", int)}
+TIMING = {SKIPPED_KEY: ("model_time_skipped_s", float), CATCHUP_KEY: ("catchup_ticks", int)}
 # slot n waits for the recorder to hold the 1 kHz topics up to n*0.1 s minus this: the lockstep then
 # runs at most 150 ms (slot n lets the nodes step to (n+1)*0.1 s) ahead of it, inside the 200 ms
 # (200 messages at 1 kHz) of history the publishers keep (base.LOOP_QOS)
