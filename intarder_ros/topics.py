@@ -96,13 +96,15 @@ TOPIC_BY_NAME = {t.name: t for t in TOPICS}
 
 def markdown_table() -> str:
     """The README's topic table (a test keeps the README in step with this)."""
-    qos = "reliable, transient local, depth 200"
-    rows = ["| topic | type | rate | publisher | subscribers | QoS | content (units) |",
-            "|---|---|---|---|---|---|---|"]
+    # nodes/base.loop_qos: sim time keeps history for late and restarted nodes; real time keeps none
+    sim, real = "reliable, transient local, depth 200", "reliable, volatile, depth 300 (inputs: 10, newest wins)"
+    rows = ["| topic | type | rate | publisher | subscribers | QoS sim time | QoS real time | content (units) |",
+            "|---|---|---|---|---|---|---|---|"]
     for t in TOPICS:
         rate = f"{t.rate_hz:g} Hz"
-        q = qos if t.name not in ("/diagnostics", "/clock") else "reliable, volatile"
-        rows.append(f"| `{t.name}` | `{t.type}` | {rate} | {t.publisher} | {', '.join(t.subscribers) or '-'} | {q} | {t.content} |")
+        q = f"{sim} | {real}" if t.name not in ("/diagnostics", "/clock") else "reliable, volatile | reliable, volatile"
+        rows.append(f"| `{t.name}` | `{t.type}` | {rate} | {t.publisher} | {', '.join(t.subscribers) or '-'} | {q} "
+                    f"| {t.content} |")
     return "\n".join(rows)
 
 

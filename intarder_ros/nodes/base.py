@@ -3,10 +3,21 @@ checking with counters, /diagnostics, the two time modes, Jazzy-style main.
 
 Time modes
 ----------
-- real time (default): a wall-clock timer steps the model at `rate_hz` with
-  the newest valid inputs (a bench with a real ECU). Model time follows the
+- real time (default): one wall-clock timer paces the 1 kHz loop (a bench
+  with a real ECU). The pacing node (vehicle_dynamics; `pacing: timer`)
+  steps at `rate_hz` with the newest valid inputs; model time follows the
   wall clock: a late tick catches up the steps it missed (MAX_CATCHUP), a
-  longer stall is skipped and reported ("model time skipped [s]").
+  longer stall is skipped and reported ("model time skipped [s]"). Every
+  step's output is published, catch-up steps included, stamped with its model
+  time on the wall clock (anchor + k * period). The other 1 kHz nodes
+  (retarder_plant, bremsomatic_controller: `pacing: input`) have no timer:
+  each message of their trigger input (/vehicle/joint_states) steps them as
+  many periods as its stamp advanced (1 normally), with the newest value of
+  their other inputs - the one-message-per-step rule of the sim-time lockstep.
+  Real-time topics are reliable and volatile; an input subscription keeps 10
+  messages (each is checked and counted, the newest wins: no backlog), a
+  trigger subscription and every publisher MAX_CATCHUP + 50 (a catch-up burst
+  steps a follower, and reaches a recorder, as often as the pacer stepped).
 - sim time (`use_sim_time: true`): a lockstep without a master. Every output
   is stamped with its model time (step k at k * period). A node computes step
   k only when it holds each input at the stamp that step needs (the peers'
@@ -41,7 +52,10 @@ from sensor_msgs.msg import JointState
 
 from ..models import parameter_set
 from ..models.params import ParameterError, from_mapping, vector
+from . import realtime
+from .realtime import granted as realtime_granted
 
+# sim time: the lockstep's topics keep 0.2 s at 1 kHz for a late (or restarted) node
 LOOP_QOS = QoSProfile(depth=200, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAG_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
@@ -63,6 +77,31 @@ SPIN_SLICE_S = 0.1  # [s] how often a node's spin loop checks rclpy.ok() and sto
 # retarder lost 0.4 s of model time (heat) in a 40 s run through CAN. Catching up holds the inputs
 # over the stall, as the node saw them; a longer stall (a debugger, a suspend) is skipped and counted.
 MAX_CATCHUP = 250
+TRIGGER_DEPTH = MAX_CATCHUP + 50  # real time: a follower's trigger subscription holds a whole catch-up burst
+# real time: an ordinary input keeps 10 messages (10 ms at 1 kHz): each is checked (a rejected one is
+# counted, never silently overwritten) and the newest wins; no backlog of stale values to work through
+INPUT_DEPTH = 10
+
+
+def loop_qos(sim_time: bool, depth: int | None = None) -> QoSProfile:
+    """QoS of the graph's loop topics (README topic table, doc/realtime.md).
+
+    Sim time: LOOP_QOS (reliable, transient local, depth 200). Real time:
+    reliable, volatile, KEEP_LAST `depth`. Publishers (depth None) keep
+    TRIGGER_DEPTH: Fast DDS publishes asynchronously, so a writer that kept 1
+    would send only the last step of a catch-up burst to another process (an
+    outside subscriber lost 2-3 % of the milliseconds of a loaded
+    run that way, measured); the nodes' own inputs keep INPUT_DEPTH and take the newest value,
+    so no node works through a backlog. Both modes are compatible with a
+    subscriber with default QoS (reliable, volatile, depth 10), e.g.
+    `ros2 topic echo` or `ros2 bag record`.
+    """
+    if depth is None:
+        depth = TRIGGER_DEPTH
+    if sim_time:
+        return LOOP_QOS
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 STATS_WINDOW = 30_000  # timing statistics cover the last 30 s at 1 kHz (steady state, not start-up)
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 DIAG_PREFIX = "intarder_ros: "  # a node's /diagnostics status name: prefix + node name
@@ -167,8 +206,9 @@ class ModelNode(Node):
     #: parameters whose change needs a restart (delay buffer sizes)
     restart_only: tuple = ()
 
-    def __init__(self, name: str):
-        super().__init__(name)
+    def __init__(self, name: str, **node_kwargs):
+        """node_kwargs go to rclpy's Node (cli_args: a composed node's own --ros-args)."""
+        super().__init__(name, **node_kwargs)
         self.health = Health(self)
         self.declare_parameter("rate_hz", 1000.0, ParameterDescriptor(
             description="model step rate in real time [Hz]", read_only=True,
@@ -187,6 +227,16 @@ class ModelNode(Node):
         self.steps = 0
         self._rate_t0 = time.monotonic()
         self._rate_steps = 0
+        self._cpu_s = 0.0  # thread CPU time spent in this node's model steps and publishing [s]
+        self._cpu_t0 = time.monotonic()
+
+    def loop_publisher(self, msg_type, topic: str):
+        """A publisher of a loop topic with the time mode's QoS (loop_qos)."""
+        return self.create_publisher(msg_type, topic, loop_qos(self.sim_time))
+
+    def loop_subscription(self, msg_type, topic: str, callback, depth: int = INPUT_DEPTH, raw: bool = False):
+        """A subscription of a loop topic with the time mode's QoS (loop_qos)."""
+        return self.create_subscription(msg_type, topic, callback, loop_qos(self.sim_time, depth), raw=raw)
 
     # --- parameters -----------------------------------------------------
     def _declare_model(self, section: str, prefix: str) -> None:
@@ -272,6 +322,8 @@ class ModelNode(Node):
         self.health.values["steps"] = str(self.steps)
         self.health.values["achieved rate [Hz]"] = f"{rate:.1f}"
         self.health.values["time mode"] = "sim (lockstep)" if self.sim_time else "real time"
+        self.health.values["cpu in steps [cores]"] = f"{self._cpu_s / max(now - self._cpu_t0, 1e-9):.4f}"
+        self.health.values.update(realtime_granted())
         if hasattr(self, "timing_values"):
             self.health.values.update(self.timing_values())
         self.update_diagnostics()
@@ -297,8 +349,10 @@ class Inputs:
 
     def add(self, topic: str, msg_type, parse: Callable, default=None, raw_layout=None) -> None:
         """Subscribe `topic`; parse(msg) -> value or InputError. With raw_layout (a
-        cdr.JointStateLayout) the subscription takes CDR bytes and decodes them itself."""
+        cdr.JointStateLayout) the subscription takes CDR bytes and decodes them itself.
+        In real time the node's trigger topic (LoopNode.trigger) steps a following node."""
         self.by_stamp[topic] = {}
+        trigger = getattr(self.node, "follows", None) == topic
         if default is not None:
             self.latest[topic] = default
 
@@ -313,6 +367,8 @@ class Inputs:
                 value = parse(msg)
             except (InputError, ValueError, IndexError, TypeError) as exc:
                 self.node.health.reject(topic, str(exc))
+                if not self.node.sim_time:
+                    return  # real time: a rejected message neither refreshes the input nor steps a follower
                 # in lockstep the step still needs a value at this stamp: hold the last good one
                 value = self.latest.get(topic)
                 if value is None:
@@ -321,7 +377,9 @@ class Inputs:
             self.latest[topic] = value
             self.latest_stamp[topic] = t
             if not self.node.sim_time:
-                return  # real time steps on a timer with the newest values: no stamp buffers
+                if trigger:  # real time: the pacer's message steps this node
+                    self.node.follow(t)
+                return  # real time steps with the newest values: no stamp buffers
             buf = self.by_stamp[topic]
             buf[t] = value
             self.newest_stamp[topic] = max(t, self.newest_stamp.get(topic, -1))
@@ -331,7 +389,8 @@ class Inputs:
             for f in self._on_new:
                 f()
 
-        self.node.create_subscription(msg_type, topic, cb, LOOP_QOS, raw=raw_layout is not None)
+        self.node.loop_subscription(msg_type, topic, cb, depth=TRIGGER_DEPTH if trigger else INPUT_DEPTH,
+                                    raw=raw_layout is not None)
 
     def on_new(self, f: Callable[[], None]) -> None:
         self._on_new.append(f)
@@ -344,52 +403,81 @@ class Inputs:
 
 
 def run(node_factory: Callable[[], Node], args=None) -> int:
-    """Jazzy-style main: init, spin, clean shutdown on Ctrl-C/SIGTERM; returns the exit code.
+    """Jazzy-style main of one node: see run_nodes."""
+    return run_nodes([node_factory], args)
+
+
+def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
+    """Init, build the nodes, spin them on ONE executor, clean shutdown on Ctrl-C/SIGTERM.
+
+    One node per process (`ros2 run intarder_ros retarder_plant`) and the
+    composed container (several nodes, one process, one executor) both run
+    here. Returns the exit code: 2 for a node that cannot start (bad
+    parameter, missing file: a one-line error naming the node), else the
+    first non-zero `exit_code` a node set (the harness's verdict), else 0.
 
     Spins in slices of SPIN_SLICE_S: EventsExecutor.spin() does not return on
     SIGINT/SIGTERM in this rclpy, the loop does (rclpy.ok() turns false). Each
     slice is one spin_until_future_complete with a timeout, which runs every
     event that comes in the slice in C++; a loop of spin_once went back to
     Python after every event (three a millisecond in a 1 kHz node). A signal
-    completes the slice's future, so the loop ends at once. A node ends its
-    own run by setting `stop_requested` (the harness at the end).
+    completes the slice's future, so the loop ends at once. A node ends the
+    run by setting `stop_requested` (the harness at the end).
+    `settings`: realtime.apply's keyword arguments (default: from the environment).
     """
     rclpy.init(args=args)
-    node = None
+    nodes: list = []
     code = 0
+    building = None
     try:
-        node = node_factory()
+        realtime.apply(**(realtime.settings_from_env() if settings is None else settings))
         # Ctrl-C / SIGTERM end the spin loop through stop_requested: no KeyboardInterrupt lands
-        # inside a callback, and the node is destroyed while the context is still valid
+        # inside a callback, and the nodes are destroyed while the context is still valid
         slice_done = [Future()]
+        stop = [False]
 
         def on_signal(signum, frame):
-            node.stop_requested = True
+            stop[0] = True
+            for n in nodes:
+                n.stop_requested = True
             slice_done[0].set_result(signum)
 
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, on_signal)
-        executor = _executor()
-        executor.add_node(node)
-        while rclpy.ok() and not getattr(node, "stop_requested", False):
+        for factory in factories:
+            building = factory
+            nodes.append(factory())
+        building = None
+        realtime.freeze_heap()
+        executor = make_executor()
+        for n in nodes:
+            executor.add_node(n)
+        while rclpy.ok() and not stop[0] and not any(getattr(n, "stop_requested", False) for n in nodes):
             # a fresh future per slice: this rclpy never removes the done callback it adds
             slice_done[0] = Future()
             executor.spin_until_future_complete(slice_done[0], timeout_sec=SPIN_SLICE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterError, FileNotFoundError, ValueError) as exc:
-        name = node.get_name() if node is not None else getattr(node_factory, "__name__", "node")
+        name = _factory_name(building) if building is not None else ", ".join(n.get_name() for n in nodes)
         print(f"{name}: error: {exc}", flush=True)
         code = 2
     finally:
-        if node is not None:
-            code = getattr(node, "exit_code", code) or code
-            node.destroy_node()
+        for n in nodes:
+            code = code or getattr(n, "exit_code", 0) or 0
+        for n in reversed(nodes):
+            n.destroy_node()
         rclpy.try_shutdown()
     return code
 
 
-def _executor():
+def _factory_name(factory) -> str:
+    f = getattr(factory, "func", factory)  # functools.partial (the container's)
+    return getattr(factory, "node_name", None) or getattr(f, "__name__", "node")
+
+
+def make_executor():
+    """The executor every process of the graph spins (EventsExecutor; INTARDER_EXECUTOR=single for the classic one)."""
     if os.environ.get("INTARDER_EXECUTOR") == "single":
         return rclpy.executors.SingleThreadedExecutor()
     try:
@@ -427,9 +515,23 @@ class LoopNode(ModelNode):
     """
 
     period_ns = FAST_NS
+    #: real time: the input whose messages step this node (None: a wall timer paces it)
+    trigger: str | None = None
 
-    def __init__(self, name: str):
-        super().__init__(name)
+    def __init__(self, name: str, **node_kwargs):
+        super().__init__(name, **node_kwargs)
+        self.declare_parameter("pacing", "auto", ParameterDescriptor(
+            description="real time: 'auto' (follow the trigger input if the node has one, else a wall timer), "
+                        "'timer' (own wall timer at rate_hz) or 'input' (follow the trigger input)",
+            read_only=True))
+        pacing = str(self.get_parameter("pacing").value)
+        if pacing not in ("auto", "timer", "input"):
+            raise ValueError(f"pacing = {pacing!r}: valid auto, timer, input")
+        if pacing == "input" and self.trigger is None:
+            raise ValueError(f"pacing = input: {name} has no trigger input; valid auto, timer")
+        #: the topic this node follows in real time (None: it paces itself on a wall timer)
+        self.follows = None if (self.sim_time or pacing == "timer") else self.trigger
+        self._last_trigger_ns = None
         self.inputs = Inputs(self)
         self.k = 0
         self._resolved = False
@@ -470,9 +572,11 @@ class LoopNode(ModelNode):
             self._watch_consumers()
             self.inputs.on_new(self.advance)
             self.create_timer(0.1, self.advance, clock=self._wall)  # re-check after the consumer wait
-        else:
+        elif self.follows is None:
             rate = float(self.get_parameter("rate_hz").value)
             self.create_timer(1.0 / rate, self.tick, clock=self._wall)
+        self.health.values["pacing"] = "sim-time lockstep" if self.sim_time else (
+            f"follows {self.follows}" if self.follows else "wall timer")
 
     def slot_due(self, k: int) -> bool:
         """Whether the output of step k starts a new 10 Hz slot (publish the slow topics)."""
@@ -556,8 +660,8 @@ class LoopNode(ModelNode):
             self.count_step()
             self.publish(k, k * self.period_ns)
 
-    def tick(self) -> None:
-        now = time.monotonic()
+    def _timing(self, now: float) -> None:
+        """Real time: the period since the last tick (or trigger) and the age of every input."""
         if self._last_tick is not None:
             dt = now - self._last_tick
             self.periods.add(dt)
@@ -566,33 +670,83 @@ class LoopNode(ModelNode):
         t_now = self.get_clock().now().nanoseconds
         for topic, t in self.inputs.latest_stamp.items():
             self.ages.setdefault(topic, Samples(STATS_WINDOW)).add((t_now - t) * 1e-9)
-        k = self.k + 1
+
+    def _inputs_ready(self, k: int) -> dict | None:
+        """The newest value of every input step k needs, or None (and a WARN naming the missing ones)."""
         values = {topic: self.inputs.latest.get(topic) for topic in self.required(k)}
         if any(v is None for v in values.values()):
             self.health.level, self.health.message = WARN, "waiting for inputs: " + ", ".join(
                 t for t, v in values.items() if v is None)
-            self._anchor = None
-            return
+            return None
         if self.health.message.startswith("waiting"):
             self.health.level, self.health.message = OK, "ok"
+        return values
+
+    def _run_steps(self, n: int, values: dict, first_stamp_ns: int) -> None:
+        """Steps k+1 .. k+n with the same inputs, each output published (stamps one period apart)."""
+        c0 = time.thread_time()
+        for i in range(n):
+            k = self.k + 1
+            self.step(k, values)
+            self.k = k
+            self.count_step()
+            self.publish(k, first_stamp_ns + i * self.period_ns)
+        self._cpu_s += time.thread_time() - c0
+
+    def tick(self) -> None:
+        """Real time, the pacing node: a wall-timer tick steps as many periods as have passed."""
+        now = time.monotonic()
+        self._timing(now)
+        values = self._inputs_ready(self.k + 1)
+        if values is None:
+            self._anchor = None
+            return
         # model time follows the wall clock: step as often as periods have passed (a late
         # tick catches up, at most MAX_CATCHUP steps; a longer stall is skipped and counted)
         period_s = self.period_ns * 1e-9
-        if self._anchor is None:
-            self._anchor = (now, self.k)
+        if self._anchor is None:  # (monotonic [s], step, ROS time [ns]) of the anchor
+            self._anchor = (now, self.k, self.get_clock().now().nanoseconds)
         # + 0.5: timer jitter around a period boundary must not alternate 0 and 2 steps
         due = self._anchor[1] + int((now - self._anchor[0]) / period_s + 0.5) + 1 - self.k
         if due > MAX_CATCHUP:
             self.skipped_steps += due - MAX_CATCHUP
-            self._anchor = (self._anchor[0], self._anchor[1] - (due - MAX_CATCHUP))
+            self._anchor = (self._anchor[0], self._anchor[1] - (due - MAX_CATCHUP), self._anchor[2])
             due = MAX_CATCHUP
         if due <= 0:
             return
         if due > 1:
             self.catchup_ticks += 1
-        for _ in range(due):
-            k = self.k + 1
-            self.step(k, values)
-            self.k = k
-            self.count_step()
-        self.publish(self.k, self.get_clock().now().nanoseconds)
+        # step k's model time on the wall clock: the anchor's time + (k - anchor step - 1) periods
+        first = self._anchor[2] + (self.k - self._anchor[1]) * self.period_ns
+        self._run_steps(due, values, first)
+
+    def follow(self, t_ns: int) -> None:
+        """Real time, a following node: the trigger input's message stamped t_ns arrived (already
+        parsed into inputs.latest). Step as many periods as its stamp advanced since the last one
+        (1 when the pacer publishes every step), and stamp the outputs one period after it."""
+        now = time.monotonic()
+        last = self._last_trigger_ns
+        if last is None:
+            # the pacer's initial output (step 0, at its start): it steps once the run starts, seconds
+            # later, so the gap to its next message is the start-up wait, not time to catch up
+            self._last_trigger_ns = t_ns
+            return
+        if self.k == 0:
+            n = 1
+        else:
+            n = int(round((t_ns - last) / self.period_ns))
+            if n <= 0:  # older than or equal to what we stepped on: a duplicate, a reordered or a second publisher
+                self.health.reject(self.follows, f"stamp {t_ns * 1e-9:.6f} s is not after the last one "
+                                                 f"({last * 1e-9:.6f} s): not stepped")
+                return
+        values = self._inputs_ready(self.k + 1)
+        if values is None:
+            return
+        self._timing(now)
+        self._last_trigger_ns = t_ns
+        if n > MAX_CATCHUP:
+            self.skipped_steps += n - MAX_CATCHUP
+            n = MAX_CATCHUP
+        if n > 1:
+            self.catchup_ticks += 1
+        self._run_steps(n, values, t_ns + self.period_ns * (2 - n))

@@ -19,7 +19,6 @@ from ..models import cooling, ecu
 from . import cdr, harness_io
 from .base import (
     FAST_NS,
-    LOOP_QOS,
     LoopNode,
     fast_resume,
     joint_values,
@@ -46,10 +45,11 @@ def parse_ntc(msg: JointState) -> float:
 
 class BremsomaticController(LoopNode):
     model_sections = (("ecu", "model"),)
+    trigger = "/vehicle/joint_states"  # real time: each vehicle step steps this node (one pacing clock)
     consumers = (("/retarder/joint_states", fast_resume),)
 
-    def __init__(self):
-        super().__init__("bremsomatic_controller")
+    def __init__(self, **node_kwargs):
+        super().__init__("bremsomatic_controller", **node_kwargs)
         self.dt = FAST_NS * 1e-9
         self.x = ecu.make_state()
         self.y = np.zeros(ecu.N_Y)
@@ -57,8 +57,8 @@ class BremsomaticController(LoopNode):
         t0 = sc.initial_coolant_degC if sc else 80.0
         pe = self.vectors["ecu"]
         r0 = cooling.ntc_resistance(pe[ecu.P_R25], pe[ecu.P_BETA], t0)
-        self.pub_cmd = self.create_publisher(JointState, "/retarder/command", LOOP_QOS)
-        self.pub_state = self.create_publisher(JointState, "/controller/state", LOOP_QOS)
+        self.pub_cmd = self.loop_publisher(JointState, "/retarder/command")
+        self.pub_state = self.loop_publisher(JointState, "/controller/state")
         self.inputs.add("/vehicle/joint_states", JointState, parse_vehicle,
                         raw_layout=cdr.layout("/vehicle/joint_states"))
         self.inputs.add("/cooling/state", JointState, parse_ntc, default=r0)

@@ -4,7 +4,9 @@ Roles (parameter `role`):
 - plant: a real (or separate virtual) retarder ECU is on the bus. The node
   sends the vehicle frames from /vehicle/state and /cooling/state
   (PlantSide.update) and publishes the ECU's command as /retarder/command at
-  `rate_hz` (1 kHz, wall timer) from PlantSide.command(); ECU silence longer
+  `rate_hz` (1 kHz, wall timer) from PlantSide.command() - or, with
+  `vehicle_joint_states` (speeds from the 1 kHz vehicle topic), on each vehicle
+  step, with no timer of its own (one pacing clock); ECU silence longer
   than `ecu_timeout_s` gives a zero command and an ERROR on /diagnostics,
   until frames return. It also publishes /controller/state from ERC1, so the
   test harness records the ECU's view when bremsomatic_controller is left out.
@@ -45,11 +47,12 @@ from ..can import CanLogRecorder, CanLogWriter, ConfigError, Level, load_role_co
 from ..can.bus import DEFAULT_BITRATE, DEFAULT_VIRTUAL_CHANNEL
 from . import cdr, harness_io
 from .base import (
-    LOOP_QOS,
+    INPUT_DEPTH,
     WARN,
     InputError,
     ModelNode,
     joint_values,
+    loop_qos,
     make_named_vector,
     named_vector,
     run,
@@ -160,8 +163,8 @@ def mode_of(torque_mode, intended_pct) -> float:
 class CanGateway(ModelNode):
     """See the module docstring."""
 
-    def __init__(self):
-        super().__init__("can_gateway")
+    def __init__(self, **node_kwargs):
+        super().__init__("can_gateway", **node_kwargs)
         ro = dict(read_only=True)
         self.declare_parameter("interface", "", ParameterDescriptor(
             description="python-can interface (virtual, socketcan, pcan, kvaser, vector, ...); '' = no bus", **ro))
@@ -305,16 +308,18 @@ class CanGateway(ModelNode):
     def _setup_plant(self, fast_speeds: bool, controller_state: bool) -> None:
         self.sub(JointState, "vehicle/state", parse_vehicle_state, self._vehicle_state(fast_speeds))
         if fast_speeds:
-            self.sub(JointState, "vehicle/joint_states", parse_vehicle_joints, lambda kw: self.plant.update(**kw),
+            # one pacing clock: each vehicle step (1 kHz) publishes the ECU's newest command, no timer of our own
+            self.sub(JointState, "vehicle/joint_states", parse_vehicle_joints, self._on_vehicle_joints,
                      raw_layout=cdr.layout("/vehicle/joint_states"))
         self.sub(JointState, "cooling/state", parse_cooling_state, self._on_cooling)
-        self.pub_cmd = self.create_publisher(JointState, "retarder/command", LOOP_QOS)
+        self.pub_cmd = self.create_publisher(JointState, "retarder/command", loop_qos(False))
         self.cmd = cdr.layout("/retarder/command")  # 1 kHz: written as CDR bytes, no message object
-        rate = float(self.get_parameter("rate_hz").value)
-        self.create_timer(1.0 / rate, self._guard(self._publish_command), clock=self._wall)
+        if not fast_speeds:
+            rate = float(self.get_parameter("rate_hz").value)
+            self.create_timer(1.0 / rate, self._guard(self._publish_command), clock=self._wall)
         self.pub_ctrl = None
         if controller_state:
-            self.pub_ctrl = self.create_publisher(JointState, "controller/state", LOOP_QOS)
+            self.pub_ctrl = self.create_publisher(JointState, "controller/state", loop_qos(False))
             self.create_timer(0.1, self._guard(self._publish_controller_state), clock=self._wall)
 
     def _vehicle_state(self, fast_speeds: bool):
@@ -325,6 +330,10 @@ class CanGateway(ModelNode):
                 kw = {k: v for k, v in kw.items() if k not in speeds}
             self.plant.update(**kw)
         return cb
+
+    def _on_vehicle_joints(self, kw: dict) -> None:
+        self.plant.update(**kw)
+        self._publish_command()
 
     def _on_cooling(self, kw: dict) -> None:
         self.cooling = kw
@@ -377,8 +386,8 @@ class CanGateway(ModelNode):
         self.sub(JointState, "retarder/state", parse_retarder_torque, lambda m: e.update(actual_torque_Nm=m))
         self.sub(Joy, "harness/inputs", harness_io.parse,
                  lambda h: e.update(driver_demand_pct=max(h[AX["lever_pct"]], h[AX["demand_pct"]])))
-        self.pub_vjs = self.create_publisher(JointState, "ecu/vehicle/joint_states", LOOP_QOS)
-        self.pub_cool = self.create_publisher(JointState, "ecu/cooling/state", LOOP_QOS)
+        self.pub_vjs = self.create_publisher(JointState, "ecu/vehicle/joint_states", loop_qos(False))
+        self.pub_cool = self.create_publisher(JointState, "ecu/cooling/state", loop_qos(False))
         self.vjs = JointState()
         self.vjs.name = list(topics.VEHICLE_JOINTS)
         self.create_timer(1.0 / rate_hz, self._guard(self._publish_vehicle), clock=self._wall)
@@ -458,7 +467,8 @@ class CanGateway(ModelNode):
                 return
             apply(value)
 
-        self.create_subscription(msg_type, name, self._guard(cb), LOOP_QOS, raw=raw_layout is not None)
+        self.create_subscription(msg_type, name, self._guard(cb), loop_qos(False, INPUT_DEPTH),
+                                 raw=raw_layout is not None)
 
     def _report_transition(self, good: bool, good_text: str, bad_text: str) -> None:
         """Log a silence (warning, at most once a second) and the recovery after it (info)."""

@@ -16,8 +16,16 @@ def cmd_graph(args) -> int:
         if args.can and getattr(args, "sim_time_asked", False):
             print("intarder graph: note: --can runs in real time (the bus has its own timing); --sim-time ignored",
                   file=sys.stderr)
+        rt = {"rt_priority": args.rt_priority, "cpus": args.cpus, "lock_memory": args.lock_memory}
+        if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+            raise ValueError(f"--rt-priority {args.rt_priority}: valid 1 .. 99 (SCHED_FIFO priority)")
+        if args.cpus:
+            from .realtime import parse_cpus
+
+            parse_cpus(args.cpus)
         code = run_graph(args.scenario, Path(args.out), sim_time=not args.realtime, without=tuple(args.without or ()),
-                         can=args.can, can_log=args.can_log, bag=args.bag, duration_s=args.duration)
+                         can=args.can, can_log=args.can_log, bag=args.bag, duration_s=args.duration,
+                         compose=not args.separate, rt=rt)
     except (ScenarioError, ParameterError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"intarder: error: {exc}", file=sys.stderr)
         return 2
@@ -45,7 +53,8 @@ class _SimTimeAsked(argparse.Action):
 
 
 def register(sub) -> None:
-    p = sub.add_parser("graph", help="run a scenario on the ROS 2 node graph (separate processes)")
+    p = sub.add_parser("graph", help="run a scenario on the ROS 2 node graph (nodes composed in one process, "
+                       "or one process per node)")
     p.add_argument("scenario", help="scenario name or YAML path")
     p.add_argument("--out", required=True, help="output folder (summary.json, signals.csv, plots, logs/)")
     mode = p.add_mutually_exclusive_group()
@@ -60,14 +69,28 @@ def register(sub) -> None:
                    "(.log candump, .asc, .blf by suffix)")
     p.add_argument("--bag", metavar="PATH", help="record every graph topic into a rosbag2 (MCAP) bag at PATH")
     p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario")
+    proc = p.add_mutually_exclusive_group()
+    proc.add_argument("--compose", dest="separate", action="store_false", default=False,
+                      help="the model nodes (and the CAN gateway) in one process on one executor (default; "
+                      "README: the measured comparison)")
+    proc.add_argument("--separate", dest="separate", action="store_true",
+                      help="one process per node, as `ros2 run` starts them")
+    p.add_argument("--rt-priority", type=int, metavar="N",
+                   help="real time: run the model nodes SCHED_FIFO at priority N (1..99) if the OS permits")
+    p.add_argument("--cpus", metavar="LIST", help="real time: pin the model nodes to these CPUs (e.g. 1 or 0,1)")
+    p.add_argument("--lock-memory", action="store_true", help="real time: mlockall the model nodes if permitted")
     p.set_defaults(func=cmd_graph)
 
 
 def cmd_bench_graph(args) -> int:
     from .bench import run_bench
 
-    result = run_bench(Path(args.out), duration_s=args.duration, sim_duration_s=args.sim_duration)
-    print(json.dumps(result, indent=2))
+    rt = {"rt_priority": args.rt_priority, "cpus": args.cpus, "lock_memory": args.lock_memory}
+    result = run_bench(Path(args.out), duration_s=args.duration, sim_duration_s=args.sim_duration, rt=rt,
+                       say=lambda *a, **k: print(*a, file=sys.stderr, **k),
+                       modes=tuple(args.modes), hog=not args.no_hog)
+    for r in result["runs"]:
+        print(json.dumps({k: v for k, v in r.items() if k not in ("nodes", "processes")}))
     print(f"wrote {args.out}")
     return 0
 
@@ -77,4 +100,10 @@ def register_bench(bench) -> None:
     p.add_argument("--out", default="out/bench_graph.json")
     p.add_argument("--duration", type=float, default=60.0, help="real-time run length [s]")
     p.add_argument("--sim-duration", type=float, default=60.0, help="sim-time run length [s]")
+    p.add_argument("--modes", nargs="+", choices=("separate", "composed"), default=["separate", "composed"],
+                   help="which process layouts to bench (default both)")
+    p.add_argument("--no-hog", action="store_true", help="leave out the runs with a CPU hog")
+    p.add_argument("--rt-priority", type=int, metavar="N", help="SCHED_FIFO priority for the model nodes")
+    p.add_argument("--cpus", metavar="LIST", help="CPU affinity for the model nodes")
+    p.add_argument("--lock-memory", action="store_true", help="mlockall the model nodes")
     p.set_defaults(func=cmd_bench_graph)

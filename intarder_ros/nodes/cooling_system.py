@@ -28,7 +28,6 @@ from .. import topics
 from ..models import cooling
 from . import harness_io
 from .base import (
-    LOOP_QOS,
     SLOW_NS,
     WARN,
     LoopNode,
@@ -66,8 +65,8 @@ class CoolingSystem(LoopNode):
     period_ns = SLOW_NS
     consumers = (("/retarder/command", slot_resume),)
 
-    def __init__(self):
-        super().__init__("cooling_system")
+    def __init__(self, **node_kwargs):
+        super().__init__("cooling_system", **node_kwargs)
         self.dt = SLOW_NS * 1e-9
         sc = self.load_scenario()
         self.t0 = sc.initial_coolant_degC if sc else 80.0
@@ -77,8 +76,8 @@ class CoolingSystem(LoopNode):
         self.y = cooling.initial_outputs(p, self.t0)
         self.e_prev = None
         self.t_prev_ns = None
-        self.pub_state = self.create_publisher(JointState, "/cooling/state", LOOP_QOS)
-        self.pub_temp = self.create_publisher(Temperature, "/cooling/retarder_outlet_temperature", LOOP_QOS)
+        self.pub_state = self.loop_publisher(JointState, "/cooling/state")
+        self.pub_temp = self.loop_publisher(Temperature, "/cooling/retarder_outlet_temperature")
         self.inputs.add("/retarder/state", JointState, parse_energy)
         self.inputs.add("/vehicle/state", JointState, parse_vehicle)
         self.inputs.add("/harness/inputs", Joy, harness_io.parse, default=harness_io.default_inputs(self.ambient0))

@@ -1,13 +1,21 @@
-"""`intarder graph`: start the nodes as separate processes and supervise them.
+"""`intarder graph`: start the nodes and supervise them.
 
-What `ros2 run intarder_ros <node>` does per node, from this package alone:
-each node is `python -m intarder_ros.nodes.<name> --ros-args ...` with its
-parameter file. The supervisor
+Two ways to start the same graph (same node names, parameters, topics):
+- composed (`intarder graph --compose`, the command's default): the model
+  nodes (and the CAN gateway) in one container process on one executor,
+  `python -m intarder_ros.nodes.container --nodes ... --node-args NODE '...'`
+  (what `ros2 run intarder_ros intarder_container` does); the harness (and the
+  bag recorder) stay processes of their own;
+- one process per node (`--separate`): what `ros2 run intarder_ros <node>`
+  does per node, `python -m intarder_ros.nodes.<name> --ros-args ...` with its
+  parameter file.
+Either way the supervisor
 - keeps DDS on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and gives
   the run its own ROS_DOMAIN_ID unless one is set;
 - waits for the test harness to finish and returns its exit code (0 pass,
   1 an expect check failed);
-- if any other node dies first, names it, shuts the others down cleanly
+- if any other node (or the container) dies first, names it (a container by
+  the nodes it hosts), shuts the others down cleanly
   (SIGINT, then SIGTERM, then SIGKILL) and returns 3; a stall (no exit within
   the time budget) returns 4; nothing is left running;
 - with a bag, starts the recorder first, waits until it subscribes, and
@@ -20,6 +28,7 @@ from __future__ import annotations
 
 import os
 import random
+import shlex
 import signal
 import subprocess
 import sys
@@ -29,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..paths import config_dir
+from . import realtime
 
 MODEL_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller", "cooling_system")
 ALL_NODES = MODEL_NODES + ("can_gateway", "test_harness")
@@ -47,17 +57,39 @@ def ros_env(domain_id: int | None = None) -> dict:
     return env
 
 
-def node_command(name: str, params: dict, params_file: bool = True) -> list[str]:
-    cmd = [sys.executable, "-m", f"intarder_ros.nodes.{name}", "--ros-args"]
+def ros_args(name: str, params: dict, params_file: bool = True) -> list[str]:
+    """A node's ROS arguments (after --ros-args): its package parameter file, then `params`."""
+    args = []
     f = config_dir() / f"{name}.param.yaml"
     if params_file and f.exists():
-        cmd += ["--params-file", str(f)]
+        args += ["--params-file", str(f)]
     for k, v in params.items():
         if isinstance(v, bool):
             v = "true" if v else "false"
         elif isinstance(v, (list, tuple)):
             v = "[" + ",".join(str(x) for x in v) + "]"
-        cmd += ["-p", f"{k}:={v}"]
+        args += ["-p", f"{k}:={v}"]
+    return args
+
+
+def node_command(name: str, params: dict, params_file: bool = True) -> list[str]:
+    return [sys.executable, "-m", f"intarder_ros.nodes.{name}", "--ros-args", *ros_args(name, params, params_file)]
+
+
+def container_command(node_args: dict[str, list[str]], settings: dict | None = None) -> list[str]:
+    """The container process (intarder_ros.nodes.container) hosting the nodes of `node_args`
+    (name -> that node's own ROS arguments), in that order."""
+    cmd = [sys.executable, "-m", "intarder_ros.nodes.container", "--nodes", *node_args]
+    for name, args in node_args.items():
+        if args:
+            cmd += ["--node-args", name, shlex.join(args)]
+    s = settings or {}
+    if s.get("rt_priority"):
+        cmd += ["--rt-priority", str(int(s["rt_priority"]))]
+    if s.get("cpus"):
+        cmd += ["--cpus", str(s["cpus"])]
+    if s.get("lock_memory"):
+        cmd += ["--lock-memory"]
     return cmd
 
 
@@ -100,6 +132,7 @@ def can_gateway_plan(can: str | None, can_log: str | None, without=(), params: d
     return {
         "role": role,
         "log": log,
+        "args": ros_args("can_gateway", {**gw, **(params or {})}),
         "command": node_command("can_gateway", {**gw, **(params or {})}),
         "remap": {"bremsomatic_controller": remap} if role == "both" else {},
         "expected_extra": ["bremsomatic_controller"] if role == "plant" else [],
@@ -133,6 +166,10 @@ class Proc:
     name: str
     popen: subprocess.Popen
     log: Path
+    nodes: tuple = ()  # the nodes a container process hosts (empty: the process is the node `name`)
+
+    def describe(self) -> str:
+        return f"composed process {self.name} ({', '.join(self.nodes)})" if self.nodes else f"node {self.name}"
 
 
 @dataclass
@@ -141,14 +178,15 @@ class GraphRun:
     procs: list = field(default_factory=list)
     env: dict = field(default_factory=dict)
 
-    def start(self, name: str, cmd: list[str]) -> Proc:
+    def start(self, name: str, cmd: list[str], nodes: tuple = (), env: dict | None = None) -> Proc:
         log = self.out_dir / "logs" / f"{name}.log"
         log.parent.mkdir(parents=True, exist_ok=True)
         fh = open(log, "w")
-        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=self.env, start_new_session=True,
+        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env={**self.env, **(env or {})},
+                             start_new_session=True,
                              preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
         fh.close()
-        proc = Proc(name, p, log)
+        proc = Proc(name, p, log, tuple(nodes))
         self.procs.append(proc)
         return proc
 
@@ -179,8 +217,13 @@ def tail(path: Path, n: int = 15) -> str:
 def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=(), extra_nodes=(),
               node_params: dict | None = None, budget_s: float | None = None, quiet: bool = False,
               domain_id: int | None = None, duration_s: float | None = None, on_started=None,
-              can: str | None = None, can_log: str | None = None, bag: str | None = None) -> int:
-    """Run a scenario on the node graph; returns the exit code (see module doc)."""
+              can: str | None = None, can_log: str | None = None, bag: str | None = None,
+              compose: bool = False, rt: dict | None = None) -> int:
+    """Run a scenario on the node graph; returns the exit code (see module doc).
+
+    compose: the model nodes (and the CAN gateway) in one container process on one
+    executor (COMPOSED_NODES), else one process per node. rt: real-time process settings
+    (realtime.apply's keywords: rt_priority, cpus, lock_memory) for the model nodes."""
     from ..sim import scenario as scenario_mod
 
     sc = scenario_mod.load(scenario_name)
@@ -214,15 +257,24 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
             recorder = _start_recorder(g, Path(bag), sim_time, say)
         for name, cmd in extra_nodes:
             g.start(name, cmd)
-        if gateway is not None:
-            g.start("can_gateway", gateway["command"])
         ckpt = out_dir / "checkpoints" / "cooling_system.npz"
         ckpt.parent.mkdir(exist_ok=True)
         ckpt.unlink(missing_ok=True)  # a checkpoint is for restarts within this run only
         per_node = {"cooling_system": {"checkpoint_file": str(ckpt)}}
-        for n in models:
-            g.start(n, node_command(n, {**common, **per_node.get(n, {}), **node_params.get(n, {})})
-                    + (gateway["remap"].get(n, []) if gateway is not None else []))
+        loop_args = {n: ros_args(n, {**common, **per_node.get(n, {}), **node_params.get(n, {})})
+                     + (gateway["remap"].get(n, []) if gateway is not None else []) for n in models}
+        if compose:
+            hosted = dict(loop_args)
+            if gateway is not None:
+                hosted = {"can_gateway": gateway["args"], **hosted}
+            if hosted:
+                g.start("container", container_command(hosted, rt), nodes=tuple(hosted))
+        else:
+            if gateway is not None:
+                g.start("can_gateway", gateway["command"])
+            rt_env = realtime.env_for(**(rt or {}))
+            for n in models:
+                g.start(n, [sys.executable, "-m", f"intarder_ros.nodes.{n}", "--ros-args", *loop_args[n]], env=rt_env)
         harness = g.start("test_harness", node_command("test_harness", {
             **common, "output_dir": str(out_dir),
             "expected_nodes": (list(models) + (gateway["expected_extra"] if gateway else [])) or ["vehicle_dynamics"], "duration_s": float(duration_s or 0.0),
@@ -230,7 +282,8 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
             **node_params.get("test_harness", {})}))
         if on_started is not None:
             on_started(g)
-        say(f"[graph] {sc.name}: {len(g.procs)} processes, {'sim time (lockstep)' if sim_time else 'real time'}, "
+        say(f"[graph] {sc.name}: {len(g.procs)} processes ({'composed' if compose else 'one per node'}), "
+            f"{'sim time (lockstep)' if sim_time else 'real time'}, "
             f"ROS_DOMAIN_ID={g.env['ROS_DOMAIN_ID']}, logs in {out_dir / 'logs'}")
         if gateway is not None:
             say(f"[graph] CAN {can}: can_gateway role {gateway['role']}"
@@ -246,7 +299,7 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
             dead = [p for p in g.procs if p is not harness and p.popen.poll() is not None]
             if dead:
                 for p in dead:
-                    say(f"[graph] node {p.name} died (exit code {p.popen.returncode}); stopping the graph.\n"
+                    say(f"[graph] {p.describe()} died (exit code {p.popen.returncode}); stopping the graph.\n"
                         f"--- last lines of {p.log} ---\n{tail(p.log)}")
                 code = 3
                 break
@@ -289,7 +342,9 @@ def _start_recorder(g: GraphRun, bag: Path, sim_time: bool, say) -> Proc:
     if bag.exists():
         raise ValueError(f"--bag {bag}: already exists; give a new path")
     # in sim time the harness paces the lockstep by the recorder's progress: nothing is lost
-    params = ("transient_local:=true",) + (("progress:=true",) if sim_time else ())
+    # the loop topics are transient local in sim time only (base.loop_qos): a transient-local
+    # subscription would not match real time's volatile publishers
+    params = (f"transient_local:={'true' if sim_time else 'false'}",) + (("progress:=true",) if sim_time else ())
     rec = g.start("bag_recorder", recorder_command(bag, sim_time=sim_time, header_stamps=sim_time, params=params))
     end = time.monotonic() + 30.0
     while time.monotonic() < end:

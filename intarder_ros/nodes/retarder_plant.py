@@ -16,7 +16,6 @@ from ..models import retarder
 from . import cdr
 from .base import (
     FAST_NS,
-    LOOP_QOS,
     LoopNode,
     fast_resume,
     joint_values,
@@ -42,10 +41,11 @@ def parse_command(msg: JointState) -> tuple[float, float]:
 class RetarderPlant(LoopNode):
     model_sections = (("retarder", "model"),)
     restart_only = ("switching_dead_time_s", "booster_dead_time_s")
+    trigger = "/vehicle/joint_states"  # real time: each vehicle step steps this node (one pacing clock)
     consumers = (("/vehicle/joint_states", fast_resume),)
 
-    def __init__(self):
-        super().__init__("retarder_plant")
+    def __init__(self, **node_kwargs):
+        super().__init__("retarder_plant", **node_kwargs)
         from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
         self.declare_parameter("air_pressure_bar", 8.0, ParameterDescriptor(
@@ -56,8 +56,8 @@ class RetarderPlant(LoopNode):
         self.p = self.vectors["retarder"]
         self.x = retarder.make_state(self.p, self.dt)
         self.y = np.zeros(retarder.N_Y)
-        self.pub_js = self.create_publisher(JointState, "/retarder/joint_states", LOOP_QOS)
-        self.pub_state = self.create_publisher(JointState, "/retarder/state", LOOP_QOS)
+        self.pub_js = self.loop_publisher(JointState, "/retarder/joint_states")
+        self.pub_state = self.loop_publisher(JointState, "/retarder/state")
         self.inputs.add("/vehicle/joint_states", JointState, parse_driveshaft,
                         raw_layout=cdr.layout("/vehicle/joint_states"))
         self.inputs.add("/retarder/command", JointState, parse_command, default=(0.0, 0.0),

@@ -45,7 +45,6 @@ from .base import (
     CATCHUP_KEY,
     DIAG_PREFIX,
     ERROR,
-    LOOP_QOS,
     OK,
     SKIPPED_KEY,
     SLOW_NS,
@@ -73,8 +72,8 @@ RECORDER_TOPIC = "/bag_recorder/recorded_until"
 
 
 class TestHarness(ModelNode):
-    def __init__(self):
-        super().__init__("test_harness")
+    def __init__(self, **node_kwargs):
+        super().__init__("test_harness", **node_kwargs)
         self.declare_parameter("output_dir", "out/harness", ParameterDescriptor(
             description="folder for summary.json, signals.csv and plots", read_only=True))
         self.declare_parameter("expected_nodes", list(ALL_NODES), ParameterDescriptor(
@@ -109,8 +108,8 @@ class TestHarness(ModelNode):
         self.buffers: dict[str, dict[int, np.ndarray]] = {t: {} for t in self.state_topics}
         self.latest: dict[str, np.ndarray] = {}
         for t in self.state_topics:
-            self.create_subscription(JointState, t, lambda m, t=t: self._on_state(t, m), LOOP_QOS)
-        self.pub_inputs = self.create_publisher(Joy, "/harness/inputs", LOOP_QOS)
+            self.loop_subscription(JointState, t, lambda m, t=t: self._on_state(t, m), depth=10)
+        self.pub_inputs = self.loop_publisher(Joy, "/harness/inputs")
         self.timing: dict[str, dict] = {}  # node -> newest cumulative timing counters
         self.timing_at_start: dict[str, dict] = {}
         if not self.sim_time:
@@ -234,15 +233,22 @@ class TestHarness(ModelNode):
         if self.done:
             return
         if self.t_start is None:
-            missing = [t for t in self.state_topics if self.count_publishers(t) == 0 or t not in self.latest]
+            # the nodes' topics are volatile in real time: their initial outputs may have gone before we
+            # matched, and they step (and publish) only once our inputs come. So: once every expected
+            # state topic has a publisher, publish slot 0 (again each tick) until every state is here
+            unmatched = [t for t in self.state_topics if self.count_publishers(t) == 0]
+            missing = unmatched or [t for t in self.state_topics if t not in self.latest]
             if missing:
                 self.health.level, self.health.message = WARN, "waiting for " + ", ".join(missing)
                 if time.monotonic() - self._wait_t0 > float(self.get_parameter("start_timeout_s").value):
                     self.get_logger().error(f"nodes did not come up: {missing}")
                     self.exit_code = 3
                     self._stop()
+                    return
+            if time.monotonic() - self.t_created < self.start_delay or unmatched:
                 return
-            if time.monotonic() - self.t_created < self.start_delay:
+            if missing:
+                self._publish_slot(0, self.get_clock().now().nanoseconds, 0.0)
                 return
             self.health.level, self.health.message = OK, "running"
             self.t_start = time.monotonic()

@@ -20,7 +20,6 @@ from ..sim.engine import RPM, initial_speed_mps
 from . import cdr, harness_io
 from .base import (
     FAST_NS,
-    LOOP_QOS,
     LoopNode,
     fast_resume,
     joint_values,
@@ -40,8 +39,8 @@ class VehicleDynamics(LoopNode):
     model_sections = (("vehicle", "model"), ("driver", "driver"))
     consumers = (("/retarder/joint_states", fast_resume), ("/retarder/command", fast_resume))
 
-    def __init__(self):
-        super().__init__("vehicle_dynamics")
+    def __init__(self, **node_kwargs):
+        super().__init__("vehicle_dynamics", **node_kwargs)
         self.scenario = self.load_scenario()
         if self.scenario is not None and self.scenario.mass_kg is not None:
             self._rebuild("vehicle", "model")
@@ -53,8 +52,8 @@ class VehicleDynamics(LoopNode):
         self.y = vehicle.initial_outputs(pv, self.x)
         self.xd = driver.make_state(int(self.x[vehicle.X_GEAR]))
         self.yd = np.zeros(driver.N_Y)
-        self.pub_js = self.create_publisher(JointState, "/vehicle/joint_states", LOOP_QOS)
-        self.pub_state = self.create_publisher(JointState, "/vehicle/state", LOOP_QOS)
+        self.pub_js = self.loop_publisher(JointState, "/vehicle/joint_states")
+        self.pub_state = self.loop_publisher(JointState, "/vehicle/state")
         self.inputs.add("/retarder/joint_states", JointState, parse_retarder, default=0.0,
                         raw_layout=cdr.layout("/retarder/joint_states"))
         self.inputs.add("/harness/inputs", Joy, harness_io.parse)

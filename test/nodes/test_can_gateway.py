@@ -21,7 +21,7 @@ from std_msgs.msg import UInt8MultiArray
 
 from intarder_ros import topics
 from intarder_ros.can import EcuSide, PlantSide, j1939, load_codec
-from intarder_ros.nodes.base import LOOP_QOS, make_named_vector
+from intarder_ros.nodes.base import LOOP_QOS, loop_qos, make_named_vector
 from intarder_ros.nodes.can_gateway import CanGateway
 
 
@@ -44,7 +44,8 @@ class Probe:
         self.diag: list = []
         self._pubs = {}
         for t in subscribe:
-            self.node.create_subscription(JointState, t, lambda m, t=t: self._on(t, m), LOOP_QOS)
+            # the gateway runs in real time: its publishers are volatile (base.loop_qos)
+            self.node.create_subscription(JointState, t, lambda m, t=t: self._on(t, m), loop_qos(False, 100))
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
 
     def _on(self, topic, msg):

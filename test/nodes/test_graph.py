@@ -191,7 +191,7 @@ def test_a_signal_to_the_supervisor_leaves_no_node_running(tmp_path, sig):
     dom = domain()
     env = {**os.environ, "ROS_DOMAIN_ID": str(dom)}
     p = subprocess.Popen([sys.executable, "-m", "intarder_ros.cli", "graph", "mountain_sine", "--sim-time",
-                          "--out", str(tmp_path)], env=env, stderr=subprocess.PIPE, text=True)
+                          "--out", str(tmp_path), "--separate"], env=env, stderr=subprocess.PIPE, text=True)
     try:
         t0 = time.monotonic()
         while len(node_pids(dom)) < len(MODEL_NODES) + 1 and time.monotonic() - t0 < 60:

@@ -46,3 +46,20 @@ def test_param_files_parse_for_their_node():
         doc = yaml.safe_load(f.read_text())
         assert list(doc) == [f.name.replace(".param.yaml", "")], f.name
         assert "ros__parameters" in doc[list(doc)[0]]
+
+
+def test_compose_option_hosts_model_nodes_in_the_container():
+    from intarder_ros.nodes import container
+
+    src = (ROOT / "launch" / "intarder_hil.launch.py").read_text()
+    tree = ast.parse(src)
+    composed = _literal(tree, "COMPOSED")
+    launch_nodes = [n for n, _ in _literal(tree, "NODES")]
+    assert set(composed) <= set(launch_nodes) and set(composed) <= set(container.NODES)
+    assert 'executable="intarder_container"' in src
+    assert 'DeclareLaunchArgument("compose"' in src
+    setup = (ROOT / "setup.py").read_text()
+    assert "intarder_container = {package_name}.nodes.container:main" in setup
+    for name in composed:  # each composed node's class takes the container's per-node arguments
+        src_node = (ROOT / "intarder_ros" / "nodes" / f"{name}.py").read_text()
+        assert "def __init__(self, **node_kwargs)" in src_node, name

@@ -16,7 +16,7 @@ from intarder_ros import topics
 from intarder_ros.models import cooling, parameter_set
 from intarder_ros.models.params import vector
 from intarder_ros.nodes import harness_io
-from intarder_ros.nodes.base import LOOP_QOS
+from intarder_ros.nodes.base import LOOP_QOS, loop_qos, set_stamp
 
 from .rosutil import domain, log_lines, spawn, stop
 
@@ -113,7 +113,7 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
             if st.name.endswith(node_name):
                 diag.update({kv.key: kv.value for kv in st.values})
 
-    node.create_subscription(JointState, output, on_out, LOOP_QOS)
+    node.create_subscription(JointState, output, on_out, loop_qos(False, 100))  # the node runs in real time
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
 
     def spin(seconds):
@@ -130,8 +130,12 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
         spin(0.5)
         sent = {t: 0 for t in inputs}
         t_bad = time.monotonic()
-        for _ in range(25):  # 2.5 s of bad input at 40 Hz per topic
+        for i in range(25):  # 2.5 s of bad input at 40 Hz per topic
             for t, p in pubs.items():
+                # a good message 0.1 s on each round: a following node (pacing: input) steps on it
+                m = good(t)
+                set_stamp(m, (i + 1) * 100_000_000)
+                p.publish(m)
                 for m in bad_variants(t):
                     p.publish(m)
                     sent[t] += 1

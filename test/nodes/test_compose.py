@@ -1,0 +1,256 @@
+"""The nodes composed in one process (intarder_ros.nodes.container), and the one pacing clock.
+
+- composed and separate sim-time runs give the same summary to the last digit,
+  and composed sim time is reproducible;
+- an outside process sees one message per model millisecond on the 1 kHz
+  topics of a composed real-time run (the pacer publishes catch-up steps too,
+  the followers step on each of its messages);
+- the container builds just the nodes it is asked for; `--without` leaves a
+  place for an outside node;
+- a killed container is named (with its nodes) and the graph exits 3; SIGINT
+  stops everything within 5 s and leaves no process behind.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from intarder_ros.nodes import container
+from intarder_ros.nodes.graph import container_command, node_command, ros_env, run_graph
+
+from .rosutil import domain, node_pids
+
+SHORT_S = 25.0  # past mountain_sine's first cutback (about 19 s)
+WALL_KEYS = {"wall_time_s", "realtime_factor"}  # the only summary keys that depend on the machine
+
+
+def _summary(folder: Path) -> dict:
+    return json.loads((folder / "summary.json").read_text())
+
+
+def _numbers(d, prefix=""):
+    """Every numeric leaf of a summary, by dotted key."""
+    out = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            out.update(_numbers(v, f"{prefix}{k}."))
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            out.update(_numbers(v, f"{prefix}{i}."))
+    elif isinstance(d, (int, float)) and not isinstance(d, bool):
+        out[prefix[:-1]] = d
+    return out
+
+
+@pytest.fixture(scope="module")
+def sim_runs(tmp_path_factory):
+    runs = {}
+    for label, compose in (("separate", False), ("composed_1", True), ("composed_2", True)):
+        out = tmp_path_factory.mktemp(label)
+        code = run_graph("mountain_sine", out, sim_time=True, duration_s=SHORT_S, quiet=True, domain_id=domain(),
+                         compose=compose)
+        runs[label] = (code, out)
+    return runs
+
+
+def test_composed_sim_time_equals_separate_exactly(sim_runs):
+    sums = {k: _summary(out) for k, (code, out) in sim_runs.items()}
+    assert all(code in (0, 1) for code, _ in sim_runs.values())  # 1: the 400 s scenario's checks, cut at 25 s
+    sep = {k: v for k, v in _numbers(sums["separate"]).items() if k not in WALL_KEYS}
+    comp = {k: v for k, v in _numbers(sums["composed_1"]).items() if k not in WALL_KEYS}
+    assert len(sep) > 20 and sep.keys() == comp.keys()
+    assert sums["separate"]["cutback_first_s"] is not None  # the run reached the interesting part
+    diff = {k: (sep[k], comp[k]) for k in sep if sep[k] != comp[k]}
+    assert diff == {}
+
+
+def test_composed_sim_time_is_reproducible(sim_runs):
+    a = {k: v for k, v in _numbers(_summary(sim_runs["composed_1"][1])).items() if k not in WALL_KEYS}
+    b = {k: v for k, v in _numbers(_summary(sim_runs["composed_2"][1])).items() if k not in WALL_KEYS}
+    assert a == b
+    assert (sim_runs["composed_1"][1] / "logs" / "container.log").is_file()
+
+
+LISTENER = textwrap.dedent('''
+    import json, os, sys, time
+    import rclpy
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+    from intarder_ros.bags.writer import header_stamp_ns
+    out, seconds, stop_file = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+    rclpy.init()
+    node = rclpy.create_node("outside_listener")
+    stamps = {"/vehicle/joint_states": [], "/retarder/joint_states": []}
+    for t in stamps:
+        # reliable, volatile (the default QoS) with 0.1 s of history: a listener starved for
+        # longer than its history would lose messages whatever the publisher does
+        node.create_subscription(JointState, t, lambda m, t=t: stamps[t].append(header_stamp_ns(m)),
+                                 QoSProfile(depth=100), raw=True)
+    from rclpy.experimental import EventsExecutor
+    ex = EventsExecutor()
+    ex.add_node(node)
+    print("listening", flush=True)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and rclpy.ok() and not os.path.exists(stop_file):
+        ex.spin_once(timeout_sec=0.1)
+    json.dump(stamps, open(out, "w"))
+    node.destroy_node()
+    rclpy.try_shutdown()
+''')
+
+
+def test_outside_subscriber_gets_every_model_millisecond_of_a_composed_real_time_run(tmp_path):
+    dom = domain()
+    stop_file = tmp_path / "stop"
+    listener = subprocess.Popen([sys.executable, "-c", LISTENER, str(tmp_path / "stamps.json"), "90", str(stop_file)],
+                                env=ros_env(dom), stdout=subprocess.PIPE, text=True)
+    try:
+        assert listener.stdout.readline().strip() == "listening"
+        code = run_graph("bench_descent_60s", tmp_path / "run", sim_time=False, duration_s=20.0, quiet=True,
+                         domain_id=dom, compose=True)
+        stop_file.touch()
+        listener.wait(timeout=30)
+    finally:
+        if listener.poll() is None:
+            listener.kill()
+    assert code in (0, 1), code  # bench_descent_60s's checks for 60 s: a 20 s run may miss the cutback count
+    s = _summary(tmp_path / "run")
+    assert s["sim_time_s"] == pytest.approx(20.0)
+    stamps = json.loads((tmp_path / "stamps.json").read_text())
+    # model time a node skipped (a stall past its 0.25 s catch-up on a loaded machine) is no model
+    # millisecond: nothing could be published for it; the run says how much that was
+    skipped = {"/vehicle/joint_states": s["real_time"]["vehicle_dynamics"]["model_time_skipped_s"],
+               "/retarder/joint_states": s["real_time"]["retarder_plant"]["model_time_skipped_s"]}
+    for topic, ts in stamps.items():
+        assert len(ts) > 15_000, (topic, len(ts))
+        ts = sorted(set(ts))
+        # the listener's span: not the first second (its subscription matches each publisher in the
+        # graph's first moments, and the topics are volatile: what came before the match is not ours
+        # to judge) nor the last half second (the supervisor stopping the graph after the run)
+        ts = [t for t in ts if ts[0] + 1_000_000_000 <= t <= ts[-1] - 500_000_000]
+        first, last = ts[0], ts[-1]
+        span_ms = round((last - first) / 1e6) + 1
+        model_ms = span_ms - round(skipped[topic] * 1000.0)
+        distinct = len({round((t - first) / 1e6) for t in ts})
+        assert distinct / model_ms >= 0.999, (topic, distinct, span_ms, model_ms)
+        assert span_ms >= 18_000, (topic, span_ms)  # the run's 20 s of model time, not a part of it
+
+
+def test_container_builds_only_the_nodes_it_is_asked_for(tmp_path):
+    fs = container.factories(["cooling_system", "retarder_plant"], [["retarder_plant", "-p rate_hz:=500.0"]])
+    assert [f.node_name for f in fs] == ["cooling_system", "retarder_plant"]
+    assert fs[1].keywords == {"cli_args": ["--ros-args", "-p", "rate_hz:=500.0"]}
+    assert fs[0].keywords == {}
+    with pytest.raises(ValueError, match="unknown node"):
+        container.factories(["retarder_plant", "no_such_node"], [])
+    with pytest.raises(ValueError, match="not one of --nodes"):
+        container.factories(["retarder_plant"], [["cooling_system", "-p x:=1"]])
+    # a real container process with two nodes: just those two appear on /diagnostics
+    dom = domain()
+    env = ros_env(dom)
+    cmd = container_command({"retarder_plant": ["-p", "scenario:=mountain_sine"],
+                             "cooling_system": ["-p", "scenario:=mountain_sine", "-p", "rate_hz:=500.0"]})
+    log = open(tmp_path / "container.log", "w")
+    p = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    names = set()
+    try:
+        names = _diagnostic_names(env, 8.0)
+    finally:
+        os.killpg(p.pid, signal.SIGINT)
+        p.wait(timeout=10)
+    assert names == {"retarder_plant", "cooling_system"}, names
+    assert p.returncode == 0, (tmp_path / "container.log").read_text()[-2000:]
+
+
+def test_container_start_error_names_the_node(tmp_path):
+    cmd = container_command({"retarder_plant": ["-p", "pacing:=sideways"]})
+    r = subprocess.run(cmd, env=ros_env(domain()), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "retarder_plant: error: pacing = 'sideways'" in r.stdout
+
+
+def _diagnostic_names(env: dict, seconds: float) -> set:
+    code = textwrap.dedent(f'''
+        import time, rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        rclpy.init()
+        n = rclpy.create_node("probe")
+        names = set()
+        n.create_subscription(DiagnosticArray, "/diagnostics",
+                              lambda m: names.update(s.name.split(": ", 1)[-1] for s in m.status), 50)
+        end = time.monotonic() + {seconds}
+        while time.monotonic() < end:
+            rclpy.spin_once(n, timeout_sec=0.1)
+        print(",".join(sorted(names)))
+    ''')
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    return set(filter(None, r.stdout.strip().split(",")))
+
+
+def test_composed_graph_with_an_outside_controller(tmp_path):
+    """--compose --without bremsomatic_controller: the controller runs as a process of its own
+    (here: the package's own node, as an outside ECU emulator would), the run completes."""
+    dom = domain()
+    sc = "retarder_step_500rpm_20pct"
+    cmd = node_command("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})
+    code = run_graph(sc, tmp_path, sim_time=True, quiet=True, domain_id=dom, compose=True,
+                     without=("bremsomatic_controller",), extra_nodes=[("outside_controller", cmd)])
+    assert code == 0, (tmp_path / "logs" / "test_harness.log").read_text()[-2000:]
+    s = _summary(tmp_path)
+    assert s["max_torque_ds_Nm"] > 500.0  # the outside controller's command reached the composed retarder
+    assert "bremsomatic_controller" not in (tmp_path / "logs" / "container.log").read_text()
+
+
+def test_killed_container_is_named_and_sigint_leaves_nothing(tmp_path, capsys):
+    procs = {}
+    result = {}
+
+    def go():
+        result["code"] = run_graph("mountain_sine", tmp_path / "kill", sim_time=True, duration_s=200.0,
+                                   domain_id=domain(), compose=True,
+                                   on_started=lambda g: procs.update({p.name: p for p in g.procs}))
+
+    th = threading.Thread(target=go)
+    th.start()
+    t0 = time.monotonic()
+    while "container" not in procs and time.monotonic() - t0 < 30:
+        time.sleep(0.1)
+    time.sleep(3.0)
+    os.killpg(procs["container"].popen.pid, signal.SIGKILL)
+    th.join(timeout=60)
+    assert result.get("code") == 3
+    err = capsys.readouterr().err
+    assert "composed process container (retarder_plant, vehicle_dynamics, bremsomatic_controller, cooling_system) " \
+           "died" in err
+    assert all(p.popen.poll() is not None for p in procs.values())
+
+    # SIGINT to the supervisor (`intarder graph`, composed by default): all gone within 5 s
+    dom = domain()
+    p = subprocess.Popen([sys.executable, "-m", "intarder_ros.cli", "graph", "mountain_sine", "--sim-time",
+                          "--out", str(tmp_path / "int")], env={**os.environ, "ROS_DOMAIN_ID": str(dom)},
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.monotonic()
+        while len(node_pids(dom)) < 2 and time.monotonic() - t0 < 60:
+            time.sleep(0.2)
+        assert len(node_pids(dom)) == 2, node_pids(dom)  # the container and the harness
+        time.sleep(2.0)
+        p.send_signal(signal.SIGINT)
+        t_sig = time.monotonic()
+        _, err = p.communicate(timeout=30)
+        stopped_s = time.monotonic() - t_sig
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, err
+    assert stopped_s < 5.0, stopped_s
+    assert node_pids(dom) == []
