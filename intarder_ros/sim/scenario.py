@@ -13,6 +13,7 @@ follows the same rule so both run the same experiment).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -110,8 +111,11 @@ EXPECT_KEYS = {
 
 def _num(value, key: str, lo: float, hi: float, unit: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{key}: expected a number [{unit}], got {value!r}")
-    v = float(value)
+        raise ScenarioError(f"{key}: expected a number [{unit}], got {_short(value)}{_text_hint(value)}")
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond float range
+        v = math.inf
     if not math.isfinite(v) or v < lo or v > hi:
         raise ScenarioError(f"{key} = {value!r} is out of range: valid {lo} .. {hi} [{unit}]")
     return v
@@ -119,8 +123,8 @@ def _num(value, key: str, lo: float, hi: float, unit: str) -> float:
 
 def _mapping(value, key: str, allowed: set[str], required: set[str] = frozenset()) -> dict:
     if not isinstance(value, dict):
-        raise ScenarioError(f"{key}: expected a mapping with keys {sorted(allowed)}, got {value!r}")
-    unknown = sorted(set(value) - allowed)
+        raise ScenarioError(f"{key}: expected a mapping with keys {sorted(allowed)}, got {_short(value)}")
+    unknown = sorted(set(value) - allowed, key=str)  # YAML keys may be numbers, null, ...
     if unknown:
         raise ScenarioError(f"{key}: unknown key(s) {unknown}; valid keys: {sorted(allowed)}")
     missing = sorted(required - set(value))
@@ -210,16 +214,61 @@ def _command(entry, i: int, duration_s: float) -> Command:
 def _expect(entry, i: int) -> Expect:
     key = f"expect[{i}]"
     entry = _mapping(entry, key, {"key", "min", "max", "equals"}, {"key"})
-    if entry["key"] not in EXPECT_KEYS:
-        raise ScenarioError(f"{key}.key = {entry['key']!r}: valid keys: {sorted(EXPECT_KEYS)}")
+    if not isinstance(entry["key"], str) or entry["key"] not in EXPECT_KEYS:  # a list or mapping is no key
+        raise ScenarioError(f"{key}.key = {_short(entry['key'])}: valid keys: {sorted(EXPECT_KEYS)}")
     lo = entry.get("min")
     hi = entry.get("max")
     for name, v in (("min", lo), ("max", hi)):
-        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
-            raise ScenarioError(f"{key}.{name}: expected a number, got {v!r}")
+        if v is not None:
+            _finite(v, f"{key}.{name}")
+    if lo is not None and hi is not None and lo > hi:
+        raise ScenarioError(f"{key}: min = {lo!r} is above max = {hi!r}")
+    eq = entry.get("equals")
+    if "equals" in entry:
+        if isinstance(eq, (int, float)) and not isinstance(eq, bool):
+            _finite(eq, f"{key}.equals")
+        elif not isinstance(eq, (bool, str)):
+            raise ScenarioError(f"{key}.equals: expected a number, true/false or a string, got {_short(eq)}")
     if lo is None and hi is None and "equals" not in entry:
         raise ScenarioError(f"{key}: give min, max or equals")
-    return Expect(entry["key"], lo, hi, entry.get("equals"))
+    return Expect(entry["key"], lo, hi, eq)
+
+
+def _finite(value, key: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{key}: expected a number, got {_short(value)}")
+    try:
+        ok = math.isfinite(float(value))
+    except OverflowError:
+        ok = False
+    if not ok:
+        raise ScenarioError(f"{key} = {_short(value)}: expected a finite number (not nan or inf)")
+
+
+def _sections(doc: dict) -> None:
+    """Optional sections: absent or null means the defaults; any other non-mapping is an error."""
+    for key, kind in (("vehicle", dict), ("ambient", dict), ("initial", dict), ("expect", list)):
+        value = doc.get(key)
+        if value is not None and not isinstance(value, kind):
+            what = "a mapping" if kind is dict else "a list of {key, min/max/equals}"
+            raise ScenarioError(f"{key}: expected {what}, got {_short(value)}")
+
+
+def _text_hint(value) -> str:
+    """Why YAML read a number-looking value as text (PyYAML: an exponent needs a dot and a sign)."""
+    if not isinstance(value, str):
+        return ""
+    try:
+        float(value)
+    except ValueError:
+        return ""
+    return " (YAML reads it as text: write an exponent as 1.0e+5)" if "e" in value.lower() else " (quoted: text)"
+
+
+def _short(value, n: int = 60) -> str:
+    """repr() of a user value, cut to one short line."""
+    text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 TOP_KEYS = {"name", "description", "duration_s", "vehicle", "ambient", "initial", "road", "dyno",
@@ -229,6 +278,7 @@ TOP_KEYS = {"name", "description", "duration_s", "vehicle", "ambient", "initial"
 def parse(doc: Any, source: str = "<scenario>") -> Scenario:
     """Validate a scenario mapping (as loaded from YAML)."""
     doc = _mapping(doc, "scenario", TOP_KEYS, {"name", "duration_s", "road", "commands"})
+    _sections(doc)
     name = doc["name"]
     if not isinstance(name, str) or not name:
         raise ScenarioError(f"name: expected a non-empty string, got {name!r}")
@@ -264,17 +314,108 @@ def parse(doc: Any, source: str = "<scenario>") -> Scenario:
 
 
 def load(name_or_path: str | Path) -> Scenario:
-    """Load a scenario by name (config/scenarios/NAME.yaml) or path."""
-    path = scenario_path(name_or_path)
+    """Load a scenario by name (config/scenarios/NAME.yaml) or path.
+
+    Every problem with the file is a one-line ScenarioError naming the file (and
+    the line and key for YAML errors); FileNotFoundError when there is no such scenario.
+    """
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML: {exc}") from exc
+        path = scenario_path(name_or_path)
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError) as exc:  # a name too long for the file system, ...
+        raise ScenarioError(f"scenario {_short(str(name_or_path))}: cannot open: "
+                            f"{getattr(exc, 'strerror', None) or exc}") from None
+    doc = _read_yaml(path)
+    if doc is None:
+        raise ScenarioError(f"{path}: the file is empty (or only comments): a scenario is a mapping of "
+                            f"{sorted(TOP_KEYS)}")
     try:
         return parse(doc, str(path))
     except ScenarioError as exc:
         raise ScenarioError(f"{path.name}: {exc}") from None
+
+
+MAX_FILE_BYTES = 1_000_000  # a scenario is a few hundred bytes; anything this big is not one
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """yaml.SafeLoader that refuses a mapping key given twice (PyYAML keeps the last one silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: dict = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.setdefault(key, key_node)
+                except TypeError:  # unhashable key: SafeLoader reports it below
+                    continue
+                if first is not key_node:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {_short(key)} (first given on line {first.start_mark.line + 1})",
+                        key_node.start_mark)
+        return super().construct_mapping(node, deep)
+
+
+def _read_yaml(path: Path):
+    """The YAML document in `path`; ScenarioError (one line: file, line, key, problem) if it cannot be read."""
+    try:
+        if path.is_dir():
+            raise ScenarioError(f"{path}: is a folder, not a scenario file")
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(f"{path}: {size} bytes is too large for a scenario file (limit {MAX_FILE_BYTES})")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start} cannot be decoded); "
+                            f"save the scenario as UTF-8 YAML") from None
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = "" if mark is None else f" line {mark.line + 1}, column {mark.column + 1}"
+        key = "" if mark is None else _key_path(text, mark.line)
+        what = ", ".join(x for x in (exc.context, exc.problem) if x)
+        raise ScenarioError(f"{path}:{where}{f' (in {key})' if key else ''}: not valid YAML: "
+                            f"{' '.join(what.split())}") from None
+    except yaml.reader.ReaderError as exc:  # a control character (binary junk that happens to be UTF-8)
+        line = text.count("\n", 0, exc.position) + 1
+        raise ScenarioError(f"{path}: line {line}: not valid YAML: character #x{exc.character:04x} "
+                            f"is not allowed in YAML text") from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: not valid YAML: nested too deeply") from None
+
+
+_KEY_RE = re.compile(r"^(\s*)(?:-\s+)*([^\s#:\[\]{},&*!|>'\"%@`-][^:#]*?)\s*:(?:\s|$)")
+
+
+def _key_path(text: str, line: int) -> str:
+    """The dotted key path at a 0-based line of a block-style YAML text (best effort, for messages)."""
+    lines = text.splitlines()
+    if not lines:
+        return ""
+    path: list[str] = []
+    indent = None
+    for i in range(min(line, len(lines) - 1), -1, -1):
+        m = _KEY_RE.match(lines[i])
+        if m is None:
+            continue
+        ind = len(m.group(1))
+        if indent is None or ind < indent:
+            path.insert(0, m.group(2).strip())
+            indent = ind
+            if ind == 0:
+                break
+    return ".".join(path)
 
 
 def command_state_at(scenario: Scenario, t_s: float) -> dict:
