@@ -93,7 +93,7 @@ class _RxSlot:
         self.last_rx: float | None = None
         self.values: dict | None = None
         self.stale = True
-        self.last_counter: int | None = None
+        self.last_counter: dict[int, int | None] = {}  # source address -> its last message counter (TSC1)
 
 
 class _NodeState:
@@ -436,10 +436,11 @@ class Role:
             if not ok:
                 self._count("rx_checksum", f"TSC1 from {fid.sa:#x}: bad checksum")
                 return
-            if counter is not None and counter == slot.last_counter:
+            # each sender counts on its own (two valid senders interleave their 0..7 sequences)
+            if counter is not None and counter == slot.last_counter.get(fid.sa):
                 self._count("rx_counter", f"TSC1 from {fid.sa:#x}: counter {counter} repeated")
                 return
-            slot.last_counter = counter
+            slot.last_counter[fid.sa] = counter
         now = self._clock()
         with self._lock:
             slot.values = values

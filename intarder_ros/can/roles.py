@@ -242,7 +242,7 @@ class EcuSide(Role):
     def __init__(self, bus, config=None, **kwargs):
         super().__init__(bus, config, **kwargs)
         self._rc_payload = self.codec.encode("RC", self.config.rc) if self.config.rc else None
-        self._limit_pct: float | None = None
+        self._limits: dict[int, tuple[float | None, float]] = {}  # TSC1 sender SA -> (limit %, received at)
 
     @property
     def reference_torque_Nm(self) -> float | None:
@@ -304,7 +304,7 @@ class EcuSide(Role):
                 brake_pedal=None if pedal is None else pedal / 100.0,
                 brake_switch=None if switch not in (0, 1) else bool(switch),
                 ntc_ohm=io.get("CoolantSensorResistance"),
-                retarder_limit_pct=self._limit_pct if self._fresh(self._rx_slot("TSC1"), now) else None,
+                retarder_limit_pct=self._tsc1_limit(now),
                 all_fresh=not stale,
                 stale=stale,
             )
@@ -317,9 +317,18 @@ class EcuSide(Role):
             mode = values.get("OverrideControlMode")
             torque = values.get("RequestedTorqueLimit")
             if mode in (2, 3) and torque is not None:  # torque control / speed-torque limit
-                self._limit_pct = min(max(-torque, 0.0), 125.0)
+                limit = min(max(-torque, 0.0), 125.0)
             else:
-                self._limit_pct = None
+                limit = None
+            self._limits[fid.sa] = (limit, self._clock())  # per sender: one releasing keeps the other's limit
+
+    def _tsc1_limit(self, now: float) -> float | None:
+        """The lowest TSC1 braking limit of the senders heard within the TSC1 timeout (None: no limit)."""
+        slot = self._rx_slot("TSC1")
+        if slot is None:
+            return None
+        live = [lim for lim, t in self._limits.values() if lim is not None and now - t <= slot.timeout_s]
+        return min(live) if live else None
 
     def _request_payload(self, message: str) -> bytes | None:
         return self._rc_payload if message == "RC" else None

@@ -261,3 +261,45 @@ def test_without_can_j1939_rc_request_is_nacked(buses, roles, sniffer, monkeypat
     assert not sniffer.of(0x18ECFF10)
     st = ecu.status()
     assert st.level == Level.WARN and "can-j1939" in st.message and ecu.stats["tp_unavailable"] == 1
+
+
+def _tsc1_frames(codec, sa, limit_pct, counters, da=0x10):
+    """TSC1 frames from source address `sa` to `da` with the given message counters (valid checksums)."""
+    data = codec.encode("TSC1", {"OverrideControlMode": 3, "OverrideControlModePriority": 3,
+                                 "RequestedTorqueLimit": -float(limit_pct)} if limit_pct is not None
+                        else {"OverrideControlMode": 0, "OverrideControlModePriority": 3})
+    can_id = codec.frame_id("TSC1", sa=sa, da=da)
+    return can_id, [j1939.tsc1_with_counter(data, c, can_id) for c in counters]
+
+
+def test_two_tsc1_senders_keep_their_own_counters(buses, roles, sniffer):
+    """Two valid senders interleaved (A0 B0 A1 B1 ...): none of the 48 frames is a repeated counter."""
+    ecu = start(roles, EcuSide(buses()))
+    codec = load_codec()
+    id_a, frames_a = _tsc1_frames(codec, 0x0B, 40.0, [k % 8 for k in range(24)])  # brakes
+    id_b, frames_b = _tsc1_frames(codec, 0x03, 20.0, [k % 8 for k in range(24)])  # transmission
+    for fa, fb in zip(frames_a, frames_b):
+        sniffer.send(id_a, fa)
+        sniffer.send(id_b, fb)
+    assert wait_for(lambda: ecu.stats["rx_frames"] + ecu.stats["rx_counter"] + ecu.stats["rx_checksum"] >= 48)
+    assert (ecu.stats["rx_counter"], ecu.stats["rx_checksum"], ecu.stats["rx_frames"]) == (0, 0, 48)
+    assert ecu.inputs().retarder_limit_pct == 20.0  # both limits fresh: the lower one holds
+    # a repeat from one sender is still a repeat, whatever the other sends in between
+    sniffer.send(id_a, frames_a[-1])
+    sniffer.send(id_b, _tsc1_frames(codec, 0x03, 20.0, [0])[1][0])
+    sniffer.send(id_a, frames_a[-1])
+    assert wait_for(lambda: ecu.stats["rx_counter"] >= 2)
+    assert ecu.stats["rx_counter"] == 2 and ecu.stats["rx_frames"] == 49
+
+
+def test_tsc1_release_by_one_sender_keeps_the_others_limit(buses, roles, sniffer):
+    ecu = start(roles, EcuSide(buses()))
+    codec = load_codec()
+    id_a, frames_a = _tsc1_frames(codec, 0x0B, 40.0, [0, 1, 2])
+    id_b, frames_b = _tsc1_frames(codec, 0x03, None, [0, 1, 2])  # the transmission sends "no override"
+    for fa, fb in zip(frames_a, frames_b):
+        sniffer.send(id_a, fa)
+        sniffer.send(id_b, fb)
+    assert wait_for(lambda: ecu.stats["rx_frames"] >= 6)
+    assert ecu.stats["rx_counter"] == 0
+    assert ecu.inputs().retarder_limit_pct == 40.0  # not flipping with whichever frame came last
