@@ -93,7 +93,8 @@ class _RxSlot:
         self.last_rx: float | None = None
         self.values: dict | None = None
         self.stale = True
-        self.last_counter: dict[int, int | None] = {}  # source address -> its last message counter (TSC1)
+        # (source address, destination) -> the last message counter of that sender's stream (TSC1)
+        self.last_counter: dict[tuple[int, int], int | None] = {}
 
 
 class _NodeState:
@@ -436,11 +437,12 @@ class Role:
             if not ok:
                 self._count("rx_checksum", f"TSC1 from {fid.sa:#x}: bad checksum")
                 return
-            # each sender counts on its own (two valid senders interleave their 0..7 sequences)
-            if counter is not None and counter == slot.last_counter.get(fid.sa):
+            # each sender counts on its own, per destination (two valid senders interleave their 0..7 sequences)
+            stream = (fid.sa, fid.da)
+            if counter is not None and counter == slot.last_counter.get(stream):
                 self._count("rx_counter", f"TSC1 from {fid.sa:#x}: counter {counter} repeated")
                 return
-            slot.last_counter[fid.sa] = counter
+            slot.last_counter[stream] = counter
         now = self._clock()
         with self._lock:
             slot.values = values

@@ -303,3 +303,16 @@ def test_tsc1_release_by_one_sender_keeps_the_others_limit(buses, roles, sniffer
     assert wait_for(lambda: ecu.stats["rx_frames"] >= 6)
     assert ecu.stats["rx_counter"] == 0
     assert ecu.inputs().retarder_limit_pct == 40.0  # not flipping with whichever frame came last
+
+
+def test_tsc1_counter_per_destination_of_one_sender(buses, roles, sniffer):
+    """One sender's TSC1 to us and its global TSC1 are two streams with their own counters."""
+    ecu = start(roles, EcuSide(buses()))
+    codec = load_codec()
+    id_us, to_us = _tsc1_frames(codec, 0x0B, 40.0, [k % 8 for k in range(8)])
+    id_all, to_all = _tsc1_frames(codec, 0x0B, 40.0, [k % 8 for k in range(8)], da=j1939.ADDRESS_GLOBAL)
+    for a, b in zip(to_us, to_all):
+        sniffer.send(id_us, a)
+        sniffer.send(id_all, b)
+    assert wait_for(lambda: ecu.stats["rx_frames"] + ecu.stats["rx_counter"] >= 16)
+    assert (ecu.stats["rx_counter"], ecu.stats["rx_frames"]) == (0, 16)
