@@ -12,6 +12,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
@@ -42,6 +43,8 @@ class Bag:
                 if stores else ""
             )
             raise BagError(f"{self.path / 'metadata.yaml'} is missing: not a complete rosbag2 bag{hint}")
+        if self.path.is_dir():
+            _check_metadata(self.path / "metadata.yaml")
         self.file = self._storage_file()
         try:
             self._reader = Reader(self.path)
@@ -149,6 +152,49 @@ class Bag:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader refusing a key given twice (rosbags' ruamel loader refuses it too, in 8 lines)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.setdefault(key, key_node)
+            except TypeError:
+                continue
+            if first is not key_node:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first given on line {first.start_mark.line + 1})",
+                    key_node.start_mark)
+        return super().construct_mapping(node, deep)
+
+
+def _check_metadata(meta: Path) -> None:
+    """BagError in one line (file, line, problem) for a metadata.yaml that is not rosbag2 metadata YAML.
+
+    rosbags reports a YAML error over several lines ("in <unicode string>", a caret, a URL); this
+    check reads the small file first and says it in one.
+    """
+    try:
+        text = meta.read_bytes().decode("utf-8-sig")
+    except OSError as err:
+        raise BagError(f"{meta}: cannot read: {err.strerror or err}") from None
+    except UnicodeDecodeError as err:
+        raise BagError(f"{meta}: not UTF-8 text (byte {err.start} cannot be decoded)") from None
+    try:
+        doc = yaml.load(text, Loader=_UniqueKeyLoader)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        where = "" if mark is None else f" line {mark.line + 1}, column {mark.column + 1}:"
+        what = " ".join(", ".join(x for x in (err.context, err.problem) if x).split())
+        raise BagError(f"{meta}:{where} not valid YAML: {what}") from None
+    except (yaml.YAMLError, RecursionError) as err:
+        raise BagError(f"{meta}: not valid YAML: {' '.join(str(err).split()) or 'nested too deeply'}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("rosbag2_bagfile_information"), dict):
+        raise BagError(f"{meta}: not rosbag2 metadata: no rosbag2_bagfile_information mapping at top level")
 
 
 def _cause(err: Exception) -> str:

@@ -70,6 +70,25 @@ def test_broken_metadata(sample_bag, tmp_path, capsys):
     assert code == 2 and "metadata.yaml" in err
 
 
+@pytest.mark.parametrize("content, words", [
+    (b"rosbag2_bagfile_information: [\n", ["line 2, column 1", "not valid YAML", "expected the node content"]),
+    (b"rosbag2_bagfile_information:\n  version: 9\n  version: 9\n",
+     ["line 3, column 3", "duplicate key 'version'", "first given on line 2"]),
+    (b"rosbag2_bagfile_information: {version: 9\n", ["line 2", "not valid YAML"]),
+    (b"\xff\xfe\x00metadata", ["not UTF-8"]),
+    (b"a: 1\n", ["not rosbag2 metadata", "rosbag2_bagfile_information"]),
+], ids=["unclosed_list", "duplicate_key", "unclosed_mapping", "not_utf8", "no_rosbag2_key"])
+def test_bad_metadata_yaml_is_one_line_with_file_and_line(sample_bag, tmp_path, capsys, content, words):
+    bag, _ = _copy(sample_bag, tmp_path, "badmeta")
+    (bag / "metadata.yaml").write_bytes(content)
+    code, err = run_cli(capsys, "bag", "info", str(bag))
+    err = err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith(f"error: {bag / 'metadata.yaml'}: "), err
+    for w in words:
+        assert w in err, err
+
+
 def test_no_such_bag(tmp_path, capsys):
     code, err = run_cli(capsys, "bag", "info", str(tmp_path / "nothing"))
     assert code == 2 and str(tmp_path / "nothing") in err
