@@ -16,15 +16,23 @@ def _fail(msg: str) -> int:
 
 def cmd_sim(args) -> int:
     from . import engine, scenario
-    from .output import write_run
+    from .output import set_aside_previous, write_run
 
     try:
         sc = scenario.load(args.scenario)
         params = engine.load_params(Path(args.config)) if args.config else None
     except (ScenarioError, ParameterError, FileNotFoundError) as exc:
         return _fail(str(exc))
-    res = engine.run(sc, params=params, log_hz=args.log_hz, progress=None if not args.quiet else False)
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        return _fail(f"--out {out}: is a file; give a folder for the run's outputs")
+    try:  # a rerun: an earlier run's summary and plots must not look like this run's if it fails
+        moved = set_aside_previous(out)
+    except OSError as exc:
+        return _fail(f"--out {out}: cannot move the earlier outputs aside: {exc}")
+    if moved is not None:
+        print(f"  earlier outputs in {out} moved to {moved}")
+    res = engine.run(sc, params=params, log_hz=args.log_hz, progress=None if not args.quiet else False)
     files = write_run(out, res.summary, res.signals, res.units, f"{sc.name} (in-process engine)")
     s = res.summary
     print(f"{sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "

@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+import shutil
+import time
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -38,10 +40,46 @@ def read_signals_csv(path: Path) -> tuple[dict, dict]:
 
 
 def write_run(out_dir: Path, summary: dict, sig, units, title: str) -> list[Path]:
+    """signals.csv, the plots, then summary.json last: a summary.json means the run's outputs are complete."""
     from .plots import plot_run
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    files = [write_summary(summary, out_dir), write_signals_csv(sig, units, out_dir)]
+    files = [write_signals_csv(sig, units, out_dir)]
     files += plot_run(sig, out_dir, title)
-    return files
+    return [write_summary(summary, out_dir)] + files
+
+
+# what `intarder sim` writes into --out (write_run); the node graph adds bag/, logs/, checkpoints/
+RUN_OUTPUTS = ("summary.json", "signals.csv", "overview.png", "retarder.png")
+PREVIOUS_DIR = "previous_run"
+PREVIOUS_NOTE = "MOVED_ASIDE.txt"
+
+
+def set_aside_previous(out_dir: Path, names: Iterable[str] = RUN_OUTPUTS) -> Path | None:
+    """Before a run writes into `out_dir`, move the outputs it will rewrite out of the way.
+
+    Every entry of `names` (files or folders, relative to `out_dir`) that exists is moved
+    into `out_dir/previous_run/` (replacing what an earlier call put there), with a note
+    saying when and why. So a run that fails or is interrupted never leaves an older
+    summary.json and plots looking like its own; the older run stays readable. Call it
+    after the input is checked, just before the run starts. Returns the folder, or None
+    when there was nothing to move (an earlier previous_run/ is then kept as it is).
+    """
+    out_dir = Path(out_dir)
+    present = [n for n in dict.fromkeys(names) if n != PREVIOUS_DIR and (out_dir / n).exists()]
+    if not present:
+        return None
+    prev = out_dir / PREVIOUS_DIR
+    if prev.is_dir() and not prev.is_symlink():
+        shutil.rmtree(prev)
+    elif prev.exists() or prev.is_symlink():
+        prev.unlink()
+    prev.mkdir()
+    for n in present:
+        shutil.move(str(out_dir / n), str(prev / n))
+    (prev / PREVIOUS_NOTE).write_text(
+        f"These are the outputs of an earlier run in {out_dir.name}/, moved aside at "
+        f"{time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())} when a new run started there:\n"
+        + "".join(f"  {n}\n" for n in present), encoding="utf-8")
+    return prev

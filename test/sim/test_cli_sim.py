@@ -41,3 +41,54 @@ def test_params_table_lists_every_parameter(capsys):
     assert main(["params", "--markdown"]) == 0
     text = capsys.readouterr().out
     assert "`shape_factor`" in text and "`cutback_start_degC`" in text and "`gear_ratios`" in text
+
+
+def test_failed_rerun_leaves_no_old_summary_looking_current(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "run"
+    assert main(["sim", "retarder_step_500rpm_20pct", "--out", str(out), "--quiet"]) == 0
+    first = (out / "summary.json").read_text()
+    (out / "notes.txt").write_text("mine")  # not an output of the run: stays where it is
+
+    from intarder_ros.sim import engine
+
+    def broken(*args, **kwargs):
+        raise KeyboardInterrupt  # the rerun dies mid-way (Ctrl-C, a crash)
+
+    monkeypatch.setattr(engine, "run", broken)
+    assert main(["sim", "retarder_step_500rpm_20pct", "--out", str(out), "--quiet"]) == 130
+    assert not any((out / n).exists() for n in ("summary.json", "signals.csv", "overview.png", "retarder.png"))
+    prev = out / "previous_run"
+    assert (prev / "summary.json").read_text() == first  # the earlier run, clearly marked as such
+    assert {p.name for p in prev.iterdir()} >= {"summary.json", "signals.csv", "overview.png", "retarder.png",
+                                                "MOVED_ASIDE.txt"}
+    assert "earlier run" in (prev / "MOVED_ASIDE.txt").read_text()
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_set_aside_previous_keeps_the_last_real_outputs(tmp_path):
+    from intarder_ros.sim.output import set_aside_previous
+
+    out = tmp_path / "graph_run"
+    assert set_aside_previous(out, ("summary.json", "bag")) is None  # nothing there yet: nothing done
+    out.mkdir()
+    (out / "summary.json").write_text("run 1")
+    (out / "bag").mkdir()
+    (out / "bag" / "metadata.yaml").write_text("x")
+    prev = set_aside_previous(out, ("summary.json", "bag", "logs"))
+    assert prev == out / "previous_run"
+    assert (prev / "summary.json").read_text() == "run 1" and (prev / "bag" / "metadata.yaml").exists()
+    assert not (out / "summary.json").exists() and not (out / "bag").exists()
+    # a run that failed before writing anything: the next call keeps run 1 aside
+    assert set_aside_previous(out, ("summary.json", "bag")) is None
+    assert (prev / "summary.json").read_text() == "run 1"
+    (out / "summary.json").write_text("run 3")
+    set_aside_previous(out, ("summary.json", "bag"))
+    assert (prev / "summary.json").read_text() == "run 3" and not (prev / "bag").exists()
+
+
+def test_out_is_a_file_exits_2(tmp_path, capsys):
+    out = tmp_path / "file"
+    out.write_text("x")
+    assert main(["sim", "retarder_step_500rpm_20pct", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "--out" in err and "is a file" in err
