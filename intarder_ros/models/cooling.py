@@ -58,7 +58,7 @@ class CoolingParams:
     engine_walls_tau_s: float = param("s", 0.1, 300.0, "assumed: combustion-chamber walls lag (thesis 5.2, tau_eng_walls)")
     engine_efficiency: float = param("-", 0.1, 0.6, "about 40 % of fuel energy becomes work (PARAMETER_FACTS 2, heat to coolant row, M)")
     engine_idle_fuel_power_W: float = param("W", 0.0, 1e5, "assumed: 8 kW fuel power at idle/no load")
-    coolant_share_load: tuple = param("-", 0.0, 1.0, "load points (fraction of full-load torque) of the heat balance table (thesis Fig. 5.6)", length=3)
+    coolant_share_load: tuple = param("-", 0.0, 1.0, "load points (fraction of full-load torque) of the heat balance table (thesis Fig. 5.6)", length=3, order="increasing")
     coolant_share: tuple = param("-", 0.0, 1.0, "assumed after thesis Fig. 5.6: coolant share of fuel power, higher at part load; about 30 % at full load (PARAMETER_FACTS 2, M)", length=3)
     intercooler_share: tuple = param("-", 0.0, 0.5, "assumed after thesis Fig. 5.6: intercooler share of fuel power", length=3)
     motoring_heat_share: float = param("-", 0.0, 1.0, "assumed: share of engine motoring (friction/engine-brake) power into the coolant; the thesis omitted it (5.2), 0.3 here")

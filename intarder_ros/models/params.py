@@ -31,13 +31,20 @@ class ParameterError(ValueError):
     """A parameter file or value is wrong; the message names key and range."""
 
 
-def param(unit: str, lo: float, hi: float, source: str, length: int = 0) -> Any:
+ORDERS = ("increasing", "decreasing")
+
+
+def param(unit: str, lo: float, hi: float, source: str, length: int = 0, order: str | None = None) -> Any:
     """Declare a model parameter (no default: the value comes from YAML).
 
     `length` > 0 declares a table (a list of that many numbers, each in range).
+    `order` ("increasing" or "decreasing", strictly) for a table whose order the model
+    relies on: the x points of a table it interpolates, gear ratios that fall with the gear.
     """
+    if order not in (None, *ORDERS) or (order and not length):
+        raise ValueError(f"order must be one of {ORDERS} and only for a table, got {order!r}")
     return dataclasses.field(
-        metadata={"unit": unit, "lo": lo, "hi": hi, "source": source, "length": length}
+        metadata={"unit": unit, "lo": lo, "hi": hi, "source": source, "length": length, "order": order}
     )
 
 
@@ -90,19 +97,86 @@ def from_mapping(cls, values: Mapping[str, Any], where: str):
             if isinstance(raw, (str, bytes)) or not hasattr(raw, "__len__") or len(raw) != n:  # list, tuple, array
                 raise ParameterError(f"{where}.{name}: expected a list of {n} numbers [{f.metadata['unit']}], got {raw!r}")
             out[name] = tuple(_number(f, x, f"{where}.{name}[{i}]") for i, x in enumerate(raw))
+            _check_order(f, out[name], f"{where}.{name}")
         else:
             out[name] = _number(f, raw, f"{where}.{name}")
     return cls(**out)
 
 
+def _check_order(f, values: tuple, where: str) -> None:
+    order = f.metadata.get("order")
+    if order is None:
+        return
+    for i, (a, b) in enumerate(zip(values, values[1:])):
+        if (b <= a) if order == "increasing" else (b >= a):
+            raise ParameterError(
+                f"{where}: must be strictly {order} [{f.metadata['unit']}], but [{i}] = {a:g} and [{i + 1}] = {b:g}: "
+                f"{', '.join(f'{v:g}' for v in values)}")
+
+
 def _number(f, raw, where: str) -> float:
     if isinstance(raw, bool) or not isinstance(raw, (int, float)):
         raise ParameterError(f"{where}: expected a number [{f.metadata['unit']}], got {raw!r}")
-    v = float(raw)
+    try:
+        v = float(raw)
+    except OverflowError:  # an integer beyond float range
+        v = math.inf
     lo, hi = f.metadata["lo"], f.metadata["hi"]
     if not math.isfinite(v) or v < lo or v > hi:
         raise ParameterError(f"{where} = {raw!r} is out of range: valid {lo} .. {hi} [{f.metadata['unit']}]")
     return v
+
+
+def as_double(value):
+    """An integer (not a bool) as float, a list of numbers as a list of floats; anything else unchanged.
+
+    rclpy types `-p model.mass_kg:=30000` (and `30000` in a parameter file) as INTEGER and
+    refuses it for a parameter declared DOUBLE; this is the conversion a node applies first.
+    """
+    if isinstance(value, int) and not isinstance(value, bool):
+        try:
+            return float(value)
+        except OverflowError:
+            return math.inf
+    if isinstance(value, (list, tuple)) and value and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        return [as_double(v) if isinstance(v, int) else float(v) for v in value]
+    return value
+
+
+def node_value(cls, name: str, value, where: str):
+    """Check one model parameter a node is given at start (override or parameter file).
+
+    `value` is what rclpy holds (an int for `:=30000`, a list, a string ...). Returns what
+    the node declares, a float or a list of floats (integers accepted for doubles), or raises
+    ParameterError with one line naming `where.name`, the valid range and unit (or the list
+    length and order for a table).
+    """
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    if name not in fields:
+        raise ParameterError(f"{where}: unknown parameter {name!r}; valid names: {sorted(fields)}")
+    f = fields[name]
+    n = f.metadata.get("length", 0)
+    key = f"{where}.{name}"
+    value = as_double(value)
+    if n:
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != n:
+            raise ParameterError(f"{key}: expected a list of {n} numbers [{f.metadata['unit']}], "
+                                 f"each {f.metadata['lo']:g} .. {f.metadata['hi']:g}, got {value!r}")
+        out = tuple(_number(f, x, f"{key}[{i}]") for i, x in enumerate(value))
+        _check_order(f, out, key)
+        return list(out)
+    return _number(f, value, key)
+
+
+def double_value(name: str, value, lo: float, hi: float, unit: str) -> float:
+    """A node's own double parameter (`rate_hz`, ...): the float to declare, or a one-line ParameterError."""
+    value = as_double(value)
+    if isinstance(value, bool) or not isinstance(value, float):
+        raise ParameterError(f"{name}: expected a number [{unit}], got {value!r}")
+    if not math.isfinite(value) or not lo <= value <= hi:
+        raise ParameterError(f"{name} = {value!r} is out of range: valid {lo:g} .. {hi:g} [{unit}]")
+    return value
 
 
 def replace(obj, where: str = "override", **changes):

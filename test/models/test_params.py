@@ -56,3 +56,69 @@ def test_frozen():
     ps = parameter_set.load()
     with pytest.raises(dataclasses.FrozenInstanceError):
         ps.retarder.shape_factor = 1.0
+
+
+@pytest.mark.parametrize("node, name, table, words", [
+    ("vehicle_dynamics", "engine_speed_table_rpm", [600.0, 800.0, 1000.0, 1400.0, 1400.0, 1800.0, 2000.0, 2100.0, 2200.0],
+     ["vehicle_dynamics.model.engine_speed_table_rpm", "strictly increasing", "[3] = 1400 and [4] = 1400"]),
+    ("vehicle_dynamics", "engine_speed_table_rpm", [2200.0, 2100.0, 2000.0, 1800.0, 1600.0, 1400.0, 1000.0, 800.0, 600.0],
+     ["engine_speed_table_rpm", "strictly increasing", "rpm"]),
+    ("cooling_system", "coolant_share_load", [0.0, 1.0, 0.5], ["cooling_system.model.coolant_share_load", "increasing"]),
+    ("vehicle_dynamics", "gear_ratios", [1.0, 1.28, 1.60, 2.05, 2.65, 3.39, 4.40, 5.64, 7.04, 9.02, 11.64, 14.93],
+     ["vehicle_dynamics.model.gear_ratios", "strictly decreasing"]),
+])
+def test_out_of_order_tables_are_rejected_naming_the_parameter(tmp_path, capsys, node, name, table, words):
+    _copy_config(tmp_path, node, lambda p: p["model"].update({name: table}))
+    with pytest.raises(ParameterError) as err:
+        parameter_set.load(tmp_path)
+    for w in words:
+        assert w in str(err.value), err.value
+    # the CLI: one line, exit 2
+    from intarder_ros.cli import main
+
+    assert main(["sim", "retarder_step_500rpm_20pct", "--config", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and name in err and "strictly" in err, err
+
+
+def test_out_of_order_table_rejected_at_run_time_too():
+    """A node's parameter change goes through from_mapping: a bad table is refused, naming it."""
+    from intarder_ros.models.params import replace
+
+    ps = parameter_set.load()
+    with pytest.raises(ParameterError, match=r"cooling.coolant_share_load: must be strictly increasing"):
+        replace(ps.cooling, "cooling", coolant_share_load=(0.0, 0.5, 0.5))
+    assert replace(ps.cooling, "cooling", coolant_share_load=(0.0, 0.4, 1.0)).coolant_share_load == (0.0, 0.4, 1.0)
+
+
+def test_node_value_accepts_integers_and_says_what_is_wrong_in_one_line():
+    from intarder_ros.models.params import as_double, double_value, node_value
+    from intarder_ros.models.vehicle import VehicleParams
+
+    assert node_value(VehicleParams, "mass_kg", 30000, "vehicle_dynamics.model") == 30000.0
+    assert isinstance(node_value(VehicleParams, "mass_kg", 30000, "vehicle_dynamics.model"), float)
+    ratios = node_value(VehicleParams, "gear_ratios", [15, 12, 9, 7, 6, 4, 3, 2.6, 2, 1.6, 1.3, 1], "m")
+    assert ratios[0] == 15.0 and all(isinstance(r, float) for r in ratios)
+    for value, words in [
+        (500, ["vehicle_dynamics.model.mass_kg = 500.0", "out of range", "kg"]),
+        ("heavy", ["vehicle_dynamics.model.mass_kg", "expected a number", "kg"]),
+        (float("nan"), ["mass_kg", "out of range"]),
+        (10 ** 400, ["mass_kg", "out of range"]),
+        (True, ["mass_kg", "expected a number"]),
+    ]:
+        with pytest.raises(ParameterError) as err:
+            node_value(VehicleParams, "mass_kg", value, "vehicle_dynamics.model")
+        msg = str(err.value)
+        assert len(msg.splitlines()) == 1, msg
+        for w in words:
+            assert w in msg, msg
+    with pytest.raises(ParameterError, match=r"m.gear_ratios: expected a list of 12 numbers"):
+        node_value(VehicleParams, "gear_ratios", [1.0, 2.0], "m")
+    with pytest.raises(ParameterError, match="strictly decreasing"):
+        node_value(VehicleParams, "gear_ratios", [1] * 12, "m")
+    with pytest.raises(ParameterError, match="unknown parameter 'colour'"):
+        node_value(VehicleParams, "colour", 1.0, "m")
+    assert double_value("rate_hz", 500, 1.0, 2000.0, "Hz") == 500.0
+    with pytest.raises(ParameterError, match=r"rate_hz = 0.0 is out of range: valid 1 .. 2000 \[Hz\]"):
+        double_value("rate_hz", 0, 1.0, 2000.0, "Hz")
+    assert as_double(3) == 3.0 and as_double([1, 2.5]) == [1.0, 2.5] and as_double("x") == "x" and as_double(True) is True
