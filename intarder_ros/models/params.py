@@ -194,8 +194,15 @@ def read_param_file(path: Path) -> dict:
     try:
         with open(path, encoding="utf-8") as fh:
             doc = yaml.safe_load(fh)
+    except yaml.MarkedYAMLError as exc:  # one line: file, line, problem (PyYAML's own text has four)
+        mark = exc.problem_mark or exc.context_mark
+        where = "" if mark is None else f" line {mark.line + 1}, column {mark.column + 1}:"
+        what = " ".join(", ".join(x for x in (exc.context, exc.problem) if x).split())
+        raise ParameterError(f"{path}:{where} not valid YAML: {what}") from None
     except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not valid YAML: {exc}") from exc
+        raise ParameterError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start} cannot be decoded)") from None
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read: {exc}") from exc
     if not isinstance(doc, dict) or len(doc) != 1:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -23,6 +24,9 @@ def cmd_sim(args) -> int:
         params = engine.load_params(Path(args.config)) if args.config else None
     except (ScenarioError, ParameterError, FileNotFoundError) as exc:
         return _fail(str(exc))
+    hz = args.log_hz
+    if not (math.isfinite(hz) and 0.0 < hz <= 1000.0 and (1000.0 / hz).is_integer()):
+        return _fail(f"--log-hz {hz:g}: must divide 1000 [Hz] (e.g. 1000, 100, 50, 10)")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         return _fail(f"--out {out}: is a file; give a folder for the run's outputs")

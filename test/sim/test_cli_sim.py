@@ -1,6 +1,7 @@
 """`intarder sim` writes summary.json, signals.csv with units, plots; exit codes."""
 import json
 
+import pytest
 import yaml
 
 from intarder_ros.cli import main
@@ -92,3 +93,30 @@ def test_out_is_a_file_exits_2(tmp_path, capsys):
     assert main(["sim", "retarder_step_500rpm_20pct", "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and "--out" in err and "is a file" in err
+
+
+@pytest.mark.parametrize("hz", ["0", "-1", "nan", "inf", "3", "1e9"])
+def test_bad_log_hz_exits_2_before_the_run(tmp_path, capsys, hz):
+    assert main(["sim", "retarder_step_500rpm_20pct", "--out", str(tmp_path / "o"), "--quiet", "--log-hz", hz]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--log-hz" in err and "divide 1000" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"retarder_plant:\n  ros__parameters: [\n", ["line 3, column 1", "not valid YAML"]),
+    (b"\xff\xfe", ["not UTF-8"]),
+], ids=["yaml_error", "not_utf8"])
+def test_bad_config_file_is_one_line(tmp_path, capsys, content, words):
+    from intarder_ros.paths import config_dir
+
+    cfg = tmp_path / "cfg"
+    cfg.mkdir()
+    for f in config_dir().glob("*.param.yaml"):
+        (cfg / f.name).write_text(f.read_text())
+    (cfg / "retarder_plant.param.yaml").write_bytes(content)
+    assert main(["sim", "retarder_step_500rpm_20pct", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "retarder_plant.param.yaml" in err, err
+    for w in words:
+        assert w in err, err
