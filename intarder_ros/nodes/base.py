@@ -29,6 +29,7 @@ Time modes
 """
 from __future__ import annotations
 
+import math
 import os
 import signal
 import time
@@ -41,23 +42,31 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange,
     ParameterDescriptor,
+    ParameterType,
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
+from .. import bounds, topics
 from ..models import parameter_set
-from ..models.params import ParameterError, from_mapping, vector
+from ..models.params import ParameterError, as_double, double_value, from_mapping, node_value, vector
 from . import realtime
 from .realtime import granted as realtime_granted
 
 # sim time: the lockstep's topics keep 0.2 s at 1 kHz for a late (or restarted) node
 LOOP_QOS = QoSProfile(depth=200, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# sim time, a node's input: keep all, so a burst of other traffic cannot evict a peer's message the
+# lockstep waits for (reliable: a full reader makes the writers wait instead of losing samples)
+LOOP_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAG_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 FAST_NS = 1_000_000  # 1 kHz step [ns]
 SLOW_NS = 100_000_000  # 10 Hz slot [ns]
@@ -81,12 +90,20 @@ TRIGGER_DEPTH = MAX_CATCHUP + 50  # real time: a follower's trigger subscription
 # real time: an ordinary input keeps 10 messages (10 ms at 1 kHz): each is checked (a rejected one is
 # counted, never silently overwritten) and the newest wins; no backlog of stale values to work through
 INPUT_DEPTH = 10
+FAST_WINDOW_NS = 20_000_000  # a 1 kHz input: at most 20 ms ahead, stale after 20 ms (input_window_ns)
+SLOW_WINDOW_NS = 300_000_000  # a 10 Hz input: at most 300 ms ahead, stale after 300 ms
+# sim time: a stamp whose only message was rejected is filled with the last good value after this long
+# [s wall] without a valid one (a peer that sent garbage must not stall the lockstep; a flood of garbage
+# from an intruder must not take the place of the peer's message, which comes within milliseconds)
+HOLD_GRACE_S = 2.0
+STALE_CHECK_S = 0.02  # real time: how often a loop node judges its inputs' age [s wall]
 
 
 def loop_qos(sim_time: bool, depth: int | None = None) -> QoSProfile:
     """QoS of the graph's loop topics (README topic table, doc/realtime.md).
 
-    Sim time: LOOP_QOS (reliable, transient local, depth 200). Real time:
+    Sim time: publishers LOOP_QOS (reliable, transient local, depth 200), a
+    node's subscriptions (depth given) LOOP_SUB_QOS (the same, keep all). Real time:
     reliable, volatile, KEEP_LAST `depth`. Publishers (depth None) keep
     TRIGGER_DEPTH: Fast DDS publishes asynchronously, so a writer that kept 1
     would send only the last step of a catch-up burst to another process (an
@@ -96,10 +113,10 @@ def loop_qos(sim_time: bool, depth: int | None = None) -> QoSProfile:
     subscriber with default QoS (reliable, volatile, depth 10), e.g.
     `ros2 topic echo` or `ros2 bag record`.
     """
+    if sim_time:
+        return LOOP_QOS if depth is None else LOOP_SUB_QOS
     if depth is None:
         depth = TRIGGER_DEPTH
-    if sim_time:
-        return LOOP_QOS
     return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 STATS_WINDOW = 30_000  # timing statistics cover the last 30 s at 1 kHz (steady state, not start-up)
@@ -108,6 +125,7 @@ DIAG_PREFIX = "intarder_ros: "  # a node's /diagnostics status name: prefix + no
 # /diagnostics keys of a loop node's cumulative real-time counters (read back by the test harness)
 SKIPPED_KEY = "model time skipped [s]"
 CATCHUP_KEY = "catch-up ticks"
+STALE_KEY = "stale input time [s]"  # model time a loop node stepped with a stale input (real time)
 
 
 class InputError(ValueError):
@@ -146,9 +164,19 @@ def joint_values(msg: JointState, names: tuple, field: str, lo: float, hi: float
     return out
 
 
+_BOUNDS_CACHE: dict[tuple, tuple] = {}
+
+
 def named_vector(msg: JointState, names: tuple) -> np.ndarray:
-    """A 10 Hz named-vector message (name[i] -> position[i]) as an array in `names` order."""
-    return joint_values(msg, names, "position", -1e12, 1e12)
+    """A 10 Hz named-vector message (name[i] -> position[i]) as an array in `names` order, every
+    field checked finite and inside its physical range (intarder_ros.bounds)."""
+    v = joint_values(msg, names, "position", -math.inf, math.inf)
+    lo, hi = _BOUNDS_CACHE.get(names) or _BOUNDS_CACHE.setdefault(names, tuple(map(np.array, bounds.table(names))))
+    bad = ~((v >= lo) & (v <= hi))
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise InputError(f"{names[j]}.position = {v[j]!r} outside its physical range {lo[j]:g} .. {hi[j]:g}")
+    return v
 
 
 def make_named_vector(names: tuple, values, t_ns: int) -> JointState:
@@ -210,9 +238,7 @@ class ModelNode(Node):
         """node_kwargs go to rclpy's Node (cli_args: a composed node's own --ros-args)."""
         super().__init__(name, **node_kwargs)
         self.health = Health(self)
-        self.declare_parameter("rate_hz", 1000.0, ParameterDescriptor(
-            description="model step rate in real time [Hz]", read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=2000.0, step=0.0)]))
+        self.declare_double("rate_hz", 1000.0, 1.0, 2000.0, "Hz", "model step rate in real time", read_only=True)
         self.declare_parameter("scenario", "", ParameterDescriptor(
             description="scenario name or YAML path: initial conditions and vehicle mass", read_only=True))
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
@@ -220,7 +246,9 @@ class ModelNode(Node):
         self.vectors: dict[str, np.ndarray] = {}
         for section, prefix in self.model_sections:
             self._declare_model(section, prefix)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_pre_set_parameters_callback(self._ints_as_doubles)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAG_QOS)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._wall)
@@ -229,6 +257,18 @@ class ModelNode(Node):
         self._rate_steps = 0
         self._cpu_s = 0.0  # thread CPU time spent in this node's model steps and publishing [s]
         self._cpu_t0 = time.monotonic()
+
+    def declare_double(self, name: str, default: float, lo: float, hi: float, unit: str, description: str,
+                       read_only: bool = False) -> float:
+        """Declare a node's own double parameter: an integer override (`-p rate_hz:=500`) is accepted,
+        a bad one is a one-line error naming the parameter and its range (ParameterError)."""
+        given = self.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
+        self.undeclare_parameter(name)
+        value = double_value(f"{self.get_name()}.{name}", given, lo, hi, unit)
+        return self.declare_parameter(name, value, ParameterDescriptor(
+            description=f"[{unit}] {description}", read_only=read_only,
+            floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]),
+            ignore_override=True).value
 
     def loop_publisher(self, msg_type, topic: str):
         """A publisher of a loop topic with the time mode's QoS (loop_qos)."""
@@ -244,17 +284,20 @@ class ModelNode(Node):
         defaults = parameter_set.section(section)  # the package's config file: the one home of the values
         for f in fields(cls):
             m = f.metadata
-            value = getattr(defaults, f.name)
-            desc = ParameterDescriptor(
-                description=f"[{m['unit']}] {m['source']}",
-                read_only=f.name in self.restart_only,
-            )
-            if m.get("length"):
-                value = [float(v) for v in value]
-            else:
-                desc.floating_point_range = [FloatingPointRange(from_value=float(m["lo"]), to_value=float(m["hi"]), step=0.0)]
-                value = float(value)
-            self.declare_parameter(f"{prefix}.{f.name}", value, desc)
+            name = f"{prefix}.{f.name}"
+            default = getattr(defaults, f.name)
+            default = [float(v) for v in default] if m.get("length") else float(default)
+            # rclpy types `:=30000` as INTEGER and refuses it for a DOUBLE: take the override untyped,
+            # check it (one line naming the parameter, its range and unit), then declare it typed
+            given = self.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
+            self.undeclare_parameter(name)
+            value = node_value(cls, f.name, given, f"{self.get_name()}.{prefix}")
+            desc = ParameterDescriptor(description=f"[{m['unit']}] {m['source']}",
+                                       read_only=f.name in self.restart_only)
+            if not m.get("length"):
+                desc.floating_point_range = [FloatingPointRange(from_value=float(m["lo"]), to_value=float(m["hi"]),
+                                                                step=0.0)]
+            self.declare_parameter(name, value, desc, ignore_override=True)
         self._rebuild(section, prefix)
 
     def _rebuild(self, section: str, prefix: str, override: dict | None = None) -> None:
@@ -271,8 +314,8 @@ class ModelNode(Node):
         """Hook for scenario overrides (vehicle mass)."""
         return obj
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        """Validate a parameter change (names, ranges) and apply it to the model vectors."""
+    def _split(self, params) -> tuple[dict[str, dict], list]:
+        """Model-parameter changes by section, and the node's own parameters."""
         changes: dict[str, dict] = {}
         others = []
         for prm in params:
@@ -282,7 +325,24 @@ class ModelNode(Node):
                     break
             else:
                 others.append(prm)
-        try:  # check every section first, so a rejected change applies nothing
+        return changes, others
+
+    def _ints_as_doubles(self, params) -> list:
+        """Pre-set: `ros2 param set ... 30000` for a double parameter means 30000.0."""
+        out = []
+        for prm in params:
+            if self.has_parameter(prm.name) and self.describe_parameter(prm.name).type in (
+                    ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_DOUBLE_ARRAY):
+                v = as_double(prm.value)
+                prm = prm if v is prm.value else Parameter(prm.name, value=v)
+            out.append(prm)
+        return out
+
+    def _validate_parameters(self, params) -> SetParametersResult:
+        """On-set: check a change (names, ranges, table order) for every section first, so a rejected
+        change applies nothing; the post-set callback applies it."""
+        changes, _ = self._split(params)
+        try:
             for section, override in changes.items():
                 prefix = dict(self.model_sections)[section]
                 _, _, cls = parameter_set.SECTIONS[section]
@@ -290,13 +350,17 @@ class ModelNode(Node):
                 from_mapping(cls, {**values, **override}, f"{self.get_name()}.{prefix}")
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params) -> None:
+        """Post-set: the accepted change goes into the model vectors and the node's own settings."""
+        changes, others = self._split(params)
         for section, override in changes.items():
             self._rebuild(section, dict(self.model_sections)[section], override)
         if changes:
             self.get_logger().info(f"model parameters changed: {sorted(k for o in changes.values() for k in o)}")
         for prm in others:
             self.on_parameter(prm.name, prm.value)
-        return SetParametersResult(successful=True)
 
     def on_parameter(self, name: str, value) -> None:
         """Hook: a node's own (non-model) parameter changed; the descriptor checked its range."""
@@ -326,6 +390,8 @@ class ModelNode(Node):
         self.health.values.update(realtime_granted())
         if hasattr(self, "timing_values"):
             self.health.values.update(self.timing_values())
+        if hasattr(self, "update_loop_health"):
+            self.update_loop_health()
         self.update_diagnostics()
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -336,15 +402,40 @@ class ModelNode(Node):
         """Hook: add node-specific values to self.health.values."""
 
 
+def input_window_ns(topic: str) -> int:
+    """How far an input may be stamped ahead of the node's own time (sim time) or of the wall clock
+    (real time), and how old it may grow before it is stale (real time): 20 ms for a 1 kHz topic,
+    300 ms for a 10 Hz one (topics.TOPICS; an unknown topic counts as slow)."""
+    t = topics.TOPIC_BY_NAME.get(topic)
+    return FAST_WINDOW_NS if (t is not None and t.rate_hz >= topics.FAST) else SLOW_WINDOW_NS
+
+
 class Inputs:
-    """Per-topic buffers of parsed inputs, keyed by stamp (sim time) or newest (real time)."""
+    """Per-topic buffers of parsed inputs, keyed by stamp (sim time) or newest (real time).
+
+    What no other traffic can do to them (issue: floods, second publishers):
+    - a rejected message (NaN, out of range, wrong layout) never takes the place of
+      a valid one: in sim time its stamp is held with the last good value only as a
+      fallback, used when no valid message for that stamp has come within
+      HOLD_GRACE_S (a peer that really sent garbage does not stall the lockstep);
+    - sim time: the first valid message for a stamp wins (a second publisher's,
+      or a repeat, does not replace it; a different value is counted), and a
+      message stamped more than input_window_ns ahead of the node's own time is
+      refused (counted);
+    - real time: a message stamped more than input_window_ns ahead of the wall
+      clock is refused (counted);
+    - sim-time subscriptions keep all (reliable, KEEP_ALL): a burst cannot evict
+      the peers' messages the lockstep waits for.
+    """
 
     def __init__(self, node: ModelNode):
         self.node = node
         self.latest: dict[str, object] = {}
         self.by_stamp: dict[str, dict[int, object]] = {}
+        self.held: dict[str, dict[int, tuple[float, object]]] = {}
         self.newest_stamp: dict[str, int] = {}
         self.latest_stamp: dict[str, int] = {}
+        self.arrived: dict[str, float] = {}  # wall time [monotonic s] of each topic's newest accepted message
         self._on_new: list[Callable[[], None]] = []
 
     def add(self, topic: str, msg_type, parse: Callable, default=None, raw_layout=None) -> None:
@@ -352,54 +443,96 @@ class Inputs:
         cdr.JointStateLayout) the subscription takes CDR bytes and decodes them itself.
         In real time the node's trigger topic (LoopNode.trigger) steps a following node."""
         self.by_stamp[topic] = {}
+        self.held[topic] = {}
         trigger = getattr(self.node, "follows", None) == topic
+        window = input_window_ns(topic)
         if default is not None:
             self.latest[topic] = default
+        node = self.node
 
         def cb(msg, topic=topic):
             if raw_layout is not None:
                 try:
                     msg = raw_layout.decode(msg)
                 except ValueError as exc:  # no stamp to hold a value at: drop it, counted
-                    self.node.health.reject(topic, str(exc))
+                    node.health.reject(topic, str(exc))
                     return
+            t = stamp_ns(msg)
             try:
                 value = parse(msg)
             except (InputError, ValueError, IndexError, TypeError) as exc:
-                self.node.health.reject(topic, str(exc))
-                if not self.node.sim_time:
-                    return  # real time: a rejected message neither refreshes the input nor steps a follower
-                # in lockstep the step still needs a value at this stamp: hold the last good one
-                value = self.latest.get(topic)
-                if value is None:
+                node.health.reject(topic, str(exc))
+                if node.sim_time:
+                    self._hold(topic, t)
+                return  # a rejected message neither refreshes the input nor steps a follower
+            if node.sim_time:
+                self._accept_sim(topic, t, value, window)
+            else:
+                if t > node.get_clock().now().nanoseconds + window:
+                    node.health.reject(topic, f"stamp {t * 1e-9:.3f} s is more than {window * 1e-6:.0f} ms ahead "
+                                              "of the clock (a second publisher or a wrong clock?)")
                     return
-            t = stamp_ns(msg)
-            self.latest[topic] = value
-            self.latest_stamp[topic] = t
-            if not self.node.sim_time:
+                self.latest[topic] = value
+                self.latest_stamp[topic] = t
+                self.arrived[topic] = time.monotonic()
                 if trigger:  # real time: the pacer's message steps this node
-                    self.node.follow(t)
-                return  # real time steps with the newest values: no stamp buffers
-            buf = self.by_stamp[topic]
-            buf[t] = value
-            self.newest_stamp[topic] = max(t, self.newest_stamp.get(topic, -1))
-            if len(buf) > 400:
-                for old in sorted(buf)[:200]:
-                    del buf[old]
-            for f in self._on_new:
-                f()
+                    node.follow(t)
 
         self.node.loop_subscription(msg_type, topic, cb, depth=TRIGGER_DEPTH if trigger else INPUT_DEPTH,
                                     raw=raw_layout is not None)
+
+    def _hold(self, topic: str, t: int) -> None:
+        good = self.latest.get(topic)
+        if good is not None and t not in self.by_stamp[topic] and t not in self.held[topic]:
+            held = self.held[topic]
+            held[t] = (time.monotonic(), good)
+            if len(held) > 400:
+                for old in sorted(held)[:200]:
+                    del held[old]
+
+    def _accept_sim(self, topic: str, t: int, value, window: int) -> None:
+        node = self.node
+        buf = self.by_stamp[topic]
+        if t in buf:  # the first valid message for a stamp wins
+            if not _same(buf[t], value):
+                node.health.reject(topic, f"a second, different message for stamp {t * 1e-9:.3f} s "
+                                          "(a second publisher?): the first is kept")
+            return
+        if node._resolved and t > node.k * node.period_ns + window:
+            node.health.reject(topic, f"stamp {t * 1e-9:.3f} s is more than {window * 1e-6:.0f} ms ahead of this "
+                                      f"node's time {node.k * node.period_ns * 1e-9:.3f} s (a second publisher?)")
+            return
+        self.latest[topic] = value
+        self.latest_stamp[topic] = t
+        buf[t] = value
+        self.held[topic].pop(t, None)
+        self.newest_stamp[topic] = max(t, self.newest_stamp.get(topic, -1))
+        if len(buf) > 400:
+            for old in sorted(buf)[:200]:
+                del buf[old]
+        for f in self._on_new:
+            f()
 
     def on_new(self, f: Callable[[], None]) -> None:
         self._on_new.append(f)
 
     def at(self, topic: str, t_ns: int):
-        return self.by_stamp[topic].get(t_ns)
+        v = self.by_stamp[topic].get(t_ns)
+        if v is None:
+            h = self.held[topic].get(t_ns)
+            if h is not None and time.monotonic() - h[0] >= HOLD_GRACE_S:
+                return h[1]
+        return v
 
     def have(self, required: dict[str, int]) -> bool:
-        return all(t in self.by_stamp[topic] for topic, t in required.items())
+        return all(self.at(topic, t) is not None for topic, t in required.items())
+
+
+def _same(a, b) -> bool:
+    try:
+        return bool(np.array_equal(np.asarray(a, dtype=float), np.asarray(b, dtype=float)))
+    except (TypeError, ValueError):
+        return a == b
 
 
 def run(node_factory: Callable[[], Node], args=None) -> int:
@@ -434,13 +567,14 @@ def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
         # Ctrl-C / SIGTERM end the spin loop through stop_requested: no KeyboardInterrupt lands
         # inside a callback, and the nodes are destroyed while the context is still valid
         slice_done = [Future()]
-        stop = [False]
+        stop = [0]
 
         def on_signal(signum, frame):
-            stop[0] = True
+            stop[0] = signum
             for n in nodes:
                 n.stop_requested = True
-            slice_done[0].set_result(signum)
+            if not slice_done[0].done():
+                slice_done[0].set_result(signum)
 
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, on_signal)
@@ -456,11 +590,15 @@ def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
             # a fresh future per slice: this rclpy never removes the done callback it adds
             slice_done[0] = Future()
             executor.spin_until_future_complete(slice_done[0], timeout_sec=SPIN_SLICE_S)
+        if stop[0]:  # a node that must not pass for a run it did not finish (the harness) says so
+            for n in nodes:
+                if hasattr(n, "on_interrupted"):
+                    n.on_interrupted(stop[0])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ParameterError, FileNotFoundError, ValueError) as exc:
+    except (ParameterError, FileNotFoundError, ValueError, ParameterException) as exc:
         name = _factory_name(building) if building is not None else ", ".join(n.get_name() for n in nodes)
-        print(f"{name}: error: {exc}", flush=True)
+        print(f"{name}: error: {_one_line(exc)}", flush=True)
         code = 2
     finally:
         for n in nodes:
@@ -469,6 +607,10 @@ def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
             n.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _one_line(exc: Exception) -> str:
+    return " ".join(str(exc).split())
 
 
 def _factory_name(factory) -> str:
@@ -532,6 +674,13 @@ class LoopNode(ModelNode):
         #: the topic this node follows in real time (None: it paces itself on a wall timer)
         self.follows = None if (self.sim_time or pacing == "timer") else self.trigger
         self._last_trigger_ns = None
+        self._last_trigger_wall = None
+        # real-time staleness (_watch_inputs)
+        self._last_watch = None
+        self._required_topics: set[str] = set()
+        self.stale: set[str] = set()  # the inputs stale in the current step (step() applies the safe state)
+        self.stale_steps: dict[str, int] = {}
+        self.stale_any_steps = 0
         self.inputs = Inputs(self)
         self.k = 0
         self._resolved = False
@@ -562,6 +711,10 @@ class LoopNode(ModelNode):
             a = smp.summary()
             out[f"input age {topic} p50 [ms]"] = f"{a['p50']:.3f}"
             out[f"input age {topic} p99 [ms]"] = f"{a['p99']:.3f}"
+        if not self.sim_time:
+            out[STALE_KEY] = f"{self.stale_any_steps * self.period_ns * 1e-9:.3f}"
+            for topic, n in self.stale_steps.items():
+                out[f"stale {topic} [s]"] = f"{n * self.period_ns * 1e-9:.3f}"
         return out
 
     def start(self) -> None:
@@ -575,6 +728,9 @@ class LoopNode(ModelNode):
         elif self.follows is None:
             rate = float(self.get_parameter("rate_hz").value)
             self.create_timer(1.0 / rate, self.tick, clock=self._wall)
+        if not self.sim_time:
+            self._required_topics = set(self.required(1))
+            self.create_timer(STALE_CHECK_S, self._watch_inputs, clock=self._wall)
         self.health.values["pacing"] = "sim-time lockstep" if self.sim_time else (
             f"follows {self.follows}" if self.follows else "wall timer")
 
@@ -672,15 +828,46 @@ class LoopNode(ModelNode):
             self.ages.setdefault(topic, Samples(STATS_WINDOW)).add((t_now - t) * 1e-9)
 
     def _inputs_ready(self, k: int) -> dict | None:
-        """The newest value of every input step k needs, or None (and a WARN naming the missing ones)."""
+        """The newest value of every input step k needs, or None (and a WARN naming the missing ones).
+        Also judges staleness (see _judge_stale)."""
         values = {topic: self.inputs.latest.get(topic) for topic in self.required(k)}
         if any(v is None for v in values.values()):
             self.health.level, self.health.message = WARN, "waiting for inputs: " + ", ".join(
                 t for t, v in values.items() if v is None)
             return None
-        if self.health.message.startswith("waiting"):
+        if self.stale:
+            now = time.monotonic()
+            self.health.level = ERROR
+            self.health.message = "stale input: " + ", ".join(
+                f"{t} (no message for {(now - self.inputs.arrived.get(t, now)) * 1e3:.0f} ms, "
+                f"limit {input_window_ns(t) * 1e-6:.0f} ms)" for t in sorted(self.stale)) + \
+                ": safe state" + (f" ({self.safe_state})" if self.safe_state else "")
+        elif self.health.message.startswith(("waiting", "stale")):
             self.health.level, self.health.message = OK, "ok"
         return values
+
+    #: what step() does with a stale input (for the /diagnostics message); '' = it holds the last value
+    safe_state = ""
+
+    def _watch_inputs(self) -> None:
+        """Real time, every STALE_CHECK_S (wall timer): an input whose newest accepted message is older
+        than its window (20 ms at 1 kHz, 300 ms at 10 Hz) in wall time is stale; the steps that follow
+        apply the node's safe state until a message comes. A check that itself runs late (this process
+        was stalled, or busy with a catch-up burst) judges nothing: the producers had no chance to
+        answer either. An input that never sent (a default value) is not judged."""
+        now = time.monotonic()
+        late = self._last_watch is not None and now - self._last_watch > 2.0 * STALE_CHECK_S
+        self._last_watch = now
+        if late:
+            return
+        self.stale = {t for t, w in self.inputs.arrived.items()
+                      if t in self._required_topics and now - w > input_window_ns(t) * 1e-9}
+
+    def _count_stale(self, n: int) -> None:
+        if self.stale:
+            self.stale_any_steps += n
+            for t in self.stale:
+                self.stale_steps[t] = self.stale_steps.get(t, 0) + n
 
     def _run_steps(self, n: int, values: dict, first_stamp_ns: int) -> None:
         """Steps k+1 .. k+n with the same inputs, each output published (stamps one period apart)."""
@@ -719,6 +906,7 @@ class LoopNode(ModelNode):
         # step k's model time on the wall clock: the anchor's time + (k - anchor step - 1) periods
         first = self._anchor[2] + (self.k - self._anchor[1]) * self.period_ns
         self._run_steps(due, values, first)
+        self._count_stale(due)
 
     def follow(self, t_ns: int) -> None:
         """Real time, a following node: the trigger input's message stamped t_ns arrived (already
@@ -744,9 +932,37 @@ class LoopNode(ModelNode):
             return
         self._timing(now)
         self._last_trigger_ns = t_ns
+        self._last_trigger_wall = now
         if n > MAX_CATCHUP:
             self.skipped_steps += n - MAX_CATCHUP
             n = MAX_CATCHUP
         if n > 1:
             self.catchup_ticks += 1
         self._run_steps(n, values, t_ns + self.period_ns * (2 - n))
+        self._count_stale(n)
+
+    def update_loop_health(self) -> None:
+        """Once a second (diagnostics): a follower whose trigger fell silent, inputs with more than one publisher."""
+        if self.health.message.startswith(("more than one publisher", "no /")):
+            self.health.level, self.health.message = OK, "ok"  # judged afresh below
+        if not self.sim_time and self.follows and self._last_trigger_wall is not None:
+            silent = time.monotonic() - self._last_trigger_wall
+            if silent > 0.5:
+                self.health.level = ERROR
+                self.health.message = f"no {self.follows} for {silent:.1f} s: the pacing node is silent, not stepping"
+        extra = {}
+        for topic in self.inputs.by_stamp:
+            try:
+                pubs = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+            except Exception:  # a context shutting down
+                continue
+            if len(pubs) > 1:
+                extra[topic] = sorted(f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs)
+        for k in [k for k in self.health.values if k.startswith("publishers ")]:
+            del self.health.values[k]
+        for topic, names in extra.items():
+            self.health.values[f"publishers {topic}"] = ", ".join(names)
+        if extra and self.health.level == OK:
+            self.health.level = WARN
+            self.health.message = "more than one publisher: " + "; ".join(
+                f"{t}: {', '.join(n)}" for t, n in extra.items())

@@ -73,11 +73,16 @@ class BremsomaticController(LoopNode):
         return {"/vehicle/joint_states": (k - 1) * FAST_NS, "/cooling/state": self.slot(k),
                 "/harness/inputs": self.slot(k)}
 
+    safe_state = "command zero while any input is stale (the ECU's own input timeout)"
+
     def step(self, k, v):
         speed, w_ds = v["/vehicle/joint_states"]
         h = v["/harness/inputs"]
         ecu.step(self.x, self.vectors["ecu"], speed, w_ds, v["/cooling/state"], h[AX["lever_pct"]],
                  h[AX["demand_pct"]], h[AX["bremsomatic_set_mps"]], h[AX["controller_linear"]], self.dt, self.y)
+        if self.stale:
+            self.y[ecu.Y_IP] = 0.0
+            self.y[ecu.Y_IB] = 0.0
 
     def publish(self, k, t_ns):
         self.pub_cmd.publish(self.cmd.encode(t_ns, effort=(self.y[ecu.Y_IP], self.y[ecu.Y_IB])))

@@ -44,11 +44,42 @@ V = {n: topics.VEHICLE_STATE.index(n) for n in ("engine_rad_s", "engine_power_W"
 C = {n: i for i, n in enumerate(topics.COOLING_STATE)}
 
 
+# the most power the retarder's energy may grow by [W]: physical bound (intarder_ros.bounds, _W: five
+# times the ~600 kW retarder), so no accepted energy can heat the coolant beyond what it could deliver
+P_BOUND_W = 3e6
+E_SLACK_J = 1e6  # [J] rounding and start-up slack on top of P_BOUND_W * elapsed time
+
+
 def parse_energy(msg: JointState) -> float:
     e = float(named_vector(msg, topics.RETARDER_STATE)[R_E])
     if e < 0.0:
         raise ValueError(f"energy_J = {e!r} is negative")
     return e
+
+
+class EnergyCheck:
+    """The retarder's cumulative energy may grow only as fast as a retarder can deliver (P_BOUND_W);
+    in sim time (stamps are model time from 0) it is also bounded by P_BOUND_W * t. A drop is
+    accepted (a restarted retarder counts from 0; cooling takes no negative power)."""
+
+    def __init__(self, sim_time: bool):
+        self.sim_time = sim_time
+        self.last: tuple[int, float] | None = None  # (stamp [ns], energy [J]) of the newest accepted
+
+    def __call__(self, msg: JointState) -> float:
+        e = parse_energy(msg)
+        t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self.sim_time and e > P_BOUND_W * t * 1e-9 + E_SLACK_J:
+            raise ValueError(f"energy_J = {e:.4g} at t = {t * 1e-9:.1f} s: more than a retarder can deliver "
+                             f"({P_BOUND_W:.0e} W for that long)")
+        if self.last is not None and t > self.last[0]:
+            limit = self.last[1] + P_BOUND_W * (t - self.last[0]) * 1e-9 + E_SLACK_J
+            if e > limit:
+                raise ValueError(f"energy_J jumped from {self.last[1]:.4g} to {e:.4g} in {(t - self.last[0]) * 1e-9:.3f} s:"
+                                 f" more than a retarder can deliver ({P_BOUND_W:.0e} W)")
+        if self.last is None or t > self.last[0]:
+            self.last = (t, e)
+        return e
 
 
 def parse_vehicle(msg: JointState) -> np.ndarray:
@@ -78,7 +109,7 @@ class CoolingSystem(LoopNode):
         self.t_prev_ns = None
         self.pub_state = self.loop_publisher(JointState, "/cooling/state")
         self.pub_temp = self.loop_publisher(Temperature, "/cooling/retarder_outlet_temperature")
-        self.inputs.add("/retarder/state", JointState, parse_energy)
+        self.inputs.add("/retarder/state", JointState, EnergyCheck(self.sim_time))
         self.inputs.add("/vehicle/state", JointState, parse_vehicle)
         self.inputs.add("/harness/inputs", Joy, harness_io.parse, default=harness_io.default_inputs(self.ambient0))
         self.declare_parameter("checkpoint_file", "", ParameterDescriptor(

@@ -26,6 +26,7 @@ Either way the supervisor
 """
 from __future__ import annotations
 
+import math
 import os
 import random
 import shlex
@@ -38,20 +39,50 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..paths import config_dir
+from ..sim.output import RUN_OUTPUTS, set_aside_previous
 from . import realtime
 
 MODEL_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller", "cooling_system")
 ALL_NODES = MODEL_NODES + ("can_gateway", "test_harness")
 
 
+def domains_in_use() -> set[int]:
+    """The ROS_DOMAIN_IDs of the processes on this host that we may read (Linux /proc): another graph,
+    a ros2 CLI, a bench. A process whose environment we may not read is not seen."""
+    used = set()
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            env = (d / "environ").read_bytes()
+        except OSError:
+            continue
+        for item in env.split(b"\0"):
+            if item.startswith(b"ROS_DOMAIN_ID="):
+                try:
+                    used.add(int(item[len(b"ROS_DOMAIN_ID="):]))
+                except ValueError:
+                    pass
+    return used
+
+
+def free_domain(lo: int = 10, hi: int = 99) -> int:
+    """A ROS_DOMAIN_ID in lo..hi that no other process on the host uses, or ValueError saying so."""
+    free = sorted(set(range(lo, hi + 1)) - domains_in_use())
+    if not free:
+        raise ValueError(f"every ROS_DOMAIN_ID in {lo}..{hi} is in use on this host: set ROS_DOMAIN_ID yourself")
+    return random.choice(free)
+
+
 def ros_env(domain_id: int | None = None) -> dict:
-    """Environment for ROS processes: loopback-only discovery, a per-run domain."""
+    """Environment for ROS processes: loopback-only discovery, a per-run domain (one that no other
+    process on the host uses, when ROS_DOMAIN_ID is not set)."""
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     elif "ROS_DOMAIN_ID" not in env:
-        env["ROS_DOMAIN_ID"] = str(random.randint(10, 99))
+        env["ROS_DOMAIN_ID"] = str(free_domain())
     env.setdefault("MPLBACKEND", "Agg")
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
@@ -229,6 +260,10 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
     sc = scenario_mod.load(scenario_name)
     scenario_file = str(scenario_mod.scenario_path(scenario_name))
     out_dir = Path(out_dir).resolve()
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"--out {out_dir}: is a file; give a folder")
+    if duration_s is not None and not (math.isfinite(duration_s) and 0.0 < duration_s <= 1e6):
+        raise ValueError(f"--duration {duration_s}: valid 0 .. 1e6 [s] (more than 0)")
     out_dir.mkdir(parents=True, exist_ok=True)
     unknown = set(without) - set(ALL_NODES)
     if unknown:
@@ -236,6 +271,10 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
     if "test_harness" in without:
         raise ValueError("--without test_harness: the harness is the run; it cannot be left out")
     gateway = can_gateway_plan(can, can_log, without, (node_params or {}).get("can_gateway"))
+    # a rerun into the same folder: what this run will write is moved aside first, so a failed run
+    # never leaves the previous run's summary and plots looking like its own
+    set_aside_previous(out_dir, RUN_OUTPUTS + ("logs", "checkpoints")
+                       + (("bag",) if bag and Path(bag).resolve().parent == out_dir else ()))
     if gateway is not None:
         sim_time = False  # the bus has its own timing: CAN runs are real time
     g = GraphRun(out_dir=out_dir, env=ros_env(domain_id))
@@ -292,9 +331,7 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
         while True:
             rc = harness.popen.poll()
             if rc is not None:
-                code = rc
-                if rc not in (0, 1):
-                    say(f"[graph] test_harness ended with code {rc}:\n{tail(harness.log)}")
+                code = _harness_code(rc, say, harness)
                 break
             dead = [p for p in g.procs if p is not harness and p.popen.poll() is not None]
             if dead:
@@ -331,6 +368,22 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
                 say(f"[graph] bag written to {bag}")
         g.stop_all()
     return code
+
+
+def _harness_code(rc: int, say, harness: Proc) -> int:
+    """The run's exit code from the harness's: 0 pass, 1 an expect check failed, 2 bad input,
+    4 stalled or a node hung (the harness names it); anything else (the harness was stopped
+    by a signal or died) is an incomplete run: 3, never 0."""
+    if rc in (0, 1):
+        return rc
+    if rc in (2, 4):
+        say(f"[graph] test_harness ended with code {rc}:\n{tail(harness.log)}")
+        return rc
+    how = f"stopped by {signal.Signals(-rc).name}" if rc < 0 else (
+        f"stopped by {signal.Signals(rc - 128).name}" if 128 < rc < 160 else f"ended with code {rc}")
+    say(f"[graph] test_harness {how} before the run completed (summary.json, if any, says complete: false):\n"
+        f"{tail(harness.log)}")
+    return 3
 
 
 def _start_recorder(g: GraphRun, bag: Path, sim_time: bool, say) -> Proc:

@@ -46,12 +46,8 @@ class RetarderPlant(LoopNode):
 
     def __init__(self, **node_kwargs):
         super().__init__("retarder_plant", **node_kwargs)
-        from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-
-        self.declare_parameter("air_pressure_bar", 8.0, ParameterDescriptor(
-            description="[bar] vehicle air pressure on the booster",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=20.0, step=0.0)]))
-        self.air_bar = float(self.get_parameter("air_pressure_bar").value)  # not looked up at 1 kHz
+        # not looked up at 1 kHz
+        self.air_bar = self.declare_double("air_pressure_bar", 8.0, 0.0, 20.0, "bar", "vehicle air pressure on the booster")
         self.dt = FAST_NS * 1e-9
         self.p = self.vectors["retarder"]
         self.x = retarder.make_state(self.p, self.dt)
@@ -77,9 +73,11 @@ class RetarderPlant(LoopNode):
         t = (k - 1) * FAST_NS
         return {"/vehicle/joint_states": t, "/retarder/command": t}
 
+    safe_state = "a stale /retarder/command counts as zero: the retarder empties, like a J1939 command timeout"
+
     def step(self, k, v):
         self.p = self.vectors["retarder"]
-        ip, ib = v["/retarder/command"]
+        ip, ib = (0.0, 0.0) if "/retarder/command" in self.stale else v["/retarder/command"]
         retarder.step(self.x, self.p, ip, ib, self.air_bar, v["/vehicle/joint_states"], self.dt, self.y)
 
     def publish(self, k, t_ns):

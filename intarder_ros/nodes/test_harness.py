@@ -35,7 +35,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Joy
 
-from .. import topics
+from .. import bounds, topics
 from ..sim import scenario as scenario_mod
 from ..sim.engine import LOG_COLUMNS
 from ..sim.output import write_run
@@ -48,6 +48,7 @@ from .base import (
     OK,
     SKIPPED_KEY,
     SLOW_NS,
+    STALE_KEY,
     WARN,
     ModelNode,
     named_vector,
@@ -64,6 +65,10 @@ STATE_TOPICS = {
 ALL_NODES = ("vehicle_dynamics", "retarder_plant", "cooling_system", "bremsomatic_controller")
 # /diagnostics values of a LoopNode (base.LoopNode.timing_values) -> summary keys (cumulative counters)
 TIMING = {SKIPPED_KEY: ("model_time_skipped_s", float), CATCHUP_KEY: ("catchup_ticks", int)}
+OPTIONAL_TIMING = {STALE_KEY: ("stale_input_s", float)}  # real time only, and only loop nodes
+# exit codes the harness gives (README table): 0 pass, 1 an expect check failed, 4 the graph stalled
+# or a node hung (named); interrupted by a signal: 128 + the signal, with a summary marked incomplete
+EXIT_STALLED = 4
 # slot n waits for the recorder to hold the 1 kHz topics up to n*0.1 s minus this: the lockstep then
 # runs at most 150 ms (slot n lets the nodes step to (n+1)*0.1 s) ahead of it, inside the 200 ms
 # (200 messages at 1 kHz) of history the publishers keep (base.LOOP_QOS)
@@ -90,6 +95,9 @@ class TestHarness(ModelNode):
             read_only=True))
         self.declare_parameter("duration_s", 0.0, ParameterDescriptor(
             description="[s] run only this long (0: the scenario's duration)", read_only=True))
+        self.declare_parameter("hung_timeout_s", 5.0, ParameterDescriptor(
+            description="[s] real time: a node whose /diagnostics or outputs stop this long is hung: "
+                        "the run ends with exit 4 naming it (warned from 2 s)", read_only=True))
         self.sc = self.load_scenario()
         if self.sc is None:
             raise ValueError("test_harness needs the 'scenario' parameter (name or YAML path)")
@@ -111,6 +119,11 @@ class TestHarness(ModelNode):
             self.loop_subscription(JointState, t, lambda m, t=t: self._on_state(t, m), depth=10)
         self.pub_inputs = self.loop_publisher(Joy, "/harness/inputs")
         self.timing: dict[str, dict] = {}  # node -> newest cumulative timing counters
+        self.diag_seen: dict[str, float] = {}  # node -> wall time [monotonic s] of its newest /diagnostics
+        self.state_seen: dict[str, tuple[int, float]] = {}  # state topic -> (newest stamp, when it came)
+        self.extra_publishers: dict[str, list[str]] = {}  # topic -> the publishers seen when there were several
+        self.out_of_range: dict[str, dict] = {}  # state topic -> first field outside its physical range, count
+        self.hung: list[str] = []
         self.timing_at_start: dict[str, dict] = {}
         if not self.sim_time:
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
@@ -149,6 +162,8 @@ class TestHarness(ModelNode):
             return
         self.latest[topic] = v
         t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if t > self.state_seen.get(topic, (-1, 0.0))[0]:
+            self.state_seen[topic] = (t, time.monotonic())
         self.buffers[topic][t] = v
         if self.sim_time:
             self._advance_sim()
@@ -164,11 +179,15 @@ class TestHarness(ModelNode):
         for st in msg.status:
             if not st.name.startswith(DIAG_PREFIX):
                 continue
+            name = st.name[len(DIAG_PREFIX):]
+            if name != self.get_name():
+                self.diag_seen[name] = time.monotonic()
             vals = {kv.key: kv.value for kv in st.values}
             if not all(k in vals for k in TIMING):
                 continue  # not a loop node, or no tick yet
             try:
                 counters = {key: conv(vals[k]) for k, (key, conv) in TIMING.items()}
+                counters.update({key: conv(vals[k]) for k, (key, conv) in OPTIONAL_TIMING.items() if k in vals})
             except ValueError as exc:
                 self.health.reject("/diagnostics", f"{st.name}: {exc}")
                 continue
@@ -178,9 +197,11 @@ class TestHarness(ModelNode):
         """Per node: what it skipped and caught up between the start and now (see the module docstring)."""
         out = {}
         for node, end in sorted(self.timing.items()):
-            start = self.timing_at_start.get(node, {k: 0 for k in end})
-            out[node] = {k: end[k] - start[k] for k in end}
-            out[node]["model_time_skipped_s"] = round(out[node]["model_time_skipped_s"], 3)
+            start = self.timing_at_start.get(node, {})
+            out[node] = {k: end[k] - start.get(k, 0) for k in end}
+            for k in ("model_time_skipped_s", "stale_input_s"):
+                if k in out[node]:
+                    out[node][k] = round(out[node][k], 3)
         return out
 
     def _slot_values(self, n: int, distance_m: float) -> dict:
@@ -241,9 +262,11 @@ class TestHarness(ModelNode):
             if missing:
                 self.health.level, self.health.message = WARN, "waiting for " + ", ".join(missing)
                 if time.monotonic() - self._wait_t0 > float(self.get_parameter("start_timeout_s").value):
-                    self.get_logger().error(f"nodes did not come up: {missing}")
-                    self.exit_code = 3
-                    self._stop()
+                    nodes = sorted({STATE_TOPICS[t][0] for t in missing})
+                    self.get_logger().error(f"nodes did not come up: {', '.join(nodes)} (no {', '.join(missing)})")
+                    self.hung = nodes
+                    self._finish(complete=False, reason=f"did not come up: {', '.join(nodes)}")
+                    self.exit_code = EXIT_STALLED
                     return
             if time.monotonic() - self.t_created < self.start_delay or unmatched:
                 return
@@ -301,11 +324,23 @@ class TestHarness(ModelNode):
         )
         row["_energy"] = (get(R, "energy_J"), get(C, "energy_into_coolant_J"), get(C, "hx_stored_J"))
         self.rows.append(row)
+        for topic, v in states.items():
+            if v is None or topic not in STATE_TOPICS:
+                continue
+            bad = bounds.out_of_range(STATE_TOPICS[topic][1], v)
+            if bad:
+                entry = self.out_of_range.setdefault(topic, {"first_t_s": row["t"], "first": bad[0], "rows": 0})
+                entry["rows"] += 1
 
-    def _finish(self) -> None:
+    def _finish(self, complete: bool = True, reason: str = "") -> None:
+        """Write summary.json, signals.csv and plots. An incomplete run (interrupted, a hung or stalled
+        graph) writes what it has, marked `complete: false` with the reason and how far it got."""
         if self.done:
             return
         self.done = True
+        if not self.rows:
+            self._write_incomplete_without_rows(reason)
+            return
         wall = time.monotonic() - (self.t_start or self.t_created)
         names = [n for n, _ in LOG_COLUMNS]
         sig = {n: np.array([r.get(n, math.nan) for r in self.rows], dtype=float) for n in names}
@@ -317,6 +352,7 @@ class TestHarness(ModelNode):
         summary = {
             "scenario": self.sc.name,
             "engine": "node graph, " + ("sim time (lockstep)" if self.sim_time else "real time"),
+            "complete": complete,
             "sim_time_s": float(sig["t"][-1]),
             "wall_time_s": wall,
             "realtime_factor": float(sig["t"][-1]) / wall if wall > 0 else None,
@@ -324,21 +360,71 @@ class TestHarness(ModelNode):
         summary.update(figures(sig, e_ret if math.isfinite(e_ret) else 0.0, e_cool if math.isfinite(e_cool) else 0.0,
                                e_stored if math.isfinite(e_stored) else 0.0, nan))
         summary["expect"] = check_expect(self.sc.expect, summary)
+        if not complete:
+            summary["incomplete"] = {"reason": reason, "reached_s": float(sig["t"][-1]),
+                                     "scenario_duration_s": self.sc.duration_s}
+        self._add_integrity(summary)
+        out = self.get_parameter("output_dir").value
+        files = write_run(out, summary, sig, units, f"{self.sc.name} (node graph)")
+        failed = [e for e in summary["expect"] if not e["passed"]]
+        if complete:
+            self.get_logger().info(
+                f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
+                f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
+            self.exit_code = 1 if failed else 0
+        else:
+            self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
+                                    f"{self.sc.duration_s:.1f} s; wrote {[str(f) for f in files]} marked complete: false")
+        self._stop()
+
+    def _add_integrity(self, summary: dict) -> None:
+        """What the summary must say about the run's integrity: real time kept, stale inputs, publishers, ranges."""
         if not self.sim_time:
             summary["real_time"] = kept = self.real_time_kept()
-            lost = {n: v["model_time_skipped_s"] for n, v in kept.items() if v["model_time_skipped_s"] > 0}
+            lost = {n: v["model_time_skipped_s"] for n, v in kept.items() if v.get("model_time_skipped_s", 0) > 0}
             if lost:
                 self.get_logger().warning(
                     "real time not kept: " + ", ".join(f"{n} skipped {s:.3f} s of model time" for n, s in lost.items())
                     + " (stalls longer than the catch-up; the run's physics lost that time)")
-        out = self.get_parameter("output_dir").value
-        files = write_run(out, summary, sig, units, f"{self.sc.name} (node graph)")
-        failed = [e for e in summary["expect"] if not e["passed"]]
-        self.get_logger().info(
-            f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote {[str(f) for f in files]}; "
-            + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
-        self.exit_code = 1 if failed else 0
+            stale = {n: v["stale_input_s"] for n, v in kept.items() if v.get("stale_input_s", 0) > 0}
+            if stale:
+                self.get_logger().warning(
+                    "stale inputs: " + ", ".join(f"{n} stepped {s:.3f} s with a stale input" for n, s in stale.items())
+                    + " (a producer stopped or fell behind; the node was in its safe state)")
+        summary["extra_publishers"] = dict(self.extra_publishers)
+        if self.extra_publishers:
+            self.get_logger().warning("more than one publisher on " + "; ".join(
+                f"{t}: {', '.join(n)}" for t, n in self.extra_publishers.items()) + ": the results may mix them")
+        summary["out_of_range"] = dict(self.out_of_range)
+        if self.out_of_range:
+            self.get_logger().warning("states outside their physical range: " + "; ".join(
+                f"{t}: {e['first']} at {e['first_t_s']:.1f} s ({e['rows']} rows)" for t, e in self.out_of_range.items()))
+        if self.hung:
+            summary["hung_nodes"] = list(self.hung)
+
+    def _write_incomplete_without_rows(self, reason: str) -> None:
+        import json
+        from pathlib import Path
+
+        summary = {"scenario": self.sc.name,
+                   "engine": "node graph, " + ("sim time (lockstep)" if self.sim_time else "real time"),
+                   "complete": False, "sim_time_s": 0.0,
+                   "incomplete": {"reason": reason, "reached_s": 0.0, "scenario_duration_s": self.sc.duration_s}}
+        self._add_integrity(summary)
+        out = Path(self.get_parameter("output_dir").value)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) before the first row; wrote {out / 'summary.json'}")
         self._stop()
+
+    def on_interrupted(self, signum: int) -> None:
+        """SIGINT/SIGTERM before the end: never a pass. A partial summary, exit 128 + signal."""
+        import signal as _signal
+
+        if self.done:
+            return
+        self._finish(complete=False, reason=f"interrupted by {_signal.Signals(signum).name}")
+        self.exit_code = 128 + signum
 
     def _stop(self) -> None:
         self.stop_requested = True
@@ -346,19 +432,68 @@ class TestHarness(ModelNode):
     def _watchdog(self) -> None:
         if self.done:
             return
+        self._check_publishers()
+        if not self.sim_time and self.t_start is not None and self._check_hung():
+            return
         idle = time.monotonic() - self.last_progress
         if self.sim_time and idle > 5.0:
             t = self.next_row * SLOW_NS
             missing = [tp for tp in self.state_topics if t not in self.buffers[tp]]
+            nodes = [STATE_TOPICS[tp][0] for tp in missing]
             if self._recorder_behind(self.next_slot):
                 missing.append(f"{RECORDER_TOPIC} (recorded until {self.recorded_until_ns * 1e-9:.3f} s)")
+                nodes.append("bag_recorder")
             self.health.level = WARN
-            self.health.message = f"waiting {idle:.0f} s for {missing} at t = {t * 1e-9:.1f} s"
+            self.health.message = (f"waiting {idle:.0f} s for {', '.join(nodes)} ({', '.join(missing)}) "
+                                   f"at t = {t * 1e-9:.1f} s")
         if idle > float(self.get_parameter("stall_timeout_s").value) and (self.sim_time or self.t_start):
             self.health.level = ERROR
             self.get_logger().error(f"graph stalled: {self.health.message}")
-            self.exit_code = 3
-            self._stop()
+            self._finish(complete=False, reason=f"stalled: {self.health.message}")
+            self.exit_code = EXIT_STALLED
+
+    def _check_hung(self) -> bool:
+        """Real time: a node whose /diagnostics stop, or whose state stops advancing, is hung (not dead:
+        the supervisor sees a dead one). Warn from 2 s; past hung_timeout_s end the run (exit 4, named)."""
+        now = time.monotonic()
+        limit = float(self.get_parameter("hung_timeout_s").value)
+        silent = {n: now - t for n, t in self.diag_seen.items()}
+        for topic, (_, seen) in self.state_seen.items():
+            node = STATE_TOPICS[topic][0]
+            silent[node] = max(silent.get(node, 0.0), now - seen)
+        late = {n: s for n, s in silent.items() if s > 2.0}
+        if not late:
+            if self.health.message.startswith("hung?"):
+                self.health.level, self.health.message = OK, "running"
+            return False
+        text = ", ".join(f"{n} silent for {s:.1f} s" for n, s in sorted(late.items()))
+        self.health.level, self.health.message = WARN, f"hung? {text}"
+        hung = sorted(n for n, s in late.items() if s > limit)
+        if not hung:
+            return False
+        self.hung = hung
+        self.health.level = ERROR
+        self.get_logger().error(f"node(s) hung: {', '.join(hung)} (no /diagnostics or output for more than "
+                                f"{limit:.0f} s); ending the run")
+        self._finish(complete=False, reason=f"hung: {', '.join(hung)}")
+        self.exit_code = EXIT_STALLED
+        return True
+
+    def _check_publishers(self) -> None:
+        """Every graph topic should have one publisher: a second one (another graph on this domain, a stray
+        node) would mix its values into ours. Noted in the summary (`extra_publishers`) with a warning."""
+        for t in topics.TOPICS:
+            if t.name in ("/diagnostics", "/clock"):
+                continue
+            try:
+                pubs = self.get_publishers_info_by_topic(t.name)
+            except Exception:  # a context shutting down
+                return
+            if len(pubs) > 1:
+                names = sorted(f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs)
+                if self.extra_publishers.get(t.name) != names:
+                    self.get_logger().warning(f"{len(pubs)} publishers on {t.name}: {', '.join(names)}")
+                self.extra_publishers[t.name] = names
 
 
 def main(args=None):
