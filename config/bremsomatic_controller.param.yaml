@@ -1,6 +1,7 @@
 # bremsomatic_controller node: the EST42 emulator. `model:` holds the ECU
 # parameters (the only place their values live; `intarder sim` reads this
-# same file). Ranges and sources: intarder_ros/models/ecu.py (EcuParams).
+# same file). Ranges and sources: intarder_ros/models/ecu.py (EcuParams) and
+# blending.py (BlendingParams: lever stages -> retarder demand + engine brake).
 bremsomatic_controller:
   ros__parameters:
     rate_hz: 1000.0
@@ -21,3 +22,11 @@ bremsomatic_controller:
       pi_ki_A_per_m: 0.03
       ntc_r25_ohm: 10000.0
       ntc_beta_K: 3950.0
+    blending:
+      daf_retarder_pct: [0.0, 40.0, 80.0, 100.0]
+      daf_engine_brake: [0.0, 0.0, 0.0, 1.0]
+      thesis_retarder_pct: [0.0, 33.0, 66.0, 100.0]
+      thesis_engine_brake: [0.0, 0.0, 0.0, 0.0]
+      bremso_eb_on_mps: 0.3
+      bremso_eb_ramp_per_s: 0.2
+      bremso_eb_saturated: 0.98

@@ -8,6 +8,8 @@ duration_s: 400.0
 vehicle: {mass_kg: 40000.0}
 ambient: {temperature_degC: 20.0}
 initial: {speed_kmh: 60.0, coolant_temperature_degC: 85.0}
+# the thesis's retarder-only lever (0/33/66/100 %, no engine brake), so Fig. 6.1 reproduces
+brakes: {lever_mapping: thesis}
 road:
   grade_vs_time: {type: sine, amplitude_pct: 6.0, period_s: 200.0, phase_deg: 180.0}
 commands:

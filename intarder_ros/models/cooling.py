@@ -14,7 +14,9 @@ Sub-models (section in brackets):
   and intercooler shares; the coolant share passes the combustion-chamber
   walls (lag tau_walls) and the block (C_block, conductance to coolant) into
   the engine coolant (C_eng_c); a transport delay V_eng / flow to the outlet.
-  Motoring (engine-brake) friction heat is an optional share, 0 in the thesis;
+  Motoring friction heat is an optional share, 0 in the thesis; the engine
+  brake's coolant share (engine_brake.py) enters the same way, as the
+  `p_eb_coolant_W` input;
 - radiator (5.3, Fig. 5.10): one capacity C_rad; heat to air linear in
   (T_rad - T_amb) with a conductance from ram air (vehicle speed) and fan
   speed, reduced by the lagged intercooler heat in front of it; transport
@@ -154,7 +156,8 @@ X_NBUF = 19  # buffer length [samples]
 X_T_ENG_OUT = 20  # delayed engine outlet [degC]
 X_T_RET_IN = 21  # delayed retarder inlet [degC]
 X_T_RAD_OUT = 22  # delayed radiator outlet [degC]
-N_X_HEAD = 23
+X_E_EB_IN = 23  # cumulative engine-brake heat handed in [J]
+N_X_HEAD = 24
 N_BUFFERS = 3  # engine channel, duct, radiator core
 
 # inputs: retarder mean power [W], engine speed [rad/s], engine power [W]
@@ -253,8 +256,9 @@ def _table(xs0, ys0, p, n, v):
 
 
 @njit(cache=True)
-def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y):
-    """Advance the cooling circuit by dt_s with the mean retarder power p_ret_W."""
+def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, p_eb_coolant_W=0.0):
+    """Advance the cooling circuit by dt_s with the mean retarder power p_ret_W
+    (and the engine brake's mean heat into the coolant p_eb_coolant_W)."""
     n_sub = int(p[P_SUBSTEPS])
     h = dt_s / n_sub
     rho_cp = p[P_RHO] * p[P_CP]
@@ -264,7 +268,8 @@ def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y):
     p_fuel = p[P_P_IDLE] + max(p_eng_W, 0.0) / p[P_ETA]
     share_c = _table(P_SHARE_LOAD, P_SHARE_COOL, p, 3, load)
     share_ic = _table(P_SHARE_LOAD, P_SHARE_IC, p, 3, load)
-    p_cool_src = share_c * p_fuel + p[P_MOTOR] * max(-p_eng_W, 0.0)
+    p_cool_src = share_c * p_fuel + p[P_MOTOR] * max(-p_eng_W, 0.0) + max(p_eb_coolant_W, 0.0)
+    x[X_E_EB_IN] += max(p_eb_coolant_W, 0.0) * dt_s
     p_ic_src = share_ic * p_fuel
 
     # flows

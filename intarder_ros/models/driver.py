@@ -11,6 +11,14 @@
 - Service brake: only when the scenario enables it (`service_brake: true`),
   proportional to the excess over target + margin. By default the speed runs
   away once the retarder is cut back, as in thesis Fig. 6.1.
+- Brake gear (the automated gearbox, issue 13): while the engine brake is
+  requested (`brake_gear` input), the gearbox holds the lowest gear that
+  keeps the engine below `engine_brake_gear_rpm` (its maximum braking
+  speed), shifting down only when the lower gear stays `brake_gear_hysteresis_rpm`
+  below it, so the engine brake has its power.
+- Engine speed limit: above `engine_max_rpm - overspeed_margin_rpm` the
+  driver shifts up (if a gear is left) and, where the service brake is
+  allowed, brakes on the excess.
 """
 from __future__ import annotations
 
@@ -32,6 +40,9 @@ class DriverParams:
     upshift_rpm: float = param("rpm", 800.0, 2500.0, "assumed: economy upshift point, below the 1,000-1,400 rpm torque plateau end (PARAMETER_FACTS 2)")
     downshift_rpm: float = param("rpm", 500.0, 2000.0, "assumed: downshift at the lower end of the torque plateau (PARAMETER_FACTS 2)")
     shift_interval_s: float = param("s", 0.0, 30.0, "assumed: at least 3 s between shift requests (shift itself 2 s)")
+    engine_brake_gear_rpm: float = param("rpm", 1000.0, 3500.0, "the engine brake's maximum braking speed (engine_brake.max_braking_rpm, 2,300 rpm): automated truck gearboxes hold the engine brake near it")
+    brake_gear_hysteresis_rpm: float = param("rpm", 0.0, 1000.0, "assumed: a brake downshift must leave 100 rpm below the limit, so the gearbox does not hunt")
+    overspeed_margin_rpm: float = param("rpm", 0.0, 1000.0, "assumed: the driver acts 100 rpm below the engine's maximum speed (vehicle.engine_max_rpm)")
 
 
 P = index(DriverParams)
@@ -42,6 +53,9 @@ P_MARGIN = P["brake_margin_mps"]
 P_UP = P["upshift_rpm"]
 P_DOWN = P["downshift_rpm"]
 P_INTERVAL = P["shift_interval_s"]
+P_EB_RPM = P["engine_brake_gear_rpm"]
+P_EB_HYST = P["brake_gear_hysteresis_rpm"]
+P_OVER_MARGIN = P["overspeed_margin_rpm"]
 
 X_INT = 0  # accelerator integrator [0..1]
 X_SINCE_SHIFT = 1  # time since the last shift request [s]
@@ -62,8 +76,9 @@ def make_state(gear: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def step(x, p, pv, v_mps, gear_now, target_mps, retarder_applied, brake_enabled, dt_s, y):
-    """One driver decision; pv is the vehicle parameter vector (gear ratios)."""
+def step(x, p, pv, v_mps, gear_now, target_mps, retarder_applied, brake_enabled, dt_s, y, brake_gear=0.0):
+    """One driver decision; pv is the vehicle parameter vector (gear ratios);
+    brake_gear > 0.5 while the engine brake is requested."""
     e = target_mps - v_mps
     if retarder_applied > 0.5:
         x[X_INT] = 0.0
@@ -81,16 +96,49 @@ def step(x, p, pv, v_mps, gear_now, target_mps, retarder_applied, brake_enabled,
 
     x[X_SINCE_SHIFT] += dt_s
     gear = int(x[X_GEAR_REQ])
+    w_ds = v_mps / pv[veh.P_R] * pv[veh.P_IA]
+    rpm_now = w_ds * veh.gear_ratio(pv, gear) * veh.RPM_PER_RAD_S
+    rpm_limit = pv[veh.P_ENG_MAX] - p[P_OVER_MARGIN]
     if gear_now >= 1 and x[X_SINCE_SHIFT] >= p[P_INTERVAL]:
-        w_ds = v_mps / pv[veh.P_R] * pv[veh.P_IA]
-        rpm = w_ds * veh.gear_ratio(pv, gear) * veh.RPM_PER_RAD_S
-        if rpm > p[P_UP] and gear < veh.N_GEARS:
+        rpm = rpm_now
+        if rpm > rpm_limit and gear < veh.N_GEARS:
+            gear = brake_gear_for(p, pv, w_ds, rpm_limit, gear)
+            x[X_SINCE_SHIFT] = 0.0
+        elif brake_gear > 0.5:
+            g = brake_gear_for(p, pv, w_ds, p[P_EB_RPM], gear)
+            if g != gear:
+                gear = g
+                x[X_SINCE_SHIFT] = 0.0
+        elif rpm > p[P_UP] and gear < veh.N_GEARS:
             gear += 1
             x[X_SINCE_SHIFT] = 0.0
         elif rpm < p[P_DOWN] and gear > 1:
             gear -= 1
             x[X_SINCE_SHIFT] = 0.0
+    if brake_enabled > 0.5 and rpm_now > rpm_limit and gear_now >= 1:
+        # keep the engine inside its speed range with the service brake
+        over_mps = (rpm_now - rpm_limit) / max(rpm_now, 1.0) * v_mps
+        brake = max(brake, min(p[P_KB] * over_mps, 1.0))
+        accel = 0.0
+        x[X_INT] = 0.0
     x[X_GEAR_REQ] = gear
     y[Y_ACCEL] = accel
     y[Y_BRAKE] = brake
     y[Y_GEAR_REQ] = gear
+
+
+@njit(cache=True)
+def brake_gear_for(p, pv, w_ds_rad_s, rpm_max, gear):
+    """The lowest gear (highest ratio) that keeps the engine at or below rpm_max.
+
+    A downshift (to a lower gear than `gear`) must stay a hysteresis below
+    rpm_max; an upshift happens as soon as `gear` itself is above it.
+    """
+    best = veh.N_GEARS
+    for g in range(1, veh.N_GEARS + 1):
+        rpm = w_ds_rad_s * veh.gear_ratio(pv, g) * veh.RPM_PER_RAD_S
+        limit = rpm_max if g >= gear else rpm_max - p[P_EB_HYST]
+        if rpm <= limit:
+            best = g
+            break
+    return best

@@ -12,9 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from ..paths import config_dir
+from .blending import BlendingParams
 from .cooling import CoolingParams
 from .driver import DriverParams
 from .ecu import EcuParams
+from .engine_brake import EngineBrakeParams
 from .params import ParameterError, from_mapping, read_param_file, vector
 from .retarder import RetarderParams
 from .vehicle import VehicleParams
@@ -26,6 +28,8 @@ SECTIONS = {
     "vehicle": ("vehicle_dynamics", "model", VehicleParams),
     "driver": ("vehicle_dynamics", "driver", DriverParams),
     "ecu": ("bremsomatic_controller", "model", EcuParams),
+    "engine_brake": ("vehicle_dynamics", "engine_brake", EngineBrakeParams),
+    "blending": ("bremsomatic_controller", "blending", BlendingParams),
 }
 
 
@@ -36,6 +40,8 @@ class ModelSet:
     vehicle: VehicleParams
     driver: DriverParams
     ecu: EcuParams
+    engine_brake: EngineBrakeParams
+    blending: BlendingParams
     air_pressure_bar: float
 
     def vectors(self) -> dict[str, np.ndarray]:

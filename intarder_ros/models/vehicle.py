@@ -8,6 +8,8 @@ m_eff dv/dt = F_engine - F_grade - F_roll - F_aero - F_retarder - F_brake
 - F_roll   = m g cos(theta) c_rr     (smoothed through zero speed)
 - F_aero   = 0.5 rho_air CdA v |v|
 - F_ret    = Mr_ds i_a / r           (retarder on the driveshaft, after the gearbox)
+- F_eb     = T_eb i_g i_a / (r eta)  (engine brake torque at the crankshaft, engine_brake.py;
+                                      0 while shifting)
 - F_brake  = b F_brake_max           (service brake command b in [0, 1])
 - m_eff    = m + J_wheels / r^2 + J_eng (i_g i_a / r)^2 (clutch closed)
 Engine torque = a T_full(n) + (1 - a) T_motoring(n) for accelerator a in
@@ -49,6 +51,7 @@ class VehicleParams:
     engine_full_load_Nm: tuple = param("Nm", 0.0, 5000.0, "BharatVECTO 325 kW full-load torque (PARAMETER_FACTS 2, H)", length=N_ENGINE_TABLE)
     engine_motoring_Nm: tuple = param("Nm", -2000.0, 0.0, "BharatVECTO motoring torque, interpolated to the same speeds; 600 and 800 rpm extrapolated (assumed)", length=N_ENGINE_TABLE)
     service_brake_force_max_N: float = param("N", 0.0, 1e6, "assumed: about 0.6 g for 40 t")
+    engine_max_rpm: float = param("rpm", 1500.0, 4000.0, "assumed, because the MX-13 overrun limit is n/f: 200 rpm above the 2,300 rpm no-load governor speed (DAF XE, PARAMETER_FACTS 2, H); above it the run leaves the engine's envelope")
 
 
 P = index(VehicleParams)
@@ -69,6 +72,7 @@ P_ENG_N = P["engine_speed_table_rpm"]
 P_ENG_FULL = P["engine_full_load_Nm"]
 P_ENG_MOTOR = P["engine_motoring_Nm"]
 P_BRAKE_MAX = P["service_brake_force_max_N"]
+P_ENG_MAX = P["engine_max_rpm"]
 
 X_V = 0  # speed [m/s]
 X_S = 1  # distance [m]
@@ -76,7 +80,9 @@ X_GEAR = 2  # engaged gear 1..12 (target gear while shifting)
 X_SHIFT = 3  # remaining shift time [s]
 X_W_ENG = 4  # engine speed [rad/s]
 X_E_RET = 5  # work of the retarder force at the wheels [J]
-N_X = 6
+X_E_EB = 6  # work of the engine-brake force at the wheels [J]
+X_E_BRAKE = 7  # work of the service brake at the wheels [J]
+N_X = 8
 
 Y_V = 0  # speed [m/s]
 Y_S = 1  # distance [m]
@@ -89,10 +95,14 @@ Y_GEAR = 7  # gear (0 while shifting)
 Y_ACC = 8  # acceleration [m/s^2]
 Y_F_RET = 9  # retarder force at the wheels [N]
 Y_T_DS = 10  # drive torque at the driveshaft [Nm]
-N_Y = 11
+Y_T_EB = 11  # engine-brake torque applied at the crankshaft [Nm]
+Y_F_EB = 12  # engine-brake force at the wheels [N]
+Y_CLUTCH = 13  # clutch closed (engine coupled to the wheels) [0/1]
+N_Y = 14
 OUTPUT_NAMES = (
     "speed_mps", "distance_m", "driveshaft_rad_s", "engine_rad_s", "engine_torque_Nm",
     "engine_power_W", "engine_load", "gear", "accel_mps2", "retarder_force_N", "drive_torque_ds_Nm",
+    "engine_brake_torque_Nm", "engine_brake_force_N", "clutch_closed",
 )
 
 
@@ -142,12 +152,14 @@ def initial_outputs(p: np.ndarray, x: np.ndarray) -> np.ndarray:
     y[Y_W_DS] = x[X_V] / p[P_R] * p[P_IA]
     y[Y_W_ENG] = x[X_W_ENG]
     y[Y_GEAR] = x[X_GEAR]
+    y[Y_CLUTCH] = 1.0 if y[Y_W_DS] * gear_ratio(p, x[X_GEAR]) >= p[P_IDLE] / RPM_PER_RAD_S else 0.0
     return y
 
 
 @njit(cache=True)
-def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y):
-    """Advance the vehicle by dt_s. accel, brake in [0, 1]; gear_request 1..12."""
+def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb_Nm=0.0):
+    """Advance the vehicle by dt_s. accel, brake in [0, 1]; gear_request 1..12;
+    t_eb_Nm the engine brake's torque at the crankshaft (>= 0, braking)."""
     v = x[X_V]
     r = p[P_R]
     ia = p[P_IA]
@@ -167,6 +179,8 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y):
     t_full = engine_table(p, P_ENG_FULL, rpm)
     t_mot = engine_table(p, P_ENG_MOTOR, rpm)
     a = min(max(accel, 0.0), 1.0)
+    t_eb = 0.0
+    f_eb = 0.0
     if shifting:
         t_eng = 0.0
         f_eng = 0.0
@@ -177,13 +191,17 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y):
         eta = p[P_ETA_G] * p[P_ETA_A]
         f_eng = t_eng * i_tot / r * (eta if t_eng > 0.0 else 1.0 / eta)
         m_eff = m + p[P_JW] / (r * r) + p[P_JE] * (i_tot / r) ** 2
+        if t_eb_Nm > 0.0:
+            t_eb = t_eb_Nm
+            f_eb = t_eb * i_tot / r / eta
     direction = math.tanh(v / 0.05)
     f_grade = m * G * math.sin(grade_rad)
     f_roll = m * G * math.cos(grade_rad) * p[P_CRR] * direction
     f_aero = 0.5 * p[P_RHO_AIR] * p[P_CDA] * v * abs(v)
     f_ret = m_ret_ds_Nm * ia / r * direction
     f_brake = min(max(brake, 0.0), 1.0) * p[P_BRAKE_MAX] * direction
-    acc = (f_eng - f_grade - f_roll - f_aero - f_ret - f_brake) / m_eff
+    f_eb = f_eb * direction
+    acc = (f_eng - f_grade - f_roll - f_aero - f_ret - f_brake - f_eb) / m_eff
     v_new = v + acc * dt_s
     if v_new < 0.0:  # no rolling back: a holding brake at standstill
         v_new = 0.0
@@ -192,6 +210,8 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y):
     x[X_S] += 0.5 * (v + v_new) * dt_s
     x[X_W_ENG] = w_eng
     x[X_E_RET] += f_ret * v * dt_s
+    x[X_E_EB] += f_eb * v * dt_s
+    x[X_E_BRAKE] += f_brake * v * dt_s
 
     y[Y_V] = v_new
     y[Y_S] = x[X_S]
@@ -204,3 +224,6 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y):
     y[Y_ACC] = acc
     y[Y_F_RET] = f_ret
     y[Y_T_DS] = f_eng * r / ia
+    y[Y_T_EB] = t_eb
+    y[Y_F_EB] = f_eb
+    y[Y_CLUTCH] = 0.0 if (shifting or w_ds * ig < w_idle) else 1.0

@@ -13,6 +13,7 @@ applies commands, writes progress and collects the 100 Hz log.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -20,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..models import cooling, driver, ecu, retarder, vehicle
+from ..models import blending, cooling, driver, ecu, engine_brake, retarder, vehicle
 from ..models.jit import njit
 from ..models.parameter_set import ModelSet
 from ..models.parameter_set import load as load_params
@@ -39,10 +40,14 @@ C_LINEAR = 4
 C_BRAKE_EN = 5
 C_AMBIENT = 6
 C_GRADE_RAD = 7
-N_C = 8
+C_EB_DEMAND = 8  # direct engine-brake request [%]
+C_MAPPING = 9  # lever mapping: 0 daf, 1 thesis
+C_BREMSO_EB = 10  # Bremsomatic engine-brake stage enabled [0/1]
+N_C = 11
 COMMAND_INDEX = {
     "driver_speed_mps": C_DRIVER_MPS, "lever_pct": C_LEVER, "demand_pct": C_DEMAND,
     "bremsomatic_set_mps": C_SET_MPS, "controller_linear": C_LINEAR, "service_brake": C_BRAKE_EN,
+    "engine_brake_pct": C_EB_DEMAND,
 }
 
 # summing-node injection (thesis Fig. 6.6): w added to Ip, u = v + w
@@ -64,6 +69,9 @@ LOG_COLUMNS = (
     ("radiator_temp", "degC"), ("retarder_sensor_temp", "degC"), ("thermostat", "-"),
     ("fan_speed", "rpm"), ("heat_to_air", "kW"), ("lever", "%"), ("set_speed", "km/h"),
     ("driver_speed", "km/h"), ("driveshaft_speed", "rpm"),
+    ("retarder_lever", "%"), ("engine_brake_request", "-"), ("engine_brake_level", "-"),
+    ("engine_brake_torque", "Nm"), ("engine_brake_power", "kW"), ("engine_brake_active", "-"),
+    ("energy_retarder_wheel", "MJ"), ("energy_engine_brake_wheel", "MJ"), ("energy_service_brake", "MJ"),
 )
 L = {name: i for i, (name, _) in enumerate(LOG_COLUMNS)}
 N_LOG = len(LOG_COLUMNS)
@@ -82,7 +90,7 @@ def injection_at(inj, t):
 
 
 @njit(cache=True)
-def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u):
+def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
     log[row, 0] = t
     log[row, 1] = yv[vehicle.Y_V] * 3.6
     log[row, 2] = math.tan(cmd[C_GRADE_RAD]) * 100.0
@@ -115,13 +123,27 @@ def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u):
     log[row, 29] = cmd[C_SET_MPS] * 3.6
     log[row, 30] = cmd[C_DRIVER_MPS] * 3.6
     log[row, 31] = yv[vehicle.Y_W_DS] * RPM
+    log[row, 32] = yl[blending.Y_RET_PCT]
+    log[row, 33] = yl[blending.Y_EB_REQ]
+    log[row, 34] = yb[engine_brake.Y_LEVEL]
+    log[row, 35] = yv[vehicle.Y_T_EB]
+    log[row, 36] = yb[engine_brake.Y_POWER] * 1e-3
+    log[row, 37] = yb[engine_brake.Y_ACTIVE]
+    log[row, 38] = xv[vehicle.X_E_RET] * 1e-6
+    log[row, 39] = xv[vehicle.X_E_EB] * 1e-6
+    log[row, 40] = xv[vehicle.X_E_BRAKE] * 1e-6
 
 
 @njit(cache=True)
 def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
                xr, pr, yr, xv, pv, yv, xd, pd, yd, xe, pe, ye, xc, pc, yc,
-               log, log_every, log_row0, fast, fast_on, fast_row0):
+               log, log_every, log_row0, fast, fast_on, fast_row0,
+               xb, pb, yb, xl, pl, yl):
     """n fast steps from step k0 (Jacobi: each model sees the others' k-1 outputs).
+
+    The controller side runs blending (lever -> retarder demand + engine-brake
+    request) then the ECU; the vehicle side runs the engine brake on the
+    previous request, then the driver and the vehicle with its torque.
 
     Returns the number of log rows written. `fast` (if fast_on) receives u, v
     and vehicle speed at every step, for frequency-response analysis.
@@ -129,6 +151,7 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
     yr_prev = yr.copy()
     yv_prev = yv.copy()
     ye_prev = ye.copy()
+    yl_prev = yl.copy()
     rows = 0
     u = 0.0
     for i in range(n):
@@ -137,9 +160,12 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
         yr_prev[:] = yr
         yv_prev[:] = yv
         ye_prev[:] = ye
-        # ECU on the previous vehicle outputs and the latest sensor reading
+        yl_prev[:] = yl
+        # blending + ECU on the previous vehicle outputs and the latest sensor reading
+        blending.step(xl, pl, cmd[C_LEVER], cmd[C_MAPPING], cmd[C_EB_DEMAND], cmd[C_BREMSO_EB],
+                      cmd[C_SET_MPS], yv_prev[vehicle.Y_V], ye_prev[ecu.Y_M_CMD], ye_prev[ecu.Y_M_LIM], dt, yl)
         ecu.step(xe, pe, yv_prev[vehicle.Y_V], yv_prev[vehicle.Y_W_DS], yc[cooling.Y_NTC_OHM],
-                 cmd[C_LEVER], cmd[C_DEMAND], cmd[C_SET_MPS], cmd[C_LINEAR], dt, ye)
+                 yl[blending.Y_RET_PCT], cmd[C_DEMAND], cmd[C_SET_MPS], cmd[C_LINEAR], dt, ye)
         # retarder on the previous ECU command and driveshaft speed (summing node u = v + w)
         u = max(ye_prev[ecu.Y_IP] + injection_at(inj, t - dt), 0.0)
         retarder.step(xr, pr, u, ye_prev[ecu.Y_IB], air_bar, yv_prev[vehicle.Y_W_DS], dt, yr)
@@ -149,18 +175,23 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
             yv[vehicle.Y_V] = dyno_w / pv[vehicle.P_IA] * pv[vehicle.P_R]
             yv[vehicle.Y_W_ENG] = max(dyno_w, pv[vehicle.P_IDLE] / RPM)
             yv[vehicle.Y_GEAR] = vehicle.N_GEARS
+            engine_brake.step(xb, pb, 0.0, yv[vehicle.Y_W_ENG], 0.0, 0.0, dt, yb)
         else:
-            applied = 1.0 if (cmd[C_LEVER] > 0.0 or cmd[C_DEMAND] > 0.0) else 0.0
+            eb_req = yl_prev[blending.Y_EB_REQ]
+            engine_brake.step(xb, pb, eb_req, yv_prev[vehicle.Y_W_ENG], yv_prev[vehicle.Y_GEAR],
+                              yv_prev[vehicle.Y_CLUTCH], dt, yb)
+            applied = 1.0 if (cmd[C_LEVER] > 0.0 or cmd[C_DEMAND] > 0.0 or eb_req > 0.0) else 0.0
+            brake_gear = 1.0 if (eb_req > 0.0 or (cmd[C_BREMSO_EB] > 0.5 and cmd[C_SET_MPS] > 0.0)) else 0.0
             driver.step(xd, pd, pv, yv_prev[vehicle.Y_V], yv_prev[vehicle.Y_GEAR], cmd[C_DRIVER_MPS],
-                        applied, cmd[C_BRAKE_EN], dt, yd)
+                        applied, cmd[C_BRAKE_EN], dt, yd, brake_gear)
             vehicle.step(xv, pv, yd[driver.Y_ACCEL], yd[driver.Y_BRAKE], yd[driver.Y_GEAR_REQ],
-                         cmd[C_GRADE_RAD], yr_prev[retarder.Y_MR_DS], dt, yv)
+                         cmd[C_GRADE_RAD], yr_prev[retarder.Y_MR_DS], dt, yv, yb[engine_brake.Y_TORQUE])
         if fast_on:
             fast[fast_row0 + i, 0] = u
             fast[fast_row0 + i, 1] = ye_prev[ecu.Y_IP]
             fast[fast_row0 + i, 2] = yv[vehicle.Y_V]
         if (k + 1) % log_every == 0:
-            _log_row(log, log_row0 + rows, t, cmd, yv, yd, ye, yr, yc, u)
+            _log_row(log, log_row0 + rows, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv)
             rows += 1
     return rows
 
@@ -189,6 +220,12 @@ class Result:
     energy_into_coolant_J: float
     energy_stored_hx_J: float
     nan_detected: bool
+    energy_engine_brake_J: float = 0.0  # absorbed at the crankshaft
+    energy_engine_brake_exhaust_J: float = 0.0
+    energy_engine_brake_coolant_J: float = 0.0  # received by the cooling model
+    energy_engine_brake_wheel_J: float = 0.0  # work of its force at the wheels
+    driveline_efficiency: float = 1.0
+    engine_max_rpm: float = 0.0
     fast: np.ndarray | None = None  # columns u [A], v [A], speed [m/s] at 1 kHz
     summary: dict = field(default_factory=dict)
 
@@ -204,9 +241,7 @@ def effective_params(scenario: Scenario, params: ModelSet | None = None) -> Mode
     """The parameter set with the scenario's overrides (vehicle mass)."""
     ps = params or load_params()
     if scenario.mass_kg is not None:
-        ps = ModelSet(retarder=ps.retarder, cooling=ps.cooling,
-                      vehicle=replace(ps.vehicle, "scenario.vehicle", mass_kg=scenario.mass_kg),
-                      driver=ps.driver, ecu=ps.ecu, air_pressure_bar=ps.air_pressure_bar)
+        ps = dataclasses.replace(ps, vehicle=replace(ps.vehicle, "scenario.vehicle", mass_kg=scenario.mass_kg))
     return ps
 
 
@@ -247,6 +282,7 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     ps = effective_params(scenario, params)
     vec = ps.vectors()
     pr, pc, pv, pd, pe = vec["retarder"], vec["cooling"], vec["vehicle"], vec["driver"], vec["ecu"]
+    pb, pl = vec["engine_brake"], vec["blending"]
     dt = FAST_DT_S
     if log_hz <= 0 or (1000.0 / log_hz) != int(1000.0 / log_hz) or log_hz > 1000.0:
         raise ValueError(f"log_hz = {log_hz}: must divide 1000 (e.g. 1000, 100, 50, 10)")
@@ -265,12 +301,18 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     yd = np.zeros(driver.N_Y)
     xe = ecu.make_state()
     ye = np.zeros(ecu.N_Y)
+    xb = engine_brake.make_state()
+    yb = np.zeros(engine_brake.N_Y)
+    xl = blending.make_state()
+    yl = np.zeros(blending.N_Y)
     inj = injection.vector() if injection else np.zeros(N_I)
 
     log = np.zeros((n_steps // log_every + 1, N_LOG))
     fast = np.zeros((n_steps, 3)) if record_fast else np.zeros((1, 3))
     cmd = np.zeros(N_C)
     cmd[C_AMBIENT] = scenario.ambient_degC
+    cmd[C_MAPPING] = blending.MAPPING_THESIS if scenario.lever_mapping == "thesis" else blending.MAPPING_DAF
+    cmd[C_BREMSO_EB] = 1.0 if scenario.bremsomatic_engine_brake else 0.0
 
     def apply_slow(t_s: float):
         state = command_state_at(scenario, t_s)
@@ -283,17 +325,21 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     t_wall = time.perf_counter()
     rows = 0
     e_last = 0.0
+    eb_last = 0.0
     for n in range(n_periods):
         apply_slow(n * SLOW_DT_S)
         k0 = n * STEPS_PER_SLOW
         rows += run_period(k0, STEPS_PER_SLOW, dt, cmd, inj, dyno_w, ps.air_pressure_bar,
                            xr, pr, yr, xv, pv, yv, xd, pd, yd, xe, pe, ye, xc, pc, yc,
-                           log, log_every, rows, fast, record_fast, k0)
+                           log, log_every, rows, fast, record_fast, k0, xb, pb, yb, xl, pl, yl)
         e_now = xr[retarder.X_ENERGY]
         p_mean = (e_now - e_last) / SLOW_DT_S
         e_last = e_now
+        eb_now = xb[engine_brake.X_E_COOL]
+        p_eb_cool = (eb_now - eb_last) / SLOW_DT_S
+        eb_last = eb_now
         cooling.step(xc, pc, p_mean, yv[vehicle.Y_W_ENG], yv[vehicle.Y_P_ENG], yv[vehicle.Y_LOAD],
-                     yv[vehicle.Y_V], cmd[C_AMBIENT], SLOW_DT_S, yc)
+                     yv[vehicle.Y_V], cmd[C_AMBIENT], SLOW_DT_S, yc, p_eb_cool)
         if n % 50 == 0:
             bar.update((n + 1) * SLOW_DT_S)
     bar.done(scenario.duration_s)
@@ -308,6 +354,12 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
         energy_into_coolant_J=float(xc[cooling.X_E_COOL]),
         energy_stored_hx_J=cooling.stored_hx_energy_J(xc, pc),
         nan_detected=nan, fast=fast if record_fast else None,
+        energy_engine_brake_J=float(xb[engine_brake.X_E]),
+        energy_engine_brake_exhaust_J=float(xb[engine_brake.X_E_EXH]),
+        energy_engine_brake_coolant_J=float(xc[cooling.X_E_EB_IN]),
+        energy_engine_brake_wheel_J=float(xv[vehicle.X_E_EB]),
+        driveline_efficiency=float(ps.vehicle.gearbox_efficiency * ps.vehicle.axle_efficiency),
+        engine_max_rpm=float(ps.vehicle.engine_max_rpm),
     )
     if summary:
         from .summary import summarize

@@ -64,6 +64,19 @@ class Expect:
     equals: Any = None
 
 
+DEFAULT_MAX_SPEED_KMH = 100.0
+LEVER_MAPPINGS = ("daf", "thesis")
+
+
+@dataclass(frozen=True)
+class R13Test:
+    """UN ECE R13 Type II-A judgement (doc/r13.md): speed held by the endurance brakes."""
+    target_speed_kmh: float = 30.0
+    tolerance_kmh: float = 5.0
+    distance_m: float = 6000.0
+    start_distance_m: float = 0.0
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str
@@ -79,6 +92,10 @@ class Scenario:
     expect: tuple
     source: str = ""
     raw: dict = field(default_factory=dict, compare=False, repr=False)
+    lever_mapping: str = "daf"  # daf | thesis (models/blending.py)
+    bremsomatic_engine_brake: bool = False
+    max_speed_kmh: float = DEFAULT_MAX_SPEED_KMH  # vehicle speed envelope for `overspeed`
+    r13: R13Test | None = None
 
 
 # user key -> (internal key, kind, lo, hi, unit)
@@ -89,6 +106,7 @@ COMMAND_KEYS = {
     "bremsomatic_kmh": ("bremsomatic_set_mps", "kmh_or_off", 0.0, 130.0, "km/h (0 or null: off)"),
     "controller": ("controller_linear", "controller", None, None, "nonlinear | linear"),
     "service_brake": ("service_brake", "bool", None, None, "true | false"),
+    "engine_brake_pct": ("engine_brake_pct", "float", 0.0, 100.0, "% (a direct engine-brake request)"),
 }
 LEVER_STAGES = (0.0, 33.0, 66.0, 100.0)
 DEFAULT_COMMAND_STATE = {
@@ -98,6 +116,7 @@ DEFAULT_COMMAND_STATE = {
     "bremsomatic_set_mps": 0.0,
     "controller_linear": 0.0,
     "service_brake": 0.0,
+    "engine_brake_pct": 0.0,
 }
 EXPECT_KEYS = {
     "scenario", "sim_time_s", "max_speed_kmh", "mean_speed_kmh", "min_speed_kmh",
@@ -105,6 +124,8 @@ EXPECT_KEYS = {
     "energy_into_coolant_J", "energy_balance_rel_error", "speed_oscillation_pp_kmh",
     "speed_oscillation_period_s", "nan_detected", "max_torque_ds_Nm", "final_speed_kmh",
     "braking_count", "full_torque_first_s", "full_torque_second_s",
+    "max_engine_speed_rpm", "overspeed_detected", "energy_engine_brake_J",
+    "energy_engine_brake_balance_rel_error", "r13_passed",
 }
 
 
@@ -223,7 +244,39 @@ def _expect(entry, i: int) -> Expect:
 
 
 TOP_KEYS = {"name", "description", "duration_s", "vehicle", "ambient", "initial", "road", "dyno",
-            "commands", "expect"}
+            "commands", "expect", "brakes", "limits", "r13"}
+
+
+def _brakes(value) -> tuple[str, bool]:
+    brakes = _mapping(value or {}, "brakes", {"lever_mapping", "bremsomatic_engine_brake"})
+    mapping = brakes.get("lever_mapping", "daf")
+    if mapping not in LEVER_MAPPINGS:
+        raise ScenarioError(f"brakes.lever_mapping = {mapping!r}: valid: daf, thesis")
+    eb = brakes.get("bremsomatic_engine_brake", False)
+    if not isinstance(eb, bool):
+        raise ScenarioError(f"brakes.bremsomatic_engine_brake = {eb!r}: valid: true, false")
+    return mapping, eb
+
+
+def _limits(value) -> float:
+    limits = _mapping(value or {}, "limits", {"max_speed_kmh"})
+    return _num(limits.get("max_speed_kmh", DEFAULT_MAX_SPEED_KMH), "limits.max_speed_kmh", 5.0, 200.0, "km/h")
+
+
+def _r13(value) -> R13Test | None:
+    if value is None:
+        return None
+    r = _mapping(value, "r13", {"test", "target_speed_kmh", "tolerance_kmh", "distance_m", "start_distance_m"},
+                 {"test"})
+    if r["test"] != "type_II_A":
+        raise ScenarioError(f"r13.test = {r['test']!r}: valid: type_II_A")
+    d = R13Test()
+    return R13Test(
+        target_speed_kmh=_num(r.get("target_speed_kmh", d.target_speed_kmh), "r13.target_speed_kmh", 5.0, 130.0, "km/h"),
+        tolerance_kmh=_num(r.get("tolerance_kmh", d.tolerance_kmh), "r13.tolerance_kmh", 0.0, 50.0, "km/h"),
+        distance_m=_num(r.get("distance_m", d.distance_m), "r13.distance_m", 1.0, 1e6, "m"),
+        start_distance_m=_num(r.get("start_distance_m", d.start_distance_m), "r13.start_distance_m", 0.0, 1e6, "m"),
+    )
 
 
 def parse(doc: Any, source: str = "<scenario>") -> Scenario:
@@ -255,12 +308,15 @@ def parse(doc: Any, source: str = "<scenario>") -> Scenario:
     if not isinstance(exp, list):
         raise ScenarioError("expect: expected a list of {key, min/max/equals}")
     expect = tuple(_expect(e, i) for i, e in enumerate(exp))
+    mapping, bremso_eb = _brakes(doc.get("brakes"))
     desc = doc.get("description", "")
     if not isinstance(desc, str):
         raise ScenarioError("description: expected a string")
     return Scenario(name=name, duration_s=duration, description=desc, mass_kg=mass, ambient_degC=t_amb,
                     initial_speed_mps=v0, initial_coolant_degC=t0, road=_road(doc["road"]),
-                    dyno_rpm=dyno_rpm, commands=commands, expect=expect, source=source, raw=doc)
+                    dyno_rpm=dyno_rpm, commands=commands, expect=expect, source=source, raw=doc,
+                    lever_mapping=mapping, bremsomatic_engine_brake=bremso_eb,
+                    max_speed_kmh=_limits(doc.get("limits")), r13=_r13(doc.get("r13")))
 
 
 def load(name_or_path: str | Path) -> Scenario:

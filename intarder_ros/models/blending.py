@@ -1,0 +1,101 @@
+"""Endurance-brake blending: lever stage -> retarder demand + engine-brake request,
+and the engine brake as a further Bremsomatic stage.
+
+Lever positions are 0 / 33 / 66 / 100 % (OFF and three stages, as the
+scenario's `lever_pct`). Two mappings (scenario `brakes.lever_mapping`):
+- `daf` (default): DAF's blended stalk, OFF, A about 40 %, B about 80 %,
+  C 100 % with the engine brake also on (PARAMETER_FACTS 1, DAF CF manual);
+- `thesis`: the thesis's retarder-only lever 0/33/66/100 % (thesis 6.1,
+  Fig. 6.1), no engine brake, so the thesis figures reproduce.
+A direct engine-brake request (`engine_brake_pct`, or TSC1 to SA 0x0F on the
+bus) adds to the lever's: the larger one wins.
+
+Bremsomatic engine-brake stage (scenario `brakes.bremsomatic_engine_brake`,
+off by default): while the speed is more than `bremso_eb_on_mps` above the
+set speed and the retarder already gives all the ECU allows (its torque
+command at its limit: maximum power or temperature cutback), the engine-
+brake request ramps up at `bremso_eb_ramp_per_s`; below the set speed it
+ramps down at the same rate; otherwise it holds. The retarder stays the
+first stage; the engine brake only fills what it cannot give.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .jit import njit
+from .params import index, param
+
+N_STAGES = 4
+MAPPING_DAF = 0.0
+MAPPING_THESIS = 1.0
+
+
+@dataclass(frozen=True)
+class BlendingParams:
+    daf_retarder_pct: tuple = param("%", 0.0, 100.0, "DAF stalk OFF, A about 40 %, B about 80 %, C 100 % (PARAMETER_FACTS 1, driver lever stages, H)", length=N_STAGES)
+    daf_engine_brake: tuple = param("-", 0.0, 1.0, "DAF stalk: engine brake also active in C (PARAMETER_FACTS 1, driver lever stages, H)", length=N_STAGES)
+    thesis_retarder_pct: tuple = param("%", 0.0, 100.0, "thesis lever 0/33/66/100 % constant torque demand (thesis 6.1, Fig. 2.9)", length=N_STAGES)
+    thesis_engine_brake: tuple = param("-", 0.0, 1.0, "thesis: no engine brake in the model (thesis 5.2)", length=N_STAGES)
+    bremso_eb_on_mps: float = param("m/s", 0.0, 10.0, "assumed: the engine brake joins at about 1 km/h over the set speed, above the EST42 limit cycle (thesis Fig. 6.3)")
+    bremso_eb_ramp_per_s: float = param("1/s", 0.01, 100.0, "assumed: full engine brake within 5 s, slower than the retarder's fill so the two do not fight")
+    bremso_eb_saturated: float = param("-", 0.5, 1.0, "assumed: retarder counts as saturated at 98 % of its torque limit")
+
+
+P = index(BlendingParams)
+P_DAF_RET = P["daf_retarder_pct"]
+P_DAF_EB = P["daf_engine_brake"]
+P_TH_RET = P["thesis_retarder_pct"]
+P_TH_EB = P["thesis_engine_brake"]
+P_ON = P["bremso_eb_on_mps"]
+P_RAMP = P["bremso_eb_ramp_per_s"]
+P_SAT = P["bremso_eb_saturated"]
+
+X_BREMSO_EB = 0  # Bremsomatic engine-brake stage [0..1]
+N_X = 1
+
+Y_RET_PCT = 0  # retarder lever demand to the ECU [%]
+Y_EB_REQ = 1  # engine-brake request [0..1]
+Y_BREMSO_EB = 2  # of which the Bremsomatic stage [0..1]
+N_Y = 3
+OUTPUT_NAMES = ("retarder_lever_pct", "engine_brake_request", "bremsomatic_engine_brake")
+
+
+def make_state() -> np.ndarray:
+    return np.zeros(N_X)
+
+
+@njit(cache=True)
+def stage_of(lever_pct):
+    """Lever position 0/33/66/100 % -> stage 0..3."""
+    s = int(lever_pct / 33.0 + 0.01)
+    return min(max(s, 0), N_STAGES - 1)
+
+
+@njit(cache=True)
+def step(x, p, lever_pct, mapping, eb_demand_pct, bremso_eb_on, set_mps, v_mps, m_cmd_Nm, m_lim_Nm, dt_s, y):
+    """One tick. mapping 0 = daf, 1 = thesis; eb_demand_pct a direct request [%]."""
+    s = stage_of(lever_pct)
+    if lever_pct <= 0.0:
+        ret = 0.0
+        eb = 0.0
+    elif mapping > 0.5:
+        ret = p[P_TH_RET + s]
+        eb = p[P_TH_EB + s]
+    else:
+        ret = p[P_DAF_RET + s]
+        eb = p[P_DAF_EB + s]
+    if bremso_eb_on > 0.5 and set_mps > 0.0 and lever_pct <= 0.0:
+        e = v_mps - set_mps
+        saturated = m_lim_Nm > 0.0 and m_cmd_Nm >= p[P_SAT] * m_lim_Nm
+        if e > p[P_ON] and (saturated or m_lim_Nm <= 0.0):
+            x[X_BREMSO_EB] = min(x[X_BREMSO_EB] + p[P_RAMP] * dt_s, 1.0)
+        elif e < 0.0:
+            x[X_BREMSO_EB] = max(x[X_BREMSO_EB] - p[P_RAMP] * dt_s, 0.0)
+    else:
+        x[X_BREMSO_EB] = 0.0
+    eb = max(eb, min(max(eb_demand_pct * 0.01, 0.0), 1.0), x[X_BREMSO_EB])
+    y[Y_RET_PCT] = ret
+    y[Y_EB_REQ] = eb
+    y[Y_BREMSO_EB] = x[X_BREMSO_EB]

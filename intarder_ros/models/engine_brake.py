@@ -1,0 +1,151 @@
+"""Engine brake: exhaust brake plus compression-release brake of the PACCAR
+MX-13 class (the thesis names it as left out of its model, 5.2).
+
+Braking torque at the crankshaft, on top of the engine's own motoring
+friction (vehicle.py, fuel cut):
+
+    T_eb = level * (T_exhaust(n) + T_compression(n))   if active, else 0
+    active = gear engaged and clutch closed and n >= min_engine_rpm
+
+- Tables against engine speed n (piecewise linear, clamped), shaped so that
+  T_eb + |T_motoring| reaches the MX-13's 360 kW maximum (PARAMETER_FACTS 2)
+  at `max_braking_rpm`.
+- Response: a switching request (0 -> > 0 or back) reaches the brake after
+  the valve dead time `valve_delay_s` (solenoid, oil pressure at the rocker
+  actuators, air cylinder of the exhaust flap); level changes while it is on
+  pass at once. `level` follows the command as a first-order lag,
+  `build_up_tau_s` rising (exhaust back pressure, cylinder charge) and
+  `release_tau_s` falling. The request is a fraction [0..1] (continuous;
+  the real brake switches cylinder groups).
+- Heat: the absorbed power T_eb * w_eng leaves as hot compressed air with
+  the exhaust, a share `coolant_heat_share` through the cylinder walls into
+  the engine coolant (cooling.py, the `p_eb_coolant_W` input).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .jit import njit
+from .params import index, param
+
+N_TABLE = 8
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+
+_CURVE = ("assumed shape (rises with speed: air mass per cycle and cylinder pressure grow); "
+          "scaled so that exhaust + compression + motoring friction give the MX-13's 360 kW maximum "
+          "(PARAMETER_FACTS 2, engine brake row, H) at 2,300 rpm")
+
+
+@dataclass(frozen=True)
+class EngineBrakeParams:
+    speed_table_rpm: tuple = param("rpm", 0.0, 4000.0, "assumed: table speeds from near idle to above the 2,300 rpm no-load speed (DAF XE, PARAMETER_FACTS 2, H)", length=N_TABLE)
+    exhaust_torque_Nm: tuple = param("Nm", 0.0, 3000.0, "exhaust flap (back pressure) part: " + _CURVE, length=N_TABLE)
+    compression_torque_Nm: tuple = param("Nm", 0.0, 5000.0, "compression-release part: " + _CURVE, length=N_TABLE)
+    valve_delay_s: float = param("s", 0.0, 2.0, "assumed, because n/f: solenoid + oil pressure at the rocker actuators and exhaust flap cylinder, about 0.15 s")
+    build_up_tau_s: float = param("s", 0.01, 5.0, "assumed, because n/f: exhaust back pressure and cylinder charge build up within about 1 s (like the Intarder's 'within one second', PARAMETER_FACTS 1)")
+    release_tau_s: float = param("s", 0.01, 5.0, "assumed: release is faster than build-up (flap and valves open, no fill)")
+    min_engine_rpm: float = param("rpm", 0.0, 2000.0, "assumed, because n/f: the engine brake is cut off near idle (525-575 rpm, PARAMETER_FACTS 2) so the engine cannot stall; 900 rpm")
+    max_braking_rpm: float = param("rpm", 1000.0, 3500.0, "speed of the 360 kW maximum in this curve (assumed 2,300 rpm = DAF XE no-load speed, PARAMETER_FACTS 2); the gearbox holds a gear below it while the engine brake is on")
+    coolant_heat_share: float = param("-", 0.0, 1.0, "assumed, because n/f: most compression-release work leaves with the exhaust air; the DAF brochure's 'independent of engine temperature' (PARAMETER_FACTS 2, H) fits a small coolant share, 10 %")
+    reference_torque_Nm: float = param("Nm", 100.0, 10000.0, "100 % of the engine retarder's ERC1 torque (RC SPN 556): the curve's maximum 1,180 Nm at 2,300 rpm, rounded up (derived)")
+
+
+P = index(EngineBrakeParams)
+P_N = P["speed_table_rpm"]
+P_T_EXH = P["exhaust_torque_Nm"]
+P_T_CMP = P["compression_torque_Nm"]
+P_DELAY = P["valve_delay_s"]
+P_TAU_UP = P["build_up_tau_s"]
+P_TAU_DOWN = P["release_tau_s"]
+P_MIN_RPM = P["min_engine_rpm"]
+P_MAX_RPM = P["max_braking_rpm"]
+P_COOL = P["coolant_heat_share"]
+P_MREF = P["reference_torque_Nm"]
+
+X_PENDING = 0  # latest request [0..1]
+X_TIMER = 1  # time since the request last switched on/off [s]
+X_CMD = 2  # request after the valve delay [0..1]
+X_LEVEL = 3  # lagged level [0..1]
+X_E = 4  # absorbed work at the crankshaft [J]
+X_E_EXH = 5  # heat to the exhaust [J]
+X_E_COOL = 6  # heat to the coolant [J]
+N_X = 7
+
+Y_TORQUE = 0  # braking torque at the crankshaft [Nm] (positive = braking)
+Y_POWER = 1  # absorbed power [W]
+Y_LEVEL = 2  # level [0..1]
+Y_REQUEST = 3  # request [0..1]
+Y_ACTIVE = 4  # conditions met [0/1]
+Y_AVAILABLE = 5  # full-level torque at the present speed [Nm] (0 when not active)
+Y_HEAT_EXH = 6  # heat to exhaust [W]
+Y_HEAT_COOL = 7  # heat to coolant [W]
+Y_E = 8  # absorbed work [J]
+Y_E_COOL = 9  # heat to coolant [J]
+N_Y = 10
+OUTPUT_NAMES = (
+    "torque_Nm", "power_W", "level", "request", "active", "available_torque_Nm",
+    "heat_to_exhaust_W", "heat_to_coolant_W", "energy_J", "energy_to_coolant_J",
+)
+
+
+def make_state() -> np.ndarray:
+    x = np.zeros(N_X)
+    x[X_TIMER] = 1e9
+    return x
+
+
+@njit(cache=True)
+def table(p, col, rpm):
+    """Torque table lookup at rpm (clamped)."""
+    if rpm <= p[P_N]:
+        return p[col]
+    for i in range(1, N_TABLE):
+        if rpm <= p[P_N + i]:
+            f = (rpm - p[P_N + i - 1]) / (p[P_N + i] - p[P_N + i - 1])
+            return p[col + i - 1] + f * (p[col + i] - p[col + i - 1])
+    return p[col + N_TABLE - 1]
+
+
+@njit(cache=True)
+def full_torque(p, rpm):
+    """Exhaust + compression-release torque at full level [Nm]."""
+    return table(p, P_T_EXH, rpm) + table(p, P_T_CMP, rpm)
+
+
+@njit(cache=True)
+def step(x, p, request, w_eng_rad_s, gear, clutch_closed, dt_s, y):
+    """Advance by dt_s. request [0..1]; gear 0 = neutral or shifting; clutch_closed 0/1."""
+    req = min(max(request, 0.0), 1.0)
+    if (req > 0.0) != (x[X_PENDING] > 0.0):
+        x[X_TIMER] = 0.0  # switching on or off: the valves need their dead time
+    x[X_PENDING] = req
+    x[X_TIMER] += dt_s
+    if x[X_TIMER] >= p[P_DELAY] - 1e-12:
+        x[X_CMD] = req
+    elif x[X_CMD] > 0.0 and req > 0.0:
+        x[X_CMD] = req  # on, level change: no switching delay
+    rpm = abs(w_eng_rad_s) * RPM_PER_RAD_S
+    active = gear >= 1.0 and clutch_closed > 0.5 and rpm >= p[P_MIN_RPM]
+    target = x[X_CMD] if active else 0.0
+    tau = p[P_TAU_UP] if target > x[X_LEVEL] else p[P_TAU_DOWN]
+    x[X_LEVEL] += (target - x[X_LEVEL]) * (1.0 - math.exp(-dt_s / tau))
+    avail = full_torque(p, rpm) if active else 0.0
+    t_eb = x[X_LEVEL] * avail
+    power = t_eb * abs(w_eng_rad_s)
+    q_cool = p[P_COOL] * power
+    x[X_E] += power * dt_s
+    x[X_E_COOL] += q_cool * dt_s
+    x[X_E_EXH] += (power - q_cool) * dt_s
+    y[Y_TORQUE] = t_eb
+    y[Y_POWER] = power
+    y[Y_LEVEL] = x[X_LEVEL]
+    y[Y_REQUEST] = req
+    y[Y_ACTIVE] = 1.0 if active else 0.0
+    y[Y_AVAILABLE] = avail
+    y[Y_HEAT_EXH] = power - q_cool
+    y[Y_HEAT_COOL] = q_cool
+    y[Y_E] = x[X_E]
+    y[Y_E_COOL] = x[X_E_COOL]
