@@ -28,5 +28,5 @@ bremsomatic_controller:
       thesis_retarder_pct: [0.0, 33.0, 66.0, 100.0]
       thesis_engine_brake: [0.0, 0.0, 0.0, 0.0]
       bremso_eb_on_mps: 0.3
-      bremso_eb_ramp_per_s: 0.2
+      bremso_eb_ramp_per_s: 0.5
       bremso_eb_saturated: 0.98

@@ -39,7 +39,7 @@ class BlendingParams:
     thesis_retarder_pct: tuple = param("%", 0.0, 100.0, "thesis lever 0/33/66/100 % constant torque demand (thesis 6.1, Fig. 2.9)", length=N_STAGES)
     thesis_engine_brake: tuple = param("-", 0.0, 1.0, "thesis: no engine brake in the model (thesis 5.2)", length=N_STAGES)
     bremso_eb_on_mps: float = param("m/s", 0.0, 10.0, "assumed: the engine brake joins at about 1 km/h over the set speed, above the EST42 limit cycle (thesis Fig. 6.3)")
-    bremso_eb_ramp_per_s: float = param("1/s", 0.01, 100.0, "assumed: full engine brake within 5 s, slower than the retarder's fill so the two do not fight")
+    bremso_eb_ramp_per_s: float = param("1/s", 0.01, 100.0, "assumed: full engine brake within 2 s, slower than the retarder's fill (about 1 s) so the two do not fight")
     bremso_eb_saturated: float = param("-", 0.5, 1.0, "assumed: retarder counts as saturated at 98 % of its torque limit")
 
 

@@ -33,6 +33,14 @@ def cmd_sim(args) -> int:
           f"cutback at {s['cutback_first_s']} s")
     for f in files:
         print(f"  wrote {f}")
+    if s.get("overspeed"):
+        from .summary import overspeed_message
+
+        print(f"  WARNING: {overspeed_message(sc.name, s['overspeed'])}", file=sys.stderr)
+    if s.get("r13"):
+        r = s["r13"]
+        verdict = "PASS" if r["passed"] else "FAIL"
+        print(f"  R13 Type II-A: {verdict} ({r['reason']})")
     failed = [e for e in s["expect"] if not e["passed"]]
     for e in failed:
         print(f"  EXPECT FAILED: {e}", file=sys.stderr)

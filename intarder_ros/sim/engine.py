@@ -296,6 +296,11 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     yc = cooling.initial_outputs(pc, scenario.initial_coolant_degC)
     dyno_w = (scenario.dyno_rpm / RPM) if scenario.dyno_rpm else 0.0
     xv = vehicle.make_state(pv, initial_speed_mps(scenario, pv))
+    if scenario.bremsomatic_engine_brake and not dyno_w:
+        # armed for the engine brake from the start: the gearbox is already in its brake gear
+        w_ds0 = xv[vehicle.X_V] / pv[vehicle.P_R] * pv[vehicle.P_IA]
+        xv[vehicle.X_GEAR] = driver.brake_gear_for(pd, pv, w_ds0, ps.driver.engine_brake_gear_rpm, vehicle.N_GEARS)
+        xv[vehicle.X_W_ENG] = max(w_ds0 * vehicle.gear_ratio(pv, xv[vehicle.X_GEAR]), pv[vehicle.P_IDLE] / RPM)
     yv = vehicle.initial_outputs(pv, xv)
     xd = driver.make_state(int(xv[vehicle.X_GEAR]))
     yd = np.zeros(driver.N_Y)
@@ -362,7 +367,8 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
         engine_max_rpm=float(ps.vehicle.engine_max_rpm),
     )
     if summary:
-        from .summary import summarize
+        from .summary import summarize, warn_overspeed
 
         res.summary = summarize(res)
+        warn_overspeed(res.summary)
     return res

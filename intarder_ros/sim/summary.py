@@ -6,6 +6,7 @@ Shared by `intarder sim` (engine result) and the node graph's test harness
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 
 import numpy as np
@@ -107,6 +108,109 @@ def figures(sig: Mapping[str, np.ndarray], energy_retarder_J: float, energy_into
     return {k: ([_clean(x) for x in val] if isinstance(val, list) else _clean(val)) for k, val in out.items()}
 
 
+class OverspeedWarning(UserWarning):
+    """A run left the envelope: engine above its maximum speed or vehicle above the limit."""
+
+
+def _excursion(t: np.ndarray, x: np.ndarray, limit: float) -> dict | None:
+    """When and how far x exceeded limit: first time, total time above, maximum, excess."""
+    above = x > limit
+    if not above.any():
+        return None
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    i = int(np.argmax(above))
+    return {"first_s": float(t[i]), "duration_s": round(float(above.sum() * dt), 6), "max": float(np.max(x)),
+            "limit": float(limit), "excess": float(np.max(x) - limit)}
+
+
+def overspeed(sig: Mapping[str, np.ndarray], engine_max_rpm: float, max_speed_kmh: float) -> dict | None:
+    """`overspeed`: None inside the envelope, else the engine and/or vehicle excursion."""
+    t = np.asarray(sig["t"])
+    eng = _excursion(t, np.asarray(sig["engine_speed"]), engine_max_rpm) if engine_max_rpm > 0 else None
+    veh = _excursion(t, np.asarray(sig["speed"]), max_speed_kmh)
+    if eng is None and veh is None:
+        return None
+    out = {}
+    if eng is not None:
+        out["engine"] = {"first_s": eng["first_s"], "duration_s": eng["duration_s"], "max_rpm": eng["max"],
+                         "limit_rpm": eng["limit"], "over_rpm": eng["excess"]}
+    if veh is not None:
+        out["vehicle"] = {"first_s": veh["first_s"], "duration_s": veh["duration_s"], "max_kmh": veh["max"],
+                          "limit_kmh": veh["limit"], "over_kmh": veh["excess"]}
+    return out
+
+
+def overspeed_message(name: str, ov: dict) -> str:
+    parts = []
+    if "engine" in ov:
+        e = ov["engine"]
+        parts.append(f"engine {e['max_rpm']:.0f} rpm, {e['over_rpm']:.0f} rpm above its {e['limit_rpm']:.0f} rpm "
+                     f"maximum (from t = {e['first_s']:.1f} s, {e['duration_s']:.1f} s in all)")
+    if "vehicle" in ov:
+        v = ov["vehicle"]
+        parts.append(f"vehicle {v['max_kmh']:.1f} km/h, {v['over_kmh']:.1f} km/h above the {v['limit_kmh']:.0f} km/h "
+                     f"limit (from t = {v['first_s']:.1f} s, {v['duration_s']:.1f} s in all)")
+    return f"{name}: the run left the envelope: " + "; ".join(parts)
+
+
+def warn_overspeed(summary: dict) -> None:
+    """Warn (OverspeedWarning) when a summary reports `overspeed`."""
+    ov = summary.get("overspeed")
+    if ov:
+        warnings.warn(overspeed_message(str(summary.get("scenario")), ov), OverspeedWarning, stacklevel=3)
+
+
+def r13_type_2a(sig: Mapping[str, np.ndarray], test) -> dict:
+    """UN ECE R13 Type II-A judgement over the test distance (doc/r13.md).
+
+    Pass: the vehicle covered the whole distance, the service brake did no
+    work there, and the speed stayed within target +/- tolerance (mean) and
+    never rose above target + tolerance: the endurance brakes alone held it.
+    """
+    t = np.asarray(sig["t"])
+    s = np.asarray(sig["distance"])
+    v = np.asarray(sig["speed"])
+    a, b = test.start_distance_m, test.start_distance_m + test.distance_m
+    win = (s >= a) & (s <= b)
+    covered = float(min(s[-1], b) - a) if len(s) and s[-1] > a else 0.0
+    out = {"test": "type_II_A", "target_speed_kmh": test.target_speed_kmh, "tolerance_kmh": test.tolerance_kmh,
+           "distance_m": test.distance_m, "start_distance_m": a, "distance_covered_m": covered}
+    if not win.any():
+        out.update(passed=False, reason="the test distance was not reached")
+        return out
+    idx = np.flatnonzero(win)
+    i0, i1 = int(idx[0]), int(idx[-1])
+
+    def delta(name):
+        x = np.asarray(sig[name]) if name in sig else np.zeros_like(t)
+        return float((x[i1] - x[i0]) * 1e6)
+
+    vw = v[win]
+    out["mean_speed_kmh"] = float(np.mean(vw))
+    out["max_speed_kmh"] = float(np.max(vw))
+    out["min_speed_kmh"] = float(np.min(vw))
+    out["duration_s"] = float(t[i1] - t[i0])
+    out["energy_retarder_J"] = delta("energy_retarder_wheel")
+    out["energy_engine_brake_J"] = delta("energy_engine_brake_wheel")
+    out["energy_service_brake_J"] = delta("energy_service_brake")
+    out["max_retarder_outlet_temp_degC"] = float(np.max(np.asarray(sig["retarder_outlet_temp"])[win]))
+    out["max_engine_outlet_temp_degC"] = float(np.max(np.asarray(sig["engine_outlet_temp"])[win]))
+    reasons = []
+    if covered < test.distance_m - 1.0:
+        reasons.append(f"covered {covered:.0f} m of {test.distance_m:.0f} m")
+    if out["energy_service_brake_J"] > 0.0:
+        reasons.append("the service brake was used")
+    hi = test.target_speed_kmh + test.tolerance_kmh
+    lo = test.target_speed_kmh - test.tolerance_kmh
+    if out["max_speed_kmh"] > hi:
+        reasons.append(f"speed rose to {out['max_speed_kmh']:.1f} km/h, above {hi:.1f} km/h")
+    if not lo <= out["mean_speed_kmh"] <= hi:
+        reasons.append(f"mean speed {out['mean_speed_kmh']:.1f} km/h outside {lo:.1f} .. {hi:.1f} km/h")
+    out["passed"] = not reasons
+    out["reason"] = "; ".join(reasons) if reasons else "speed held by the endurance brakes over the distance"
+    return out
+
+
 def check_expect(expect, summary: dict) -> list[dict]:
     """Evaluate a scenario's expect list against summary figures."""
     results = []
@@ -143,5 +247,33 @@ def summarize(res) -> dict:
     }
     out.update(figures(res.signals, res.energy_retarder_J, res.energy_into_coolant_J,
                        res.energy_stored_hx_J, res.nan_detected))
+    out.update(endurance_figures(res))
     out["expect"] = check_expect(sc.expect, out)
+    return out
+
+
+def endurance_figures(res) -> dict:
+    """Engine brake energies and balance, envelope (`overspeed`), R13 verdict (engine Result)."""
+    sc, sig = res.scenario, res.signals
+    out: dict = {}
+    out["max_engine_speed_rpm"] = float(np.max(sig["engine_speed"])) if len(sig["t"]) else None
+    # the dyno holds the shaft: the vehicle is not simulated, its envelope not judged
+    ov = None if sc.dyno_rpm else overspeed(sig, res.engine_max_rpm, sc.max_speed_kmh)
+    out["overspeed"] = ov
+    out["overspeed_detected"] = ov is not None
+    e_eb = res.energy_engine_brake_J
+    out["energy_engine_brake_J"] = e_eb
+    out["energy_engine_brake_exhaust_J"] = res.energy_engine_brake_exhaust_J
+    out["energy_engine_brake_coolant_J"] = res.energy_engine_brake_coolant_J
+    out["energy_engine_brake_wheel_J"] = res.energy_engine_brake_wheel_J
+    # work taken from the vehicle at the wheels, less the driveline losses, against
+    # where the heat went (exhaust + what the cooling model received)
+    at_crank = res.energy_engine_brake_wheel_J * res.driveline_efficiency
+    out["energy_engine_brake_balance_rel_error"] = (
+        abs(at_crank - res.energy_engine_brake_exhaust_J - res.energy_engine_brake_coolant_J) / at_crank
+        if at_crank > 0.0 else 0.0)
+    if sc.r13 is not None:
+        r = r13_type_2a(sig, sc.r13)
+        out["r13"] = r
+        out["r13_passed"] = r["passed"]
     return out
