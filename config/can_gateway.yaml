@@ -30,6 +30,7 @@ roles:
       Transmission: {address: 0x03, function: 3, identity_number: 0x1002}
       Brakes:       {address: 0x0B, function: 9, identity_number: 0x1003}
       HIL_Host:     {address: 0xE1, function: 130, identity_number: 0x1004}
+      EngineRetarder: {address: 0x0F, function: 12, identity_number: 0x1005}  # the engine brake
     tx:
       - {message: EEC1, sender: Engine}
       - {message: CCVS1, sender: Engine}
@@ -39,11 +40,35 @@ roles:
       - {message: EBC1, sender: Brakes}
       - {message: TSC1, sender: Brakes}
       - {message: HILIO, sender: HIL_Host, period_ms: 100}   # NTC set-point, changes slowly
+      - {message: ERC1, sender: EngineRetarder}              # the engine brake's state (SA 0x0F); drop to stay silent
+    on_request:
+      - {message: RC, sender: EngineRetarder}                # the engine brake's reference torque
     rx:
       - {message: ERC1, sender: Retarder, watch: true}
       - {message: HILIO, sender: HIL_IO, watch: true}
       - {message: RF, sender: Retarder, watch: false}
+      - {message: TSC1, sender: null, watch: false}          # to the engine retarder (DA 0x0F), from any controller
     requester: HIL_Host     # source address of our Request for RC (PGN 65249)
+    # The engine retarder's RC (PGN 65249). Assumed values: reference torque =
+    # the engine brake model's reference_torque_Nm (config/vehicle_dynamics.param.yaml);
+    # type 3 and location 0 are our reading of SPN 901/902 (compression release,
+    # engine), not checked against the Digital Annex; speeds are engine speeds
+    # and the % points follow the model's curve (exhaust + compression part).
+    rc:
+      RetarderType: 3
+      RetarderLocation: 0
+      RetarderControlMethod: 0
+      RetarderSpeedAtIdlePoint1: 900.0
+      PercentTorqueAtIdlePoint1: -25.0
+      MaxRetarderSpeedPoint2: 2600.0
+      PercentTorqueAtMaxSpeedPoint2: -84.0
+      RetarderSpeedAtPoint3: 1200.0
+      PercentTorqueAtPoint3: -50.0
+      RetarderSpeedAtPoint4: 1800.0
+      PercentTorqueAtPoint4: -84.0
+      RetarderSpeedAtPeakTorquePoint5: 2300.0
+      ReferenceRetarderTorque: 1200.0      # [Nm] what 100 % in the engine retarder's ERC1 means
+      PercentTorqueAtPeakTorquePoint5: -98.0
 
   # ECU side: a virtual retarder ECU plus the I/O box at its pins.
   ecu:

@@ -4,7 +4,10 @@
   the vehicle sends (CCVS1, EEC1, ET1, ETC1, ETC2, EBC1, TSC1, HILIO from the
   HIL host) from SI values given to :meth:`PlantSide.update`, and turns the
   ECU's ERC1 and the I/O box's HILIO frames into a retarder command
-  (:meth:`PlantSide.command`). ECU silence zeroes the command.
+  (:meth:`PlantSide.command`). ECU silence zeroes the command. When the
+  config lists it, the plant is also the engine retarder (the engine brake,
+  Retarder - Engine, SA 0x0F): its ERC1 from :meth:`PlantSide.update_engine_brake`,
+  its RC on request, and TSC1 addressed to it as :meth:`PlantSide.engine_brake_request`.
 - :class:`EcuSide` (virtual ECU): sends ERC1, RF and the I/O box's HILIO from
   the controller emulator's outputs (:meth:`EcuSide.update`), reads the
   vehicle frames into SI values (:meth:`EcuSide.inputs`), reads TSC1 torque
@@ -104,15 +107,70 @@ class PlantSide(Role):
         "ntc_ohm": [("HILIO", "CoolantSensorResistance", float)],
     }
 
+    ENGINE_RETARDER = "EngineRetarder"  # DBC node of the engine brake (SA 0x0F)
+
     def __init__(self, bus, config=None, **kwargs):
         super().__init__(bus, config, **kwargs)
         erc1 = self._rx_slot("ERC1")
         self._ecu_address = erc1.sa if erc1 is not None and erc1.sa is not None else 0x10
         self._rc: dict | None = None
+        self._rc_payload = self.codec.encode("RC", self.config.rc) if self.config.rc else None
+        er = self.config.nodes.get(self.ENGINE_RETARDER)
+        self._eb_address = er.address if er is not None else None
+        self._eb_request_pct: float | None = None
+        self._eb_request_sa: int | None = None
+        self._eb_request_at: float | None = None
 
     def _init_values(self) -> None:
         if "TSC1" in self._tx:
             self._tx["TSC1"].values.update(OverrideControlMode=0, OverrideControlModePriority=3)
+        if "ERC1" in self._tx:  # the engine retarder: nothing requested yet
+            self._tx["ERC1"].values.update(RetarderTorqueMode=0, ActualRetarderPercentTorque=0.0,
+                                           IntendedRetarderPercentTorque=0.0)
+
+    @property
+    def engine_brake_reference_torque_Nm(self) -> float | None:
+        """SPN 556 of the engine retarder's RC (config `rc`): what 100 % in its ERC1 means [Nm]."""
+        ref = self.config.rc.get("ReferenceRetarderTorque")
+        return float(ref) if ref else None
+
+    def update_engine_brake(self, *, actual_torque_Nm=None, intended_torque_Nm=None,
+                            max_available_Nm=None, torque_mode=None) -> int:
+        """Store the engine brake's state for its ERC1 from SA 0x0F (positive braking torques [Nm],
+        divided by the RC reference torque, sent negated). A no-op unless the config lists
+        ERC1 from EngineRetarder under `tx`. Returns the number of values accepted."""
+        if "ERC1" not in self._tx or self._tx["ERC1"].sender != self.ENGINE_RETARDER:
+            return 0
+        ref = self.engine_brake_reference_torque_Nm
+        if not ref:
+            raise TypeError("engine-brake torques need rc.ReferenceRetarderTorque in the plant config")
+        targets = {"actual_torque_Nm": "ActualRetarderPercentTorque",
+                   "intended_torque_Nm": "IntendedRetarderPercentTorque",
+                   "max_available_Nm": "ActualMaxAvailableRetarderPercentTorque"}
+        values = dict(actual_torque_Nm=actual_torque_Nm, intended_torque_Nm=intended_torque_Nm,
+                      max_available_Nm=max_available_Nm)
+        accepted = 0
+        with self._lock:
+            for key, value in values.items():
+                if value is None:
+                    continue
+                if self._store(key, value, [("ERC1", targets[key], lambda nm: -100.0 * float(nm) / ref)]):
+                    accepted += 1
+            if torque_mode is not None and self._store("torque_mode", torque_mode,
+                                                       [("ERC1", "RetarderTorqueMode", int)]):
+                accepted += 1
+        return accepted
+
+    def engine_brake_request(self) -> float | None:
+        """The braking % [0..125] a controller asks of the engine retarder by TSC1 to its
+        address (torque control or torque limit), None when there is none or it is stale."""
+        with self._lock:
+            slot = self._rx_slot("TSC1")
+            if self._eb_request_at is None or slot is None:
+                return None
+            if self._clock() - self._eb_request_at > slot.timeout_s:
+                return None
+            return self._eb_request_pct
 
     def update(self, *, speed_mps=None, driveshaft_rad_s=None, engine_rad_s=None, engine_torque_pct=None,
                gear=None, gear_ratio=None, coolant_degC=None, brake_pedal=None, brake_switch=None,
@@ -199,6 +257,20 @@ class PlantSide(Role):
     def _on_multipacket(self, message: str, values: dict, sa: int) -> None:
         if message == "RC" and sa == self._ecu_address:
             self._rc = values
+
+    def _on_frame(self, message, values, fid) -> None:
+        if message == "TSC1" and self._eb_address is not None and fid.da == self._eb_address:
+            mode = values.get("OverrideControlMode")
+            torque = values.get("RequestedTorqueLimit")
+            if mode in (2, 3) and torque is not None:  # torque control / speed-torque limit
+                self._eb_request_pct = min(max(-torque, 0.0), 125.0)
+            else:
+                self._eb_request_pct = None
+            self._eb_request_sa = fid.sa
+            self._eb_request_at = self._clock()
+
+    def _request_payload(self, message: str) -> bytes | None:
+        return self._rc_payload if message == "RC" else None
 
     def _role_status(self, now, errors, warns) -> None:
         if not self._running:

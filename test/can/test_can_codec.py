@@ -60,7 +60,7 @@ FACTS = [
 
 # message -> (CAN ID, cycle time ms or None, senders)
 MESSAGES = {
-    "ERC1": (0x18F00010, 100, ["Retarder"]),
+    "ERC1": (0x18F00010, 100, ["Retarder", "EngineRetarder"]),
     "TSC1": (0x0C00100B, 50, ["Brakes"]),
     "CCVS1": (0x18FEF100, 100, ["Engine"]),
     "EEC1": (0x0CF00400, 20, ["Engine"]),
@@ -69,7 +69,7 @@ MESSAGES = {
     "ETC2": (0x18F00503, 100, ["Transmission"]),
     "EBC1": (0x18F0010B, 100, ["Brakes"]),
     "RF": (0x18FEFB10, 1000, ["Retarder"]),
-    "RC": (0x18FEE110, None, ["Retarder"]),
+    "RC": (0x18FEE110, None, ["Retarder", "EngineRetarder"]),
     "HILIO": (0x18FF10E0, 10, ["HIL_IO", "HIL_Host"]),
 }
 
