@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .models import cooling, ecu, retarder, vehicle
+from .models import cooling, ecu, engine_brake, retarder, vehicle
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,7 @@ VEHICLE_STATE = vehicle.OUTPUT_NAMES + ("accelerator", "service_brake", "gear_re
 RETARDER_STATE = retarder.OUTPUT_NAMES
 COOLING_STATE = cooling.OUTPUT_NAMES
 CONTROLLER_STATE = ecu.OUTPUT_NAMES
+ENGINE_BRAKE_STATE = engine_brake.OUTPUT_NAMES
 
 # /harness/inputs (sensor_msgs/Joy, 10 Hz): the scenario's road and driver inputs
 HARNESS_AXES = (
@@ -83,6 +84,11 @@ TOPICS = [
           (), "coolant temperature at the retarder outlet [degC]"),
     Topic("/controller/state", "sensor_msgs/msg/JointState", SLOW, "bremsomatic_controller",
           ("test_harness", "can_gateway"), "named vector: ecu.OUTPUT_NAMES (Ip, Ib, torque command/limit, derate, mode)"),
+    Topic("/engine_brake/state", "sensor_msgs/msg/JointState", SLOW, "vehicle_dynamics",
+          ("can_gateway",), "named vector: engine_brake.OUTPUT_NAMES (torque, power, level, request, heat to "
+          "exhaust and coolant, energies)"),
+    Topic("/engine_brake/request", "std_msgs/msg/Float64", SLOW, "can_gateway", ("vehicle_dynamics",),
+          "engine-brake request [0..1] from a TSC1 to the engine retarder (SA 0x0F); 0 without one"),
     Topic("/harness/inputs", "sensor_msgs/msg/Joy", SLOW, "test_harness",
           ("vehicle_dynamics", "bremsomatic_controller", "cooling_system", "can_gateway"),
           "axes = HARNESS_AXES: grade, driver speed, lever, demand, Bremsomatic set speed, ambient"),
@@ -119,6 +125,7 @@ def layouts_markdown() -> str:
         "- `/harness/inputs` (Joy axes, in order): " + ", ".join(f"`{n}`" for n in HARNESS_AXES),
     ]
     for topic, names in (("/vehicle/state", VEHICLE_STATE), ("/retarder/state", RETARDER_STATE),
-                         ("/cooling/state", COOLING_STATE), ("/controller/state", CONTROLLER_STATE)):
+                         ("/cooling/state", COOLING_STATE), ("/controller/state", CONTROLLER_STATE),
+                         ("/engine_brake/state", ENGINE_BRAKE_STATE)):
         lines.append(f"- `{topic}` (name = position): " + ", ".join(f"`{n}`" for n in names))
     return "\n".join(lines)

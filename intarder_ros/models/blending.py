@@ -66,6 +66,11 @@ def make_state() -> np.ndarray:
     return np.zeros(N_X)
 
 
+def mapping_code(name: str) -> float:
+    """Scenario `brakes.lever_mapping` -> the step's mapping input."""
+    return MAPPING_THESIS if name == "thesis" else MAPPING_DAF
+
+
 @njit(cache=True)
 def stage_of(lever_pct):
     """Lever position 0/33/66/100 % -> stage 0..3."""
@@ -74,18 +79,28 @@ def stage_of(lever_pct):
 
 
 @njit(cache=True)
+def lever_retarder_pct(p, lever_pct, mapping):
+    """The lever's retarder demand [%] (mapping 0 = daf, 1 = thesis)."""
+    if lever_pct <= 0.0:
+        return 0.0
+    s = stage_of(lever_pct)
+    return p[P_TH_RET + s] if mapping > 0.5 else p[P_DAF_RET + s]
+
+
+@njit(cache=True)
+def lever_engine_brake(p, lever_pct, mapping):
+    """The lever's engine-brake request [0..1] (mapping 0 = daf, 1 = thesis)."""
+    if lever_pct <= 0.0:
+        return 0.0
+    s = stage_of(lever_pct)
+    return p[P_TH_EB + s] if mapping > 0.5 else p[P_DAF_EB + s]
+
+
+@njit(cache=True)
 def step(x, p, lever_pct, mapping, eb_demand_pct, bremso_eb_on, set_mps, v_mps, m_cmd_Nm, m_lim_Nm, dt_s, y):
     """One tick. mapping 0 = daf, 1 = thesis; eb_demand_pct a direct request [%]."""
-    s = stage_of(lever_pct)
-    if lever_pct <= 0.0:
-        ret = 0.0
-        eb = 0.0
-    elif mapping > 0.5:
-        ret = p[P_TH_RET + s]
-        eb = p[P_TH_EB + s]
-    else:
-        ret = p[P_DAF_RET + s]
-        eb = p[P_DAF_EB + s]
+    ret = lever_retarder_pct(p, lever_pct, mapping)
+    eb = lever_engine_brake(p, lever_pct, mapping)
     if bremso_eb_on > 0.5 and set_mps > 0.0 and lever_pct <= 0.0:
         e = v_mps - set_mps
         saturated = m_lim_Nm > 0.0 and m_cmd_Nm >= p[P_SAT] * m_lim_Nm

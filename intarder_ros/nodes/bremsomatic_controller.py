@@ -15,7 +15,7 @@ import numpy as np
 from sensor_msgs.msg import JointState, Joy
 
 from .. import topics
-from ..models import cooling, ecu
+from ..models import blending, cooling, ecu
 from . import cdr, harness_io
 from .base import (
     FAST_NS,
@@ -45,7 +45,7 @@ def parse_ntc(msg: JointState) -> float:
 
 
 class BremsomaticController(LoopNode):
-    model_sections = (("ecu", "model"),)
+    model_sections = (("ecu", "model"), ("blending", "blending"))
     consumers = (("/retarder/joint_states", fast_resume),)
 
     def __init__(self):
@@ -54,6 +54,7 @@ class BremsomaticController(LoopNode):
         self.x = ecu.make_state()
         self.y = np.zeros(ecu.N_Y)
         sc = self.load_scenario()
+        self.mapping = blending.mapping_code(sc.lever_mapping if sc else "daf")
         t0 = sc.initial_coolant_degC if sc else 80.0
         pe = self.vectors["ecu"]
         r0 = cooling.ntc_resistance(pe[ecu.P_R25], pe[ecu.P_BETA], t0)
@@ -68,6 +69,7 @@ class BremsomaticController(LoopNode):
 
     def warm_up(self):
         ecu.step(self.x.copy(), self.vectors["ecu"], 0.0, 0.0, 1e4, 0.0, 0.0, 0.0, 0.0, self.dt, self.y.copy())
+        blending.lever_retarder_pct(self.vectors["blending"], 0.0, self.mapping)
 
     def required(self, k):
         return {"/vehicle/joint_states": (k - 1) * FAST_NS, "/cooling/state": self.slot(k),
@@ -76,8 +78,12 @@ class BremsomaticController(LoopNode):
     def step(self, k, v):
         speed, w_ds = v["/vehicle/joint_states"]
         h = v["/harness/inputs"]
-        ecu.step(self.x, self.vectors["ecu"], speed, w_ds, v["/cooling/state"], h[AX["lever_pct"]],
+        ecu.step(self.x, self.vectors["ecu"], speed, w_ds, v["/cooling/state"], self._lever_retarder_pct(h),
                  h[AX["demand_pct"]], h[AX["bremsomatic_set_mps"]], h[AX["controller_linear"]], self.dt, self.y)
+
+    def _lever_retarder_pct(self, h):
+        """The lever stage's retarder demand [%]: DAF stages or the thesis lever (models/blending.py)."""
+        return blending.lever_retarder_pct(self.vectors["blending"], h[AX["lever_pct"]], self.mapping)
 
     def publish(self, k, t_ns):
         self.pub_cmd.publish(self.cmd.encode(t_ns, effort=(self.y[ecu.Y_IP], self.y[ecu.Y_IB])))

@@ -38,7 +38,7 @@ from pathlib import Path
 import can
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from sensor_msgs.msg import JointState, Joy
-from std_msgs.msg import UInt8MultiArray
+from std_msgs.msg import Float64, UInt8MultiArray
 
 from .. import topics
 from ..can import CanLogRecorder, CanLogWriter, ConfigError, Level, load_role_config, make_role, open_bus
@@ -113,6 +113,17 @@ def parse_cooling_state(msg: JointState) -> dict:
     return dict(ntc_ohm=_finite("ntc_ohm", v[C["ntc_ohm"]], 1.0, 1e6),
                 coolant_degC=_finite("engine_outlet_degC", v[C["engine_outlet_degC"]], -40.0, 210.0),
                 sensor_degC=_finite("retarder_sensor_degC", v[C["retarder_sensor_degC"]], -40.0, 250.0))
+
+
+def parse_engine_brake_state(msg: JointState) -> dict:
+    """/engine_brake/state -> PlantSide.update_engine_brake() keywords (positive braking torques, Nm)."""
+    v = named_vector(msg, topics.ENGINE_BRAKE_STATE)
+    i = topics.ENGINE_BRAKE_STATE.index
+    actual = _finite("torque_Nm", v[i("torque_Nm")], 0.0, TORQUE_MAX)
+    avail = _finite("available_torque_Nm", v[i("available_torque_Nm")], 0.0, TORQUE_MAX)
+    request = _finite("request", v[i("request")], 0.0, 1.0)
+    return dict(actual_torque_Nm=actual, intended_torque_Nm=request * avail, max_available_Nm=avail,
+                torque_mode=0 if request <= 0.0 else 1)
 
 
 def parse_command(msg: JointState) -> tuple[float, float]:
@@ -312,10 +323,24 @@ class CanGateway(ModelNode):
         self.cmd = cdr.layout("/retarder/command")  # 1 kHz: written as CDR bytes, no message object
         rate = float(self.get_parameter("rate_hz").value)
         self.create_timer(1.0 / rate, self._guard(self._publish_command), clock=self._wall)
+        self._setup_engine_retarder()
         self.pub_ctrl = None
         if controller_state:
             self.pub_ctrl = self.create_publisher(JointState, "controller/state", LOOP_QOS)
             self.create_timer(0.1, self._guard(self._publish_controller_state), clock=self._wall)
+
+    def _setup_engine_retarder(self) -> None:
+        """The engine brake as the engine retarder (SA 0x0F): its state -> its ERC1 (when the
+        config sends it), a TSC1 addressed to it -> /engine_brake/request (10 Hz, fraction; 0 when
+        no fresh TSC1 asks)."""
+        self.sub(JointState, "engine_brake/state", parse_engine_brake_state,
+                 lambda kw: self.plant.update_engine_brake(**kw))
+        self.pub_eb_request = self.create_publisher(Float64, "engine_brake/request", LOOP_QOS)
+        self.create_timer(0.1, self._guard(self._publish_engine_brake_request), clock=self._wall)
+
+    def _publish_engine_brake_request(self) -> None:
+        pct = self.plant.engine_brake_request()  # None without a fresh TSC1 to 0x0F: no request
+        self.pub_eb_request.publish(Float64(data=0.0 if pct is None else min(pct, 100.0) / 100.0))
 
     def _vehicle_state(self, fast_speeds: bool):
         speeds = ("speed_mps", "driveshaft_rad_s", "engine_rad_s")

@@ -2,7 +2,10 @@
 
 Inputs: /retarder/joint_states (driveshaft braking torque), /harness/inputs
 (grade, driver set speed, lever/demand, service brake enable).
-Outputs: /vehicle/joint_states (1 kHz), /vehicle/state (10 Hz named vector).
+Outputs: /vehicle/joint_states (1 kHz), /vehicle/state (10 Hz named vector),
+/engine_brake/state (10 Hz named vector of the engine brake it runs beside
+the vehicle: requested by the lever stage (scenario `brakes.lever_mapping`)
+or by /engine_brake/request, a TSC1 to SA 0x0F through can_gateway).
 With a scenario whose `dyno` holds the driveshaft speed, the vehicle is not
 simulated: the node publishes the held speed (test-bench mode).
 """
@@ -12,9 +15,10 @@ import sys
 
 import numpy as np
 from sensor_msgs.msg import JointState, Joy
+from std_msgs.msg import Float64
 
 from .. import topics
-from ..models import driver, vehicle
+from ..models import blending, driver, engine_brake, vehicle
 from ..models.params import replace
 from ..sim.engine import RPM, initial_speed_mps
 from . import cdr, harness_io
@@ -36,8 +40,16 @@ def parse_retarder(msg: JointState) -> float:
     return float(joint_values(msg, ("driveshaft",), "effort", -TORQUE_MAX, TORQUE_MAX)[0])
 
 
+def parse_engine_brake_request(msg: Float64) -> float:
+    r = float(msg.data)
+    if not 0.0 <= r <= 1.25:
+        raise ValueError(f"engine-brake request {r!r} outside 0 .. 1.25")
+    return min(r, 1.0)
+
+
 class VehicleDynamics(LoopNode):
-    model_sections = (("vehicle", "model"), ("driver", "driver"))
+    model_sections = (("vehicle", "model"), ("driver", "driver"), ("engine_brake", "engine_brake"),
+                      ("blending", "blending"))
     consumers = (("/retarder/joint_states", fast_resume), ("/retarder/command", fast_resume))
 
     def __init__(self):
@@ -59,7 +71,29 @@ class VehicleDynamics(LoopNode):
                         raw_layout=cdr.layout("/retarder/joint_states"))
         self.inputs.add("/harness/inputs", Joy, harness_io.parse)
         self.js = cdr.layout("/vehicle/joint_states")
+        self._setup_engine_brake()
         self.start()
+
+    def _setup_engine_brake(self):
+        """The engine brake beside the vehicle: its state on its own topic, a TSC1 request input."""
+        self.xb = engine_brake.make_state()
+        self.yb = np.zeros(engine_brake.N_Y)
+        self.eb_request = 0.0  # this step's request, used by the next step (as the in-process engine)
+        self.mapping = blending.mapping_code(self.scenario.lever_mapping if self.scenario else "daf")
+        self.pub_eb = self.create_publisher(JointState, "/engine_brake/state", LOOP_QOS)
+        # not in required(): a bench input (TSC1 through can_gateway), the newest value counts
+        self.inputs.add("/engine_brake/request", Float64, parse_engine_brake_request)
+
+    def _engine_brake_step(self, h):
+        """Step the engine brake on the previous request; returns its torque [Nm] and the
+        request for the next step (lever stage or TSC1, the larger)."""
+        y = self.y
+        req = self.eb_request
+        engine_brake.step(self.xb, self.vectors["engine_brake"], req, y[vehicle.Y_W_ENG], y[vehicle.Y_GEAR],
+                          y[vehicle.Y_CLUTCH], self.dt, self.yb)
+        lever = blending.lever_engine_brake(self.vectors["blending"], h[AX["lever_pct"]], self.mapping)
+        self.eb_request = max(lever, float(self.inputs.latest.get("/engine_brake/request") or 0.0))
+        return self.yb[engine_brake.Y_TORQUE], req
 
     def adjust_params(self, section, obj):
         sc = getattr(self, "scenario", None)
@@ -70,8 +104,11 @@ class VehicleDynamics(LoopNode):
     def warm_up(self):
         pv, pd = self.vectors["vehicle"], self.vectors["driver"]
         x, y = self.x.copy(), self.y.copy()
-        driver.step(self.xd.copy(), pd, pv, y[vehicle.Y_V], y[vehicle.Y_GEAR], 0.0, 0.0, 0.0, self.dt, self.yd.copy())
-        vehicle.step(x, pv, 0.0, 0.0, y[vehicle.Y_GEAR], 0.0, 0.0, self.dt, y)
+        driver.step(self.xd.copy(), pd, pv, y[vehicle.Y_V], y[vehicle.Y_GEAR], 0.0, 0.0, 0.0, self.dt, self.yd.copy(),
+                    0.0)
+        vehicle.step(x, pv, 0.0, 0.0, y[vehicle.Y_GEAR], 0.0, 0.0, self.dt, y, 0.0)
+        engine_brake.step(self.xb.copy(), self.vectors["engine_brake"], 0.0, 100.0, 1.0, 1.0, self.dt, self.yb.copy())
+        blending.lever_engine_brake(self.vectors["blending"], 0.0, self.mapping)
 
     def required(self, k):
         return {"/retarder/joint_states": (k - 1) * FAST_NS, "/harness/inputs": self.slot(k)}
@@ -86,11 +123,12 @@ class VehicleDynamics(LoopNode):
             y[vehicle.Y_W_ENG] = max(self.dyno_w, pv[vehicle.P_IDLE] / RPM)
             y[vehicle.Y_GEAR] = vehicle.N_GEARS
             return
-        applied = 1.0 if (h[AX["lever_pct"]] > 0.0 or h[AX["demand_pct"]] > 0.0) else 0.0
+        t_eb, eb_req = self._engine_brake_step(h)
+        applied = 1.0 if (h[AX["lever_pct"]] > 0.0 or h[AX["demand_pct"]] > 0.0 or eb_req > 0.0) else 0.0
         driver.step(self.xd, pd, pv, y[vehicle.Y_V], y[vehicle.Y_GEAR], h[AX["driver_speed_mps"]],
-                    applied, h[AX["service_brake"]], self.dt, self.yd)
+                    applied, h[AX["service_brake"]], self.dt, self.yd, 1.0 if eb_req > 0.0 else 0.0)
         vehicle.step(self.x, pv, self.yd[driver.Y_ACCEL], self.yd[driver.Y_BRAKE], self.yd[driver.Y_GEAR_REQ],
-                     h[AX["grade_rad"]], v["/retarder/joint_states"], self.dt, y)
+                     h[AX["grade_rad"]], v["/retarder/joint_states"], self.dt, y, t_eb)
 
     def publish(self, k, t_ns):
         y = self.y
@@ -100,10 +138,12 @@ class VehicleDynamics(LoopNode):
         if self.slot_due(k):
             values = list(y) + [self.yd[driver.Y_ACCEL], self.yd[driver.Y_BRAKE], self.yd[driver.Y_GEAR_REQ]]
             self.pub_state.publish(make_named_vector(topics.VEHICLE_STATE, values, t_ns))
+            self.pub_eb.publish(make_named_vector(topics.ENGINE_BRAKE_STATE, self.yb, t_ns))
 
     def update_diagnostics(self):
         self.health.values["speed [km/h]"] = f"{self.y[vehicle.Y_V] * 3.6:.2f}"
         self.health.values["gear"] = f"{self.y[vehicle.Y_GEAR]:.0f}"
+        self.health.values["engine brake [Nm]"] = f"{self.yb[engine_brake.Y_TORQUE]:.0f}"
 
 
 def main(args=None):
