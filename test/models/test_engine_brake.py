@@ -67,7 +67,7 @@ def test_valve_delay_then_first_order_build_up_and_release(ps):
     dt, rpm = 1e-3, 1800.0
     full = eb.full_torque(p, rpm)
     t_hist = []
-    for k in range(2000):
+    for _k in range(2000):
         eb.step(x, p, 1.0, rpm / RPM, 6.0, 1.0, dt, y)
         t_hist.append(y[eb.Y_TORQUE])
     t_hist = np.array(t_hist)
@@ -75,10 +75,10 @@ def test_valve_delay_then_first_order_build_up_and_release(ps):
     # one time constant after the dead time: 63 % of full
     assert t_hist[199 + 300] / full == pytest.approx(1.0 - math.exp(-1.0), abs=0.01)
     # release: the dead time, then the faster lag
-    for k in range(199):
+    for _k in range(199):
         eb.step(x, p, 0.0, rpm / RPM, 6.0, 1.0, dt, y)
     assert y[eb.Y_TORQUE] > 0.9 * full
-    for k in range(101):
+    for _k in range(101):
         eb.step(x, p, 0.0, rpm / RPM, 6.0, 1.0, dt, y)
     assert y[eb.Y_TORQUE] / full < math.exp(-1.0) + 0.02
 
@@ -115,9 +115,9 @@ def test_brake_gear_is_the_lowest_gear_below_the_maximum_braking_speed(ps):
     for kmh in (25.0, 40.0, 60.0, 85.0):
         w_ds = kmh / 3.6 / ps.vehicle.wheel_radius_m * ps.vehicle.axle_ratio
         g = d.brake_gear_for(pd, pv, w_ds, limit, v.N_GEARS)
-        rpm = lambda gear: w_ds * ps.vehicle.gear_ratios[gear - 1] * RPM  # noqa: E731
-        assert rpm(g) <= limit
-        assert g == 1 or rpm(g - 1) > limit - ps.driver.brake_gear_hysteresis_rpm
+        rpm = [w_ds * r * RPM for r in ps.vehicle.gear_ratios]
+        assert rpm[g - 1] <= limit
+        assert g == 1 or rpm[g - 2] > limit - ps.driver.brake_gear_hysteresis_rpm
     # the driver requests that gear while the engine brake is on, and not without it
     x = d.make_state(12)
     y = np.zeros(d.N_Y)

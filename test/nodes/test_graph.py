@@ -143,7 +143,7 @@ def test_graph_bag_has_every_message(tmp_path):
     assert counts["/retarder/command"] == steps + 1
     assert counts["/retarder/joint_states"] >= steps + 1
     assert counts["/harness/inputs"] == 120 and counts["/clock"] == 120
-    for t in ("/vehicle/state", "/retarder/state", "/cooling/state", "/controller/state"):
+    for t in ("/vehicle/state", "/retarder/state", "/cooling/state", "/controller/state", "/engine_brake/state"):
         assert counts[t] == 121, t
 
 
