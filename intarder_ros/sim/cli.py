@@ -23,7 +23,13 @@ def cmd_sim(args) -> int:
         params = engine.load_params(Path(args.config)) if args.config else None
     except (ScenarioError, ParameterError, FileNotFoundError) as exc:
         return _fail(str(exc))
-    res = engine.run(sc, params=params, log_hz=args.log_hz, progress=None if not args.quiet else False)
+    import warnings
+
+    from .summary import OverspeedWarning
+
+    with warnings.catch_warnings():  # printed below, once, with the run's other figures
+        warnings.simplefilter("ignore", OverspeedWarning)
+        res = engine.run(sc, params=params, log_hz=args.log_hz, progress=None if not args.quiet else False)
     out = Path(args.out)
     files = write_run(out, res.summary, res.signals, res.units, f"{sc.name} (in-process engine)")
     s = res.summary

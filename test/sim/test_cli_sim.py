@@ -41,3 +41,20 @@ def test_params_table_lists_every_parameter(capsys):
     assert main(["params", "--markdown"]) == 0
     text = capsys.readouterr().out
     assert "`shape_factor`" in text and "`cutback_start_degC`" in text and "`gear_ratios`" in text
+
+
+def test_sim_warns_on_overspeed_and_prints_the_r13_verdict(tmp_path, capsys):
+    doc = yaml.safe_load(scenario_path("r13_type_2a_60kmh").read_text())
+    doc.update(name="r13_retarder_alone", brakes={"lever_mapping": "daf", "bremsomatic_engine_brake": False},
+               expect=[])
+    path = tmp_path / "alone.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert main(["sim", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    assert "R13 Type II-A: FAIL" in out
+    assert err.count("left the envelope") == 1 and "WARNING" in err
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["overspeed_detected"] is True and s["r13"]["passed"] is False
+    assert main(["sim", "r13_type_2a_60kmh", "--out", str(tmp_path / "p"), "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    assert "R13 Type II-A: PASS" in out and "left the envelope" not in err
