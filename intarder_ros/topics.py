@@ -48,6 +48,7 @@ RETARDER_STATE = retarder.OUTPUT_NAMES
 COOLING_STATE = cooling.OUTPUT_NAMES
 CONTROLLER_STATE = ecu.OUTPUT_NAMES
 ENGINE_BRAKE_STATE = engine_brake.OUTPUT_NAMES
+ENGINE_BRAKE_REQUEST = ("request",)  # /engine_brake/request: [0..1]
 
 # /harness/inputs (sensor_msgs/Joy, 10 Hz): the scenario's road and driver inputs
 HARNESS_AXES = (
@@ -87,8 +88,8 @@ TOPICS = [
     Topic("/engine_brake/state", "sensor_msgs/msg/JointState", SLOW, "vehicle_dynamics",
           ("can_gateway",), "named vector: engine_brake.OUTPUT_NAMES (torque, power, level, request, heat to "
           "exhaust and coolant, energies)"),
-    Topic("/engine_brake/request", "std_msgs/msg/Float64", SLOW, "can_gateway", ("vehicle_dynamics",),
-          "engine-brake request [0..1] from a TSC1 to the engine retarder (SA 0x0F); 0 without one"),
+    Topic("/engine_brake/request", "sensor_msgs/msg/JointState", SLOW, "can_gateway", ("vehicle_dynamics",),
+          "named vector `request` [0..1]: a TSC1 to the engine retarder (SA 0x0F); 0 without one"),
     Topic("/harness/inputs", "sensor_msgs/msg/Joy", SLOW, "test_harness",
           ("vehicle_dynamics", "bremsomatic_controller", "cooling_system", "can_gateway"),
           "axes = HARNESS_AXES: grade, driver speed, lever, demand, Bremsomatic set speed, ambient"),

@@ -38,7 +38,7 @@ from pathlib import Path
 import can
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from sensor_msgs.msg import JointState, Joy
-from std_msgs.msg import Float64, UInt8MultiArray
+from std_msgs.msg import UInt8MultiArray
 
 from .. import topics
 from ..can import CanLogRecorder, CanLogWriter, ConfigError, Level, load_role_config, make_role, open_bus
@@ -335,12 +335,14 @@ class CanGateway(ModelNode):
         no fresh TSC1 asks)."""
         self.sub(JointState, "engine_brake/state", parse_engine_brake_state,
                  lambda kw: self.plant.update_engine_brake(**kw))
-        self.pub_eb_request = self.create_publisher(Float64, "engine_brake/request", LOOP_QOS)
+        self.pub_eb_request = self.create_publisher(JointState, "engine_brake/request", LOOP_QOS)
         self.create_timer(0.1, self._guard(self._publish_engine_brake_request), clock=self._wall)
 
     def _publish_engine_brake_request(self) -> None:
         pct = self.plant.engine_brake_request()  # None without a fresh TSC1 to 0x0F: no request
-        self.pub_eb_request.publish(Float64(data=0.0 if pct is None else min(pct, 100.0) / 100.0))
+        value = 0.0 if pct is None else min(pct, 100.0) / 100.0
+        self.pub_eb_request.publish(make_named_vector(topics.ENGINE_BRAKE_REQUEST, [value],
+                                                      self.get_clock().now().nanoseconds))
 
     def _vehicle_state(self, fast_speeds: bool):
         speeds = ("speed_mps", "driveshaft_rad_s", "engine_rad_s")

@@ -15,7 +15,6 @@ import sys
 
 import numpy as np
 from sensor_msgs.msg import JointState, Joy
-from std_msgs.msg import Float64
 
 from .. import topics
 from ..models import blending, driver, engine_brake, vehicle
@@ -29,6 +28,7 @@ from .base import (
     fast_resume,
     joint_values,
     make_named_vector,
+    named_vector,
     run,
 )
 
@@ -40,8 +40,8 @@ def parse_retarder(msg: JointState) -> float:
     return float(joint_values(msg, ("driveshaft",), "effort", -TORQUE_MAX, TORQUE_MAX)[0])
 
 
-def parse_engine_brake_request(msg: Float64) -> float:
-    r = float(msg.data)
+def parse_engine_brake_request(msg: JointState) -> float:
+    r = float(named_vector(msg, topics.ENGINE_BRAKE_REQUEST)[0])
     if not 0.0 <= r <= 1.25:
         raise ValueError(f"engine-brake request {r!r} outside 0 .. 1.25")
     return min(r, 1.0)
@@ -82,7 +82,7 @@ class VehicleDynamics(LoopNode):
         self.mapping = blending.mapping_code(self.scenario.lever_mapping if self.scenario else "daf")
         self.pub_eb = self.create_publisher(JointState, "/engine_brake/state", LOOP_QOS)
         # not in required(): a bench input (TSC1 through can_gateway), the newest value counts
-        self.inputs.add("/engine_brake/request", Float64, parse_engine_brake_request)
+        self.inputs.add("/engine_brake/request", JointState, parse_engine_brake_request)
 
     def _engine_brake_step(self, h):
         """Step the engine brake on the previous request; returns its torque [Nm] and the
