@@ -351,3 +351,46 @@ def test_bad_parameters_fail_fast(h):
     rclpy.try_shutdown()
     with pytest.raises(ValueError, match="udp_multicast"):
         h.start(interface="udp_multicast")
+
+
+def test_engine_retarder_erc1_from_its_state_and_tsc1_to_0x0f_as_a_request(h):
+    """Plant role: /engine_brake/state -> ERC1 from SA 0x0F; a TSC1 to 0x0F -> /engine_brake/request."""
+    sniff = h.bus()
+    frames = []
+    notifier = can.Notifier(sniff, [frames.append], timeout=0.05)
+    codec = load_codec()
+    try:
+        h.start(subscribe=("engine_brake/request",), interface="virtual", channel=h.channel, role="plant")
+        ref = h.gw.plant.engine_brake_reference_torque_Nm
+        state = {n: 0.0 for n in topics.ENGINE_BRAKE_STATE}
+        state.update(torque_Nm=0.5 * ref, available_torque_Nm=0.8 * ref, request=1.0, active=1.0)
+        erc1_0f = 0x18F0000F
+
+        def actual_pct():
+            got = [m for m in list(frames) if m.arbitration_id == erc1_0f]
+            return got and codec.decode_payload("ERC1", got[-1].data)["ActualRetarderPercentTorque"]
+
+        def published():
+            h.probe.publish("engine_brake/state", make_named_vector(
+                topics.ENGINE_BRAKE_STATE, [state[n] for n in topics.ENGINE_BRAKE_STATE], 0))
+            return actual_pct() == -50
+        assert wait_for(published, timeout=4.0)
+        last = codec.decode_payload("ERC1", [m for m in frames if m.arbitration_id == erc1_0f][-1].data)
+        assert last["IntendedRetarderPercentTorque"] == -80 and last["ActualMaxAvailableRetarderPercentTorque"] == -80
+        # no TSC1: the request is 0
+        assert wait_for(lambda: h.probe.last.get("engine_brake/request") is not None)
+        assert list(h.probe.last["engine_brake/request"].position) == [0.0]
+        fid = codec.frame_id("TSC1", sa=0x27, da=0x0F)
+        data = codec.encode("TSC1", {"OverrideControlMode": 2, "OverrideControlModePriority": 1,
+                                     "RequestedTorqueLimit": -60.0})
+
+        def requested(counter=[0]):  # noqa: B006  a TSC1 every call, as a controller sends it
+            sniff.send(can.Message(arbitration_id=fid, is_extended_id=True,
+                                   data=j1939.tsc1_with_counter(data, counter[0] % 8, fid)))
+            counter[0] += 1
+            m = h.probe.last.get("engine_brake/request")
+            return m is not None and list(m.position) == [pytest.approx(0.6)]
+        assert wait_for(requested, timeout=4.0, step=0.05)
+        assert list(h.probe.last["engine_brake/request"].name) == list(topics.ENGINE_BRAKE_REQUEST)
+    finally:
+        notifier.stop()
