@@ -212,3 +212,27 @@ def test_a_signal_to_the_supervisor_leaves_no_node_running(tmp_path, sig):
     else:
         assert p.returncode == 128 + sig, err
         assert f"{signal.Signals(sig).name}; stopping the graph" in err
+
+
+def test_graph_engine_brake_follows_the_lever_stage_like_the_engine(tmp_path):
+    """DAF stalk at C on the node graph: vehicle_dynamics runs the engine brake and
+    bremsomatic_controller maps the stage, as the in-process engine does."""
+    import yaml
+
+    from intarder_ros.paths import config_dir
+
+    doc = yaml.safe_load((config_dir() / "scenarios" / "descent_55t_lever_c.yaml").read_text())
+    doc.update(duration_s=30.0, expect=[])
+    path = tmp_path / "lever_c.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    code = run_graph(str(path), tmp_path / "out", sim_time=True, quiet=True, domain_id=domain())
+    assert code == 0
+    g = _summary(tmp_path / "out")
+    sc = scenario.load(path)
+    e = engine.run(sc, progress=False).summary
+    alone = engine.run(dataclasses.replace(sc, lever_mapping="thesis"), progress=False).summary
+    # the engine brake makes a difference far larger than graph vs engine
+    assert alone["mean_speed_kmh"] - e["mean_speed_kmh"] > 2.0
+    assert abs(g["mean_speed_kmh"] - e["mean_speed_kmh"]) < 0.2
+    assert abs(g["final_speed_kmh"] - e["final_speed_kmh"]) < 0.5
+    assert g["energy_retarder_J"] == pytest.approx(e["energy_retarder_J"], rel=0.02)
