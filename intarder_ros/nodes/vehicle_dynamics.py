@@ -24,6 +24,7 @@ from . import cdr, harness_io
 from .base import (
     FAST_NS,
     LOOP_QOS,
+    WARN,
     LoopNode,
     fast_resume,
     joint_values,
@@ -83,6 +84,10 @@ class VehicleDynamics(LoopNode):
         self.pub_eb = self.create_publisher(JointState, "/engine_brake/state", LOOP_QOS)
         # not in required(): a bench input (TSC1 through can_gateway), the newest value counts
         self.inputs.add("/engine_brake/request", JointState, parse_engine_brake_request)
+        # the envelope (as the summary's `overspeed`): engine maximum speed, the scenario's speed limit
+        self.w_eng_max = self.params["vehicle"].engine_max_rpm / RPM
+        self.v_max = (self.scenario.max_speed_kmh if self.scenario else 100.0) / 3.6
+        self.overspeed_at: float | None = None
 
     def _engine_brake_step(self, h):
         """Step the engine brake on the previous request; returns its torque [Nm] and the
@@ -129,6 +134,18 @@ class VehicleDynamics(LoopNode):
                     applied, h[AX["service_brake"]], self.dt, self.yd, 1.0 if eb_req > 0.0 else 0.0)
         vehicle.step(self.x, pv, self.yd[driver.Y_ACCEL], self.yd[driver.Y_BRAKE], self.yd[driver.Y_GEAR_REQ],
                      h[AX["grade_rad"]], v["/retarder/joint_states"], self.dt, y, t_eb)
+        if self.overspeed_at is None and (y[vehicle.Y_W_ENG] > self.w_eng_max or y[vehicle.Y_V] > self.v_max):
+            self._overspeed(k)
+
+    def _overspeed(self, k):
+        """The run left the envelope: warn once, and WARN on /diagnostics from then on."""
+        self.overspeed_at = k * self.dt
+        y = self.y
+        self.health.level = WARN
+        self.health.message = (f"overspeed from t = {self.overspeed_at:.1f} s: engine {y[vehicle.Y_W_ENG] * RPM:.0f} rpm "
+                               f"(max {self.w_eng_max * RPM:.0f}), vehicle {y[vehicle.Y_V] * 3.6:.1f} km/h "
+                               f"(limit {self.v_max * 3.6:.0f})")
+        self.get_logger().warning(f"the run left the envelope: {self.health.message}")
 
     def publish(self, k, t_ns):
         y = self.y

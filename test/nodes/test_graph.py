@@ -236,3 +236,21 @@ def test_graph_engine_brake_follows_the_lever_stage_like_the_engine(tmp_path):
     assert abs(g["mean_speed_kmh"] - e["mean_speed_kmh"]) < 0.2
     assert abs(g["final_speed_kmh"] - e["final_speed_kmh"]) < 0.5
     assert g["energy_retarder_J"] == pytest.approx(e["energy_retarder_J"], rel=0.02)
+
+
+def test_graph_warns_when_the_run_leaves_the_envelope(tmp_path):
+    """vehicle_dynamics warns once when the vehicle passes the scenario's speed limit."""
+    import yaml
+
+    doc = {"name": "over", "duration_s": 8.0, "vehicle": {"mass_kg": 55000.0}, "initial": {"speed_kmh": 90.0},
+           "road": {"grade_vs_time": {"type": "constant", "grade_pct": -6.0}}, "limits": {"max_speed_kmh": 95.0},
+           "commands": [{"t_s": 0.0, "driver_speed_kmh": 90.0}]}
+    path = tmp_path / "over.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert run_graph(str(path), tmp_path / "out", sim_time=True, quiet=True, domain_id=domain()) == 0
+    e = engine.run(scenario.load(path), progress=False).summary
+    first = e["overspeed"]["vehicle"]["first_s"]
+    log = (tmp_path / "out" / "logs" / "vehicle_dynamics.log").read_text()
+    assert log.count("left the envelope") == 1
+    t = float(log.split("overspeed from t = ")[1].split(" s")[0])
+    assert abs(t - first) < 0.2
