@@ -36,7 +36,13 @@ def cmd_sim(args) -> int:
         return _fail(f"--out {out}: cannot move the earlier outputs aside: {exc}")
     if moved is not None:
         print(f"  earlier outputs in {out} moved to {moved}")
-    res = engine.run(sc, params=params, log_hz=args.log_hz, progress=None if not args.quiet else False)
+    import warnings
+
+    from .summary import OverspeedWarning
+
+    with warnings.catch_warnings():  # printed below, once, with the run's other figures
+        warnings.simplefilter("ignore", OverspeedWarning)
+        res = engine.run(sc, params=params, log_hz=args.log_hz, progress=None if not args.quiet else False)
     files = write_run(out, res.summary, res.signals, res.units, f"{sc.name} (in-process engine)")
     s = res.summary
     print(f"{sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
@@ -45,6 +51,14 @@ def cmd_sim(args) -> int:
           f"cutback at {s['cutback_first_s']} s")
     for f in files:
         print(f"  wrote {f}")
+    if s.get("overspeed"):
+        from .summary import overspeed_message
+
+        print(f"  WARNING: {overspeed_message(sc.name, s['overspeed'])}", file=sys.stderr)
+    if s.get("r13"):
+        r = s["r13"]
+        verdict = "PASS" if r["passed"] else "FAIL"
+        print(f"  R13 Type II-A: {verdict} ({r['reason']})")
     failed = [e for e in s["expect"] if not e["passed"]]
     for e in failed:
         print(f"  EXPECT FAILED: {e}", file=sys.stderr)

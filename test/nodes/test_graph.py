@@ -143,7 +143,7 @@ def test_graph_bag_has_every_message(tmp_path):
     assert counts["/retarder/command"] == steps + 1
     assert counts["/retarder/joint_states"] >= steps + 1
     assert counts["/harness/inputs"] == 120 and counts["/clock"] == 120
-    for t in ("/vehicle/state", "/retarder/state", "/cooling/state", "/controller/state"):
+    for t in ("/vehicle/state", "/retarder/state", "/cooling/state", "/controller/state", "/engine_brake/state"):
         assert counts[t] == 121, t
 
 
@@ -212,3 +212,45 @@ def test_a_signal_to_the_supervisor_leaves_no_node_running(tmp_path, sig):
     else:
         assert p.returncode == 128 + sig, err
         assert f"{signal.Signals(sig).name}; stopping the graph" in err
+
+
+def test_graph_engine_brake_follows_the_lever_stage_like_the_engine(tmp_path):
+    """DAF stalk at C on the node graph: vehicle_dynamics runs the engine brake and
+    bremsomatic_controller maps the stage, as the in-process engine does."""
+    import yaml
+
+    from intarder_ros.paths import config_dir
+
+    doc = yaml.safe_load((config_dir() / "scenarios" / "descent_55t_lever_c.yaml").read_text())
+    doc.update(duration_s=30.0, expect=[])
+    path = tmp_path / "lever_c.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    code = run_graph(str(path), tmp_path / "out", sim_time=True, quiet=True, domain_id=domain())
+    assert code == 0
+    g = _summary(tmp_path / "out")
+    sc = scenario.load(path)
+    e = engine.run(sc, progress=False).summary
+    alone = engine.run(dataclasses.replace(sc, lever_mapping="thesis"), progress=False).summary
+    # the engine brake makes a difference far larger than graph vs engine
+    assert alone["mean_speed_kmh"] - e["mean_speed_kmh"] > 2.0
+    assert abs(g["mean_speed_kmh"] - e["mean_speed_kmh"]) < 0.2
+    assert abs(g["final_speed_kmh"] - e["final_speed_kmh"]) < 0.5
+    assert g["energy_retarder_J"] == pytest.approx(e["energy_retarder_J"], rel=0.02)
+
+
+def test_graph_warns_when_the_run_leaves_the_envelope(tmp_path):
+    """vehicle_dynamics warns once when the vehicle passes the scenario's speed limit."""
+    import yaml
+
+    doc = {"name": "over", "duration_s": 8.0, "vehicle": {"mass_kg": 55000.0}, "initial": {"speed_kmh": 90.0},
+           "road": {"grade_vs_time": {"type": "constant", "grade_pct": -6.0}}, "limits": {"max_speed_kmh": 95.0},
+           "commands": [{"t_s": 0.0, "driver_speed_kmh": 90.0}]}
+    path = tmp_path / "over.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert run_graph(str(path), tmp_path / "out", sim_time=True, quiet=True, domain_id=domain()) == 0
+    e = engine.run(scenario.load(path), progress=False).summary
+    first = e["overspeed"]["vehicle"]["first_s"]
+    log = (tmp_path / "out" / "logs" / "vehicle_dynamics.log").read_text()
+    assert log.count("left the envelope") == 1
+    t = float(log.split("overspeed from t = ")[1].split(" s")[0])
+    assert abs(t - first) < 0.2
