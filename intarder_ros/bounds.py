@@ -48,7 +48,7 @@ def bounds(name: str) -> tuple[float, float]:
         if name.endswith(suffix):
             return SUFFIX_BOUNDS[suffix][:2]
     if "_" not in name or name in ("fill", "engaged", "derate", "thermostat_opening", "accelerator",
-                                   "service_brake", "engine_load", "controller_linear"):
+                                   "service_brake", "engine_load", "controller_linear", "clutch_closed"):
         return FRACTION[:2]
     return UNKNOWN[:2]
 
