@@ -44,7 +44,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -219,17 +219,9 @@ class BagRecorder(Node):
         return 0
 
 
-def make_executor():
-    """rclpy's EventsExecutor (about half the CPU of the default) if there is one."""
-    try:
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor()
-    except ImportError:
-        return SingleThreadedExecutor()
-
-
 def spin_until_done(node: BagRecorder) -> int:
+    from .base import make_executor  # the one executor factory of the graph's processes
+
     # Spin in slices: EventsExecutor.spin() without a timeout hangs in rclpy 7.1 from PyPI.
     executor = make_executor()
     executor.add_node(node)

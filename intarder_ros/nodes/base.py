@@ -46,6 +46,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -90,8 +91,11 @@ TRIGGER_DEPTH = MAX_CATCHUP + 50  # real time: a follower's trigger subscription
 # real time: an ordinary input keeps 10 messages (10 ms at 1 kHz): each is checked (a rejected one is
 # counted, never silently overwritten) and the newest wins; no backlog of stale values to work through
 INPUT_DEPTH = 10
-FAST_WINDOW_NS = 20_000_000  # a 1 kHz input: at most 20 ms ahead, stale after 20 ms (input_window_ns)
-SLOW_WINDOW_NS = 300_000_000  # a 10 Hz input: at most 300 ms ahead, stale after 300 ms
+FAST_WINDOW_NS = 20_000_000  # a 1 kHz input may be stamped at most 20 ms ahead (input_window_ns)
+SLOW_WINDOW_NS = 300_000_000  # a 10 Hz input at most 300 ms ahead
+# real-time staleness defaults (node parameters stale_after_fast_s / _slow_s): 0.1 s and 0.5 s. 20 ms (the
+# first choice) was too tight with one process per node on a loaded 2-core host: a 40 s CAN run spent
+# 0.8-1.6 s in the safe state (measured) because producers were descheduled for 20-100 ms at a time
 # sim time: a stamp whose only message was rejected is filled with the last good value after this long
 # [s wall] without a valid one (a peer that sent garbage must not stall the lockstep; a flood of garbage
 # from an intruder must not take the place of the peer's message, which comes within milliseconds)
@@ -404,8 +408,8 @@ class ModelNode(Node):
 
 def input_window_ns(topic: str) -> int:
     """How far an input may be stamped ahead of the node's own time (sim time) or of the wall clock
-    (real time), and how old it may grow before it is stale (real time): 20 ms for a 1 kHz topic,
-    300 ms for a 10 Hz one (topics.TOPICS; an unknown topic counts as slow)."""
+    (real time): 20 ms for a 1 kHz topic, 300 ms for a 10 Hz one (topics.TOPICS; an unknown topic
+    counts as slow)."""
     t = topics.TOPIC_BY_NAME.get(topic)
     return FAST_WINDOW_NS if (t is not None and t.rate_hz >= topics.FAST) else SLOW_WINDOW_NS
 
@@ -671,6 +675,12 @@ class LoopNode(ModelNode):
             raise ValueError(f"pacing = {pacing!r}: valid auto, timer, input")
         if pacing == "input" and self.trigger is None:
             raise ValueError(f"pacing = input: {name} has no trigger input; valid auto, timer")
+        # real time: how old an input may grow before it is stale [s]; see _watch_inputs
+        self.stale_after = {
+            True: self.declare_double("stale_after_fast_s", 0.1, 0.002, 10.0, "s",
+                                      "real time: a 1 kHz input older than this is stale (safe state)", True),
+            False: self.declare_double("stale_after_slow_s", 0.5, 0.02, 60.0, "s",
+                                       "real time: a 10 Hz input older than this is stale (safe state)", True)}
         #: the topic this node follows in real time (None: it paces itself on a wall timer)
         self.follows = None if (self.sim_time or pacing == "timer") else self.trigger
         self._last_trigger_ns = None
@@ -774,7 +784,10 @@ class LoopNode(ModelNode):
         for topic, _ in self.consumers:
             def cb(msg, topic=topic):
                 self._consumer_newest[topic] = max(stamp_ns(msg), self._consumer_newest.get(topic, -1))
-            self._consumer_subs.append(self.create_subscription(JointState, topic, cb, LOOP_QOS))
+            # no QoS event handlers: these subscriptions are destroyed once the node knows where to start,
+            # and an event (an incompatible publisher appearing) taken after that crashed the executor
+            self._consumer_subs.append(self.create_subscription(
+                JointState, topic, cb, LOOP_QOS, event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False)))
 
     def _resume_point(self) -> bool:
         """Decide, once all inputs are there, where this node starts stepping.
@@ -791,6 +804,13 @@ class LoopNode(ModelNode):
             return False
         ks = [f(self._consumer_newest[t]) for t, f in self.consumers if t in self._consumer_newest]
         self.k = max(0, min(ks, default=0))
+        # what came before we knew our place: a message stamped beyond the lockstep window of where we
+        # start cannot be a peer's (they wait for us); it goes, so the peer's own message is taken later
+        for topic, buf in self.inputs.by_stamp.items():
+            limit = self.k * self.period_ns + input_window_ns(topic)
+            for t in [t for t in buf if t > limit]:
+                del buf[t]
+                self.health.reject(topic, f"stamp {t * 1e-9:.3f} s is beyond the lockstep window at the start")
         for sub in self._consumer_subs:
             self.destroy_subscription(sub)
         self._consumer_subs = []
@@ -840,7 +860,7 @@ class LoopNode(ModelNode):
             self.health.level = ERROR
             self.health.message = "stale input: " + ", ".join(
                 f"{t} (no message for {(now - self.inputs.arrived.get(t, now)) * 1e3:.0f} ms, "
-                f"limit {input_window_ns(t) * 1e-6:.0f} ms)" for t in sorted(self.stale)) + \
+                f"limit {self._stale_limit(t) * 1e3:.0f} ms)" for t in sorted(self.stale)) + \
                 ": safe state" + (f" ({self.safe_state})" if self.safe_state else "")
         elif self.health.message.startswith(("waiting", "stale")):
             self.health.level, self.health.message = OK, "ok"
@@ -851,17 +871,22 @@ class LoopNode(ModelNode):
 
     def _watch_inputs(self) -> None:
         """Real time, every STALE_CHECK_S (wall timer): an input whose newest accepted message is older
-        than its window (20 ms at 1 kHz, 300 ms at 10 Hz) in wall time is stale; the steps that follow
+        than stale_after_fast_s (0.1 s, a 1 kHz input) or stale_after_slow_s (0.5 s, a 10 Hz input) in
+        wall time is stale; the steps that follow
         apply the node's safe state until a message comes. A check that itself runs late (this process
         was stalled, or busy with a catch-up burst) judges nothing: the producers had no chance to
         answer either. An input that never sent (a default value) is not judged."""
         now = time.monotonic()
-        late = self._last_watch is not None and now - self._last_watch > 2.0 * STALE_CHECK_S
+        # late: this check comes more than the shortest stale limit after the last one (a stall of ours)
+        late = self._last_watch is not None and now - self._last_watch > min(self.stale_after.values())
         self._last_watch = now
         if late:
             return
         self.stale = {t for t, w in self.inputs.arrived.items()
-                      if t in self._required_topics and now - w > input_window_ns(t) * 1e-9}
+                      if t in self._required_topics and now - w > self._stale_limit(t)}
+
+    def _stale_limit(self, topic: str) -> float:
+        return self.stale_after[input_window_ns(topic) == FAST_WINDOW_NS]
 
     def _count_stale(self, n: int) -> None:
         if self.stale:

@@ -245,110 +245,157 @@ def tail(path: Path, n: int = 15) -> str:
     return "\n".join(lines[-n:])
 
 
-def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=(), extra_nodes=(),
-              node_params: dict | None = None, budget_s: float | None = None, quiet: bool = False,
-              domain_id: int | None = None, duration_s: float | None = None, on_started=None,
-              can: str | None = None, can_log: str | None = None, bag: str | None = None,
-              compose: bool = False, rt: dict | None = None) -> int:
-    """Run a scenario on the node graph; returns the exit code (see module doc).
+@dataclass
+class Plan:
+    """What a run will start, checked before anything starts (plan_run)."""
+    sc: object  # sim.scenario.Scenario
+    scenario_file: str
+    out_dir: Path
+    sim_time: bool
+    models: list
+    gateway: dict | None
+    compose: bool
+    rt: dict | None
+    bag: str | None
+    duration_s: float | None
+    budget_s: float
+    node_params: dict
 
-    compose: the model nodes (and the CAN gateway) in one container process on one
-    executor (COMPOSED_NODES), else one process per node. rt: real-time process settings
-    (realtime.apply's keywords: rt_priority, cpus, lock_memory) for the model nodes."""
+
+def plan_run(scenario_name: str, out_dir: Path, sim_time: bool, without, node_params: dict | None,
+             budget_s: float | None, duration_s: float | None, can: str | None, can_log: str | None,
+             bag: str | None, compose: bool, rt: dict | None) -> Plan:
+    """Check every input (scenario, folders, nodes, CAN spec) and decide the processes: a ValueError
+    (or ScenarioError) names the bad one before anything runs or moves."""
     from ..sim import scenario as scenario_mod
 
     sc = scenario_mod.load(scenario_name)
-    scenario_file = str(scenario_mod.scenario_path(scenario_name))
     out_dir = Path(out_dir).resolve()
     if out_dir.exists() and not out_dir.is_dir():
         raise ValueError(f"--out {out_dir}: is a file; give a folder")
     if duration_s is not None and not (math.isfinite(duration_s) and 0.0 < duration_s <= 1e6):
         raise ValueError(f"--duration {duration_s}: valid 0 .. 1e6 [s] (more than 0)")
-    out_dir.mkdir(parents=True, exist_ok=True)
     unknown = set(without) - set(ALL_NODES)
     if unknown:
         raise ValueError(f"--without: unknown node(s) {sorted(unknown)}; valid: {list(MODEL_NODES)}")
     if "test_harness" in without:
         raise ValueError("--without test_harness: the harness is the run; it cannot be left out")
     gateway = can_gateway_plan(can, can_log, without, (node_params or {}).get("can_gateway"))
-    # a rerun into the same folder: what this run will write is moved aside first, so a failed run
-    # never leaves the previous run's summary and plots looking like its own
-    set_aside_previous(out_dir, RUN_OUTPUTS + ("logs", "checkpoints")
-                       + (("bag",) if bag and Path(bag).resolve().parent == out_dir else ()))
     if gateway is not None:
         sim_time = False  # the bus has its own timing: CAN runs are real time
-    g = GraphRun(out_dir=out_dir, env=ros_env(domain_id))
-    common = {"use_sim_time": sim_time, "scenario": scenario_file}
-    node_params = node_params or {}
-    models = [n for n in MODEL_NODES if n not in without]
-    say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     duration = duration_s or sc.duration_s
     if budget_s is None:
         budget_s = 120.0 + duration * (1.5 if sim_time else 1.0)
-    code = 0
+    return Plan(sc, str(scenario_mod.scenario_path(scenario_name)), out_dir, sim_time,
+                [n for n in MODEL_NODES if n not in without], gateway, compose, rt, bag, duration_s, budget_s,
+                node_params or {})
+
+
+def start_processes(plan: Plan, g: GraphRun, extra_nodes) -> Proc:
+    """Start the extra nodes, the model nodes (composed or one per node), then the harness; returns it."""
+    for name, cmd in extra_nodes:
+        g.start(name, cmd)
+    common = {"use_sim_time": plan.sim_time, "scenario": plan.scenario_file}
+    ckpt = plan.out_dir / "checkpoints" / "cooling_system.npz"
+    ckpt.parent.mkdir(exist_ok=True)
+    ckpt.unlink(missing_ok=True)  # a checkpoint is for restarts within this run only
+    per_node = {"cooling_system": {"checkpoint_file": str(ckpt)}}
+    gw = plan.gateway
+    loop_args = {n: ros_args(n, {**common, **per_node.get(n, {}), **plan.node_params.get(n, {})})
+                 + (gw["remap"].get(n, []) if gw is not None else []) for n in plan.models}
+    if plan.compose:
+        hosted = {"can_gateway": gw["args"], **loop_args} if gw is not None else dict(loop_args)
+        if hosted:
+            g.start("container", container_command(hosted, plan.rt), nodes=tuple(hosted))
+    else:
+        if gw is not None:
+            g.start("can_gateway", gw["command"])
+        rt_env = realtime.env_for(**(plan.rt or {}))
+        for n in plan.models:
+            g.start(n, [sys.executable, "-m", f"intarder_ros.nodes.{n}", "--ros-args", *loop_args[n]], env=rt_env)
+    expected = (list(plan.models) + (gw["expected_extra"] if gw else [])) or ["vehicle_dynamics"]
+    return g.start("test_harness", node_command("test_harness", {
+        **common, "output_dir": str(plan.out_dir), "expected_nodes": expected,
+        "duration_s": float(plan.duration_s or 0.0), "start_delay_s": 3.0 if plan.bag else 0.0,
+        "wait_for_recorder": bool(plan.bag) and plan.sim_time, **plan.node_params.get("test_harness", {})}))
+
+
+def supervise(plan: Plan, g: GraphRun, harness: Proc, say, quiet: bool) -> int:
+    """Wait for the harness's verdict; a node that dies (3) or no result within the budget (4) ends it."""
     t0 = time.monotonic()
+    last_report = t0
+    while True:
+        rc = harness.popen.poll()
+        if rc is not None:
+            return _harness_code(rc, say, harness)
+        dead = [p for p in g.procs if p is not harness and p.popen.poll() is not None]
+        if dead:
+            for p in dead:
+                say(f"[graph] {p.describe()} died (exit code {p.popen.returncode}); stopping the graph.\n"
+                    f"--- last lines of {p.log} ---\n{tail(p.log)}")
+            return 3
+        if time.monotonic() - t0 > plan.budget_s:
+            say(f"[graph] no result after {plan.budget_s:.0f} s: stalled; stopping the graph.\n{tail(harness.log)}")
+            return 4
+        if time.monotonic() - last_report > 10.0 and not quiet:
+            last_report = time.monotonic()
+            prog = [ln for ln in tail(harness.log, 5).splitlines() if "progress:" in ln]
+            say(f"[graph] {time.monotonic() - t0:.0f} s: " + (prog[-1].split("progress: ", 1)[1] if prog else "starting"))
+        time.sleep(0.05)
+
+
+def collect(g: GraphRun, recorder: Proc | None, bag: str | None, code: int, say) -> int:
+    """Stop everything: the nodes first (the harness writes its summary), then the recorder, which closes
+    the bag (5 if it could not); nothing is left running."""
+    if recorder is not None and recorder.popen.poll() is None:
+        g.stop_all(grace_s=5.0, keep=(recorder,))
+        rc = _stop_recorder(recorder)
+        if rc != 0:
+            say(f"[graph] the bag recorder ended with code {rc}:\n{tail(recorder.log)}")
+            code = code or 5
+        else:
+            say(f"[graph] bag written to {bag}")
+    g.stop_all()
+    return code
+
+
+def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=(), extra_nodes=(),
+              node_params: dict | None = None, budget_s: float | None = None, quiet: bool = False,
+              domain_id: int | None = None, duration_s: float | None = None, on_started=None,
+              can: str | None = None, can_log: str | None = None, bag: str | None = None,
+              compose: bool = False, rt: dict | None = None) -> int:
+    """Run a scenario on the node graph; returns the exit code (see module doc): plan, start, supervise, collect.
+
+    compose: the model nodes (and the CAN gateway) in one container process on one executor,
+    else one process per node. rt: real-time process settings (realtime.apply's keywords:
+    rt_priority, cpus, lock_memory) for the model nodes."""
+    plan = plan_run(scenario_name, out_dir, sim_time, without, node_params, budget_s, duration_s, can, can_log, bag,
+                    compose, rt)
+    plan.out_dir.mkdir(parents=True, exist_ok=True)
+    # a rerun into the same folder: what this run will write is moved aside first, so a failed run
+    # never leaves the previous run's summary and plots looking like its own
+    set_aside_previous(plan.out_dir, RUN_OUTPUTS + ("logs", "checkpoints")
+                       + (("bag",) if bag and Path(bag).resolve().parent == plan.out_dir else ()))
+    g = GraphRun(out_dir=plan.out_dir, env=ros_env(domain_id))
+    say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
+    code = 0
     handlers = {}
     if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread
         handlers = {sig: signal.signal(sig, _raise_interrupted) for sig in (signal.SIGTERM, signal.SIGHUP)}
     recorder = None
     try:
         if bag:
-            recorder = _start_recorder(g, Path(bag), sim_time, say)
-        for name, cmd in extra_nodes:
-            g.start(name, cmd)
-        ckpt = out_dir / "checkpoints" / "cooling_system.npz"
-        ckpt.parent.mkdir(exist_ok=True)
-        ckpt.unlink(missing_ok=True)  # a checkpoint is for restarts within this run only
-        per_node = {"cooling_system": {"checkpoint_file": str(ckpt)}}
-        loop_args = {n: ros_args(n, {**common, **per_node.get(n, {}), **node_params.get(n, {})})
-                     + (gateway["remap"].get(n, []) if gateway is not None else []) for n in models}
-        if compose:
-            hosted = dict(loop_args)
-            if gateway is not None:
-                hosted = {"can_gateway": gateway["args"], **hosted}
-            if hosted:
-                g.start("container", container_command(hosted, rt), nodes=tuple(hosted))
-        else:
-            if gateway is not None:
-                g.start("can_gateway", gateway["command"])
-            rt_env = realtime.env_for(**(rt or {}))
-            for n in models:
-                g.start(n, [sys.executable, "-m", f"intarder_ros.nodes.{n}", "--ros-args", *loop_args[n]], env=rt_env)
-        harness = g.start("test_harness", node_command("test_harness", {
-            **common, "output_dir": str(out_dir),
-            "expected_nodes": (list(models) + (gateway["expected_extra"] if gateway else [])) or ["vehicle_dynamics"], "duration_s": float(duration_s or 0.0),
-            "start_delay_s": 3.0 if bag else 0.0, "wait_for_recorder": bool(bag) and sim_time,
-            **node_params.get("test_harness", {})}))
+            recorder = _start_recorder(g, Path(bag), plan.sim_time, say)
+        harness = start_processes(plan, g, extra_nodes)
         if on_started is not None:
             on_started(g)
-        say(f"[graph] {sc.name}: {len(g.procs)} processes ({'composed' if compose else 'one per node'}), "
-            f"{'sim time (lockstep)' if sim_time else 'real time'}, "
-            f"ROS_DOMAIN_ID={g.env['ROS_DOMAIN_ID']}, logs in {out_dir / 'logs'}")
-        if gateway is not None:
-            say(f"[graph] CAN {can}: can_gateway role {gateway['role']}"
-                + (f", frames to {gateway['log']}" if gateway["log"] else ""))
-        last_report = time.monotonic()
-        while True:
-            rc = harness.popen.poll()
-            if rc is not None:
-                code = _harness_code(rc, say, harness)
-                break
-            dead = [p for p in g.procs if p is not harness and p.popen.poll() is not None]
-            if dead:
-                for p in dead:
-                    say(f"[graph] {p.describe()} died (exit code {p.popen.returncode}); stopping the graph.\n"
-                        f"--- last lines of {p.log} ---\n{tail(p.log)}")
-                code = 3
-                break
-            if time.monotonic() - t0 > budget_s:
-                say(f"[graph] no result after {budget_s:.0f} s: stalled; stopping the graph.\n{tail(harness.log)}")
-                code = 4
-                break
-            if time.monotonic() - last_report > 10.0 and not quiet:
-                last_report = time.monotonic()
-                prog = [ln for ln in tail(harness.log, 5).splitlines() if "progress:" in ln]
-                say(f"[graph] {time.monotonic() - t0:.0f} s: " + (prog[-1].split("progress: ", 1)[1] if prog else "starting"))
-            time.sleep(0.05)
+        say(f"[graph] {plan.sc.name}: {len(g.procs)} processes ({'composed' if compose else 'one per node'}), "
+            f"{'sim time (lockstep)' if plan.sim_time else 'real time'}, "
+            f"ROS_DOMAIN_ID={g.env['ROS_DOMAIN_ID']}, logs in {plan.out_dir / 'logs'}")
+        if plan.gateway is not None:
+            say(f"[graph] CAN {can}: can_gateway role {plan.gateway['role']}"
+                + (f", frames to {plan.gateway['log']}" if plan.gateway["log"] else ""))
+        code = supervise(plan, g, harness, say, quiet)
     except KeyboardInterrupt:
         say("[graph] interrupted; stopping the graph")
         code = 130
@@ -358,15 +405,7 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
     finally:
         for sig, old in handlers.items():  # a second signal while stopping: default action, as before
             signal.signal(sig, old)
-        if recorder is not None and recorder.popen.poll() is None:
-            g.stop_all(grace_s=5.0, keep=(recorder,))
-            rc = _stop_recorder(recorder)
-            if rc != 0:
-                say(f"[graph] the bag recorder ended with code {rc}:\n{tail(recorder.log)}")
-                code = code or 5
-            else:
-                say(f"[graph] bag written to {bag}")
-        g.stop_all()
+        code = collect(g, recorder, bag, code, say)
     return code
 
 

@@ -1,0 +1,412 @@
+"""Faults a bench meets (issue: a stopped harness is not a pass, floods never stall the lockstep,
+hung nodes and stale inputs are caught, a second publisher is noticed, absurd values are refused).
+
+Each test drives the fault the way a hostile tester did and checks what the run says about it.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from intarder_ros import topics
+from intarder_ros.nodes import graph
+from intarder_ros.nodes.graph import node_command, ros_env, run_graph
+
+from .rosutil import domain
+
+STEP = "retarder_step_500rpm_20pct"  # 12 s, the fastest scenario with a retarder torque to compare
+WALL_KEYS = {"wall_time_s", "realtime_factor"}
+
+
+def _summary(folder: Path) -> dict:
+    return json.loads((folder / "summary.json").read_text())
+
+
+def _numbers(d, prefix=""):
+    out = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            out.update(_numbers(v, f"{prefix}{k}."))
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            out.update(_numbers(v, f"{prefix}{i}."))
+    elif isinstance(d, (int, float)) and not isinstance(d, bool):
+        out[prefix[:-1]] = d
+    return out
+
+
+def _physics(s: dict) -> dict:
+    return {k: v for k, v in _numbers(s).items() if k not in WALL_KEYS}
+
+
+def _in_thread(**kwargs):
+    """run_graph in a thread; returns (thread, result dict, procs dict)."""
+    result, procs = {}, {}
+
+    def go():
+        result["code"] = run_graph(on_started=lambda g: procs.update({p.name: p for p in g.procs}), **kwargs)
+
+    th = threading.Thread(target=go)
+    th.start()
+    t0 = time.monotonic()
+    while "test_harness" not in procs and time.monotonic() - t0 < 30:
+        time.sleep(0.1)
+    return th, result, procs
+
+
+def _cont(proc) -> None:
+    try:
+        os.kill(proc.popen.pid, signal.SIGCONT)  # the supervisor may have killed it already
+    except ProcessLookupError:
+        pass
+
+
+def _wait_for_progress(folder: Path, word: str = "progress:", timeout: float = 60.0) -> None:
+    log = folder / "logs" / "test_harness.log"
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if log.exists() and word in log.read_text(errors="replace"):
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"no '{word}' in {log}")
+
+
+@pytest.fixture(scope="module")
+def clean_step(tmp_path_factory):
+    out = tmp_path_factory.mktemp("clean_step")
+    code = run_graph(STEP, out, sim_time=True, quiet=True, domain_id=domain(), compose=True)
+    assert code == 0
+    return _summary(out)
+
+
+# --- 1. a stopped harness is not a pass ------------------------------------------------------
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
+def test_a_stopped_harness_is_never_a_pass(tmp_path, sig, capsys):
+    th, result, procs = _in_thread(scenario_name="mountain_sine", out_dir=tmp_path, sim_time=True, duration_s=200.0,
+                                   domain_id=domain(), compose=True)
+    _wait_for_progress(tmp_path)
+    os.kill(procs["test_harness"].popen.pid, sig)
+    th.join(timeout=60)
+    assert result["code"] == 3, result
+    err = capsys.readouterr().err
+    assert f"test_harness stopped by {signal.Signals(sig).name}" in err
+    if sig != signal.SIGKILL:  # a killed harness writes nothing; a signalled one its partial summary
+        s = _summary(tmp_path)
+        assert s["complete"] is False
+        assert s["incomplete"]["reason"] == f"interrupted by {signal.Signals(sig).name}"
+        assert 0 < s["incomplete"]["reached_s"] < 200.0
+
+
+# --- 2. a flood never stalls the lockstep -------------------------------------------------------
+FLOOD = textwrap.dedent('''
+    import math, sys, time
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from intarder_ros.nodes.base import LOOP_QOS  # the graph's own sim-time QoS: its nodes take these messages
+    topic, seconds, rate = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+    rclpy.init()
+    node = rclpy.create_node("flood")
+    pub = node.create_publisher(JointState, topic, LOOP_QOS)
+    from rosgraph_msgs.msg import Clock
+    started = []
+    node.create_subscription(Clock, "/clock", lambda c: started.append(1), 10)
+    m = JointState()
+    m.name = ["proportional_valve", "booster_valve"]
+    m.effort = [math.nan, math.nan]
+    print("ready", flush=True)
+    while not started:  # the run has started (the harness publishes /clock from its first slot)
+        rclpy.spin_once(node, timeout_sec=0.01)
+    t0 = time.monotonic()
+    n = 0
+    while time.monotonic() - t0 < seconds:
+        t = (n % 12_000) * 1_000_000  # stamps over the run's own milliseconds: the stamps the lockstep needs
+        m.header.stamp.sec, m.header.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
+        pub.publish(m)
+        n += 1
+        while time.monotonic() - t0 < n / rate and time.monotonic() - t0 < seconds:
+            pass
+    print(f"sent {n}", flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+''')
+
+
+def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical(tmp_path, clean_step):
+    dom = domain()
+    flood = subprocess.Popen([sys.executable, "-c", FLOOD, "/retarder/command", "2.0", "10000"], env=ros_env(dom),
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert flood.stdout.readline().strip() == "ready"
+        code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=dom, compose=True)
+        flood.wait(timeout=30)
+        sent = int(flood.stdout.read().split("sent ")[-1])
+    finally:
+        if flood.poll() is None:
+            flood.kill()
+    assert code == 0
+    assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
+    s = _summary(tmp_path)
+    assert _physics(s) == _physics(clean_step)
+    assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
+    rejected = [ln for ln in (tmp_path / "logs" / "container.log").read_text().splitlines()
+                if "rejected input on /retarder/command" in ln]
+    assert rejected  # the flood reached the retarder and was refused
+
+
+# --- 3 and 4. a stall is 4 and names the node; real time notices a hung node -------------------
+def test_sim_time_stall_exits_4_naming_the_node(tmp_path, capsys):
+    th, result, procs = _in_thread(scenario_name="mountain_sine", out_dir=tmp_path, sim_time=True, duration_s=200.0,
+                                   domain_id=domain(), compose=False,
+                                   node_params={"test_harness": {"stall_timeout_s": 6.0}})
+    _wait_for_progress(tmp_path)
+    os.kill(procs["cooling_system"].popen.pid, signal.SIGSTOP)
+    try:
+        th.join(timeout=90)
+    finally:
+        _cont(procs["cooling_system"])
+    assert result["code"] == 4
+    s = _summary(tmp_path)
+    reason = s["incomplete"]["reason"]
+    assert s["complete"] is False and "cooling_system" in reason, reason
+    assert not all(n in reason for n in ("vehicle_dynamics", "retarder_plant")), reason  # not every state topic
+
+
+def test_real_time_hung_node_is_named_and_ends_the_run(tmp_path):
+    th, result, procs = _in_thread(scenario_name="bench_descent_60s", out_dir=tmp_path, sim_time=False,
+                                   duration_s=40.0, domain_id=domain(), compose=False,
+                                   node_params={"test_harness": {"hung_timeout_s": 3.0}})
+    _wait_for_progress(tmp_path)
+    os.kill(procs["retarder_plant"].popen.pid, signal.SIGSTOP)
+    try:
+        th.join(timeout=90)
+    finally:
+        _cont(procs["retarder_plant"])
+    assert result["code"] == 4
+    s = _summary(tmp_path)
+    assert s["complete"] is False and s["hung_nodes"] == ["retarder_plant"]
+    assert s["sim_time_s"] < 30.0  # ended within seconds of the hang, not at the end of the 40 s
+    assert s["real_time"]["vehicle_dynamics"]["stale_input_s"] > 0.5  # its torque input went stale
+
+
+def test_real_time_hung_gateway_zeroes_the_command_and_is_named(tmp_path):
+    th, result, procs = _in_thread(scenario_name="bench_descent_60s", out_dir=tmp_path, sim_time=False,
+                                   duration_s=40.0, domain_id=domain(), compose=False, can="virtual",
+                                   node_params={"test_harness": {"hung_timeout_s": 4.0}})
+    _wait_for_progress(tmp_path, "t = 14.")  # braking at full torque since 10 s
+    os.kill(procs["can_gateway"].popen.pid, signal.SIGSTOP)
+    try:
+        th.join(timeout=90)
+    finally:
+        _cont(procs["can_gateway"])
+    assert result["code"] == 4
+    s = _summary(tmp_path)
+    assert "can_gateway" in s["hung_nodes"]
+    assert s["real_time"]["retarder_plant"]["stale_input_s"] > 1.0  # its command went stale ...
+    from intarder_ros.sim.output import read_signals_csv
+
+    sig, _ = read_signals_csv(tmp_path / "signals.csv")
+    t, torque = sig["t"], sig["torque_ds"]
+    assert np.nanmax(torque[(t > 12.0) & (t < 14.0)]) > 2000.0  # braking before the hang
+    assert np.nanmax(torque[t > t[-1] - 1.0]) < 200.0  # ... and the safe state emptied the retarder
+
+
+# --- 5. a second publisher, an ahead-stamped publisher ------------------------------------------
+AHEAD = textwrap.dedent('''
+    import sys, time
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from intarder_ros.nodes.base import LOOP_QOS
+    ahead_ns = int(float(sys.argv[1]) * 1e9)
+    rclpy.init()
+    node = rclpy.create_node("ahead_vehicle")
+    pub = node.create_publisher(JointState, "/vehicle/joint_states", LOOP_QOS)
+    now = [None]
+    node.create_subscription(Clock, "/clock", lambda c: now.__setitem__(0, c.clock.sec * 10**9 + c.clock.nanosec), 10)
+    m = JointState()
+    m.name = ["vehicle", "driveshaft", "engine"]
+    m.position, m.velocity, m.effort = [0.0, 0.0, 0.0], [30.0, 300.0, 250.0], [0.0, 0.0, 0.0]
+    sent = 0
+    end = time.monotonic() + float(sys.argv[2])
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.002)
+        if now[0] is not None:
+            for d in range(0, 100_000_000, 1_000_000):  # a whole 0.1 s of stamps, ahead by ahead_ns
+                t = now[0] + ahead_ns + d
+                m.header.stamp.sec, m.header.stamp.nanosec = t // 10**9, t % 10**9
+                pub.publish(m)
+                sent += 1
+            now[0] = None
+    print(f"sent {sent}", flush=True)
+''')
+
+
+def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_step):
+    dom = domain()
+    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.15", "25"], env=ros_env(dom),
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(1.0)
+        code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=dom, compose=True)
+    finally:
+        ahead.kill()
+        out = ahead.communicate()[0]
+    assert code == 0
+    assert "Traceback" not in out
+    s = _summary(tmp_path)
+    assert _physics(s) == _physics(clean_step)
+    assert s["extra_publishers"]["/vehicle/joint_states"] == ["/ahead_vehicle", "/vehicle_dynamics"]
+    log = (tmp_path / "logs" / "container.log").read_text()
+    assert "ms ahead of this node's time" in log
+
+
+def test_a_second_vehicle_dynamics_is_in_the_summary(tmp_path):
+    cmd = node_command("vehicle_dynamics", {"use_sim_time": False, "scenario": "bench_descent_60s"}) \
+        + ["-r", "__node:=vehicle_dynamics_2"]
+    code = run_graph("bench_descent_60s", tmp_path, sim_time=False, duration_s=8.0, quiet=True, domain_id=domain(),
+                     compose=True, extra_nodes=[("second_vehicle", cmd)])
+    assert code in (0, 1)
+    s = _summary(tmp_path)
+    assert s["extra_publishers"]["/vehicle/joint_states"] == ["/vehicle_dynamics", "/vehicle_dynamics_2"]
+    assert "more than one publisher on /vehicle/joint_states" in (tmp_path / "logs" / "test_harness.log").read_text()
+
+
+def test_the_supervisor_picks_a_domain_nobody_uses(monkeypatch):
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    monkeypatch.setattr(graph, "domains_in_use", lambda: set(range(10, 99)))
+    assert graph.ros_env()["ROS_DOMAIN_ID"] == "99"
+    monkeypatch.setattr(graph, "domains_in_use", lambda: set(range(0, 100)))
+    with pytest.raises(ValueError, match="every ROS_DOMAIN_ID in 10..99 is in use"):
+        graph.ros_env()
+    # the real scan sees this test process's own environment when it has one
+    monkeypatch.setenv("ROS_DOMAIN_ID", "42")
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(10)"], env={**os.environ})
+    try:
+        time.sleep(0.2)
+        monkeypatch.undo()
+        assert 42 in graph.domains_in_use()
+    finally:
+        child.kill()
+
+
+# --- 6. absurd values inside the old accepted range -----------------------------------------------
+ENERGY = textwrap.dedent('''
+    import sys, time
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from intarder_ros import topics
+    from intarder_ros.nodes.base import LOOP_QOS
+    value = float(sys.argv[1])
+    rclpy.init()
+    node = rclpy.create_node("energy_injector")
+    pub = node.create_publisher(JointState, "/retarder/state", LOOP_QOS)
+    now = [None]
+    node.create_subscription(Clock, "/clock", lambda c: now.__setitem__(0, c.clock.sec * 10**9 + c.clock.nanosec), 10)
+    m = JointState()
+    m.name = list(topics.RETARDER_STATE)
+    m.position = [0.0] * len(m.name)
+    m.position[topics.RETARDER_STATE.index("energy_J")] = value
+    sent = 0
+    end = time.monotonic() + float(sys.argv[2])
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.01)
+        if now[0] is not None and now[0] >= 2 * 10**9:
+            t = now[0] + 100_000_000  # the next slot: before the retarder's own message, in a race
+            m.header.stamp.sec, m.header.stamp.nanosec = t // 10**9, t % 10**9
+            pub.publish(m)
+            sent += 1
+            now[0] = None
+    print(f"sent {sent}", flush=True)
+''')
+
+
+@pytest.mark.parametrize("energy", [1e12, 5e9])
+def test_an_absurd_energy_is_refused(tmp_path, clean_step, energy):
+    """1e12 J is outside energy's physical range; 5e9 J inside it but more than a retarder delivers
+    in the elapsed seconds: both refused, the coolant stays as in the clean run."""
+    dom = domain()
+    inj = subprocess.Popen([sys.executable, "-c", ENERGY, str(energy), "25"], env=ros_env(dom),
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(1.0)
+        code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=dom, compose=True)
+    finally:
+        inj.kill()
+        out = inj.communicate()[0]
+    assert code == 0, out
+    s = _summary(tmp_path)
+    assert s["max_retarder_outlet_temp_degC"] == clean_step["max_retarder_outlet_temp_degC"]
+    assert s["out_of_range"] == {}
+    assert "rejected input on /retarder/state" in (tmp_path / "logs" / "container.log").read_text()
+
+
+def test_energy_check_and_physical_bounds_unit():
+    from sensor_msgs.msg import JointState
+
+    from intarder_ros.nodes.base import InputError, named_vector
+    from intarder_ros.nodes.cooling_system import EnergyCheck
+
+    def msg(e, t_s):
+        m = JointState()
+        m.name = list(topics.RETARDER_STATE)
+        m.position = [0.0] * len(m.name)
+        m.position[topics.RETARDER_STATE.index("energy_J")] = e
+        m.header.stamp.sec, m.header.stamp.nanosec = int(t_s), int(round((t_s % 1) * 1e9))
+        return m
+
+    chk = EnergyCheck(sim_time=True)
+    assert chk(msg(0.0, 0.0)) == 0.0
+    assert chk(msg(5e4, 0.1)) == 5e4  # 500 kW for 0.1 s
+    with pytest.raises(ValueError, match="more than a retarder can deliver"):
+        chk(msg(5e9, 0.2))
+    assert chk(msg(1.0, 0.3)) == 1.0  # a restarted retarder counts from zero again
+    with pytest.raises(InputError, match="outside its physical range"):
+        named_vector(msg(1e12, 0.4), topics.RETARDER_STATE)
+    m = msg(0.0, 0.5)
+    m.position[topics.RETARDER_STATE.index("steering_pressure_bar")] = 1e6
+    with pytest.raises(InputError, match="steering_pressure_bar"):
+        named_vector(m, topics.RETARDER_STATE)
+
+
+# --- 8. node parameters at start -----------------------------------------------------------------
+def test_bad_node_parameter_is_one_line_exit_2(tmp_path):
+    env = ros_env(domain())
+    cmd = node_command("retarder_plant", {"model.prop_valve_tau_s": "fast"}, params_file=False)
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
+    out = (r.stdout + r.stderr).strip()
+    assert r.returncode == 2, out
+    assert "Traceback" not in out and len([ln for ln in out.splitlines() if "error" in ln]) == 1, out
+    cmd = node_command("retarder_plant", {"rate_hz": 1e9}, params_file=False)
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "rate_hz" in r.stdout and "valid 1 .. 2000" in r.stdout, r.stdout + r.stderr
+
+
+def test_integer_for_a_double_parameter_is_accepted(tmp_path):
+    """-p model.mass_kg:=30000 (an integer) for a double: the node takes 30000.0."""
+    code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=domain(), compose=True,
+                     node_params={"vehicle_dynamics": {"model.mass_kg": 30000}, "retarder_plant": {"rate_hz": 1000}})
+    assert code == 0, (tmp_path / "logs" / "container.log").read_text()[-2000:]
+
+
+# --- 10. a rerun into an existing --out -----------------------------------------------------------
+def test_graph_rerun_moves_the_previous_run_aside(tmp_path):
+    (tmp_path / "summary.json").write_text('{"scenario": "an earlier run"}')
+    (tmp_path / "overview.png").write_bytes(b"old")
+    with pytest.raises(ValueError, match="--duration"):
+        run_graph(STEP, tmp_path, duration_s=float("nan"))  # refused before anything moves
+    assert (tmp_path / "summary.json").exists()
+    code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=domain(), compose=True)
+    assert code == 0
+    assert json.loads((tmp_path / "previous_run" / "summary.json").read_text()) == {"scenario": "an earlier run"}
+    assert _summary(tmp_path)["scenario"] == STEP and _summary(tmp_path)["complete"] is True
