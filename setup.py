@@ -29,6 +29,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.dbc")),
         ("share/" + package_name + "/config/scenarios", glob("config/scenarios/*.yaml")),
+        ("share/" + package_name + "/config/sweeps", glob("config/sweeps/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=[
@@ -42,6 +43,13 @@ setup(
         "cantools>=39",
         "rosbags>=0.11",
         "can-j1939>=2.0",
+        # intarder sweep: results table, Dask cluster, sensitivity designs, plots, progress
+        "pyarrow>=14",
+        "distributed>=2024.1",
+        "SALib>=1.4.8",
+        "xarray>=2023.1",
+        "tqdm>=4.60",
+        "pandas",
     ],
     extras_require={
         # pip-only installs take ROS 2 Jazzy's Python packages from PyPI;

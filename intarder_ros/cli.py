@@ -15,6 +15,7 @@ COMMAND_MODULES = [
     "intarder_ros.bags.cli",
     "intarder_ros.can.cli",
     "intarder_ros.nodes.cli",  # graph, bench graph
+    "intarder_ros.sweep.cli",  # sweep, sweeps, bench sweep
 ]
 
 

@@ -1,0 +1,118 @@
+"""One case on a worker: the engine run (or the bisection), the outputs, one row.
+
+These functions run in the worker processes (local pool or Dask); they take
+and return plain picklable objects. A case that raises becomes a row with
+status "failed" and the error; it never stops the sweep.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import signal
+import socket
+import time
+import traceback
+
+from ..sim import engine
+from ..sim.scenario import Road
+
+STATUS_OK = "ok"
+STATUS_FAILED = "failed"
+
+
+def worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _number(v):
+    if v is None:
+        return None
+    if isinstance(v, bool):
+        return 1.0 if v else 0.0
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _held(case, grade_pct: float, limit_kmh: float) -> bool:
+    sc = dataclasses.replace(case.scenario, road=Road("constant", offset_pct=-grade_pct))
+    res = engine.run(sc, params=case.params, progress=False)
+    s = res.summary
+    return (not s["nan_detected"]) and s["max_speed_kmh"] is not None and s["max_speed_kmh"] <= limit_kmh
+
+
+def steepest_grade_held_pct(case) -> float:
+    """Steepest constant descent [%] on which the speed stays <= set + tolerance for the run.
+
+    Bisection on [0, max_pct]: returns the steepest grade found to hold (its
+    resolution is max_pct / 2**iterations); 0.0 if none of the tries held.
+    """
+    sg = case.steepest_grade
+    v_set = max(c.changes.get("bremsomatic_set_mps", 0.0) * 3.6 for c in case.scenario.commands)
+    limit = v_set + sg.tolerance_kmh
+    lo, hi = 0.0, sg.max_pct
+    for _ in range(sg.iterations):
+        mid = 0.5 * (lo + hi)
+        if _held(case, mid, limit):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def run_case(case) -> dict:
+    """The table row of one case."""
+    t0 = time.perf_counter()
+    row = {"case": case.key, "index": case.index, **case.inputs}
+    try:
+        outputs = {}
+        want_summary = [o for o in case.outputs if o != "steepest_grade_held_pct"]
+        if want_summary:
+            s = engine.run(case.scenario, params=case.params, progress=False).summary
+            for o in want_summary:
+                outputs[o] = _number(s.get(o))
+        if "steepest_grade_held_pct" in case.outputs:
+            outputs["steepest_grade_held_pct"] = steepest_grade_held_pct(case)
+        row.update({o: outputs[o] for o in case.outputs})
+        row.update(status=STATUS_OK, error=None)
+    except Exception as exc:  # a failed case is a row, not a crash
+        row.update({o: None for o in case.outputs})
+        tb = traceback.extract_tb(exc.__traceback__)
+        where = f" at {os.path.basename(tb[-1].filename)}:{tb[-1].lineno}" if tb else ""
+        row.update(status=STATUS_FAILED, error=f"{type(exc).__name__}: {exc}{where}")
+    row["wall_s"] = time.perf_counter() - t0
+    row["worker"] = worker_name()
+    return row
+
+
+def run_chunk(cases: list) -> list[dict]:
+    """Rows of a chunk of cases (one task on a pool or Dask worker)."""
+    return [run_case(c) for c in cases]
+
+
+_WARM = False
+
+
+def warm() -> None:
+    """Compile (or load the numba cache of) the models once per worker process."""
+    global _WARM
+    if _WARM:
+        return
+    from ..sim import scenario
+
+    sc = scenario.parse({"name": "warm", "duration_s": 0.2, "road": {"grade_vs_time": {"type": "constant",
+                                                                                    "grade_pct": 0.0}},
+                         "commands": [{"t_s": 0.0, "lever_pct": 100}]})
+    engine.run(sc, progress=False)
+    _WARM = True
+
+
+def pool_initializer() -> None:
+    """Local pool workers: Ctrl-C goes to the parent, which stops the pool; then warm up."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    warm()
+
+
+def dask_chunk(cases: list) -> list[dict]:
+    warm()
+    return run_chunk(cases)

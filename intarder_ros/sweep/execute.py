@@ -1,0 +1,241 @@
+"""Running a sweep's cases: in this process, on a local process pool, or on Dask.
+
+The cases go out in chunks (one task = several cases) so the per-task cost
+stays small next to the engine time; each finished chunk is written to the
+table at once (store.Store.append), so a crash, a Ctrl-C or a dead worker
+loses no finished case. Workers compile the models once (evaluate.warm).
+
+- local (default): `concurrent.futures.ProcessPoolExecutor` (spawn). When a
+  worker dies the pool breaks; the unfinished chunks go to a new pool, each
+  case at most `max_retries` more times, then it is a failed row
+  ("worker died").
+- Dask (`--cluster tcp://HOST:8786`): `distributed.Client.map` with
+  `retries`; the scheduler itself reschedules the tasks of a worker that
+  died, and a task that killed workers too often (`KilledWorker`) becomes
+  failed rows naming the error.
+"""
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+
+from .. import __version__
+from . import evaluate
+from .cases import build_cases
+from .evaluate import STATUS_FAILED, STATUS_OK
+from .spec import SweepError
+from .store import Store
+
+
+def _eprint(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def chunk_size(n: int, workers: int) -> int:
+    """About 8 chunks per worker, at most 16 cases each."""
+    return max(1, min(16, math.ceil(n / max(1, workers * 8))))
+
+
+def _chunks(cases: list, size: int) -> list[list]:
+    return [cases[i:i + size] for i in range(0, len(cases), size)]
+
+
+def _failed_rows(cases: list, error: str) -> list[dict]:
+    return [{"case": c.key, "index": c.index, **c.inputs, **{o: None for o in c.outputs},
+             "status": STATUS_FAILED, "error": error, "wall_s": None, "worker": None} for c in cases]
+
+
+class _Sink:
+    """Writes rows to the store, counts, and drives the progress bar."""
+
+    def __init__(self, store: Store, total: int, progress: bool):
+        self.store = store
+        self.ok = 0
+        self.failed = 0
+        self.sim_s = 0.0
+        self.worker_deaths = 0
+        self.written: set[str] = set()
+        self.bar = None
+        if progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="case", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+            self.bar.set_postfix_str("failed 0")
+
+    def __call__(self, rows: list[dict], sim_s_per_case: dict) -> None:
+        rows = [r for r in rows if r["case"] not in self.written]  # never the same case twice in one run
+        self.store.append(rows)
+        for r in rows:
+            self.written.add(r["case"])
+            if r["status"] == STATUS_OK:
+                self.ok += 1
+                self.sim_s += sim_s_per_case.get(r["case"], 0.0)
+            else:
+                self.failed += 1
+        if self.bar is not None:
+            self.bar.update(len(rows))
+            self.bar.set_postfix_str(f"failed {self.failed}")
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _sim_seconds(case) -> float:
+    sg = case.steepest_grade
+    runs = 0
+    if any(o != "steepest_grade_held_pct" for o in case.outputs):
+        runs += 1
+    n = runs * case.scenario.duration_s
+    if sg is not None:
+        n += sg.iterations * case.scenario.duration_s
+    return n
+
+
+def _serial(todo, sink, sim):
+    evaluate.warm()
+    for c in todo:
+        sink([evaluate.run_case(c)], sim)
+
+
+def _local(todo, workers, size, sink, sim, max_retries):
+    attempts = {c.key: 0 for c in todo}
+    pending = list(todo)
+    ctx = multiprocessing.get_context("spawn")
+    while pending:
+        chunks = _chunks(pending, size)
+        pending = []
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=evaluate.pool_initializer)
+        futs = {pool.submit(evaluate.run_chunk, ch): ch for ch in chunks}
+        broken = False
+        try:
+            not_done = set(futs)
+            while not_done:
+                done, not_done = wait(not_done, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    ch = futs[fut]
+                    try:
+                        rows = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        for c in ch:
+                            attempts[c.key] += 1
+                        again = [c for c in ch if attempts[c.key] <= max_retries]
+                        dead = [c for c in ch if attempts[c.key] > max_retries]
+                        pending.extend(again)
+                        if dead:
+                            sink(_failed_rows(dead, f"worker died {attempts[dead[0].key]} times running this case"), sim)
+                        continue
+                    sink(rows, sim)
+        except KeyboardInterrupt:
+            pool.shutdown(wait=True, cancel_futures=True)  # workers ignore SIGINT: running chunks finish
+            for fut, ch in futs.items():
+                if fut.done() and not fut.cancelled() and fut.exception() is None:
+                    sink(fut.result(), sim)
+            raise
+        pool.shutdown(wait=True)
+        if broken:
+            sink.worker_deaths += 1
+            pending.sort(key=lambda c: c.index)
+            _eprint(f"intarder sweep: a worker died; {len(pending)} unfinished case(s) go to a new pool")
+            size = 1  # isolate a case that kills its worker
+
+
+def _dask(todo, address, size, sink, sim, max_retries):
+    from distributed import Client, as_completed
+
+    try:
+        client = Client(address, timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise SweepError(f"--cluster {address}: cannot connect: {exc}") from None
+    try:
+        versions = client.run(_package_version)
+        wrong = {w: v for w, v in versions.items() if v != __version__}
+        if wrong:
+            raise SweepError(f"--cluster {address}: workers run intarder_ros {sorted(set(wrong.values()))}, "
+                             f"this client {__version__}: install the same version on every worker")
+        if not versions:
+            raise SweepError(f"--cluster {address}: the scheduler has no workers (start `dask worker {address}`)")
+        chunks = _chunks(todo, size)
+        futs = client.map(evaluate.dask_chunk, chunks, pure=False, retries=max_retries)
+        by_key = {f.key: ch for f, ch in zip(futs, chunks)}
+        try:
+            for fut in as_completed(futs):
+                ch = by_key[fut.key]
+                try:
+                    rows = fut.result()
+                except Exception as exc:  # KilledWorker, lost connection, ...
+                    if type(exc).__name__ == "KilledWorker":
+                        sink.worker_deaths += 1
+                    rows = _failed_rows(ch, f"{type(exc).__name__}: {exc}")
+                sink(rows, sim)
+                fut.release()
+        except KeyboardInterrupt:
+            client.cancel(futs)
+            raise
+    finally:
+        client.close(timeout=10)
+
+
+def _package_version() -> str:
+    from intarder_ros import __version__ as v
+
+    return v
+
+
+def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None, resume: bool = False,
+              progress: bool | None = None, chunk: int | None = None, max_retries: int = 3) -> dict:
+    """Run every case of `spec` not yet in DIR's table; returns the run's figures."""
+    cases = build_cases(spec)
+    store = Store(out, spec, resume=resume)
+    done = store.done_keys()
+    unique: dict = {}
+    for c in cases:
+        unique.setdefault(c.key, c)
+    todo = [c for c in unique.values() if c.key not in done]
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    if progress is None:
+        progress = sys.stderr.isatty()
+    sim = {c.key: _sim_seconds(c) for c in todo}
+    sink = _Sink(store, len(todo), progress)
+    size = chunk or chunk_size(len(todo), max(1, workers))
+    where = f"Dask at {cluster}" if cluster else ("this process" if workers == 0 else f"{workers} local worker(s)")
+    _eprint(f"intarder sweep {spec.name}: {len(cases)} case(s), {len(todo)} to run "
+            f"({len(unique) - len(todo)} already in {out}), on {where}, {size} per chunk")
+    t0 = time.perf_counter()
+    interrupted = False
+    try:
+        if not todo:
+            pass
+        elif cluster:
+            _dask(todo, cluster, size, sink, sim, max_retries)
+        elif workers == 0:
+            _serial(todo, sink, sim)
+        else:
+            _local(todo, workers, size, sink, sim, max_retries)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        sink.close()
+        rows = store.finalize()
+    wall = time.perf_counter() - t0
+    n_ok = sum(r["status"] == STATUS_OK for r in rows)
+    figures = {
+        "sweep": spec.name, "design": spec.design, "cases": len(cases), "unique_cases": len(unique),
+        "in_table": len(rows), "ok": n_ok, "failed": len(rows) - n_ok, "ran": sink.ok + sink.failed,
+        "skipped_done": len(unique) - len(todo), "worker_deaths": sink.worker_deaths,
+        "interrupted": interrupted, "wall_s": wall, "simulated_s": sink.sim_s,
+        "sim_s_per_wall_s": sink.sim_s / wall if wall > 0 else None,
+        "executor": "dask" if cluster else ("serial" if workers == 0 else "local"),
+        "workers": None if cluster else workers, "chunk": size, "version": __version__,
+    }
+    if interrupted:
+        _eprint(f"interrupted: {n_ok} of {len(unique)} case(s) done and kept in {out}; "
+                "run the same command with --resume to finish")
+        raise KeyboardInterrupt
+    return figures

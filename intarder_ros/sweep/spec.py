@@ -1,0 +1,292 @@
+"""Sweep files (config/sweeps/*.yaml): loading and validation.
+
+A sweep names a base scenario, axes over dotted scenario keys (as they read
+in a scenario file: `vehicle.mass_kg`, `commands[0].bremsomatic_kmh`) or
+over model parameters (`params.<name>` as `intarder params` lists them, or
+`params.<model>.<name>` where two models share a name), a design and the
+outputs. Every key is checked before anything runs; an error names the key
+and the valid values or range (SweepError, one line).
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..paths import config_dir
+from ..sim.scenario import TOP_KEYS as SCENARIO_KEYS
+
+
+class SweepError(ValueError):
+    """A sweep file is wrong; the message names the key and the valid range."""
+
+
+DESIGNS = ("grid", "zip", "lhs", "sobol", "morris")
+SAMPLED = ("lhs", "sobol", "morris")
+
+# summary.json keys a sweep can ask for (numeric and deterministic: no wall time)
+SUMMARY_OUTPUTS = (
+    "sim_time_s", "max_speed_kmh", "mean_speed_kmh", "min_speed_kmh", "final_speed_kmh",
+    "max_retarder_outlet_temp_degC", "max_torque_ds_Nm", "cutback_first_s", "braking_count",
+    "full_torque_first_s", "full_torque_second_s", "energy_retarder_J", "energy_into_coolant_J",
+    "energy_stored_hx_J", "energy_balance_rel_error", "speed_oscillation_pp_kmh",
+    "speed_oscillation_period_s", "nan_detected",
+)
+# derived metrics: name -> the spec section that configures them
+DERIVED_OUTPUTS = {"steepest_grade_held_pct": "steepest_grade"}
+OUTPUTS = SUMMARY_OUTPUTS + tuple(DERIVED_OUTPUTS)
+
+TOP_KEYS = {"name", "description", "base", "design", "samples", "seed", "levels", "second_order",
+            "axes", "overrides", "outputs", "steepest_grade", "fill_missing", "full_size"}
+STEEPEST_KEYS = {"tolerance_kmh", "hold_s", "max_pct", "iterations"}
+AXIS_RANGE_KEYS = {"min", "max", "n"}
+
+
+@dataclass(frozen=True)
+class Axis:
+    key: str  # as written: vehicle.mass_kg, params.fan_on_degC, commands[0].lever_pct
+    values: tuple = ()  # grid / zip
+    lo: float | None = None  # sampled designs
+    hi: float | None = None
+
+    @property
+    def is_param(self) -> bool:
+        return self.key.startswith("params.")
+
+
+@dataclass(frozen=True)
+class SteepestGrade:
+    """Bisection for the steepest constant descent the Bremsomatic holds."""
+    tolerance_kmh: float = 5.0
+    hold_s: float = 1800.0
+    max_pct: float = 12.0
+    iterations: int = 6
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    description: str
+    base: str  # scenario name or path (resolved)
+    base_doc: dict  # the base scenario mapping
+    design: str
+    samples: int
+    seed: int
+    levels: int
+    second_order: bool
+    axes: tuple  # of Axis
+    overrides: dict
+    outputs: tuple
+    steepest_grade: SteepestGrade | None
+    fill_missing: dict
+    source: str = ""
+    raw: dict = field(default_factory=dict, compare=False, repr=False)
+
+
+def _num(value, key: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SweepError(f"{key}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v < lo or v > hi:
+        raise SweepError(f"{key} = {value!r} is out of range: valid {lo} .. {hi}")
+    return v
+
+
+def _int(value, key: str, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise SweepError(f"{key} = {value!r}: expected an integer in {lo} .. {hi}")
+    return value
+
+
+def _base_doc(base, source_dir: Path | None) -> tuple[str, dict]:
+    from ..paths import scenario_path
+
+    if not isinstance(base, str) or not base:
+        raise SweepError(f"base: expected a scenario name or path, got {base!r}")
+    cand = Path(base)
+    if source_dir is not None and cand.suffix in (".yaml", ".yml") and not cand.is_absolute():
+        if (source_dir / cand).exists():
+            cand = source_dir / cand
+    try:
+        path = scenario_path(cand if cand.suffix in (".yaml", ".yml") else base)
+    except FileNotFoundError as exc:
+        raise SweepError(f"base: {exc}") from None
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise SweepError(f"base: {path.name}: not valid YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise SweepError(f"base: {path.name}: not a scenario mapping")
+    return str(path), doc
+
+
+def check_key(key: str, where: str) -> None:
+    """The first part of a dotted key must be a scenario key or params/road.grade_scale."""
+    if not isinstance(key, str) or not key:
+        raise SweepError(f"{where}: expected a dotted key, got {key!r}")
+    if key.startswith("params."):
+        from .cases import resolve_param
+
+        resolve_param(key, where)
+        return
+    head = key.split(".")[0].split("[")[0]
+    if head not in SCENARIO_KEYS - {"name", "description", "expect"}:
+        valid = sorted(SCENARIO_KEYS - {"name", "description", "expect"})
+        raise SweepError(f"{where}: unknown key {head!r}; valid: a dotted scenario key under {valid}, "
+                         "road.grade_scale, or params.<name from intarder params>")
+
+
+def _axis(key: str, value, design: str) -> Axis:
+    where = f"axes.{key}"
+    check_key(key, where)
+    if design in SAMPLED:
+        if not isinstance(value, dict) or set(value) != {"min", "max"}:
+            raise SweepError(f"{where}: design {design} needs a range {{min: ..., max: ...}}, got {value!r}")
+        lo, hi = _num(value["min"], f"{where}.min"), _num(value["max"], f"{where}.max")
+        if not lo < hi:
+            raise SweepError(f"{where}: min ({lo}) must be below max ({hi})")
+        return Axis(key, lo=lo, hi=hi)
+    if isinstance(value, dict):
+        unknown = sorted(set(value) - AXIS_RANGE_KEYS)
+        if unknown or set(value) != AXIS_RANGE_KEYS:
+            raise SweepError(f"{where}: expected a list of values or {{min, max, n}}, got keys {sorted(value)}")
+        lo, hi = _num(value["min"], f"{where}.min"), _num(value["max"], f"{where}.max")
+        n = _int(value["n"], f"{where}.n", 1, 100000)
+        if n > 1 and not lo < hi:
+            raise SweepError(f"{where}: min ({lo}) must be below max ({hi})")
+        vals = tuple(lo + (hi - lo) * i / (n - 1) for i in range(n)) if n > 1 else (lo,)
+        return Axis(key, values=tuple(round(v, 12) for v in vals))
+    if not isinstance(value, list) or not value:
+        raise SweepError(f"{where}: expected a non-empty list of values or {{min, max, n}}, got {value!r}")
+    for i, v in enumerate(value):
+        if isinstance(v, float) and not math.isfinite(v):
+            raise SweepError(f"{where}[{i}] = {v!r}: not a finite number")
+        if not (v is None or isinstance(v, (bool, int, float, str))):
+            raise SweepError(f"{where}[{i}]: expected a number, string, bool or null, got {v!r}")
+    if len(set(map(repr, value))) != len(value):
+        raise SweepError(f"{where}: repeated values {value!r}")
+    return Axis(key, values=tuple(value))
+
+
+def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> Spec:
+    """Validate a sweep mapping (as loaded from YAML) and resolve every case once."""
+    if not isinstance(doc, dict):
+        raise SweepError(f"sweep: expected a mapping with keys {sorted(TOP_KEYS)}, got {type(doc).__name__}")
+    unknown = sorted(set(doc) - TOP_KEYS)
+    if unknown:
+        close = {k: difflib.get_close_matches(k, TOP_KEYS, 1) for k in unknown}
+        hint = "".join(f" ({k}: did you mean {c[0]!r}?)" for k, c in close.items() if c)
+        raise SweepError(f"sweep: unknown key(s) {unknown}{hint}; valid keys: {sorted(TOP_KEYS)}")
+    for k in ("base", "axes", "outputs"):
+        if k not in doc:
+            raise SweepError(f"sweep: missing key {k!r}")
+    base, base_doc = _base_doc(doc["base"], source_dir)
+    design = doc.get("design", "grid")
+    if design not in DESIGNS:
+        raise SweepError(f"design = {design!r}: valid: {', '.join(DESIGNS)}")
+    samples = doc.get("samples")
+    if design in SAMPLED:
+        if samples is None:
+            raise SweepError(f"samples: design {design} needs samples (an integer >= 2)")
+        samples = _int(samples, "samples", 2, 1_000_000)
+        if design == "sobol" and samples & (samples - 1):
+            raise SweepError(f"samples = {samples}: design sobol needs a power of 2 (e.g. 64, 128, 256)")
+    elif samples is not None:
+        raise SweepError(f"samples: only for designs {', '.join(SAMPLED)}, not {design}")
+    seed = _int(doc.get("seed", 1), "seed", 0, 2**32 - 1)
+    levels = _int(doc.get("levels", 4), "levels", 2, 100)
+    second_order = doc.get("second_order", False)
+    if not isinstance(second_order, bool):
+        raise SweepError(f"second_order = {second_order!r}: valid: true, false")
+    axes_doc = doc["axes"]
+    if not isinstance(axes_doc, dict) or not axes_doc:
+        raise SweepError("axes: expected a mapping of dotted key -> values")
+    axes = tuple(_axis(k, v, design) for k, v in axes_doc.items())
+    if design == "zip":
+        lens = {a.key: len(a.values) for a in axes}
+        if len(set(lens.values())) != 1:
+            raise SweepError(f"axes: design zip needs axes of equal length, got {lens}")
+    if design in ("sobol", "morris") and len(axes) < 2:
+        raise SweepError(f"axes: design {design} needs at least 2 axes")
+    overrides = doc.get("overrides") or {}
+    if not isinstance(overrides, dict):
+        raise SweepError("overrides: expected a mapping of dotted key -> value")
+    for k in overrides:
+        check_key(k, f"overrides.{k}")
+    dup = sorted(set(overrides) & set(axes_doc))
+    if dup:
+        raise SweepError(f"overrides: {dup} are also axes; give each key once")
+    outputs = doc["outputs"]
+    if not isinstance(outputs, list) or not outputs:
+        raise SweepError(f"outputs: expected a non-empty list of {list(OUTPUTS)}")
+    for i, o in enumerate(outputs):
+        if o not in OUTPUTS:
+            close = difflib.get_close_matches(str(o), OUTPUTS, 1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise SweepError(f"outputs[{i}] = {o!r}: unknown output{hint}; valid: {list(OUTPUTS)}")
+    if len(set(outputs)) != len(outputs):
+        raise SweepError(f"outputs: repeated names {outputs}")
+    steep = None
+    if "steepest_grade_held_pct" in outputs or "steepest_grade" in doc:
+        sg = doc.get("steepest_grade") or {}
+        if not isinstance(sg, dict):
+            raise SweepError(f"steepest_grade: expected a mapping with keys {sorted(STEEPEST_KEYS)}")
+        unknown = sorted(set(sg) - STEEPEST_KEYS)
+        if unknown:
+            raise SweepError(f"steepest_grade: unknown key(s) {unknown}; valid keys: {sorted(STEEPEST_KEYS)}")
+        d = SteepestGrade()
+        steep = SteepestGrade(
+            tolerance_kmh=_num(sg.get("tolerance_kmh", d.tolerance_kmh), "steepest_grade.tolerance_kmh", 0.1, 50.0),
+            hold_s=_num(sg.get("hold_s", d.hold_s), "steepest_grade.hold_s", 1.0, 1e5),
+            max_pct=_num(sg.get("max_pct", d.max_pct), "steepest_grade.max_pct", 0.1, 30.0),
+            iterations=_int(sg.get("iterations", d.iterations), "steepest_grade.iterations", 1, 20),
+        )
+        if "steepest_grade_held_pct" not in outputs:
+            raise SweepError("steepest_grade: configured but steepest_grade_held_pct is not in outputs")
+    fill = doc.get("fill_missing") or {}
+    if not isinstance(fill, dict):
+        raise SweepError("fill_missing: expected a mapping of output -> number")
+    for k, v in fill.items():
+        if k not in outputs:
+            raise SweepError(f"fill_missing.{k}: not one of the outputs {list(outputs)}")
+        _num(v, f"fill_missing.{k}")
+    name = doc.get("name", Path(source).stem if source != "<sweep>" else "sweep")
+    if not isinstance(name, str) or not name:
+        raise SweepError(f"name: expected a non-empty string, got {name!r}")
+    desc = doc.get("description", "")
+    if not isinstance(desc, str):
+        raise SweepError("description: expected a string")
+    spec = Spec(name=name, description=desc, base=base, base_doc=base_doc, design=design,
+                samples=samples or 0, seed=seed, levels=levels, second_order=second_order, axes=axes,
+                overrides=dict(overrides), outputs=tuple(outputs), steepest_grade=steep,
+                fill_missing={k: float(v) for k, v in fill.items()}, source=source, raw=copy.deepcopy(doc))
+    from .cases import build_cases
+
+    build_cases(spec)  # every case resolves (and every value is in range) before anything runs
+    return spec
+
+
+def sweep_path(name_or_path: str | Path) -> Path:
+    """A sweep file by path or by name (config/sweeps/NAME.yaml)."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") and p.exists():
+        return p
+    cand = config_dir() / "sweeps" / f"{p.name}.yaml"
+    if cand.exists():
+        return cand
+    known = sorted(x.stem for x in (config_dir() / "sweeps").glob("*.yaml"))
+    raise SweepError(f"sweep {str(name_or_path)!r} not found: give a YAML path or one of {known}")
+
+
+def load(name_or_path: str | Path) -> Spec:
+    path = sweep_path(name_or_path)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise SweepError(f"{path.name}: not valid YAML: {exc}") from None
+    return parse(doc, str(path), path.parent)
