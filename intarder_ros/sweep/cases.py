@@ -56,6 +56,15 @@ def param_index() -> dict:
     return out
 
 
+def _similar(name: str, names: list[str]) -> list[str]:
+    """Close names: by spelling, then by shared words (fan_switch_on_temperature_degC -> fan_on_degC)."""
+    words = set(name.split("_"))
+    by_words = sorted((n for n in names if len(words & set(n.split("_"))) >= 2),
+                      key=lambda n: (-len(words & set(n.split("_"))), n))
+    out = difflib.get_close_matches(name, names, 3, 0.6)
+    return (out + [n for n in by_words if n not in out])[:3]
+
+
 def resolve_param(key: str, where: str) -> tuple[str, str]:
     """`params.NAME` or `params.MODEL.NAME` -> (model section, parameter name)."""
     parts = key.split(".")[1:]
@@ -70,7 +79,7 @@ def resolve_param(key: str, where: str) -> tuple[str, str]:
         raise SweepError(f"{where}: expected params.<name> or params.<model>.<name> "
                          f"(models: {', '.join(parameter_set.SECTIONS)})")
     if not hits:
-        close = difflib.get_close_matches(name, list(index), 3)
+        close = _similar(name, list(index))
         hint = f"; did you mean {', '.join(close)}?" if close else ""
         raise SweepError(f"{where}: unknown model parameter {name!r}{hint} (`intarder params` lists them)")
     if len(hits) > 1:

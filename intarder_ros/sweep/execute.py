@@ -146,7 +146,7 @@ def _local(todo, workers, size, sink, sim, max_retries):
             size = 1  # isolate a case that kills its worker
 
 
-def _dask(todo, address, size, sink, sim, max_retries):
+def _dask(todo, address, size, sink, sim, max_retries, fixed_size=False):
     from distributed import Client, as_completed
 
     try:
@@ -161,6 +161,9 @@ def _dask(todo, address, size, sink, sim, max_retries):
                              f"this client {__version__}: install the same version on every worker")
         if not versions:
             raise SweepError(f"--cluster {address}: the scheduler has no workers (start `dask worker {address}`)")
+        if not fixed_size:
+            nthreads = sum(client.nthreads().values()) or 1
+            size = chunk_size(len(todo), nthreads)
         chunks = _chunks(todo, size)
         futs = client.map(evaluate.dask_chunk, chunks, pure=False, retries=max_retries)
         by_key = {f.key: ch for f, ch in zip(futs, chunks)}
@@ -206,14 +209,14 @@ def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None,
     size = chunk or chunk_size(len(todo), max(1, workers))
     where = f"Dask at {cluster}" if cluster else ("this process" if workers == 0 else f"{workers} local worker(s)")
     _eprint(f"intarder sweep {spec.name}: {len(cases)} case(s), {len(todo)} to run "
-            f"({len(unique) - len(todo)} already in {out}), on {where}, {size} per chunk")
+            f"({len(unique) - len(todo)} already in {out}), on {where}")
     t0 = time.perf_counter()
     interrupted = False
     try:
         if not todo:
             pass
         elif cluster:
-            _dask(todo, cluster, size, sink, sim, max_retries)
+            _dask(todo, cluster, size, sink, sim, max_retries, fixed_size=chunk is not None)
         elif workers == 0:
             _serial(todo, sink, sim)
         else:

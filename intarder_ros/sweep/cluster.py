@@ -1,0 +1,116 @@
+"""A Dask cluster on loopback for the tests and `intarder bench sweep`.
+
+Starts the real command-line processes a user starts by hand
+(`dask scheduler`, `dask worker`), bound to 127.0.0.1 with no dashboard, and
+stops exactly those processes (by their process group) within a bounded time.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _dask_command() -> list[str]:
+    exe = Path(sys.executable).parent / "dask"
+    if exe.exists():
+        return [str(exe)]
+    found = shutil.which("dask")
+    if found:
+        return [found]
+    return [sys.executable, "-m", "dask"]
+
+
+class LoopbackCluster:
+    """`with LoopbackCluster(2) as c: ... c.address ...` (tcp://127.0.0.1:PORT)."""
+
+    def __init__(self, n_workers: int = 2, start_timeout_s: float = 90.0):
+        self.n_workers = n_workers
+        self.start_timeout_s = start_timeout_s
+        self.tmp = Path(tempfile.mkdtemp(prefix="intarder-dask-"))
+        self.scheduler_file = self.tmp / "scheduler.json"
+        self.procs: list[subprocess.Popen] = []
+        self.address: str | None = None
+
+    def _spawn(self, args: list[str], log: str) -> subprocess.Popen:
+        fh = open(self.tmp / log, "wb")  # noqa: SIM115 (closed with the process)
+        p = subprocess.Popen(_dask_command() + args, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                             cwd=self.tmp, start_new_session=True)
+        p._log = fh  # type: ignore[attr-defined]
+        self.procs.append(p)
+        return p
+
+    def start(self) -> LoopbackCluster:
+        deadline = time.monotonic() + self.start_timeout_s
+        sched = self._spawn(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                             "--scheduler-file", str(self.scheduler_file)], "scheduler.log")
+        while not self.scheduler_file.exists():
+            if sched.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                raise RuntimeError(f"dask scheduler did not start: {self.log('scheduler.log')}")
+            time.sleep(0.1)
+        time.sleep(0.2)
+        self.address = json.loads(self.scheduler_file.read_text())["address"]
+        for i in range(self.n_workers):
+            self._spawn(["worker", "--host", "127.0.0.1", "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
+                         "--name", f"w{i}", "--local-directory", str(self.tmp / f"w{i}"),
+                         "--death-timeout", "60", "--scheduler-file", str(self.scheduler_file)], f"worker{i}.log")
+        from distributed import Client
+
+        with Client(self.address, timeout="30s") as client:
+            while len(client.scheduler_info().get("workers", {})) < self.n_workers:
+                if time.monotonic() > deadline or any(p.poll() is not None for p in self.procs):
+                    self.stop()
+                    raise RuntimeError(f"dask workers did not start: {self.log('worker0.log')}")
+                time.sleep(0.2)
+        return self
+
+    def worker_pids(self) -> list[int]:
+        """PIDs of the worker processes (the nannies' children) that run the tasks."""
+        from distributed import Client
+
+        with Client(self.address, timeout="30s") as client:
+            return sorted(client.run(os.getpid).values())
+
+    def log(self, name: str) -> str:
+        p = self.tmp / name
+        return p.read_text(errors="replace")[-2000:] if p.exists() else "(no log)"
+
+    def stop(self, timeout_s: float = 15.0) -> None:
+        """SIGTERM, then SIGKILL after timeout_s, to the process group of each process started here."""
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + timeout_s
+        for p in self.procs:
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                p.wait(timeout=5)
+            p._log.close()  # type: ignore[attr-defined]
+        for p in self.procs:  # the nannies' worker children are in the same group
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        self.procs = []
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    def __enter__(self) -> LoopbackCluster:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
