@@ -35,14 +35,22 @@ def _number(v):
 
 
 def _held(case, grade_pct: float, limit_kmh: float) -> bool:
+    """Speed <= limit from settle_s to the end of the run (no NaN) on a constant descent of grade_pct."""
     sc = dataclasses.replace(case.scenario, road=Road("constant", offset_pct=-grade_pct))
-    res = engine.run(sc, params=case.params, progress=False)
-    s = res.summary
-    return (not s["nan_detected"]) and s["max_speed_kmh"] is not None and s["max_speed_kmh"] <= limit_kmh
+    res = engine.run(sc, params=case.params, progress=False, summary=False)
+    if res.nan_detected:
+        return False
+    t, v = res.signals["t"], res.signals["speed"]
+    judged = v[t >= case.steepest_grade.settle_s]
+    return bool(judged.size) and float(judged.max()) <= limit_kmh
 
 
 def steepest_grade_held_pct(case) -> float:
     """Steepest constant descent [%] on which the speed stays <= set + tolerance for the run.
+
+    The speed is judged from `settle_s` on: the run starts at the set speed
+    with an empty retarder, and its first seconds say nothing about how long
+    the cooling holds.
 
     Bisection on [0, max_pct]: returns the steepest grade found to hold (its
     resolution is max_pct / 2**iterations); 0.0 if none of the tries held.

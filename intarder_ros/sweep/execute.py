@@ -60,6 +60,8 @@ class _Sink:
         self.sim_s = 0.0
         self.worker_deaths = 0
         self.written: set[str] = set()
+        self.t0 = time.perf_counter()
+        self.first_rows: tuple | None = None  # (seconds after start, rows) of the first write
         self.bar = None
         if progress:
             from tqdm import tqdm
@@ -70,6 +72,8 @@ class _Sink:
     def __call__(self, rows: list[dict], sim_s_per_case: dict) -> None:
         rows = [r for r in rows if r["case"] not in self.written]  # never the same case twice in one run
         self.store.append(rows)
+        if self.first_rows is None and rows:
+            self.first_rows = (time.perf_counter() - self.t0, len(rows))
         for r in rows:
             self.written.add(r["case"])
             if r["status"] == STATUS_OK:
@@ -210,7 +214,7 @@ def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None,
     where = f"Dask at {cluster}" if cluster else ("this process" if workers == 0 else f"{workers} local worker(s)")
     _eprint(f"intarder sweep {spec.name}: {len(cases)} case(s), {len(todo)} to run "
             f"({len(unique) - len(todo)} already in {out}), on {where}")
-    t0 = time.perf_counter()
+    t0 = sink.t0 = time.perf_counter()
     interrupted = False
     try:
         if not todo:
@@ -236,6 +240,8 @@ def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None,
         "sim_s_per_wall_s": sink.sim_s / wall if wall > 0 else None,
         "executor": "dask" if cluster else ("serial" if workers == 0 else "local"),
         "workers": None if cluster else workers, "chunk": size, "version": __version__,
+        "first_rows_s": sink.first_rows[0] if sink.first_rows else None,
+        "first_rows_n": sink.first_rows[1] if sink.first_rows else 0,
     }
     if interrupted:
         _eprint(f"interrupted: {n_ok} of {len(unique)} case(s) done and kept in {out}; "

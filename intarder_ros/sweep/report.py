@@ -172,7 +172,9 @@ def _plot_grid(folder: Path, spec, rows: list[dict]) -> list[Path]:
                 for j, xv in enumerate(sub[x].values):
                     v = sub.values[i, j]
                     if np.isfinite(v):
-                        ax.text(xv, yv, f"{v:.3g}", ha="center", va="center", fontsize=7, color="w")
+                        light = vmax > vmin and (v - vmin) / (vmax - vmin) > 0.6
+                        ax.text(xv, yv, f"{v:.3g}", ha="center", va="center", fontsize=7,
+                                color="k" if light else "w")
             ax.set_xlabel(label(x))
             ax.set_ylabel(label(y))
             ax.set_title(f"{label(facet)} = {pv:g}" if facet else spec.name, fontsize=9)

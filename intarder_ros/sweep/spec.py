@@ -42,8 +42,8 @@ DERIVED_OUTPUTS = {"steepest_grade_held_pct": "steepest_grade"}
 OUTPUTS = SUMMARY_OUTPUTS + tuple(DERIVED_OUTPUTS)
 
 TOP_KEYS = {"name", "description", "base", "design", "samples", "seed", "levels", "second_order",
-            "axes", "overrides", "outputs", "steepest_grade", "fill_missing", "full_size"}
-STEEPEST_KEYS = {"tolerance_kmh", "hold_s", "max_pct", "iterations"}
+            "axes", "overrides", "outputs", "steepest_grade", "fill_missing"}
+STEEPEST_KEYS = {"tolerance_kmh", "hold_s", "settle_s", "max_pct", "iterations"}
 AXIS_RANGE_KEYS = {"min", "max", "n"}
 
 
@@ -64,6 +64,7 @@ class SteepestGrade:
     """Bisection for the steepest constant descent the Bremsomatic holds."""
     tolerance_kmh: float = 5.0
     hold_s: float = 1800.0
+    settle_s: float = 60.0  # the start (retarder filling, controller settling) is not judged
     max_pct: float = 12.0
     iterations: int = 6
 
@@ -243,9 +244,12 @@ def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> 
         steep = SteepestGrade(
             tolerance_kmh=_num(sg.get("tolerance_kmh", d.tolerance_kmh), "steepest_grade.tolerance_kmh", 0.1, 50.0),
             hold_s=_num(sg.get("hold_s", d.hold_s), "steepest_grade.hold_s", 1.0, 1e5),
+            settle_s=_num(sg.get("settle_s", d.settle_s), "steepest_grade.settle_s", 0.0, 1e5),
             max_pct=_num(sg.get("max_pct", d.max_pct), "steepest_grade.max_pct", 0.1, 30.0),
             iterations=_int(sg.get("iterations", d.iterations), "steepest_grade.iterations", 1, 20),
         )
+        if steep.settle_s >= steep.hold_s:
+            raise SweepError(f"steepest_grade.settle_s = {steep.settle_s}: must be below hold_s ({steep.hold_s})")
         if "steepest_grade_held_pct" not in outputs:
             raise SweepError("steepest_grade: configured but steepest_grade_held_pct is not in outputs")
     fill = doc.get("fill_missing") or {}

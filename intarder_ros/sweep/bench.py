@@ -1,0 +1,99 @@
+"""`intarder bench sweep`: sweep throughput on 1 and 2 local workers and on Dask (2 loopback workers).
+
+Each measurement runs the same sweep (mountain_sine cut to `case_s`, one case
+per vehicle mass) into a fresh folder. Figures:
+- `sim_s_per_wall_s`: simulated seconds per wall second, start-up included
+  (pool spawn, model cache load);
+- `steady_sim_s_per_wall_s`: the same after the first chunk is written (the
+  rate a long sweep runs at);
+- `per_case_overhead`: on one worker, (steady wall per case - engine wall per
+  case) / engine wall per case, where the engine figure is `engine.run` of the
+  same cases in this process; it holds the task round trip, pickling, the
+  row and the table write.
+Targets (issue 12): 2 local workers >= 1.8x one, Dask within 10 % of local
+on the same cores, per-case overhead <= 10 % for 60 s cases.
+"""
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from ..sim import engine
+from . import execute, spec
+from .cases import build_cases
+from .cluster import LoopbackCluster
+from .evaluate import warm
+
+
+def bench_spec(cases: int, case_s: float):
+    doc = {"name": "bench_sweep", "base": "mountain_sine", "design": "grid",
+           "overrides": {"duration_s": case_s},
+           "axes": {"vehicle.mass_kg": {"min": 20000.0, "max": 60000.0, "n": cases}},
+           "outputs": ["max_speed_kmh", "max_retarder_outlet_temp_degC", "full_torque_first_s"]}
+    return spec.parse(doc, "bench_sweep.yaml")
+
+
+def _steady(fig: dict, n: int, case_s: float) -> float | None:
+    t1, n1 = fig.get("first_rows_s"), fig.get("first_rows_n", 0)
+    if t1 is None or n - n1 <= 0 or fig["wall_s"] <= t1:
+        return None
+    return (n - n1) * case_s / (fig["wall_s"] - t1)
+
+
+def run_bench(quick: bool = False, cases: int = 64, case_s: float = 60.0) -> dict:
+    if quick:
+        cases, case_s = 8, 10.0
+    sp = bench_spec(cases, case_s)
+    sim_total = cases * case_s
+    warm()
+    t0 = time.perf_counter()
+    for c in build_cases(sp):
+        engine.run(c.scenario, params=c.params, progress=False)
+    engine_wall = time.perf_counter() - t0
+    engine_per_case = engine_wall / cases
+    tmp = Path(tempfile.mkdtemp(prefix="intarder-bench-sweep-"))
+    results = {}
+    try:
+        for name, kw in (("local_1_worker", {"workers": 1}), ("local_2_workers", {"workers": 2})):
+            fig = execute.run_sweep(sp, tmp / name, progress=False, **kw)
+            fig["steady_sim_s_per_wall_s"] = _steady(fig, cases, case_s)
+            results[name] = fig
+        with LoopbackCluster(n_workers=2) as cluster:
+            execute.run_sweep(bench_spec(2, 1.0), tmp / "dask_warm", cluster=cluster.address, progress=False)
+            fig = execute.run_sweep(sp, tmp / "dask_2_workers", cluster=cluster.address, progress=False)
+            fig["steady_sim_s_per_wall_s"] = _steady(fig, cases, case_s)
+            results["dask_2_workers"] = fig
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    def rate(name, key="steady_sim_s_per_wall_s"):
+        return results[name][key]
+
+    one = results["local_1_worker"]
+    steady_wall_per_case = None
+    if one["first_rows_s"] is not None and cases > one["first_rows_n"]:
+        steady_wall_per_case = (one["wall_s"] - one["first_rows_s"]) / (cases - one["first_rows_n"])
+    out = {
+        "benchmark": "intarder bench sweep",
+        "quick": quick,
+        "cases": cases,
+        "case_sim_s": case_s,
+        "engine_in_process": {"wall_s": engine_wall, "wall_per_case_s": engine_per_case,
+                              "sim_s_per_wall_s": sim_total / engine_wall},
+        **{k: {kk: v[kk] for kk in ("wall_s", "sim_s_per_wall_s", "steady_sim_s_per_wall_s", "chunk",
+                                    "first_rows_s", "first_rows_n", "ok", "failed")} for k, v in results.items()},
+        "speedup_2_local_vs_1": (rate("local_2_workers") / rate("local_1_worker")
+                                 if rate("local_2_workers") and rate("local_1_worker") else None),
+        "dask_2_vs_local_2": (rate("dask_2_workers") / rate("local_2_workers")
+                              if rate("dask_2_workers") and rate("local_2_workers") else None),
+        "per_case_overhead_1_worker": (steady_wall_per_case - engine_per_case) / engine_per_case
+        if steady_wall_per_case else None,
+        "targets": {"speedup_2_local_vs_1": ">= 1.8", "dask_2_vs_local_2": ">= 0.9",
+                    "per_case_overhead_1_worker": "<= 0.10 (60 s cases)"},
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+    }
+    return out
