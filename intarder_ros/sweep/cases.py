@@ -223,7 +223,7 @@ def resolve(spec, inputs: dict, where: str = "") -> tuple[dict, Scenario, ModelS
     scen_changes = {**{k: v for k, v in spec.overrides.items() if not k.startswith("params.")},
                     **{k: v for k, v in inputs.items() if not k.startswith("params.")}}
     for key, value in scen_changes.items():
-        w = f"{where}{'axes' if key in inputs else 'overrides'}.{key}"
+        w = f"{'axes' if key in inputs else 'overrides'}.{key}"
         apply_key(doc, key, value, w)
     if "duration_s" in scen_changes:
         _cut_commands(doc)
@@ -231,12 +231,14 @@ def resolve(spec, inputs: dict, where: str = "") -> tuple[dict, Scenario, ModelS
     if sg is not None:
         road_keys = [k for k in scen_changes if k.startswith("road") or k == "duration_s"]
         if road_keys:
-            raise SweepError(f"{where}axes/overrides {road_keys}: steepest_grade sets the road and duration itself")
+            raise SweepError(f"axes/overrides {road_keys}: steepest_grade sets the road and duration itself")
     try:
         sc = scenario_mod.parse(copy.deepcopy(doc), spec.base)
     except ScenarioError as exc:
-        names = ", ".join(scen_changes) or "base"
-        raise SweepError(f"{where}{exc} (case {names} = {list(scen_changes.values())})") from None
+        if where:  # one axis (or the overrides) alone: the prefix names it
+            raise SweepError(f"{where}{exc}") from None
+        names = ", ".join(inputs) or "base"
+        raise SweepError(f"{exc} (case {names} = {list(inputs.values())})") from None
     if sg is not None:
         v_set = _set_speed_kmh(sc)
         if v_set <= 0.0:
@@ -249,7 +251,7 @@ def resolve(spec, inputs: dict, where: str = "") -> tuple[dict, Scenario, ModelS
         try:
             sc = scenario_mod.parse(copy.deepcopy(doc), spec.base)
         except ScenarioError as exc:
-            raise SweepError(f"{where}steepest_grade: {exc}") from None
+            raise SweepError(f"steepest_grade: {exc}") from None
     param_changes = {**{k: v for k, v in spec.overrides.items() if k.startswith("params.")},
                      **{k: v for k, v in inputs.items() if k.startswith("params.")}}
     ps = _apply_params(default_params(), param_changes, where) if param_changes else default_params()
@@ -274,11 +276,12 @@ def case_key(doc: dict, ps: ModelSet, spec) -> str:
 
 def build_cases(spec) -> list[Case]:
     """Every case of the sweep, validated; the first bad value raises SweepError."""
-    # each axis value alone first, so the message names that axis
+    # the overrides alone, then each axis value alone, so the message names the key
+    resolve(spec, {}, where="overrides.")
     for axis in spec.axes:
         probes = axis.values if spec.design in ("grid", "zip") else (axis.lo, axis.hi)
         for v in probes:
-            resolve(spec, {axis.key: v})
+            resolve(spec, {axis.key: v}, where="axes.")
     cases = []
     seen = {}
     for i, point in enumerate(design_points(spec)):
