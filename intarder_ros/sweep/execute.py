@@ -138,7 +138,7 @@ def _local(todo, workers, size, sink, sim, max_retries):
                     sink(rows, sim)
         except KeyboardInterrupt:
             pool.shutdown(wait=True, cancel_futures=True)  # workers ignore SIGINT: running chunks finish
-            for fut, ch in futs.items():
+            for fut in futs:  # chunks that finished meanwhile (the sink skips those already written)
                 if fut.done() and not fut.cancelled() and fut.exception() is None:
                     sink(fut.result(), sim)
             raise

@@ -57,7 +57,7 @@ def _value(row, out, fill):
 
 def sensitivity(spec, rows: list[dict]) -> dict:
     """SALib indices per output (Sobol S1/ST or Morris mu*/sigma) with confidence intervals."""
-    from .cases import design_points, resolve, case_key, salib_problem
+    from .cases import case_key, design_points, resolve, salib_problem
 
     by_key = {r["case"]: r for r in rows}
     points = design_points(spec)
