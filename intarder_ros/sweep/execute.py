@@ -168,6 +168,7 @@ def _dask(todo, address, size, sink, sim, max_retries, fixed_size=False):
         if not fixed_size:
             nthreads = sum(client.nthreads().values()) or 1
             size = chunk_size(len(todo), nthreads)
+        sink.chunk = size
         chunks = _chunks(todo, size)
         futs = client.map(evaluate.dask_chunk, chunks, pure=False, retries=max_retries)
         by_key = {f.key: ch for f, ch in zip(futs, chunks)}
@@ -210,7 +211,7 @@ def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None,
         progress = sys.stderr.isatty()
     sim = {c.key: _sim_seconds(c) for c in todo}
     sink = _Sink(store, len(todo), progress)
-    size = chunk or chunk_size(len(todo), max(1, workers))
+    size = sink.chunk = chunk or chunk_size(len(todo), max(1, workers))
     where = f"Dask at {cluster}" if cluster else ("this process" if workers == 0 else f"{workers} local worker(s)")
     _eprint(f"intarder sweep {spec.name}: {len(cases)} case(s), {len(todo)} to run "
             f"({len(unique) - len(todo)} already in {out}), on {where}")
@@ -239,7 +240,7 @@ def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None,
         "interrupted": interrupted, "wall_s": wall, "simulated_s": sink.sim_s,
         "sim_s_per_wall_s": sink.sim_s / wall if wall > 0 else None,
         "executor": "dask" if cluster else ("serial" if workers == 0 else "local"),
-        "workers": None if cluster else workers, "chunk": size, "version": __version__,
+        "workers": None if cluster else workers, "chunk": sink.chunk, "version": __version__,
         "first_rows_s": sink.first_rows[0] if sink.first_rows else None,
         "first_rows_n": sink.first_rows[1] if sink.first_rows else 0,
     }

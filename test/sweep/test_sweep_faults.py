@@ -87,3 +87,30 @@ def test_sigint_then_resume_equals_an_uninterrupted_run(tmp_path, reference):
     keys = [r["case"] for r in _all_part_rows(out)]
     assert len(keys) == len(set(keys)) == 24
     assert outputs_by_case(out, sp) == ref
+
+
+def test_dask_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, reference):
+    """SIGKILL to a Dask worker process: the scheduler reruns its task elsewhere; every case once, same figures."""
+    from intarder_ros.sweep.cluster import LoopbackCluster
+
+    sp, ref = reference["long"]
+    out = tmp_path / "dkill"
+    with LoopbackCluster(n_workers=2) as cluster:
+        before = set(cluster.worker_pids())
+        proc, log = _start(write_spec(tmp_path, LONG), out, "--cluster", cluster.address, "--chunk", "1")
+        try:
+            first = _wait_rows(out, 1, proc)
+            pid = int(first[0]["worker"].rsplit(":", 1)[1])
+            assert pid in before  # one of this cluster's worker processes
+            os.kill(pid, signal.SIGKILL)
+            rc = proc.wait(timeout=300)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=30)
+            log.close()
+        assert pid not in cluster.worker_pids()  # it died (its nanny started a new one)
+    assert rc == 0, (tmp_path / "dkill.log").read_text()
+    keys = [r["case"] for r in _all_part_rows(out)]
+    assert len(keys) == len(set(keys)) == 24
+    assert outputs_by_case(out, sp) == ref
