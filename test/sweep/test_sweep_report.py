@@ -56,3 +56,39 @@ def test_steepest_grade_bisection_brackets_the_limit():
     limit = 61.4 + 3.0
     assert evaluate._held(case, g, limit) and not evaluate._held(case, g + step, limit)
     assert not evaluate._held(case, 16.0, limit)
+
+
+def _short(design, axes, **extra):
+    return {"name": f"short_{design}", "base": "mountain_sine", "design": design, "overrides": {"duration_s": 20.0},
+            "axes": axes, "outputs": ["max_speed_kmh", "full_torque_first_s"], **extra}
+
+
+def test_one_axis_draws_lines_lhs_draws_scatter_morris_gives_mu_star(tmp_path):
+    from intarder_ros.sweep import execute
+    from intarder_ros.sweep.report import write_report
+
+    runs = {
+        "lines": _short("grid", {"vehicle.mass_kg": {"min": 20000, "max": 60000, "n": 3}}),
+        "lhs": _short("lhs", {"vehicle.mass_kg": {"min": 20000, "max": 60000},
+                              "initial.coolant_temperature_degC": {"min": 70, "max": 95}}, samples=6, seed=2),
+        "morris": _short("morris", {"vehicle.mass_kg": {"min": 20000, "max": 60000},
+                                    "params.fan_stick_delay_s": {"min": 5, "max": 40}}, samples=4, seed=2),
+    }
+    for name, doc in runs.items():
+        out = tmp_path / name
+        fig = execute.run_sweep(spec.parse(doc), out, workers=0, progress=False)
+        write_report(out, fig)
+    assert (tmp_path / "lines" / "lines.png").stat().st_size > 10_000
+    assert (tmp_path / "lhs" / "scatter.png").stat().st_size > 10_000
+    assert len(list((tmp_path / "lhs" / "parts").glob("*.parquet"))) == 6
+    sens = json.loads((tmp_path / "morris" / "sensitivity.json").read_text())["max_speed_kmh"]
+    assert sens["n_cases"] == 4 * 3 and sens["mu_star"][0] > sens["mu_star"][1]  # mass matters, the fan delay not
+
+
+def test_progress_bar_counts_cases_and_failures(tmp_path, capsys):
+    from intarder_ros.sweep import execute
+
+    doc = _short("grid", {"vehicle.mass_kg": [30000, 40000]})
+    execute.run_sweep(spec.parse(doc), tmp_path / "p", workers=0, progress=True)
+    err = capsys.readouterr().err
+    assert "2/2" in err and "failed 0" in err and "case/s" in err
