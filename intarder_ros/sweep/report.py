@@ -32,7 +32,19 @@ LABELS = {
 
 
 def label(key: str) -> str:
-    return LABELS.get(key, key)
+    """Axis label: a known key's words, or a parameter's name with its unit from the dataclass."""
+    if key in LABELS:
+        return LABELS[key]
+    if key.startswith("params."):
+        from .cases import param_index, resolve_param
+
+        try:
+            section, name = resolve_param(key, key)
+        except SweepError:
+            return key
+        unit = next(f.metadata["unit"] for s, f in param_index()[name] if s == section)
+        return f"{name} [{unit}]"
+    return key
 
 
 def load_spec(folder: Path):
@@ -202,7 +214,7 @@ def _plot_scatter(folder: Path, spec, rows: list[dict]) -> list[Path]:
             ax = axs[i, j]
             ax.plot([r[a.key] for r in ok], [np.nan if r[o] is None else r[o] for r in ok], ".", ms=4)
             if i == len(spec.outputs) - 1:
-                ax.set_xlabel(label(a.key).replace("params.", ""), fontsize=7)
+                ax.set_xlabel(label(a.key), fontsize=7)
             if j == 0:
                 ax.set_ylabel(label(o), fontsize=7)
             ax.tick_params(labelsize=6)
