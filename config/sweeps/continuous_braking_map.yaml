@@ -5,8 +5,8 @@
 # 12 % / 2^6 = 0.19 %); each run starts at the set speed with the coolant at
 # the base scenario's 85 degC.
 #
-# Shipped size: 3 masses x 3 ambients x 2 speeds = 18 cases (108 runs of
-# 1,800 s, about 1.5 min on one core here). Full size (about 15 min on one
+# Shipped size: 5 masses x 3 ambients x 2 speeds = 30 cases (180 runs of
+# 1,800 s, about 2.5 min on one core here). Full size (about 15 min on one
 # core, or a Dask cluster): vehicle.mass_kg {min: 20000, max: 60000, n: 9},
 # ambient.temperature_degC {min: -10, max: 40, n: 11}, iterations: 7.
 name: continuous_braking_map
@@ -15,7 +15,7 @@ base: bremsomatic_descent
 design: grid
 axes:
   commands[0].bremsomatic_kmh: [60, 80]
-  vehicle.mass_kg: {min: 20000, max: 60000, n: 3}
+  vehicle.mass_kg: {min: 20000, max: 60000, n: 5}
   ambient.temperature_degC: {min: -10, max: 40, n: 3}
 outputs: [steepest_grade_held_pct]
 steepest_grade:

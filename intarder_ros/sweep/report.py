@@ -55,7 +55,7 @@ def load_spec(folder: Path):
         raise SweepError(f"{folder}: not a sweep folder (no {META})")
     meta = json.loads(meta_path.read_text())
     raw = dict(meta["spec"])
-    if meta.get("base"):
+    if meta.get("base") and Path(meta["base"]).exists():  # the base as resolved when the sweep ran
         raw["base"] = meta["base"]
     return spec_mod.parse(raw, meta.get("source", "<sweep>"))
 
