@@ -1,7 +1,8 @@
 """A Dask cluster on loopback for the tests and `intarder bench sweep`.
 
 Starts the real command-line processes a user starts by hand
-(`dask scheduler`, `dask worker`), bound to 127.0.0.1 with no dashboard, and
+(`dask scheduler`, `dask worker`), every listening socket bound to 127.0.0.1
+(the comms and the HTTP endpoints; no dashboard), and
 stops exactly those processes (by their process group) within a bounded time.
 """
 from __future__ import annotations
@@ -48,7 +49,10 @@ class LoopbackCluster:
 
     def start(self) -> LoopbackCluster:
         deadline = time.monotonic() + self.start_timeout_s
+        # --no-dashboard still serves the HTTP endpoints (health, metrics) on --dashboard-address,
+        # which defaults to all interfaces: bind it to loopback too
         sched = self._spawn(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                             "--dashboard-address", "127.0.0.1:0",
                              "--scheduler-file", str(self.scheduler_file)], "scheduler.log")
         while not self.scheduler_file.exists():
             if sched.poll() is not None or time.monotonic() > deadline:
@@ -59,6 +63,7 @@ class LoopbackCluster:
         self.address = json.loads(self.scheduler_file.read_text())["address"]
         for i in range(self.n_workers):
             self._spawn(["worker", "--host", "127.0.0.1", "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
+                         "--dashboard-address", "127.0.0.1:0",
                          "--name", f"w{i}", "--local-directory", str(self.tmp / f"w{i}"),
                          "--death-timeout", "60", "--scheduler-file", str(self.scheduler_file)], f"worker{i}.log")
         from distributed import Client

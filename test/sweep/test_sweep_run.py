@@ -98,3 +98,18 @@ def test_smoke_study_runs(tmp_path, capsys):
     light = min(rows, key=lambda r: r["vehicle.mass_kg"])
     assert heavy["full_torque_first_s"] < light["full_torque_first_s"]  # more mass, earlier cutback
     assert spec.load("smoke").name == "smoke"
+
+
+def test_the_dask_cluster_stays_on_loopback(dask_cluster):
+    """Every socket of the scheduler, nannies and workers (listening or connected) is on 127.0.0.1."""
+    import psutil
+
+    procs = []
+    for p in dask_cluster.procs:
+        top = psutil.Process(p.pid)
+        procs += [top, *top.children(recursive=True)]
+    socks = [c for pr in procs for c in pr.net_connections("inet")]
+    assert any(c.status == psutil.CONN_LISTEN for c in socks)
+    for c in socks:
+        assert c.laddr.ip == "127.0.0.1", c
+        assert not c.raddr or c.raddr.ip == "127.0.0.1", c
