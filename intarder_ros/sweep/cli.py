@@ -24,6 +24,8 @@ def cmd_sweep(args) -> int:
         return _fail("sweep: --out DIR is required")
     if args.workers is not None and args.workers < 0:
         return _fail(f"--workers = {args.workers}: valid 0 (this process) .. N")
+    if args.chunk is not None and args.chunk < 1:
+        return _fail(f"--chunk = {args.chunk}: valid 1 .. N cases per task")
     if args.cluster and args.workers is not None:
         return _fail("--workers and --cluster exclude each other (the cluster's workers run the cases)")
     from . import execute, report, spec

@@ -114,3 +114,13 @@ def test_every_shipped_sweep_is_valid(capsys):
     assert any("smoke" in n for n in names) and len(names) >= 4
     with pytest.raises(SweepError, match="not found"):
         spec.load("no_such_sweep")
+
+
+def test_bad_arguments_exit_2(tmp_path, capsys):
+    path = write_spec(tmp_path, SMALL)
+    for extra, word in ((["--workers", "-1"], "--workers"), (["--chunk", "0"], "--chunk"),
+                        (["--workers", "2", "--cluster", "tcp://127.0.0.1:1"], "exclude")):
+        assert main(["sweep", str(path), "--out", str(tmp_path / "o"), *extra]) == 2
+        assert word in capsys.readouterr().err
+    assert main(["sweep", str(path)]) == 2 and "--out" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
