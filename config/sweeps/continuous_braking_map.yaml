@@ -6,7 +6,7 @@
 # the base scenario's 85 degC.
 #
 # Shipped size: 5 masses x 3 ambients x 2 speeds = 30 cases (180 runs of
-# 1,800 s, about 2.5 min on one core here). Full size (about 15 min on one
+# 1,800 s, about 2.5 min on one core here). Full size (about 20 min on one
 # core, or a Dask cluster): vehicle.mass_kg {min: 20000, max: 60000, n: 9},
 # ambient.temperature_degC {min: -10, max: 40, n: 11}, iterations: 7.
 name: continuous_braking_map
