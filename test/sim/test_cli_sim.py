@@ -1,6 +1,7 @@
 """`intarder sim` writes summary.json, signals.csv with units, plots; exit codes."""
 import json
 
+import pytest
 import yaml
 
 from intarder_ros.cli import main
@@ -41,3 +42,81 @@ def test_params_table_lists_every_parameter(capsys):
     assert main(["params", "--markdown"]) == 0
     text = capsys.readouterr().out
     assert "`shape_factor`" in text and "`cutback_start_degC`" in text and "`gear_ratios`" in text
+
+
+def test_failed_rerun_leaves_no_old_summary_looking_current(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "run"
+    assert main(["sim", "retarder_step_500rpm_20pct", "--out", str(out), "--quiet"]) == 0
+    first = (out / "summary.json").read_text()
+    (out / "notes.txt").write_text("mine")  # not an output of the run: stays where it is
+
+    from intarder_ros.sim import engine
+
+    def broken(*args, **kwargs):
+        raise KeyboardInterrupt  # the rerun dies mid-way (Ctrl-C, a crash)
+
+    monkeypatch.setattr(engine, "run", broken)
+    assert main(["sim", "retarder_step_500rpm_20pct", "--out", str(out), "--quiet"]) == 130
+    assert not any((out / n).exists() for n in ("summary.json", "signals.csv", "overview.png", "retarder.png"))
+    prev = out / "previous_run"
+    assert (prev / "summary.json").read_text() == first  # the earlier run, clearly marked as such
+    assert {p.name for p in prev.iterdir()} >= {"summary.json", "signals.csv", "overview.png", "retarder.png",
+                                                "MOVED_ASIDE.txt"}
+    assert "earlier run" in (prev / "MOVED_ASIDE.txt").read_text()
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_set_aside_previous_keeps_the_last_real_outputs(tmp_path):
+    from intarder_ros.sim.output import set_aside_previous
+
+    out = tmp_path / "graph_run"
+    assert set_aside_previous(out, ("summary.json", "bag")) is None  # nothing there yet: nothing done
+    out.mkdir()
+    (out / "summary.json").write_text("run 1")
+    (out / "bag").mkdir()
+    (out / "bag" / "metadata.yaml").write_text("x")
+    prev = set_aside_previous(out, ("summary.json", "bag", "logs"))
+    assert prev == out / "previous_run"
+    assert (prev / "summary.json").read_text() == "run 1" and (prev / "bag" / "metadata.yaml").exists()
+    assert not (out / "summary.json").exists() and not (out / "bag").exists()
+    # a run that failed before writing anything: the next call keeps run 1 aside
+    assert set_aside_previous(out, ("summary.json", "bag")) is None
+    assert (prev / "summary.json").read_text() == "run 1"
+    (out / "summary.json").write_text("run 3")
+    set_aside_previous(out, ("summary.json", "bag"))
+    assert (prev / "summary.json").read_text() == "run 3" and not (prev / "bag").exists()
+
+
+def test_out_is_a_file_exits_2(tmp_path, capsys):
+    out = tmp_path / "file"
+    out.write_text("x")
+    assert main(["sim", "retarder_step_500rpm_20pct", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "--out" in err and "is a file" in err
+
+
+@pytest.mark.parametrize("hz", ["0", "-1", "nan", "inf", "3", "1e9"])
+def test_bad_log_hz_exits_2_before_the_run(tmp_path, capsys, hz):
+    assert main(["sim", "retarder_step_500rpm_20pct", "--out", str(tmp_path / "o"), "--quiet", "--log-hz", hz]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--log-hz" in err and "divide 1000" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"retarder_plant:\n  ros__parameters: [\n", ["line 3, column 1", "not valid YAML"]),
+    (b"\xff\xfe", ["not UTF-8"]),
+], ids=["yaml_error", "not_utf8"])
+def test_bad_config_file_is_one_line(tmp_path, capsys, content, words):
+    from intarder_ros.paths import config_dir
+
+    cfg = tmp_path / "cfg"
+    cfg.mkdir()
+    for f in config_dir().glob("*.param.yaml"):
+        (cfg / f.name).write_text(f.read_text())
+    (cfg / "retarder_plant.param.yaml").write_bytes(content)
+    assert main(["sim", "retarder_step_500rpm_20pct", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "retarder_plant.param.yaml" in err, err
+    for w in words:
+        assert w in err, err
