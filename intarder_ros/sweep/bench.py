@@ -4,12 +4,13 @@ Each measurement runs the same sweep (mountain_sine cut to `case_s`, one case
 per vehicle mass) into a fresh folder. Figures:
 - `sim_s_per_wall_s`: simulated seconds per wall second, start-up included
   (pool spawn, model cache load);
-- `steady_sim_s_per_wall_s`: the same after the first chunk is written (the
-  rate a long sweep runs at);
-- `per_case_overhead`: on one worker, (steady wall per case - engine wall per
-  case) / engine wall per case, where the engine figure is `engine.run` of the
-  same cases in this process; it holds the task round trip, pickling, the
-  row and the table write.
+- `steady_sim_s_per_wall_s`: the same between the first and the last chunk
+  written (the rate a long sweep runs at: no pool start, no final table);
+- `per_case_overhead_1_worker`: on one worker, (steady wall per case -
+  engine wall per case) / engine wall per case, where the engine figure is
+  `engine.run` of the same cases in this process; it holds the task round
+  trip, pickling, the row and the table writes. With 64 cases (8 chunks of 8
+  on one worker) the first chunk's timing error is a few per cent of it.
 Targets (issue 12): 2 local workers >= 1.8x one, Dask within 10 % of local
 on the same cores, per-case overhead <= 10 % for 60 s cases.
 """
@@ -38,10 +39,11 @@ def bench_spec(cases: int, case_s: float):
 
 
 def _steady(fig: dict, n: int, case_s: float) -> float | None:
-    t1, n1 = fig.get("first_rows_s"), fig.get("first_rows_n", 0)
-    if t1 is None or n - n1 <= 0 or fig["wall_s"] <= t1:
+    """Simulated s per wall s between the first and the last chunk written (no start-up, no shut-down)."""
+    t1, n1, t2 = fig.get("first_rows_s"), fig.get("first_rows_n", 0), fig.get("last_rows_s")
+    if t1 is None or t2 is None or n - n1 <= 0 or t2 <= t1:
         return None
-    return (n - n1) * case_s / (fig["wall_s"] - t1)
+    return (n - n1) * case_s / (t2 - t1)
 
 
 def run_bench(quick: bool = False, cases: int = 64, case_s: float = 60.0) -> dict:
@@ -62,6 +64,7 @@ def run_bench(quick: bool = False, cases: int = 64, case_s: float = 60.0) -> dic
             fig = execute.run_sweep(sp, tmp / name, progress=False, **kw)
             fig["steady_sim_s_per_wall_s"] = _steady(fig, cases, case_s)
             results[name] = fig
+
         with LoopbackCluster(n_workers=2) as cluster:
             execute.run_sweep(bench_spec(2, 1.0), tmp / "dask_warm", cluster=cluster.address, progress=False)
             fig = execute.run_sweep(sp, tmp / "dask_2_workers", cluster=cluster.address, progress=False)
@@ -73,23 +76,24 @@ def run_bench(quick: bool = False, cases: int = 64, case_s: float = 60.0) -> dic
     def rate(name, key="steady_sim_s_per_wall_s"):
         return results[name][key]
 
-    one = results["local_1_worker"]
-    steady_wall_per_case = None
-    if one["first_rows_s"] is not None and cases > one["first_rows_n"]:
-        steady_wall_per_case = (one["wall_s"] - one["first_rows_s"]) / (cases - one["first_rows_n"])
+    steady_wall_per_case = case_s / rate("local_1_worker") if rate("local_1_worker") else None
     out = {
         "benchmark": "intarder bench sweep",
         "quick": quick,
+        "note": ("quick: a check that it runs; start-up dominates, the figures mean nothing" if quick else
+                 "steady figures: between the first and the last chunk written"),
         "cases": cases,
         "case_sim_s": case_s,
         "engine_in_process": {"wall_s": engine_wall, "wall_per_case_s": engine_per_case,
                               "sim_s_per_wall_s": sim_total / engine_wall},
         **{k: {kk: v[kk] for kk in ("wall_s", "sim_s_per_wall_s", "steady_sim_s_per_wall_s", "chunk",
-                                    "first_rows_s", "first_rows_n", "ok", "failed")} for k, v in results.items()},
+                                    "first_rows_s", "first_rows_n", "last_rows_s", "ok", "failed")}
+           for k, v in results.items()},
         "speedup_2_local_vs_1": (rate("local_2_workers") / rate("local_1_worker")
                                  if rate("local_2_workers") and rate("local_1_worker") else None),
         "dask_2_vs_local_2": (rate("dask_2_workers") / rate("local_2_workers")
                               if rate("dask_2_workers") and rate("local_2_workers") else None),
+        "steady_wall_per_case_1_worker_s": steady_wall_per_case,
         "per_case_overhead_1_worker": (steady_wall_per_case - engine_per_case) / engine_per_case
         if steady_wall_per_case else None,
         "targets": {"speedup_2_local_vs_1": ">= 1.8", "dask_2_vs_local_2": ">= 0.9",

@@ -62,6 +62,7 @@ class _Sink:
         self.written: set[str] = set()
         self.t0 = time.perf_counter()
         self.first_rows: tuple | None = None  # (seconds after start, rows) of the first write
+        self.last_rows_s: float | None = None  # seconds after start of the last write
         self.bar = None
         if progress:
             from tqdm import tqdm
@@ -72,8 +73,10 @@ class _Sink:
     def __call__(self, rows: list[dict], sim_s_per_case: dict) -> None:
         rows = [r for r in rows if r["case"] not in self.written]  # never the same case twice in one run
         self.store.append(rows)
-        if self.first_rows is None and rows:
-            self.first_rows = (time.perf_counter() - self.t0, len(rows))
+        if rows:
+            self.last_rows_s = time.perf_counter() - self.t0
+            if self.first_rows is None:
+                self.first_rows = (self.last_rows_s, len(rows))
         for r in rows:
             self.written.add(r["case"])
             if r["status"] == STATUS_OK:
@@ -243,6 +246,7 @@ def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None,
         "workers": None if cluster else workers, "chunk": sink.chunk, "version": __version__,
         "first_rows_s": sink.first_rows[0] if sink.first_rows else None,
         "first_rows_n": sink.first_rows[1] if sink.first_rows else 0,
+        "last_rows_s": sink.last_rows_s,
     }
     if interrupted:
         _eprint(f"interrupted: {n_ok} of {len(unique)} case(s) done and kept in {out}; "
