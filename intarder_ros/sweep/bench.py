@@ -4,8 +4,9 @@ Each measurement runs the same sweep (mountain_sine cut to `case_s`, one case
 per vehicle mass) into a fresh folder. Figures:
 - `sim_s_per_wall_s`: simulated seconds per wall second, start-up included
   (pool spawn, model cache load);
-- `steady_sim_s_per_wall_s`: the same between the first and the last chunk
-  written (the rate a long sweep runs at: no pool start, no final table);
+- `steady_sim_s_per_wall_s`: the same from the moment every worker has
+  written its first chunk to the last chunk written (the rate a long sweep
+  runs at: no pool start or model-cache load, no final table);
 - `per_case_overhead_1_worker`: on one worker, (steady wall per case -
   engine wall per case) / engine wall per case, where the engine figure is
   `engine.run` of the same cases in this process; it holds the task round
@@ -38,12 +39,30 @@ def bench_spec(cases: int, case_s: float):
     return spec.parse(doc, "bench_sweep.yaml")
 
 
-def _steady(fig: dict, n: int, case_s: float) -> float | None:
-    """Simulated s per wall s between the first and the last chunk written (no start-up, no shut-down)."""
-    t1, n1, t2 = fig.get("first_rows_s"), fig.get("first_rows_n", 0), fig.get("last_rows_s")
-    if t1 is None or t2 is None or n - n1 <= 0 or t2 <= t1:
+def _steady(folder: Path, case_s: float) -> float | None:
+    """Simulated s per wall s once every worker has written its first chunk, to the last chunk written.
+
+    From the parts' write times (in their names) and the rows' workers: a worker that
+    warms up later than the others (spawn, model cache) does not count as slow cases.
+    """
+    import pyarrow.parquet as pq
+
+    parts = []
+    for p in sorted((folder / "parts").glob("part-*.parquet")):
+        rows = pq.read_table(p, columns=["worker"]).to_pylist()
+        parts.append((int(p.name.split("-")[1]), len(rows), {r["worker"] for r in rows}))
+    if not parts:
         return None
-    return (n - n1) * case_s / (t2 - t1)
+    first = {}
+    for t, _n, workers in parts:
+        for w in workers:
+            first.setdefault(w, t)
+    t1 = max(first.values())
+    t2 = parts[-1][0]
+    after = sum(n for t, n, _w in parts if t > t1)
+    if t2 <= t1 or after == 0:
+        return None
+    return after * case_s / ((t2 - t1) * 1e-9)
 
 
 def run_bench(quick: bool = False, cases: int = 64, case_s: float = 60.0) -> dict:
@@ -62,13 +81,13 @@ def run_bench(quick: bool = False, cases: int = 64, case_s: float = 60.0) -> dic
     try:
         for name, kw in (("local_1_worker", {"workers": 1}), ("local_2_workers", {"workers": 2})):
             fig = execute.run_sweep(sp, tmp / name, progress=False, **kw)
-            fig["steady_sim_s_per_wall_s"] = _steady(fig, cases, case_s)
+            fig["steady_sim_s_per_wall_s"] = _steady(tmp / name, case_s)
             results[name] = fig
 
         with LoopbackCluster(n_workers=2) as cluster:
             execute.run_sweep(bench_spec(2, 1.0), tmp / "dask_warm", cluster=cluster.address, progress=False)
             fig = execute.run_sweep(sp, tmp / "dask_2_workers", cluster=cluster.address, progress=False)
-            fig["steady_sim_s_per_wall_s"] = _steady(fig, cases, case_s)
+            fig["steady_sim_s_per_wall_s"] = _steady(tmp / "dask_2_workers", case_s)
             results["dask_2_workers"] = fig
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -81,7 +100,7 @@ def run_bench(quick: bool = False, cases: int = 64, case_s: float = 60.0) -> dic
         "benchmark": "intarder bench sweep",
         "quick": quick,
         "note": ("quick: a check that it runs; start-up dominates, the figures mean nothing" if quick else
-                 "steady figures: between the first and the last chunk written"),
+                 "steady figures: from every worker's first chunk to the last chunk written"),
         "cases": cases,
         "case_sim_s": case_s,
         "engine_in_process": {"wall_s": engine_wall, "wall_per_case_s": engine_per_case,

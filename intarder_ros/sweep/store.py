@@ -76,6 +76,8 @@ class Store:
                                    indent=2, default=str) + "\n")
         self._seq = 0
         self._rewrite_csv(self.rows())  # a crash may have left a half line
+        pq.write_table(pa.table({n: [] for n in self.names}, schema=self.schema), pa.BufferOutputStream())
+        # (the first Parquet write costs tens of ms of set-up: paid here, not while chunks come in)
 
     # -- reading
     def part_files(self) -> list[Path]:
