@@ -274,8 +274,21 @@ def case_key(doc: dict, ps: ModelSet, spec) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
+_LAST: dict = {}  # the last spec's cases: parse() validates them, run_sweep and the report reuse them
+
+
 def build_cases(spec) -> list[Case]:
     """Every case of the sweep, validated; the first bad value raises SweepError."""
+    hit = _LAST.get(id(spec))
+    if hit is not None and hit[0] is spec:
+        return hit[1]
+    cases = _build_cases(spec)
+    _LAST.clear()
+    _LAST[id(spec)] = (spec, cases)
+    return cases
+
+
+def _build_cases(spec) -> list[Case]:
     # the overrides alone, then each axis value alone, so the message names the key
     resolve(spec, {}, where="overrides.")
     for axis in spec.axes:

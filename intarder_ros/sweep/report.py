@@ -69,14 +69,12 @@ def _value(row, out, fill):
 
 def sensitivity(spec, rows: list[dict]) -> dict:
     """SALib indices per output (Sobol S1/ST or Morris mu*/sigma) with confidence intervals."""
-    from .cases import case_key, design_points, resolve, salib_problem
+    from .cases import build_cases, salib_problem
 
     by_key = {r["case"]: r for r in rows}
-    points = design_points(spec)
-    keys = []
-    for p in points:
-        doc, _sc, ps = resolve(spec, p)
-        keys.append(case_key(doc, ps, spec))
+    cases = build_cases(spec)  # design order: what SALib's analysis expects
+    points = [c.inputs for c in cases]
+    keys = [c.key for c in cases]
     problem = salib_problem(spec)
     out = {}
     for o in spec.outputs:
