@@ -35,7 +35,8 @@ SUMMARY_OUTPUTS = (
     "max_retarder_outlet_temp_degC", "max_torque_ds_Nm", "cutback_first_s", "braking_count",
     "full_torque_first_s", "full_torque_second_s", "energy_retarder_J", "energy_into_coolant_J",
     "energy_stored_hx_J", "energy_balance_rel_error", "speed_oscillation_pp_kmh",
-    "speed_oscillation_period_s", "nan_detected",
+    "speed_oscillation_period_s", "nan_detected", "max_engine_speed_rpm", "overspeed_detected",
+    "energy_engine_brake_J", "energy_engine_brake_balance_rel_error",
 )
 # derived metrics: name -> the spec section that configures them
 DERIVED_OUTPUTS = {"steepest_grade_held_pct": "steepest_grade"}
