@@ -23,6 +23,13 @@
   <exec_depend>python3-cantools-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-can-j1939-pip</exec_depend>
+  <!-- intarder sweep: tables, designs, plots, Dask -->
+  <exec_depend>python3-pandas</exec_depend>
+  <exec_depend>python3-pyarrow-pip</exec_depend>
+  <exec_depend>python3-xarray</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-salib-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

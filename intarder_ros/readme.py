@@ -1,4 +1,4 @@
-"""Generated sections of the README (topic layouts, parameter table, benchmark figures).
+"""Generated sections of the README and doc/graph.md (topic table, message layouts, parameter table).
 
 `python -m intarder_ros.readme` rewrites them in place; a test checks the
 README is up to date, so the tables cannot drift from the code.
@@ -34,10 +34,15 @@ def render(text: str, only=None) -> str:
     return text
 
 
+#: the files with generated sections (README.md and the pages it links to)
+GENERATED = ("README.md", "doc/graph.md")
+
+
 def main() -> int:
-    path = ROOT / "README.md"
-    path.write_text(render(path.read_text()))
-    print(f"updated {path}")
+    for name in GENERATED:
+        path = ROOT / name
+        path.write_text(render(path.read_text()))
+        print(f"updated {path}")
     return 0
 
 

@@ -8,8 +8,22 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_generated_sections_are_up_to_date():
+    from intarder_ros.readme import GENERATED
+
+    for name in GENERATED:
+        text = (ROOT / name).read_text()
+        assert render(text) == text, f"{name}: tables are stale: run `python -m intarder_ros.readme`"
+    assert "<!-- layouts:begin -->" in (ROOT / "doc" / "graph.md").read_text()
+
+
+def test_readme_is_a_front_door():
+    """Under about 250 lines, linking the pages that hold the detail."""
     text = (ROOT / "README.md").read_text()
-    assert render(text) == text, "README tables are stale: run `python -m intarder_ros.readme`"
+    assert len(text.splitlines()) <= 260, len(text.splitlines())
+    for page in ("doc/graph.md", "doc/realtime.md", "doc/faults.md", "doc/can.md", "doc/bags.md",
+                 "doc/scenarios.md", "doc/sweeps.md", "benchmarks/RESULTS.md"):
+        assert page in text, page
+        assert (ROOT / page).is_file(), page
 
 
 def test_two_setup_commands_and_ci():

@@ -8,6 +8,7 @@ name: bench_descent_60s
 description: first 60 s of mountain_sine (benchmark span) with checks for that span
 duration_s: 60.0
 vehicle: {mass_kg: 40000.0}
+brakes: {lever_mapping: thesis}  # the thesis's retarder-only lever, as mountain_sine
 ambient: {temperature_degC: 20.0}
 initial: {speed_kmh: 60.0, coolant_temperature_degC: 85.0}
 road:

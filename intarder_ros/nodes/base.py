@@ -872,7 +872,7 @@ class LoopNode(ModelNode):
     def _watch_inputs(self) -> None:
         """Real time, every STALE_CHECK_S (wall timer): an input whose newest accepted message is older
         than stale_after_fast_s (0.1 s, a 1 kHz input) or stale_after_slow_s (0.5 s, a 10 Hz input) in
-        wall time is stale; the steps that follow
+        wall time (a follower: than its trigger's newest message) is stale; the steps that follow
         apply the node's safe state until a message comes. A check that itself runs late (this process
         was stalled, or busy with a catch-up burst) judges nothing: the producers had no chance to
         answer either. An input that never sent (a default value) is not judged."""
@@ -882,8 +882,14 @@ class LoopNode(ModelNode):
         self._last_watch = now
         if late:
             return
+        # a follower judges its other inputs against its trigger: while the pacer is silent (stalled, or
+        # hung) nothing is expected of the producers that follow it too, and the catch-up burst after a
+        # pacer's stall must not run in the safe state
+        ref = self._last_trigger_wall if self.follows else now
+        if ref is None:
+            return
         self.stale = {t for t, w in self.inputs.arrived.items()
-                      if t in self._required_topics and now - w > self._stale_limit(t)}
+                      if t in self._required_topics and ref - w > self._stale_limit(t)}
 
     def _stale_limit(self, topic: str) -> float:
         return self.stale_after[input_window_ns(topic) == FAST_WINDOW_NS]

@@ -359,6 +359,7 @@ class TestHarness(ModelNode):
         }
         summary.update(figures(sig, e_ret if math.isfinite(e_ret) else 0.0, e_cool if math.isfinite(e_cool) else 0.0,
                                e_stored if math.isfinite(e_stored) else 0.0, nan))
+        self._add_endurance(summary, sig)
         summary["expect"] = check_expect(self.sc.expect, summary)
         if not complete:
             summary["incomplete"] = {"reason": reason, "reached_s": float(sig["t"][-1]),
@@ -376,6 +377,23 @@ class TestHarness(ModelNode):
             self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
                                     f"{self.sc.duration_s:.1f} s; wrote {[str(f) for f in files]} marked complete: false")
         self._stop()
+
+    def _add_endurance(self, summary: dict, sig: dict) -> None:
+        """The envelope (`overspeed`, with a warning) and the R13 Type II-A verdict, as `intarder sim` gives
+        them (sim.summary). The engine's limit is the package's vehicle parameter (engine_max_rpm); the
+        graph's signals carry no per-brake energies, so the R13 entry judges speed and distance."""
+        from ..models import parameter_set
+        from ..sim.summary import overspeed, overspeed_message, r13_type_2a
+
+        ov = None if self.sc.dyno_rpm else overspeed(
+            sig, float(parameter_set.section("vehicle").engine_max_rpm), self.sc.max_speed_kmh)
+        summary["overspeed"] = ov
+        summary["overspeed_detected"] = ov is not None
+        if ov:
+            self.get_logger().warning(overspeed_message(self.sc.name, ov))
+        if self.sc.r13 is not None:
+            summary["r13"] = r = r13_type_2a(sig, self.sc.r13)
+            summary["r13_passed"] = r["passed"]
 
     def _add_integrity(self, summary: dict) -> None:
         """What the summary must say about the run's integrity: real time kept, stale inputs, publishers, ranges."""

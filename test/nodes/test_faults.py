@@ -227,12 +227,15 @@ AHEAD = textwrap.dedent('''
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from intarder_ros.nodes.base import LOOP_QOS
+    from intarder_ros.bags.writer import header_stamp_ns
     ahead_ns = int(float(sys.argv[1]) * 1e9)
     rclpy.init()
     node = rclpy.create_node("ahead_vehicle")
     pub = node.create_publisher(JointState, "/vehicle/joint_states", LOOP_QOS)
     now = [None]
-    node.create_subscription(Clock, "/clock", lambda c: now.__setitem__(0, c.clock.sec * 10**9 + c.clock.nanosec), 10)
+    # the graph's time: the real vehicle's newest stamp (the lockstep's nodes are within a step of it)
+    node.create_subscription(JointState, "/vehicle/joint_states", lambda m: now.__setitem__(0, header_stamp_ns(m)),
+                             10, raw=True)
     m = JointState()
     m.name = ["vehicle", "driveshaft", "engine"]
     m.position, m.velocity, m.effort = [0.0, 0.0, 0.0], [30.0, 300.0, 250.0], [0.0, 0.0, 0.0]
@@ -241,7 +244,7 @@ AHEAD = textwrap.dedent('''
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.002)
         if now[0] is not None:
-            for d in range(0, 100_000_000, 1_000_000):  # a whole 0.1 s of stamps, ahead by ahead_ns
+            for d in range(0, 100_000_000, 5_000_000):  # stamps over 0.1 s, ahead by ahead_ns
                 t = now[0] + ahead_ns + d
                 m.header.stamp.sec, m.header.stamp.nanosec = t // 10**9, t % 10**9
                 pub.publish(m)
@@ -253,7 +256,7 @@ AHEAD = textwrap.dedent('''
 
 def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_step):
     dom = domain()
-    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.15", "25"], env=ros_env(dom),
+    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.1", "25"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
