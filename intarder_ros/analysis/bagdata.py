@@ -29,12 +29,11 @@ engine_load [-]        /vehicle/state: engine_load
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+from ..units import KMH_PER_MPS, RPM_PER_RAD_S
 
 # signal -> (unit, [(topic, column, factor), ...] first found wins)
 SOURCES = {
@@ -43,7 +42,7 @@ SOURCES = {
     "driveshaft_speed": ("rpm", [("/vehicle/joint_states", "driveshaft.velocity", RPM_PER_RAD_S),
                                  ("/retarder/joint_states", "driveshaft.velocity", RPM_PER_RAD_S)]),
     "torque_ds": ("Nm", [("/retarder/joint_states", "driveshaft.effort", 1.0)]),
-    "speed": ("km/h", [("/vehicle/joint_states", "vehicle.velocity", 3.6)]),
+    "speed": ("km/h", [("/vehicle/joint_states", "vehicle.velocity", KMH_PER_MPS)]),
     "engine_speed": ("rpm", [("/vehicle/joint_states", "engine.velocity", RPM_PER_RAD_S)]),
     "retarder_power": ("kW", [("/retarder/state", "power_W", 1e-3)]),
     "retarder_outlet_temp": ("degC", [("/cooling/state", "retarder_outlet_degC", 1.0)]),

@@ -38,6 +38,7 @@ from scipy.optimize import minimize
 
 from ..models.params import ParameterError, replace, vector
 from ..sim import openloop
+from ..units import RPM_PER_RAD_S
 
 RETARDER_DEFAULT = ("prop_valve_gain_bar_per_A", "shape_factor", "control_valve_area_m2", "booster_area_m2",
                     "switching_dead_time_s")
@@ -247,7 +248,7 @@ def retarder_experiment(duration_per_speed_s: float = 10.0, speeds_rpm: Sequence
             if j == 3:
                 b[: int(1.0 / dt_s)] = 1.0
             ib.append(b)
-            w.append(np.full(n_lvl, rpm / openloop.RPM_PER_RAD_S))
+            w.append(np.full(n_lvl, rpm / RPM_PER_RAD_S))
     ip = np.concatenate(ip)
     t = dt_s * (1 + np.arange(ip.size))
     return {"t_s": t, "ip_A": ip, "ib": np.concatenate(ib), "psys_bar": psys_bar, "w_ds_rad_s": np.concatenate(w)}
@@ -263,7 +264,7 @@ def cooling_experiment(duration_s: float = 1200.0, dt_s: float = 0.1) -> dict:
     t = dt_s * (1 + np.arange(int(round(duration_s / dt_s))))
     frac = t / duration_s
     p = np.select([frac < 0.05, frac < 0.35, frac < 0.55, frac < 0.8], [0.0, 250e3, 120e3, 300e3], 0.0)
-    w_eng = np.full(t.size, 1200.0 / openloop.RPM_PER_RAD_S)
+    w_eng = np.full(t.size, 1200.0 / RPM_PER_RAD_S)
     return {"t_s": t, "retarder_power_W": p, "engine_speed_rad_s": w_eng,
             "engine_power_W": np.full(t.size, -20e3), "engine_load": np.zeros(t.size),
             "vehicle_speed_mps": np.full(t.size, 25.0), "ambient_degC": 20.0, "initial_temp_degC": 85.0}

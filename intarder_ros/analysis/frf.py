@@ -44,6 +44,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal
 
+from ..units import KMH_PER_MPS
+
 THESIS_AMPLITUDES_A = (0.1, 0.05, 0.025, 0.0125)
 FAST_HZ = 1000.0
 # (Butterworth cut-off [Hz], decimation factor) per stage (thesis Fig. 6.7)
@@ -521,7 +523,7 @@ class PhaseRun:
 
     @property
     def error_mps(self) -> np.ndarray:
-        return (self.speed_kmh - self.set_kmh) / 3.6
+        return (self.speed_kmh - self.set_kmh) / KMH_PER_MPS
 
 
 def phase_plane_runs(scenario_name: str = "bremsomatic_descent", controllers=CONTROLLERS,
@@ -540,14 +542,14 @@ def phase_plane_runs(scenario_name: str = "bremsomatic_descent", controllers=CON
     for ctl in controllers:
         for off in initial_offsets_kmh:
             sc = with_controller(base, ctl)
-            v0 = max(base.initial_speed_mps + off / 3.6, 0.0)
+            v0 = max(base.initial_speed_mps + off / KMH_PER_MPS, 0.0)
             sc = dataclasses.replace(sc, initial_speed_mps=v0,
                                      duration_s=duration_s or base.duration_s)
             res = engine.run(sc, params=params, log_hz=100.0, progress=False)
             sg = res.signals
-            v = sg["speed"] / 3.6
+            v = sg["speed"] / KMH_PER_MPS
             acc = np.gradient(v, sg["t"])
-            runs.append(PhaseRun(ctl, v0 * 3.6, sg["t"], sg["speed"], sg["set_speed"], acc, sg["ip"],
+            runs.append(PhaseRun(ctl, v0 * KMH_PER_MPS, sg["t"], sg["speed"], sg["set_speed"], acc, sg["ip"],
                                  res.summary))
     return runs
 

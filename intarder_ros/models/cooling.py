@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import ZERO_C_IN_K
 from .jit import njit
 from .params import index, param
 
@@ -222,13 +223,13 @@ def thermostat_target(p, t_eff):
 @njit(cache=True)
 def ntc_resistance(r25, beta, t_degC):
     """NTC resistance [ohm] at t_degC (B-parameter equation)."""
-    return r25 * math.exp(beta * (1.0 / (t_degC + 273.15) - 1.0 / 298.15))
+    return r25 * math.exp(beta * (1.0 / (t_degC + ZERO_C_IN_K) - 1.0 / 298.15))
 
 
 @njit(cache=True)
 def ntc_temperature(r25, beta, r_ohm):
     """Inverse of ntc_resistance [degC]."""
-    return 1.0 / (1.0 / 298.15 + math.log(r_ohm / r25) / beta) - 273.15
+    return 1.0 / (1.0 / 298.15 + math.log(r_ohm / r25) / beta) - ZERO_C_IN_K
 
 
 @njit(cache=True)

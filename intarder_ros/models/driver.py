@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import RPM_PER_RAD_S
 from . import vehicle as veh
 from .jit import njit
 from .params import index, param
@@ -97,7 +98,7 @@ def step(x, p, pv, v_mps, gear_now, target_mps, retarder_applied, brake_enabled,
     x[X_SINCE_SHIFT] += dt_s
     gear = int(x[X_GEAR_REQ])
     w_ds = v_mps / pv[veh.P_R] * pv[veh.P_IA]
-    rpm_now = w_ds * veh.gear_ratio(pv, gear) * veh.RPM_PER_RAD_S
+    rpm_now = w_ds * veh.gear_ratio(pv, gear) * RPM_PER_RAD_S
     rpm_limit = pv[veh.P_ENG_MAX] - p[P_OVER_MARGIN]
     if gear_now >= 1 and x[X_SINCE_SHIFT] >= p[P_INTERVAL]:
         rpm = rpm_now
@@ -136,7 +137,7 @@ def brake_gear_for(p, pv, w_ds_rad_s, rpm_max, gear):
     """
     best = veh.N_GEARS
     for g in range(1, veh.N_GEARS + 1):
-        rpm = w_ds_rad_s * veh.gear_ratio(pv, g) * veh.RPM_PER_RAD_S
+        rpm = w_ds_rad_s * veh.gear_ratio(pv, g) * RPM_PER_RAD_S
         limit = rpm_max if g >= gear else rpm_max - p[P_EB_HYST]
         if rpm <= limit:
             best = g

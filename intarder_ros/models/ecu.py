@@ -23,11 +23,11 @@ Runs every `cycle_s` (values held in between). Per cycle:
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from .cooling import ntc_temperature
 from .jit import njit
 from .params import index, param
 
@@ -123,7 +123,7 @@ def step(x, p, v_mps, w_ds_rad_s, ntc_ohm, lever_pct, demand_pct, set_mps, linea
     cyc = p[P_CYCLE]
     if x[X_TIMER] >= cyc - 1e-9:
         x[X_TIMER] = 0.0 if x[X_TIMER] > 2.0 * cyc else x[X_TIMER] - cyc
-        t_meas = 1.0 / (1.0 / 298.15 + math.log(max(ntc_ohm, 1e-3) / p[P_R25]) / p[P_BETA]) - 273.15
+        t_meas = ntc_temperature(p[P_R25], p[P_BETA], max(ntc_ohm, 1e-3))
         derate = (p[P_T_END] - t_meas) / (p[P_T_END] - p[P_T_START])
         derate = min(max(derate, 0.0), 1.0)
         m_lim = min(p[P_MREF], p[P_PMAX] / max(abs(w_ds_rad_s), 1.0)) * derate

@@ -28,11 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import RPM_PER_RAD_S
 from .jit import njit
 from .params import index, param
 
 N_TABLE = 8
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 _CURVE = ("assumed shape (rises with speed: air mass per cycle and cylinder pressure grow); "
           "scaled so that exhaust + compression + motoring friction give the MX-13's 360 kW maximum "

@@ -38,10 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import PA_PER_BAR
 from .jit import njit
 from .params import index, param
-
-PA_PER_BAR = 1.0e5
 
 
 @dataclass(frozen=True)

@@ -23,13 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import G_MPS2, RPM_PER_RAD_S
 from .jit import njit
 from .params import index, param
 
 N_GEARS = 12
 N_ENGINE_TABLE = 9
-G = 9.80665
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -195,8 +194,8 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
             t_eb = t_eb_Nm
             f_eb = t_eb * i_tot / r / eta
     direction = math.tanh(v / 0.05)
-    f_grade = m * G * math.sin(grade_rad)
-    f_roll = m * G * math.cos(grade_rad) * p[P_CRR] * direction
+    f_grade = m * G_MPS2 * math.sin(grade_rad)
+    f_roll = m * G_MPS2 * math.cos(grade_rad) * p[P_CRR] * direction
     f_aero = 0.5 * p[P_RHO_AIR] * p[P_CDA] * v * abs(v)
     f_ret = m_ret_ds_Nm * ia / r * direction
     f_brake = min(max(brake, 0.0), 1.0) * p[P_BRAKE_MAX] * direction

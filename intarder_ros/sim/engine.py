@@ -26,6 +26,7 @@ from ..models.jit import njit
 from ..models.parameter_set import ModelSet
 from ..models.parameter_set import load as load_params
 from ..models.params import replace
+from ..units import KMH_PER_MPS, RPM_PER_RAD_S
 from .scenario import SLOW_DT_S, Scenario, command_state_at
 
 FAST_DT_S = 1e-3
@@ -75,7 +76,7 @@ LOG_COLUMNS = (
 )
 L = {name: i for i, (name, _) in enumerate(LOG_COLUMNS)}
 N_LOG = len(LOG_COLUMNS)
-RPM = 60.0 / (2.0 * math.pi)
+RPM = RPM_PER_RAD_S  # old name, still imported by nodes/vehicle_dynamics.py
 
 
 @njit(cache=True)
@@ -92,11 +93,11 @@ def injection_at(inj, t):
 @njit(cache=True)
 def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
     log[row, 0] = t
-    log[row, 1] = yv[vehicle.Y_V] * 3.6
+    log[row, 1] = yv[vehicle.Y_V] * KMH_PER_MPS
     log[row, 2] = math.tan(cmd[C_GRADE_RAD]) * 100.0
     log[row, 3] = yv[vehicle.Y_S]
     log[row, 4] = yv[vehicle.Y_GEAR]
-    log[row, 5] = yv[vehicle.Y_W_ENG] * RPM
+    log[row, 5] = yv[vehicle.Y_W_ENG] * RPM_PER_RAD_S
     log[row, 6] = yd[driver.Y_ACCEL]
     log[row, 7] = yd[driver.Y_BRAKE]
     log[row, 8] = ye[ecu.Y_IP]
@@ -117,12 +118,12 @@ def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
     log[row, 23] = yc[cooling.Y_T_RAD]
     log[row, 24] = yc[cooling.Y_T_SENS_RET]
     log[row, 25] = yc[cooling.Y_TH_POS]
-    log[row, 26] = yc[cooling.Y_FAN] * RPM
+    log[row, 26] = yc[cooling.Y_FAN] * RPM_PER_RAD_S
     log[row, 27] = yc[cooling.Y_P_RAD] * 1e-3
     log[row, 28] = cmd[C_LEVER]
-    log[row, 29] = cmd[C_SET_MPS] * 3.6
-    log[row, 30] = cmd[C_DRIVER_MPS] * 3.6
-    log[row, 31] = yv[vehicle.Y_W_DS] * RPM
+    log[row, 29] = cmd[C_SET_MPS] * KMH_PER_MPS
+    log[row, 30] = cmd[C_DRIVER_MPS] * KMH_PER_MPS
+    log[row, 31] = yv[vehicle.Y_W_DS] * RPM_PER_RAD_S
     log[row, 32] = yl[blending.Y_RET_PCT]
     log[row, 33] = yl[blending.Y_EB_REQ]
     log[row, 34] = yb[engine_brake.Y_LEVEL]
@@ -173,7 +174,7 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
         if dyno_w > 0.0:
             yv[vehicle.Y_W_DS] = dyno_w
             yv[vehicle.Y_V] = dyno_w / pv[vehicle.P_IA] * pv[vehicle.P_R]
-            yv[vehicle.Y_W_ENG] = max(dyno_w, pv[vehicle.P_IDLE] / RPM)
+            yv[vehicle.Y_W_ENG] = max(dyno_w, pv[vehicle.P_IDLE] / RPM_PER_RAD_S)
             yv[vehicle.Y_GEAR] = vehicle.N_GEARS
             engine_brake.step(xb, pb, 0.0, yv[vehicle.Y_W_ENG], 0.0, 0.0, dt, yb)
         else:
@@ -233,7 +234,7 @@ class Result:
 def initial_speed_mps(scenario: Scenario, pv: np.ndarray) -> float:
     """Initial vehicle speed; on the dyno, the speed that matches the held shaft speed."""
     if scenario.dyno_rpm:
-        return scenario.dyno_rpm / RPM / pv[vehicle.P_IA] * pv[vehicle.P_R]
+        return scenario.dyno_rpm / RPM_PER_RAD_S / pv[vehicle.P_IA] * pv[vehicle.P_R]
     return scenario.initial_speed_mps
 
 
@@ -294,13 +295,13 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     yr = np.zeros(retarder.N_Y)
     xc = cooling.make_state(pc, SLOW_DT_S, scenario.initial_coolant_degC)
     yc = cooling.initial_outputs(pc, scenario.initial_coolant_degC)
-    dyno_w = (scenario.dyno_rpm / RPM) if scenario.dyno_rpm else 0.0
+    dyno_w = (scenario.dyno_rpm / RPM_PER_RAD_S) if scenario.dyno_rpm else 0.0
     xv = vehicle.make_state(pv, initial_speed_mps(scenario, pv))
     if scenario.bremsomatic_engine_brake and not dyno_w:
         # armed for the engine brake from the start: the gearbox is already in its brake gear
         w_ds0 = xv[vehicle.X_V] / pv[vehicle.P_R] * pv[vehicle.P_IA]
         xv[vehicle.X_GEAR] = driver.brake_gear_for(pd, pv, w_ds0, ps.driver.engine_brake_gear_rpm, vehicle.N_GEARS)
-        xv[vehicle.X_W_ENG] = max(w_ds0 * vehicle.gear_ratio(pv, xv[vehicle.X_GEAR]), pv[vehicle.P_IDLE] / RPM)
+        xv[vehicle.X_W_ENG] = max(w_ds0 * vehicle.gear_ratio(pv, xv[vehicle.X_GEAR]), pv[vehicle.P_IDLE] / RPM_PER_RAD_S)
     yv = vehicle.initial_outputs(pv, xv)
     xd = driver.make_state(int(xv[vehicle.X_GEAR]))
     yd = np.zeros(driver.N_Y)

@@ -46,6 +46,7 @@ import numpy as np
 from ..models import cooling, retarder, vehicle
 from ..models.jit import njit
 from ..models.params import vector
+from ..units import KMH_PER_MPS, RPM_PER_RAD_S
 
 RETARDER_DT_S = 1e-3
 VEHICLE_DT_S = 1e-3
@@ -314,7 +315,7 @@ def replay_vehicle(t_s, accel, brake, gear, grade_rad, retarder_torque_ds_Nm, in
     x[vehicle.X_GEAR] = min(max(int(g[0]), 1), vehicle.N_GEARS)
     ig = vehicle.gear_ratio(p, x[vehicle.X_GEAR])
     w_ds0 = float(initial_speed_mps) / p[vehicle.P_R] * p[vehicle.P_IA]
-    x[vehicle.X_W_ENG] = max(w_ds0 * ig, p[vehicle.P_IDLE] / vehicle.RPM_PER_RAD_S)
+    x[vehicle.X_W_ENG] = max(w_ds0 * ig, p[vehicle.P_IDLE] / RPM_PER_RAD_S)
     y0 = np.zeros(vehicle.N_Y)
     y0[vehicle.Y_V] = x[vehicle.X_V]
     y0[vehicle.Y_W_DS] = w_ds0
@@ -329,9 +330,6 @@ def replay_vehicle(t_s, accel, brake, gear, grade_rad, retarder_torque_ds_Nm, in
 # --------------------------------------------------------------------------
 # inputs from a run's logged signals (names and units of engine.LOG_COLUMNS)
 # --------------------------------------------------------------------------
-
-KMH_PER_MPS = 3.6
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 ENGINE_STEP_S = 1e-3

@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from ..paths import scenario_path
+from ..units import KMH_PER_MPS
 
 SLOW_DT_S = 0.1  # command/grade/thermal grid [s]
 
@@ -211,9 +212,9 @@ def _command(entry, i: int, duration_s: float) -> Command:
         internal, kind, lo, hi, unit = COMMAND_KEYS[user_key]
         k = f"{key}.{user_key}"
         if kind == "kmh":
-            changes[internal] = _num(value, k, lo, hi, unit) / 3.6
+            changes[internal] = _num(value, k, lo, hi, unit) / KMH_PER_MPS
         elif kind == "kmh_or_off":
-            changes[internal] = 0.0 if value is None else _num(value, k, lo, hi, unit) / 3.6
+            changes[internal] = 0.0 if value is None else _num(value, k, lo, hi, unit) / KMH_PER_MPS
         elif kind == "lever":
             v = _num(value, k, lo, hi, unit)
             if v not in LEVER_STAGES:
@@ -342,7 +343,7 @@ def parse(doc: Any, source: str = "<scenario>") -> Scenario:
     ambient = _mapping(doc.get("ambient") or {}, "ambient", {"temperature_degC"})
     t_amb = _num(ambient.get("temperature_degC", 20.0), "ambient.temperature_degC", -40.0, 55.0, "degC")
     initial = _mapping(doc.get("initial") or {}, "initial", {"speed_kmh", "coolant_temperature_degC"})
-    v0 = _num(initial.get("speed_kmh", 0.0), "initial.speed_kmh", 0.0, 130.0, "km/h") / 3.6
+    v0 = _num(initial.get("speed_kmh", 0.0), "initial.speed_kmh", 0.0, 130.0, "km/h") / KMH_PER_MPS
     t0 = _num(initial.get("coolant_temperature_degC", 85.0), "initial.coolant_temperature_degC",
               -40.0, 125.0, "degC")
     dyno = doc.get("dyno")
