@@ -91,7 +91,7 @@ roles:
       - {message: HILIO, sender: HIL_Host, watch: true, period_ms: 100}
       - {message: TSC1, sender: null, watch: false}          # from any controller
     # Retarder Configuration (PGN 65249) content, DBC signal names and units.
-    # Assumed values: 4,000 Nm reference torque from PARAMETER_FACTS.md (ZF
+    # Assumed values: 4,000 Nm reference torque from doc/parameters.md (ZF
     # press release); the torque/speed map points are placeholders, not data.
     rc:
       RetarderType: 1                      # assumed: hydraulic

@@ -4,7 +4,7 @@
 # (RetarderParams) and in the README's parameter table.
 retarder_plant:
   ros__parameters:
-    air_pressure_bar: 8.0        # vehicle air supply on the booster [bar] (EU regulator 8-10 bar, PARAMETER_FACTS 1, M)
+    air_pressure_bar: 8.0        # vehicle air supply on the booster [bar] (EU regulator 8-10 bar, doc/parameters.md §1, M)
     heat_period_s: 0.1           # period of /retarder/heat [s]
     model:
       step_up_ratio: 2.0

@@ -1,7 +1,7 @@
-"""Generated sections of the README (topic layouts, parameter table, benchmark figures).
+"""Generated sections of the README and doc/parameters.md (topic layouts, parameter table).
 
-`python -m intarder_ros.readme` rewrites them in place; a test checks the
-README is up to date, so the tables cannot drift from the code.
+`python -m intarder_ros.readme` rewrites them in place (in both files); tests
+check both are up to date, so the tables cannot drift from the code.
 """
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+PARAMETERS_DOC = ROOT / "doc" / "parameters.md"
 
 
 def sections(bench_dir: Path | None = None) -> dict[str, str]:
@@ -34,10 +35,15 @@ def render(text: str, only=None) -> str:
     return text
 
 
+def update(path: Path, only=None) -> Path:
+    """Rewrite the generated sections of one Markdown file in place."""
+    path.write_text(render(path.read_text(), only=only))
+    return path
+
+
 def main() -> int:
-    path = ROOT / "README.md"
-    path.write_text(render(path.read_text()))
-    print(f"updated {path}")
+    for path, only in ((ROOT / "README.md", None), (PARAMETERS_DOC, ("params",))):
+        print(f"updated {update(path, only)}")
     return 0
 
 

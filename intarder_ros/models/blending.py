@@ -4,7 +4,7 @@ and the engine brake as a further Bremsomatic stage.
 Lever positions are 0 / 33 / 66 / 100 % (OFF and three stages, as the
 scenario's `lever_pct`). Two mappings (scenario `brakes.lever_mapping`):
 - `daf` (default): DAF's blended stalk, OFF, A about 40 %, B about 80 %,
-  C 100 % with the engine brake also on (PARAMETER_FACTS 1, DAF CF manual);
+  C 100 % with the engine brake also on (doc/parameters.md §1, DAF CF manual);
 - `thesis`: the thesis's retarder-only lever 0/33/66/100 % (thesis 6.1,
   Fig. 6.1), no engine brake, so the thesis figures reproduce.
 A direct engine-brake request (`engine_brake_pct`, or TSC1 to SA 0x0F on the
@@ -34,8 +34,8 @@ MAPPING_THESIS = 1.0
 
 @dataclass(frozen=True)
 class BlendingParams:
-    daf_retarder_pct: tuple = param("%", 0.0, 100.0, "DAF stalk OFF, A about 40 %, B about 80 %, C 100 % (PARAMETER_FACTS 1, driver lever stages, H)", length=N_STAGES)
-    daf_engine_brake: tuple = param("-", 0.0, 1.0, "DAF stalk: engine brake also active in C (PARAMETER_FACTS 1, driver lever stages, H)", length=N_STAGES)
+    daf_retarder_pct: tuple = param("%", 0.0, 100.0, "DAF stalk OFF, A about 40 %, B about 80 %, C 100 % (doc/parameters.md §1, driver lever stages, H)", length=N_STAGES)
+    daf_engine_brake: tuple = param("-", 0.0, 1.0, "DAF stalk: engine brake also active in C (doc/parameters.md §1, driver lever stages, H)", length=N_STAGES)
     thesis_retarder_pct: tuple = param("%", 0.0, 100.0, "thesis lever 0/33/66/100 % constant torque demand (thesis 6.1, Fig. 2.9)", length=N_STAGES)
     thesis_engine_brake: tuple = param("-", 0.0, 1.0, "thesis: no engine brake in the model (thesis 5.2)", length=N_STAGES)
     bremso_eb_on_mps: float = param("m/s", 0.0, 10.0, "assumed: the engine brake joins at about 1 km/h over the set speed, above the EST42 limit cycle (thesis Fig. 6.3)")

@@ -8,7 +8,7 @@ friction (vehicle.py, fuel cut):
     active = gear engaged and clutch closed and n >= min_engine_rpm
 
 - Tables against engine speed n (piecewise linear, clamped), shaped so that
-  T_eb + |T_motoring| reaches the MX-13's 360 kW maximum (PARAMETER_FACTS 2)
+  T_eb + |T_motoring| reaches the MX-13's 360 kW maximum (doc/parameters.md §2)
   at `max_braking_rpm`.
 - Response: a switching request (0 -> > 0 or back) reaches the brake after
   the valve dead time `valve_delay_s` (solenoid, oil pressure at the rocker
@@ -36,20 +36,20 @@ N_TABLE = 8
 
 _CURVE = ("assumed shape (rises with speed: air mass per cycle and cylinder pressure grow); "
           "scaled so that exhaust + compression + motoring friction give the MX-13's 360 kW maximum "
-          "(PARAMETER_FACTS 2, engine brake row, H) at 2,300 rpm")
+          "(doc/parameters.md §2, engine brake row, H) at 2,300 rpm")
 
 
 @dataclass(frozen=True)
 class EngineBrakeParams:
-    speed_table_rpm: tuple = param("rpm", 0.0, 4000.0, "assumed: table speeds from near idle to above the 2,300 rpm no-load speed (DAF XE, PARAMETER_FACTS 2, H)", length=N_TABLE)
+    speed_table_rpm: tuple = param("rpm", 0.0, 4000.0, "assumed: table speeds from near idle to above the 2,300 rpm no-load speed (DAF XE, doc/parameters.md §2, H)", length=N_TABLE)
     exhaust_torque_Nm: tuple = param("Nm", 0.0, 3000.0, "exhaust flap (back pressure) part: " + _CURVE, length=N_TABLE)
     compression_torque_Nm: tuple = param("Nm", 0.0, 5000.0, "compression-release part: " + _CURVE, length=N_TABLE)
     valve_delay_s: float = param("s", 0.0, 2.0, "assumed, because n/f: solenoid + oil pressure at the rocker actuators and exhaust flap cylinder, about 0.15 s")
-    build_up_tau_s: float = param("s", 0.01, 5.0, "assumed, because n/f: exhaust back pressure and cylinder charge build up within about 1 s (like the Intarder's 'within one second', PARAMETER_FACTS 1)")
+    build_up_tau_s: float = param("s", 0.01, 5.0, "assumed, because n/f: exhaust back pressure and cylinder charge build up within about 1 s (like the Intarder's 'within one second', doc/parameters.md §1)")
     release_tau_s: float = param("s", 0.01, 5.0, "assumed: release is faster than build-up (flap and valves open, no fill)")
-    min_engine_rpm: float = param("rpm", 0.0, 2000.0, "assumed, because n/f: the engine brake is cut off near idle (525-575 rpm, PARAMETER_FACTS 2) so the engine cannot stall; 900 rpm")
-    max_braking_rpm: float = param("rpm", 1000.0, 3500.0, "speed of the 360 kW maximum in this curve (assumed 2,300 rpm = DAF XE no-load speed, PARAMETER_FACTS 2); the gearbox holds a gear below it while the engine brake is on")
-    coolant_heat_share: float = param("-", 0.0, 1.0, "assumed, because n/f: most compression-release work leaves with the exhaust air; the DAF brochure's 'independent of engine temperature' (PARAMETER_FACTS 2, H) fits a small coolant share, 10 %")
+    min_engine_rpm: float = param("rpm", 0.0, 2000.0, "assumed, because n/f: the engine brake is cut off near idle (525-575 rpm, doc/parameters.md §2) so the engine cannot stall; 900 rpm")
+    max_braking_rpm: float = param("rpm", 1000.0, 3500.0, "speed of the 360 kW maximum in this curve (assumed 2,300 rpm = DAF XE no-load speed, doc/parameters.md §2); the gearbox holds a gear below it while the engine brake is on")
+    coolant_heat_share: float = param("-", 0.0, 1.0, "assumed, because n/f: most compression-release work leaves with the exhaust air; the DAF brochure's 'independent of engine temperature' (doc/parameters.md §2, H) fits a small coolant share, 10 %")
     reference_torque_Nm: float = param("Nm", 100.0, 10000.0, "100 % of the engine retarder's ERC1 torque (RC SPN 556): the curve's maximum 1,180 Nm at 2,300 rpm, rounded up (derived)")
 
 

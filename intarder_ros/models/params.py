@@ -8,8 +8,8 @@ Each field is declared with :func:`param`, which records
 - `unit`: the physical unit (also in the name as a suffix),
 - `lo`, `hi`: the valid range (checked on load; the nodes use it for the
   ROS parameter descriptor's FloatingPointRange),
-- `source`: where the value comes from (thesis section/figure, a row of
-  PARAMETER_FACTS, physics, or "assumed, because ...").
+- `source`: where the value comes from (thesis section/figure, a section of
+  doc/parameters.md, physics, or "assumed, because ...").
 
 Models are compiled with numba and take their parameters as one float64
 vector; :func:`vector` packs a dataclass in field order and :func:`index`

@@ -83,6 +83,15 @@ def cmd_params(args) -> int:
     from ..models.params import describe
 
     ps = parameter_set.load()
+    if args.write:
+        from .. import readme
+
+        path = Path(args.write) if isinstance(args.write, str) else readme.PARAMETERS_DOC
+        if not path.is_file():
+            print(f"intarder params: no file {path} (a source checkout's doc/parameters.md)", file=sys.stderr)
+            return 2
+        print(f"updated {readme.update(path, only=('params',))}")
+        return 0
     if args.markdown:
         print(parameter_table_markdown(ps))
         return 0
@@ -133,7 +142,10 @@ def register(sub) -> None:
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
     p.set_defaults(func=cmd_scenarios)
     p = sub.add_parser("params", help="list every model parameter with unit and source")
-    p.add_argument("--markdown", action="store_true", help="as the README's Markdown table")
+    p.add_argument("--markdown", action="store_true", help="as the Markdown table of the README and doc/parameters.md")
+    p.add_argument("--write", nargs="?", const=True, metavar="FILE",
+                   help="with --markdown: rewrite the table between the params markers of FILE "
+                        "(default: doc/parameters.md of the source checkout)")
     p.set_defaults(func=cmd_params)
 
 

@@ -47,7 +47,7 @@ def test_torque_follows_the_curve_and_the_request(ps):
 
 
 def test_maximum_power_is_the_mx13_360_kw_at_the_maximum_braking_speed(ps):
-    """Engine brake + motoring friction (fuel cut) = the MX-13's 360 kW (PARAMETER_FACTS 2)."""
+    """Engine brake + motoring friction (fuel cut) = the MX-13's 360 kW (doc/parameters.md §2)."""
     pb, pv = vector(ps.engine_brake), vector(ps.vehicle)
     rpms = np.linspace(900.0, 2600.0, 171)
     power = [(eb.full_torque(pb, n) - v.engine_table(pv, v.P_ENG_MOTOR, n)) * n / RPM for n in rpms]

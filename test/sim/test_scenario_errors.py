@@ -101,7 +101,7 @@ BAD_FILES = [
     ("expect_min_above_max", _with_expect("  - {key: max_speed_kmh, min: 90.0, max: 80.0}\n"),
      ["expect[0]", "min", "above max"]),
     ("multi_line_yaml_error", MS[:EXPECT_AT] + "expect: {key: max_speed_kmh}\n  - {key: braking_count, equals: 2}\n",
-     ["line 20", "(in expect)", "not valid YAML"]),
+     [f"line {MS[:EXPECT_AT].count(chr(10)) + 2}", "(in expect)", "not valid YAML"]),  # the list item's line
     ("empty_file", "", ["file is empty"]),
     ("only_comments", "# nothing here\n", ["file is empty"]),
     ("huge_integer", MS.replace("duration_s: 400.0", "duration_s: 1" + "0" * 400), ["duration_s", "out of range"]),
