@@ -257,27 +257,22 @@ def _table(xs0, ys0, p, n, v):
 
 
 @njit(cache=True)
-def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, p_eb_coolant_W=0.0):
-    """Advance the cooling circuit by dt_s with the mean retarder power p_ret_W
-    (and the engine brake's mean heat into the coolant p_eb_coolant_W)."""
-    n_sub = int(p[P_SUBSTEPS])
-    h = dt_s / n_sub
-    rho_cp = p[P_RHO] * p[P_CP]
-    n_buf = int(x[X_NBUF])
-
-    # engine heat sources (constant over the step)
+def _engine_heat(x, p, p_eng_W, load, dt_s, p_eb_coolant_W):
+    """Engine heat sources, constant over the step (thesis 5.6): into the coolant
+    (fuel share, motoring, engine brake) and into the intercooler [W]."""
     p_fuel = p[P_P_IDLE] + max(p_eng_W, 0.0) / p[P_ETA]
     share_c = _table(P_SHARE_LOAD, P_SHARE_COOL, p, 3, load)
     share_ic = _table(P_SHARE_LOAD, P_SHARE_IC, p, 3, load)
     p_cool_src = share_c * p_fuel + p[P_MOTOR] * max(-p_eng_W, 0.0) + max(p_eb_coolant_W, 0.0)
     x[X_E_EB_IN] += max(p_eb_coolant_W, 0.0) * dt_s
     p_ic_src = share_ic * p_fuel
+    return p_cool_src, p_ic_src
 
-    # flows
-    q_pump = max(p[P_KPUMP] * abs(w_eng_rad_s), 1e-5)
-    q_ret = (1.0 - p[P_FOC]) * q_pump
 
-    # fan demand and clutch (once per call)
+@njit(cache=True)
+def _fan(x, p, w_eng_rad_s, dt_s):
+    """Viscous fan (thesis 5.4): demand from the engine-out sensor, clutch lag and
+    stick-slip, once per call; returns the fan speed [rad/s]."""
     fan_frac = (x[X_T_SENS_ENG] - p[P_FAN_ON]) / max(p[P_FAN_FULL] - p[P_FAN_ON], 1e-6)
     fan_frac = min(max(fan_frac, 0.0), 1.0)
     shaft = p[P_IFAN] * abs(w_eng_rad_s)
@@ -298,6 +293,113 @@ def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, 
         fan += (fan_target - fan) * (1.0 - math.exp(-dt_s / p[P_TAU_FAN]))
         fan = min(fan, shaft)
     x[X_FAN] = fan
+    return fan
+
+
+@njit(cache=True)
+def _heat_exchanger(x, p, p_ret_W, t_ret_in, q_ret, a_hx, c_hx, rho_cp, h):
+    """Retarder heat exchanger (thesis 5.1): oil/metal lag, then the coolant node."""
+    p_hx_old = x[X_P_HX]
+    x[X_P_HX] = p_hx_old + (p_ret_W - p_hx_old) * a_hx
+    # exact energy into coolant over the substep for a constant input
+    e_hx = p_ret_W * h - p[P_TAU_HX] * (x[X_P_HX] - p_hx_old)
+    t_ret = x[X_T_RET]
+    x[X_T_RET] = t_ret + (e_hx + q_ret * rho_cp * (t_ret_in - t_ret) * h) / c_hx
+    x[X_E_COOL] += e_hx
+    x[X_E_RET_IN] += p_ret_W * h
+
+
+@njit(cache=True)
+def _thermostat(x, p, hyst, a_th):
+    """Thermostat on the retarder outlet temperature with play hysteresis (Fig. 5.13);
+    returns the temperature it sees and its open fraction (leak included)."""
+    t_th = x[X_T_RET]
+    if t_th > x[X_TH_TEFF] + hyst:
+        x[X_TH_TEFF] = t_th - hyst
+    elif t_th < x[X_TH_TEFF] - hyst:
+        x[X_TH_TEFF] = t_th + hyst
+    x[X_TH_POS] += (thermostat_target(p, x[X_TH_TEFF]) - x[X_TH_POS]) * a_th
+    open_frac = p[P_TH_LEAK] + (1.0 - p[P_TH_LEAK]) * x[X_TH_POS]
+    return t_th, open_frac
+
+
+@njit(cache=True)
+def _radiator(x, p, q_rad, t_th, ua, t_amb_degC, p_ic_src, a_ic, rho_cp, h):
+    """Radiator node with the intercooler's heat on the same air (thesis 5.3);
+    returns the heat to air [W]."""
+    t_rad = x[X_T_RAD]
+    x[X_P_IC] += (p_ic_src - x[X_P_IC]) * a_ic
+    p_rad_air = max(ua * (t_rad - t_amb_degC) - x[X_P_IC], 0.0)
+    x[X_T_RAD] = t_rad + (q_rad * rho_cp * (t_th - t_rad) - p_rad_air) * h / p[P_C_RAD]
+    x[X_E_RAD] += p_rad_air * h
+    return p_rad_air
+
+
+@njit(cache=True)
+def _engine(x, p, p_cool_src, t_eng_in, q_pump, a_walls, c_eng, rho_cp, h):
+    """Engine (thesis 5.6): walls lag, block, coolant node."""
+    x[X_P_WALLS] += (p_cool_src - x[X_P_WALLS]) * a_walls
+    q_block = p[P_G_BLOCK] * (x[X_T_BLOCK] - x[X_T_ENG])
+    x[X_T_BLOCK] += (x[X_P_WALLS] - q_block) * h / p[P_C_BLOCK]
+    t_eng = x[X_T_ENG]
+    x[X_T_ENG] = t_eng + (q_block + q_pump * rho_cp * (t_eng_in - t_eng)) * h / c_eng
+    x[X_E_ENG] += x[X_P_WALLS] * h
+
+
+@njit(cache=True)
+def _sensors_and_delays(x, n_buf, ptr, t_eng_out, t_ret_in, t_rad_out, a_sens):
+    """Temperature sensors (thesis 5.7), then the transport-delay buffers' inputs."""
+    x[X_T_SENS_RET] += (x[X_T_RET] - x[X_T_SENS_RET]) * a_sens
+    x[X_T_SENS_ENG] += (t_eng_out - x[X_T_SENS_ENG]) * a_sens
+    ptr = (ptr + 1) % n_buf
+    x[N_X_HEAD + ptr] = x[X_T_ENG]
+    x[N_X_HEAD + n_buf + ptr] = t_eng_out
+    x[N_X_HEAD + 2 * n_buf + ptr] = x[X_T_RAD]
+    x[X_PTR] = ptr
+    x[X_T_ENG_OUT] = t_eng_out
+    x[X_T_RET_IN] = t_ret_in
+    x[X_T_RAD_OUT] = t_rad_out
+
+
+@njit(cache=True)
+def _outputs(x, p, t_eng_in, p_rad_air, q_pump, y):
+    y[Y_T_RET_OUT] = x[X_T_RET]
+    y[Y_T_RET_IN] = x[X_T_RET_IN]
+    y[Y_T_ENG_OUT] = x[X_T_ENG_OUT]
+    y[Y_T_ENG_IN] = t_eng_in
+    y[Y_T_RAD] = x[X_T_RAD]
+    y[Y_T_SENS_RET] = x[X_T_SENS_RET]
+    y[Y_T_SENS_ENG] = x[X_T_SENS_ENG]
+    y[Y_NTC_OHM] = ntc_resistance(p[P_R25], p[P_BETA], x[X_T_SENS_RET])
+    y[Y_P_HX] = x[X_P_HX]
+    y[Y_P_RAD] = p_rad_air
+    y[Y_FLOW] = q_pump
+    y[Y_TH_POS] = x[X_TH_POS]
+    y[Y_FAN] = x[X_FAN]
+    y[Y_E_COOL] = x[X_E_COOL]
+    y[Y_T_BLOCK] = x[X_T_BLOCK]
+    y[Y_E_STORED] = p[P_TAU_HX] * x[X_P_HX]
+
+
+@njit(cache=True)
+def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, p_eb_coolant_W=0.0):
+    """Advance the cooling circuit by dt_s with the mean retarder power p_ret_W
+    (and the engine brake's mean heat into the coolant p_eb_coolant_W).
+
+    Per call: engine heat sources and the fan; then n_sub substeps of heat
+    exchanger, thermostat, radiator, pump-inlet mixing, engine and sensors."""
+    n_sub = int(p[P_SUBSTEPS])
+    h = dt_s / n_sub
+    rho_cp = p[P_RHO] * p[P_CP]
+    n_buf = int(x[X_NBUF])
+
+    p_cool_src, p_ic_src = _engine_heat(x, p, p_eng_W, load, dt_s, p_eb_coolant_W)
+
+    # flows
+    q_pump = max(p[P_KPUMP] * abs(w_eng_rad_s), 1e-5)
+    q_ret = (1.0 - p[P_FOC]) * q_pump
+
+    fan = _fan(x, p, w_eng_rad_s, dt_s)
     ua = p[P_UA_MIN] + p[P_UA_RAM] * abs(v_mps) + p[P_UA_FAN] * fan / p[P_FAN_REF]
 
     a_hx = 1.0 - math.exp(-h / p[P_TAU_HX])
@@ -317,77 +419,21 @@ def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, 
         t_eng_out = _delayed(x, 0, n_buf, ptr, p[P_V_CHAN] / q_pump / h)
         t_ret_in = _delayed(x, 1, n_buf, ptr, p[P_V_DUCT] / q_ret / h)
 
-        # retarder heat exchanger: oil/metal lag, then coolant node
-        p_hx_old = x[X_P_HX]
-        x[X_P_HX] = p_hx_old + (p_ret_W - p_hx_old) * a_hx
-        # exact energy into coolant over the substep for a constant input
-        e_hx = p_ret_W * h - p[P_TAU_HX] * (x[X_P_HX] - p_hx_old)
-        t_ret = x[X_T_RET]
-        x[X_T_RET] = t_ret + (e_hx + q_ret * rho_cp * (t_ret_in - t_ret) * h) / c_hx
-        x[X_E_COOL] += e_hx
-        x[X_E_RET_IN] += p_ret_W * h
-
-        # thermostat on the retarder outlet temperature (play hysteresis)
-        t_th = x[X_T_RET]
-        if t_th > x[X_TH_TEFF] + hyst:
-            x[X_TH_TEFF] = t_th - hyst
-        elif t_th < x[X_TH_TEFF] - hyst:
-            x[X_TH_TEFF] = t_th + hyst
-        x[X_TH_POS] += (thermostat_target(p, x[X_TH_TEFF]) - x[X_TH_POS]) * a_th
-        open_frac = p[P_TH_LEAK] + (1.0 - p[P_TH_LEAK]) * x[X_TH_POS]
+        _heat_exchanger(x, p, p_ret_W, t_ret_in, q_ret, a_hx, c_hx, rho_cp, h)
+        t_th, open_frac = _thermostat(x, p, hyst, a_th)
         q_rad = open_frac * q_ret
         q_byp = q_ret - q_rad
-
-        # radiator
-        t_rad = x[X_T_RAD]
-        x[X_P_IC] += (p_ic_src - x[X_P_IC]) * a_ic
-        p_rad_air = max(ua * (t_rad - t_amb_degC) - x[X_P_IC], 0.0)
-        x[X_T_RAD] = t_rad + (q_rad * rho_cp * (t_th - t_rad) - p_rad_air) * h / p[P_C_RAD]
-        x[X_E_RAD] += p_rad_air * h
+        p_rad_air = _radiator(x, p, q_rad, t_th, ua, t_amb_degC, p_ic_src, a_ic, rho_cp, h)
         t_rad_out = _delayed(x, 2, n_buf, ptr, p[P_V_RAD] / max(q_rad, 1e-6) / h)
 
         # pump inlet mixing: radiator + bypass + oil-cooler branch
         q_oc = q_pump - q_ret
         t_eng_in = (q_rad * t_rad_out + q_byp * t_th + q_oc * t_eng_out) / q_pump
 
-        # engine: walls lag, block, coolant node
-        x[X_P_WALLS] += (p_cool_src - x[X_P_WALLS]) * a_walls
-        q_block = p[P_G_BLOCK] * (x[X_T_BLOCK] - x[X_T_ENG])
-        x[X_T_BLOCK] += (x[X_P_WALLS] - q_block) * h / p[P_C_BLOCK]
-        t_eng = x[X_T_ENG]
-        x[X_T_ENG] = t_eng + (q_block + q_pump * rho_cp * (t_eng_in - t_eng)) * h / c_eng
-        x[X_E_ENG] += x[X_P_WALLS] * h
+        _engine(x, p, p_cool_src, t_eng_in, q_pump, a_walls, c_eng, rho_cp, h)
+        _sensors_and_delays(x, n_buf, ptr, t_eng_out, t_ret_in, t_rad_out, a_sens)
 
-        # sensors
-        x[X_T_SENS_RET] += (x[X_T_RET] - x[X_T_SENS_RET]) * a_sens
-        x[X_T_SENS_ENG] += (t_eng_out - x[X_T_SENS_ENG]) * a_sens
-
-        # write delay inputs
-        ptr = (ptr + 1) % n_buf
-        x[N_X_HEAD + ptr] = x[X_T_ENG]
-        x[N_X_HEAD + n_buf + ptr] = t_eng_out
-        x[N_X_HEAD + 2 * n_buf + ptr] = x[X_T_RAD]
-        x[X_PTR] = ptr
-        x[X_T_ENG_OUT] = t_eng_out
-        x[X_T_RET_IN] = t_ret_in
-        x[X_T_RAD_OUT] = t_rad_out
-
-    y[Y_T_RET_OUT] = x[X_T_RET]
-    y[Y_T_RET_IN] = x[X_T_RET_IN]
-    y[Y_T_ENG_OUT] = x[X_T_ENG_OUT]
-    y[Y_T_ENG_IN] = t_eng_in
-    y[Y_T_RAD] = x[X_T_RAD]
-    y[Y_T_SENS_RET] = x[X_T_SENS_RET]
-    y[Y_T_SENS_ENG] = x[X_T_SENS_ENG]
-    y[Y_NTC_OHM] = ntc_resistance(p[P_R25], p[P_BETA], x[X_T_SENS_RET])
-    y[Y_P_HX] = x[X_P_HX]
-    y[Y_P_RAD] = p_rad_air
-    y[Y_FLOW] = q_pump
-    y[Y_TH_POS] = x[X_TH_POS]
-    y[Y_FAN] = x[X_FAN]
-    y[Y_E_COOL] = x[X_E_COOL]
-    y[Y_T_BLOCK] = x[X_T_BLOCK]
-    y[Y_E_STORED] = p[P_TAU_HX] * x[X_P_HX]
+    _outputs(x, p, t_eng_in, p_rad_air, q_pump, y)
 
 
 def stored_hx_energy_J(x: np.ndarray, p: np.ndarray) -> float:
