@@ -143,6 +143,24 @@ def make_state(p: np.ndarray, speed_mps: float) -> np.ndarray:
     return x
 
 
+def initial_speed_mps(scenario, p: np.ndarray) -> float:
+    """Initial vehicle speed [m/s] of a scenario (anything with `dyno_rpm` and
+    `initial_speed_mps`); on the dyno, the speed that matches the held shaft speed."""
+    if scenario.dyno_rpm:
+        return scenario.dyno_rpm / RPM_PER_RAD_S / p[P_IA] * p[P_R]
+    return scenario.initial_speed_mps
+
+
+@njit(cache=True)
+def dyno_hold(y, p, dyno_w):
+    """The dyno holds the driveshaft at dyno_w [rad/s]: outputs of a vehicle that is
+    not integrated (speed to match, engine at least idle, top gear)."""
+    y[Y_W_DS] = dyno_w
+    y[Y_V] = dyno_w / p[P_IA] * p[P_R]
+    y[Y_W_ENG] = max(dyno_w, p[P_IDLE] / RPM_PER_RAD_S)
+    y[Y_GEAR] = N_GEARS
+
+
 def initial_outputs(p: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Outputs matching a state from make_state (before the first step)."""
     y = np.zeros(N_Y)

@@ -17,6 +17,7 @@ import dataclasses
 import math
 import sys
 import time
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -77,6 +78,7 @@ LOG_COLUMNS = (
 L = {name: i for i, (name, _) in enumerate(LOG_COLUMNS)}
 N_LOG = len(LOG_COLUMNS)
 RPM = RPM_PER_RAD_S  # old name, still imported by nodes/vehicle_dynamics.py
+initial_speed_mps = vehicle.initial_speed_mps  # moved to models/vehicle.py; nodes/ still imports it from here
 
 
 @njit(cache=True)
@@ -135,20 +137,36 @@ def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
     log[row, 40] = xv[vehicle.X_E_BRAKE] * 1e-6
 
 
+# what run_period works on, grouped (numba compiles named tuples of arrays):
+# one model's state x, parameter vector p and outputs y ...
+Model = namedtuple("Model", "x p y")
+# ... the seven fast-rate models (cooling is stepped per period, outside) ...
+Models = namedtuple("Models", "retarder vehicle driver ecu cooling engine_brake blending")
+# ... and where the log rows (every log_every steps) and the 1 kHz record (if fast_on) go
+Output = namedtuple("Output", "log log_every fast fast_on")
+
+
 @njit(cache=True)
-def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
-               xr, pr, yr, xv, pv, yv, xd, pd, yd, xe, pe, ye, xc, pc, yc,
-               log, log_every, log_row0, fast, fast_on, fast_row0,
-               xb, pb, yb, xl, pl, yl):
+def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
     """n fast steps from step k0 (Jacobi: each model sees the others' k-1 outputs).
 
-    The controller side runs blending (lever -> retarder demand + engine-brake
-    request) then the ECU; the vehicle side runs the engine brake on the
-    previous request, then the driver and the vehicle with its torque.
+    `m` is a Models of Model(x, p, y); `out` an Output. The controller side runs
+    blending (lever -> retarder demand + engine-brake request) then the ECU; the
+    vehicle side runs the engine brake on the previous request, then the driver
+    and the vehicle with its torque.
 
-    Returns the number of log rows written. `fast` (if fast_on) receives u, v
-    and vehicle speed at every step, for frequency-response analysis.
+    Returns the number of log rows written from row log_row0. `out.fast` (if
+    out.fast_on) receives u, v and vehicle speed at every step from row k0, for
+    frequency-response analysis.
     """
+    xr, pr, yr = m.retarder
+    xv, pv, yv = m.vehicle
+    xd, pd, yd = m.driver
+    xe, pe, ye = m.ecu
+    yc = m.cooling.y
+    xb, pb, yb = m.engine_brake
+    xl, pl, yl = m.blending
+    log, log_every, fast, fast_on = out
     yr_prev = yr.copy()
     yv_prev = yv.copy()
     ye_prev = ye.copy()
@@ -172,10 +190,7 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
         retarder.step(xr, pr, u, ye_prev[ecu.Y_IB], air_bar, yv_prev[vehicle.Y_W_DS], dt, yr)
         # driver + vehicle on the previous retarder torque
         if dyno_w > 0.0:
-            yv[vehicle.Y_W_DS] = dyno_w
-            yv[vehicle.Y_V] = dyno_w / pv[vehicle.P_IA] * pv[vehicle.P_R]
-            yv[vehicle.Y_W_ENG] = max(dyno_w, pv[vehicle.P_IDLE] / RPM_PER_RAD_S)
-            yv[vehicle.Y_GEAR] = vehicle.N_GEARS
+            vehicle.dyno_hold(yv, pv, dyno_w)
             engine_brake.step(xb, pb, 0.0, yv[vehicle.Y_W_ENG], 0.0, 0.0, dt, yb)
         else:
             eb_req = yl_prev[blending.Y_EB_REQ]
@@ -188,9 +203,9 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
             vehicle.step(xv, pv, yd[driver.Y_ACCEL], yd[driver.Y_BRAKE], yd[driver.Y_GEAR_REQ],
                          cmd[C_GRADE_RAD], yr_prev[retarder.Y_MR_DS], dt, yv, yb[engine_brake.Y_TORQUE])
         if fast_on:
-            fast[fast_row0 + i, 0] = u
-            fast[fast_row0 + i, 1] = ye_prev[ecu.Y_IP]
-            fast[fast_row0 + i, 2] = yv[vehicle.Y_V]
+            fast[k0 + i, 0] = u
+            fast[k0 + i, 1] = ye_prev[ecu.Y_IP]
+            fast[k0 + i, 2] = yv[vehicle.Y_V]
         if (k + 1) % log_every == 0:
             _log_row(log, log_row0 + rows, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv)
             rows += 1
@@ -229,13 +244,6 @@ class Result:
     engine_max_rpm: float = 0.0
     fast: np.ndarray | None = None  # columns u [A], v [A], speed [m/s] at 1 kHz
     summary: dict = field(default_factory=dict)
-
-
-def initial_speed_mps(scenario: Scenario, pv: np.ndarray) -> float:
-    """Initial vehicle speed; on the dyno, the speed that matches the held shaft speed."""
-    if scenario.dyno_rpm:
-        return scenario.dyno_rpm / RPM_PER_RAD_S / pv[vehicle.P_IA] * pv[vehicle.P_R]
-    return scenario.initial_speed_mps
 
 
 def effective_params(scenario: Scenario, params: ModelSet | None = None) -> ModelSet:
@@ -296,7 +304,7 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     xc = cooling.make_state(pc, SLOW_DT_S, scenario.initial_coolant_degC)
     yc = cooling.initial_outputs(pc, scenario.initial_coolant_degC)
     dyno_w = (scenario.dyno_rpm / RPM_PER_RAD_S) if scenario.dyno_rpm else 0.0
-    xv = vehicle.make_state(pv, initial_speed_mps(scenario, pv))
+    xv = vehicle.make_state(pv, vehicle.initial_speed_mps(scenario, pv))
     if scenario.bremsomatic_engine_brake and not dyno_w:
         # armed for the engine brake from the start: the gearbox is already in its brake gear
         w_ds0 = xv[vehicle.X_V] / pv[vehicle.P_R] * pv[vehicle.P_IA]
@@ -320,6 +328,10 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     cmd[C_MAPPING] = blending.MAPPING_THESIS if scenario.lever_mapping == "thesis" else blending.MAPPING_DAF
     cmd[C_BREMSO_EB] = 1.0 if scenario.bremsomatic_engine_brake else 0.0
 
+    models = Models(Model(xr, pr, yr), Model(xv, pv, yv), Model(xd, pd, yd), Model(xe, pe, ye),
+                    Model(xc, pc, yc), Model(xb, pb, yb), Model(xl, pl, yl))
+    out = Output(log, log_every, fast, bool(record_fast))
+
     def apply_slow(t_s: float):
         state = command_state_at(scenario, t_s)
         for key, idx in COMMAND_INDEX.items():
@@ -335,9 +347,7 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     for n in range(n_periods):
         apply_slow(n * SLOW_DT_S)
         k0 = n * STEPS_PER_SLOW
-        rows += run_period(k0, STEPS_PER_SLOW, dt, cmd, inj, dyno_w, ps.air_pressure_bar,
-                           xr, pr, yr, xv, pv, yv, xd, pd, yd, xe, pe, ye, xc, pc, yc,
-                           log, log_every, rows, fast, record_fast, k0, xb, pb, yb, xl, pl, yl)
+        rows += run_period(k0, STEPS_PER_SLOW, dt, cmd, inj, dyno_w, ps.air_pressure_bar, models, out, rows)
         e_now = xr[retarder.X_ENERGY]
         p_mean = (e_now - e_last) / SLOW_DT_S
         e_last = e_now

@@ -138,3 +138,22 @@ def test_ecu_cycle_holds_outputs(ps):
         seen.append(y[e.Y_IP])
     changes = np.flatnonzero(np.diff(seen))
     assert np.all(np.diff(changes) == round(ps.ecu.cycle_s / 1e-3))
+
+
+def test_dyno_hold_and_initial_speed_agree(ps):
+    """On the dyno the held shaft speed sets the outputs, and the initial speed matches them."""
+    from types import SimpleNamespace
+
+    from intarder_ros.units import RPM_PER_RAD_S
+
+    p = vector(ps.vehicle)
+    y = np.zeros(v.N_Y)
+    w = 1500.0 / RPM_PER_RAD_S
+    v.dyno_hold(y, p, w)
+    assert y[v.Y_W_DS] == w and y[v.Y_GEAR] == v.N_GEARS
+    assert y[v.Y_W_ENG] == max(w, ps.vehicle.engine_idle_rpm / RPM_PER_RAD_S)
+    dyno = SimpleNamespace(dyno_rpm=1500.0, initial_speed_mps=3.0)
+    assert v.initial_speed_mps(dyno, p) == pytest.approx(y[v.Y_V], rel=1e-12)
+    assert v.initial_speed_mps(SimpleNamespace(dyno_rpm=None, initial_speed_mps=3.0), p) == 3.0
+    v.dyno_hold(y, p, 10.0)  # slower than idle: the engine idles, the shaft does not
+    assert y[v.Y_W_ENG] == ps.vehicle.engine_idle_rpm / RPM_PER_RAD_S and y[v.Y_W_DS] == 10.0
