@@ -172,16 +172,6 @@ def replay_retarder(t_s, ip_A, ib, psys_bar, w_ds_rad_s, params=None, dt_s: floa
 # cooling
 # --------------------------------------------------------------------------
 
-def _cooling_initial_outputs(p: np.ndarray, temp_degC: float) -> np.ndarray:
-    y = np.zeros(cooling.N_Y)
-    for i in (cooling.Y_T_RET_OUT, cooling.Y_T_RET_IN, cooling.Y_T_ENG_OUT, cooling.Y_T_ENG_IN,
-              cooling.Y_T_RAD, cooling.Y_T_SENS_RET, cooling.Y_T_SENS_ENG, cooling.Y_T_BLOCK):
-        y[i] = temp_degC
-    y[cooling.Y_NTC_OHM] = cooling.ntc_resistance(p[cooling.P_R25], p[cooling.P_BETA], temp_degC)
-    y[cooling.Y_TH_POS] = cooling.thermostat_target(p, temp_degC)
-    return y
-
-
 @njit(cache=True)
 def _cooling_loop(x, p, p_ret, w_eng, p_eng, load, v, t_amb, dt_s, y, ys):
     for k in range(p_ret.size):
@@ -243,7 +233,7 @@ def replay_cooling(t_s, retarder_power_W, engine_speed_rad_s, engine_power_W, en
              (engine_load, "engine_load"), (vehicle_speed_mps, "vehicle_speed_mps"),
              (ambient_degC, "ambient_degC"))]
     x = cooling.make_state(p, dt_s, float(initial_temp_degC))
-    y0 = _cooling_initial_outputs(p, float(initial_temp_degC))
+    y0 = cooling.initial_outputs(p, float(initial_temp_degC))
     y = y0.copy()
     ys = np.zeros((tg.size, cooling.N_Y))
     _cooling_loop(x, p, p_ret, rest[0], rest[1], rest[2], rest[3], rest[4], dt_s, y, ys)
