@@ -170,6 +170,46 @@ def fill_torque(p, fill, w_r):
 
 
 @njit(cache=True)
+def _volume_valve(p, engaged, pst, p_ro, p_p, q_pump):
+    """Volume control valve flow into the circuit [m^3/s] (thesis 3.4); open
+    switching valves (not engaged) drain the circuit."""
+    if engaged > 0.5:
+        a = (p[P_KV] * pst - p_ro) / p[P_BAND]
+        a = min(max(a, -1.0), 1.0)
+    else:
+        a = -1.0
+    rho = p[P_RHO]
+    if a > 0.0:
+        q_v = a * orifice_flow(p[P_CD], p[P_AV], max(p_p - p_ro, 0.0), rho)
+        q_v = min(q_v, q_pump)
+    else:
+        q_v = a * orifice_flow(p[P_CD], p[P_AV], max(p_ro, 0.0), rho)
+    return q_v
+
+
+@njit(cache=True)
+def _booster(x, p, ib, psys_bar, p_p, q_pump, q_v, dt_s):
+    """Booster accumulator: emptied by air pressure while ib is on, refilled from
+    the pump's spare flow otherwise; returns its volume and outflow."""
+    rho = p[P_RHO]
+    vb = x[X_VB]
+    q_b_out = 0.0
+    if ib > 0.5:
+        if vb > 0.0:
+            q_b_out = orifice_flow(p[P_CD], p[P_AB], max(psys_bar - p[P_PB], 0.0), rho)
+            q_b_out = min(q_b_out, vb / dt_s)
+        vb -= q_b_out * dt_s
+    else:
+        room = p[P_VB_MAX] - vb
+        if room > 0.0:
+            q_in = orifice_flow(p[P_CD], p[P_AB_FILL], p_p, rho)
+            q_in = min(q_in, max(q_pump - max(q_v, 0.0), 0.0), room / dt_s)
+            vb += q_in * dt_s
+    x[X_VB] = vb
+    return vb, q_b_out
+
+
+@njit(cache=True)
 def step(x, p, ip_A, ib, psys_bar, w_ds_rad_s, dt_s, y):
     """Advance the retarder by dt_s; write outputs into y (see Y_*)."""
     w_r = p[P_IR] * abs(w_ds_rad_s)
@@ -197,34 +237,8 @@ def step(x, p, ip_A, ib, psys_bar, w_ds_rad_s, dt_s, y):
     m_r = m_fill + p[P_KE] * w_r * w_r * (1.0 - fill)
     p_ro = p[P_CR1] * m_fill + p[P_CR2] * w_r + p[P_CR3] * w_r * w_r + p[P_CR4]
 
-    # volume control valve; open switching valves drain the circuit
-    if engaged > 0.5:
-        a = (p[P_KV] * pst - p_ro) / p[P_BAND]
-        a = min(max(a, -1.0), 1.0)
-    else:
-        a = -1.0
-    rho = p[P_RHO]
-    if a > 0.0:
-        q_v = a * orifice_flow(p[P_CD], p[P_AV], max(p_p - p_ro, 0.0), rho)
-        q_v = min(q_v, q_pump)
-    else:
-        q_v = a * orifice_flow(p[P_CD], p[P_AV], max(p_ro, 0.0), rho)
-
-    # booster
-    vb = x[X_VB]
-    q_b_out = 0.0
-    if ib > 0.5:
-        if vb > 0.0:
-            q_b_out = orifice_flow(p[P_CD], p[P_AB], max(psys_bar - p[P_PB], 0.0), rho)
-            q_b_out = min(q_b_out, vb / dt_s)
-        vb -= q_b_out * dt_s
-    else:
-        room = p[P_VB_MAX] - vb
-        if room > 0.0:
-            q_in = orifice_flow(p[P_CD], p[P_AB_FILL], p_p, rho)
-            q_in = min(q_in, max(q_pump - max(q_v, 0.0), 0.0), room / dt_s)
-            vb += q_in * dt_s
-    x[X_VB] = vb
+    q_v = _volume_valve(p, engaged, pst, p_ro, p_p, q_pump)
+    vb, q_b_out = _booster(x, p, ib, psys_bar, p_p, q_pump, q_v, dt_s)
     i_b = N_X_HEAD + n_sw + ptr % n_b
     q_b_turbine = x[i_b]
     x[i_b] = q_b_out

@@ -174,20 +174,37 @@ def initial_outputs(p: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb_Nm=0.0):
-    """Advance the vehicle by dt_s. accel, brake in [0, 1]; gear_request 1..12;
-    t_eb_Nm the engine brake's torque at the crankshaft (>= 0, braking)."""
-    v = x[X_V]
-    r = p[P_R]
-    ia = p[P_IA]
-    m = p[P_MASS]
-    # start a shift when the driver asks for another gear
+def _shift(x, p, gear_request, dt_s):
+    """Start a shift when the driver asks for another gear; True while shifting
+    (clutch open for the shift time)."""
     if x[X_SHIFT] <= 0.0 and int(gear_request) != int(x[X_GEAR]) and gear_request >= 1:
         x[X_GEAR] = min(max(int(gear_request), 1), N_GEARS)
         x[X_SHIFT] = p[P_T_SHIFT]
     shifting = x[X_SHIFT] > 0.0
     if shifting:
         x[X_SHIFT] -= dt_s
+    return shifting
+
+
+@njit(cache=True)
+def _road_loads(p, m, v, grade_rad):
+    """Grade, rolling and aerodynamic resistance [N] (positive against forward
+    motion) and the smooth direction of motion used for rolling resistance."""
+    direction = math.tanh(v / 0.05)
+    f_grade = m * G_MPS2 * math.sin(grade_rad)
+    f_roll = m * G_MPS2 * math.cos(grade_rad) * p[P_CRR] * direction
+    f_aero = 0.5 * p[P_RHO_AIR] * p[P_CDA] * v * abs(v)
+    return direction, f_grade, f_roll, f_aero
+
+
+@njit(cache=True)
+def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb_Nm=0.0):
+    """Advance by dt_s: accel, brake in [0, 1]; gear_request 1..12; t_eb_Nm engine brake at the crank (>= 0)."""
+    v = x[X_V]
+    r = p[P_R]
+    ia = p[P_IA]
+    m = p[P_MASS]
+    shifting = _shift(x, p, gear_request, dt_s)
     ig = gear_ratio(p, x[X_GEAR])
     w_ds = v / r * ia
     w_idle = p[P_IDLE] / RPM_PER_RAD_S
@@ -211,10 +228,7 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
         if t_eb_Nm > 0.0:
             t_eb = t_eb_Nm
             f_eb = t_eb * i_tot / r / eta
-    direction = math.tanh(v / 0.05)
-    f_grade = m * G_MPS2 * math.sin(grade_rad)
-    f_roll = m * G_MPS2 * math.cos(grade_rad) * p[P_CRR] * direction
-    f_aero = 0.5 * p[P_RHO_AIR] * p[P_CDA] * v * abs(v)
+    direction, f_grade, f_roll, f_aero = _road_loads(p, m, v, grade_rad)
     f_ret = m_ret_ds_Nm * ia / r * direction
     f_brake = min(max(brake, 0.0), 1.0) * p[P_BRAKE_MAX] * direction
     f_eb = f_eb * direction
