@@ -148,16 +148,12 @@ Output = namedtuple("Output", "log log_every fast fast_on")
 
 @njit(cache=True)
 def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
-    """n fast steps from step k0 (Jacobi: each model sees the others' k-1 outputs).
+    """n fast steps from step k0 (Jacobi: each model sees the others' k-1 outputs) on
+    `m` (Models of Model(x, p, y)); returns the log rows written from row log_row0.
 
-    `m` is a Models of Model(x, p, y); `out` an Output. The controller side runs
-    blending (lever -> retarder demand + engine-brake request) then the ECU; the
-    vehicle side runs the engine brake on the previous request, then the driver
-    and the vehicle with its torque.
-
-    Returns the number of log rows written from row log_row0. `out.fast` (if
-    out.fast_on) receives u, v and vehicle speed at every step from row k0, for
-    frequency-response analysis.
+    Controller side: blending (lever -> retarder demand + engine-brake request), then
+    the ECU. Vehicle side: engine brake on the previous request, driver, vehicle. If
+    out.fast_on, out.fast gets u, v and vehicle speed of every step from row k0 (FRF).
     """
     xr, pr, yr = m.retarder
     xv, pv, yv = m.vehicle
@@ -284,21 +280,10 @@ class Progress:
             sys.stderr.write("\n")
 
 
-def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection | None = None,
-        log_hz: float = 100.0, record_fast: bool = False, progress: bool | None = None,
-        summary: bool = True) -> Result:
-    """Run a scenario closed loop in this process and return its signals and summary."""
-    ps = effective_params(scenario, params)
-    vec = ps.vectors()
+def initial_models(scenario: Scenario, ps: ModelSet, vec: dict, dt: float) -> tuple[Models, float]:
+    """Every model's initial state and outputs for a scenario, and the dyno shaft speed [rad/s] (0: no dyno)."""
     pr, pc, pv, pd, pe = vec["retarder"], vec["cooling"], vec["vehicle"], vec["driver"], vec["ecu"]
     pb, pl = vec["engine_brake"], vec["blending"]
-    dt = FAST_DT_S
-    if log_hz <= 0 or (1000.0 / log_hz) != int(1000.0 / log_hz) or log_hz > 1000.0:
-        raise ValueError(f"log_hz = {log_hz}: must divide 1000 (e.g. 1000, 100, 50, 10)")
-    log_every = int(round(1000.0 / log_hz))
-    n_periods = int(round(scenario.duration_s / SLOW_DT_S))
-    n_steps = n_periods * STEPS_PER_SLOW
-
     xr = retarder.make_state(pr, dt)
     yr = np.zeros(retarder.N_Y)
     xc = cooling.make_state(pc, SLOW_DT_S, scenario.initial_coolant_degC)
@@ -319,17 +304,64 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     yb = np.zeros(engine_brake.N_Y)
     xl = blending.make_state()
     yl = np.zeros(blending.N_Y)
-    inj = injection.vector() if injection else np.zeros(N_I)
+    models = Models(Model(xr, pr, yr), Model(xv, pv, yv), Model(xd, pd, yd), Model(xe, pe, ye),
+                    Model(xc, pc, yc), Model(xb, pb, yb), Model(xl, pl, yl))
+    return models, dyno_w
 
-    log = np.zeros((n_steps // log_every + 1, N_LOG))
-    fast = np.zeros((n_steps, 3)) if record_fast else np.zeros((1, 3))
+
+def initial_commands(scenario: Scenario) -> np.ndarray:
+    """The command vector's constant entries (ambient, lever mapping, Bremsomatic engine-brake stage)."""
     cmd = np.zeros(N_C)
     cmd[C_AMBIENT] = scenario.ambient_degC
     cmd[C_MAPPING] = blending.MAPPING_THESIS if scenario.lever_mapping == "thesis" else blending.MAPPING_DAF
     cmd[C_BREMSO_EB] = 1.0 if scenario.bremsomatic_engine_brake else 0.0
+    return cmd
 
-    models = Models(Model(xr, pr, yr), Model(xv, pv, yv), Model(xd, pd, yd), Model(xe, pe, ye),
-                    Model(xc, pc, yc), Model(xb, pb, yb), Model(xl, pl, yl))
+
+def _result(scenario: Scenario, ps: ModelSet, log: np.ndarray, log_hz: float, wall: float, models: Models,
+            fast: np.ndarray | None) -> Result:
+    """A run's Result (no summary yet) from its log rows and the models' final states."""
+    xr, xv, xb = models.retarder.x, models.vehicle.x, models.engine_brake.x
+    xc, pc = models.cooling.x, models.cooling.p
+    signals = {name: log[:, i].copy() for i, (name, _) in enumerate(LOG_COLUMNS)}
+    units = dict(LOG_COLUMNS)
+    nan = bool(not np.all(np.isfinite(log)) or not np.all(np.isfinite(xr)) or not np.all(np.isfinite(xc)))
+    return Result(
+        scenario=scenario, signals=signals, units=units, log_hz=log_hz, wall_time_s=wall,
+        energy_retarder_J=float(xr[retarder.X_ENERGY]),
+        energy_into_coolant_J=float(xc[cooling.X_E_COOL]),
+        energy_stored_hx_J=cooling.stored_hx_energy_J(xc, pc),
+        nan_detected=nan, fast=fast,
+        energy_engine_brake_J=float(xb[engine_brake.X_E]),
+        energy_engine_brake_exhaust_J=float(xb[engine_brake.X_E_EXH]),
+        energy_engine_brake_coolant_J=float(xc[cooling.X_E_EB_IN]),
+        energy_engine_brake_wheel_J=float(xv[vehicle.X_E_EB]),
+        driveline_efficiency=float(ps.vehicle.gearbox_efficiency * ps.vehicle.axle_efficiency),
+        engine_max_rpm=float(ps.vehicle.engine_max_rpm),
+    )
+
+
+def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection | None = None,
+        log_hz: float = 100.0, record_fast: bool = False, progress: bool | None = None,
+        summary: bool = True) -> Result:
+    """Run a scenario closed loop in this process and return its signals and summary."""
+    ps = effective_params(scenario, params)
+    vec = ps.vectors()
+    dt = FAST_DT_S
+    if log_hz <= 0 or (1000.0 / log_hz) != int(1000.0 / log_hz) or log_hz > 1000.0:
+        raise ValueError(f"log_hz = {log_hz}: must divide 1000 (e.g. 1000, 100, 50, 10)")
+    log_every = int(round(1000.0 / log_hz))
+    n_periods = int(round(scenario.duration_s / SLOW_DT_S))
+    n_steps = n_periods * STEPS_PER_SLOW
+
+    models, dyno_w = initial_models(scenario, ps, vec, dt)
+    xr, yv, xb = models.retarder.x, models.vehicle.y, models.engine_brake.x
+    xc, pc, yc = models.cooling
+    inj = injection.vector() if injection else np.zeros(N_I)
+
+    log = np.zeros((n_steps // log_every + 1, N_LOG))
+    fast = np.zeros((n_steps, 3)) if record_fast else np.zeros((1, 3))
+    cmd = initial_commands(scenario)
     out = Output(log, log_every, fast, bool(record_fast))
 
     def apply_slow(t_s: float):
@@ -360,23 +392,7 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
             bar.update((n + 1) * SLOW_DT_S)
     bar.done(scenario.duration_s)
     wall = time.perf_counter() - t_wall
-    log = log[:rows]
-    signals = {name: log[:, i].copy() for i, (name, _) in enumerate(LOG_COLUMNS)}
-    units = dict(LOG_COLUMNS)
-    nan = bool(not np.all(np.isfinite(log)) or not np.all(np.isfinite(xr)) or not np.all(np.isfinite(xc)))
-    res = Result(
-        scenario=scenario, signals=signals, units=units, log_hz=log_hz, wall_time_s=wall,
-        energy_retarder_J=float(xr[retarder.X_ENERGY]),
-        energy_into_coolant_J=float(xc[cooling.X_E_COOL]),
-        energy_stored_hx_J=cooling.stored_hx_energy_J(xc, pc),
-        nan_detected=nan, fast=fast if record_fast else None,
-        energy_engine_brake_J=float(xb[engine_brake.X_E]),
-        energy_engine_brake_exhaust_J=float(xb[engine_brake.X_E_EXH]),
-        energy_engine_brake_coolant_J=float(xc[cooling.X_E_EB_IN]),
-        energy_engine_brake_wheel_J=float(xv[vehicle.X_E_EB]),
-        driveline_efficiency=float(ps.vehicle.gearbox_efficiency * ps.vehicle.axle_efficiency),
-        engine_max_rpm=float(ps.vehicle.engine_max_rpm),
-    )
+    res = _result(scenario, ps, log[:rows], log_hz, wall, models, fast if record_fast else None)
     if summary:
         from .summary import summarize, warn_overspeed
 

@@ -332,6 +332,27 @@ def _delayed(t: np.ndarray, x: np.ndarray, delay_s: float, x0: float) -> np.ndar
     return np.where(tq < t[0] - 1e-9, x0, out)
 
 
+def _cooling_inputs(sig, t, ambient_degC, engine_log, initial_speed_mps, params) -> dict:
+    """replay_cooling's inputs (see inputs_from_signals); engine power and load
+    from a vehicle replay when the signals do not carry them."""
+    if ambient_degC is None:
+        raise ValueError("cooling replay needs the ambient temperature (not in the log)")
+    if "engine_power" in sig and "engine_load" in sig:
+        p_eng = np.asarray(sig["engine_power"], float) * 1e3
+        load = np.asarray(sig["engine_load"], float)
+    else:
+        kw = inputs_from_signals(sig, "vehicle", engine_log=engine_log, initial_speed_mps=initial_speed_mps)
+        veh = replay_vehicle(**kw, params=None if params is None else params.vehicle)
+        p_eng, load = veh["engine_power_W"], veh["engine_load"]
+    return {"t_s": t, "retarder_power_W": np.asarray(sig["retarder_power"], float) * 1e3,
+            "engine_speed_rad_s": np.asarray(sig["engine_speed"], float) / RPM_PER_RAD_S,
+            "engine_power_W": p_eng, "engine_load": load,
+            "vehicle_speed_mps": np.asarray(sig["speed"], float) / KMH_PER_MPS,
+            "ambient_degC": float(ambient_degC),
+            "initial_temp_degC": float(np.asarray(sig["retarder_outlet_temp"], float)[0]),
+            "outputs_after_step_end": bool(engine_log)}
+
+
 def inputs_from_signals(sig: Mapping[str, np.ndarray], model: str, air_pressure_bar: float = 8.0,
                         ambient_degC: float | None = None, engine_log: bool = True,
                         initial_speed_mps: float | None = None, params=None) -> dict:
@@ -382,22 +403,7 @@ def inputs_from_signals(sig: Mapping[str, np.ndarray], model: str, air_pressure_
                 "retarder_torque_ds_Nm": _delayed(t, m_ret, d, 0.0) if d else m_ret,
                 "initial_speed_mps": v0}
     if model == "cooling":
-        if ambient_degC is None:
-            raise ValueError("cooling replay needs the ambient temperature (not in the log)")
-        if "engine_power" in sig and "engine_load" in sig:
-            p_eng = np.asarray(sig["engine_power"], float) * 1e3
-            load = np.asarray(sig["engine_load"], float)
-        else:
-            kw = inputs_from_signals(sig, "vehicle", engine_log=engine_log, initial_speed_mps=initial_speed_mps)
-            veh = replay_vehicle(**kw, params=None if params is None else params.vehicle)
-            p_eng, load = veh["engine_power_W"], veh["engine_load"]
-        return {"t_s": t, "retarder_power_W": np.asarray(sig["retarder_power"], float) * 1e3,
-                "engine_speed_rad_s": np.asarray(sig["engine_speed"], float) / RPM_PER_RAD_S,
-                "engine_power_W": p_eng, "engine_load": load,
-                "vehicle_speed_mps": np.asarray(sig["speed"], float) / KMH_PER_MPS,
-                "ambient_degC": float(ambient_degC),
-                "initial_temp_degC": float(np.asarray(sig["retarder_outlet_temp"], float)[0]),
-                "outputs_after_step_end": bool(engine_log)}
+        return _cooling_inputs(sig, t, ambient_degC, engine_log, initial_speed_mps, params)
     raise ValueError(f"model = {model!r}: valid retarder, cooling, vehicle")
 
 
