@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .frf import phase_deg
+from .frf_signal import phase_deg
 
 
 def _plt():
