@@ -17,11 +17,13 @@ from intarder_ros import units
 
 PKG = Path(__file__).resolve().parents[1] / "intarder_ros"
 
-# files not yet converted; the lead owns nodes/ and empties this list.
-# A file listed here that no longer has a finding fails the test: take it off.
+# files not yet converted, each owned by another branch (the lead: nodes/; sweep/):
+# they empty this list. A file listed here without a finding fails the test: take it off.
 ALLOW = {
     "nodes/test_harness.py",
     "nodes/vehicle_dynamics.py",
+    "sweep/cases.py",
+    "sweep/evaluate.py",
 }
 
 BARE = {3.6, 9.81, 9.80665, 273.15}
@@ -68,7 +70,7 @@ def test_no_bare_unit_factors_outside_units_py():
 
 def test_allow_list_only_holds_files_still_to_convert():
     found = package_findings()
-    assert all(name.startswith("nodes/") for name in ALLOW)
+    assert all(name.startswith(("nodes/", "sweep/")) for name in ALLOW)
     done = sorted(name for name in ALLOW if name not in found)
     assert not done, f"no bare unit factors left in {done}: take them off ALLOW"
 
