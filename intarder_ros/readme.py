@@ -1,7 +1,7 @@
-"""Generated sections of the README and doc/graph.md (topic table, message layouts, parameter table).
+"""Generated sections of the README, doc/graph.md and doc/parameters.md (topic table, layouts, parameter table).
 
-`python -m intarder_ros.readme` rewrites them in place; a test checks the
-README is up to date, so the tables cannot drift from the code.
+`python -m intarder_ros.readme` rewrites them in place (in both files); tests
+check both are up to date, so the tables cannot drift from the code.
 """
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+PARAMETERS_DOC = ROOT / "doc" / "parameters.md"
 
 
 def sections(bench_dir: Path | None = None) -> dict[str, str]:
@@ -35,14 +36,18 @@ def render(text: str, only=None) -> str:
 
 
 #: the files with generated sections (README.md and the pages it links to)
-GENERATED = ("README.md", "doc/graph.md")
+GENERATED = ("README.md", "doc/graph.md", "doc/parameters.md")
+
+
+def update(path: Path, only=None) -> Path:
+    """Rewrite the generated sections of one Markdown file in place."""
+    path.write_text(render(path.read_text(), only=only))
+    return path
 
 
 def main() -> int:
     for name in GENERATED:
-        path = ROOT / name
-        path.write_text(render(path.read_text()))
-        print(f"updated {path}")
+        print(f"updated {update(ROOT / name)}")
     return 0
 
 

@@ -42,26 +42,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import ZERO_C_IN_K
 from .jit import njit
 from .params import index, param
 
 
 @dataclass(frozen=True)
 class CoolingParams:
-    coolant_density_kg_m3: float = param("kg/m^3", 900.0, 1200.0, "50/50 ethylene glycol 1,030-1,042 kg/m^3 at 80 degC (PARAMETER_FACTS 2, M)")
-    coolant_cp_J_kgK: float = param("J/(kg*K)", 2000.0, 4500.0, "50/50 ethylene glycol about 3.5 kJ/(kg K) (PARAMETER_FACTS 2, M)")
-    pump_flow_gain_m3_per_rad: float = param("m^3/rad", 1e-6, 1e-3, "assumed: 500 L/min at 2000 rpm engine speed (PARAMETER_FACTS 2: 300-500 L/min at rated, L)")
+    coolant_density_kg_m3: float = param("kg/m^3", 900.0, 1200.0, "50/50 ethylene glycol 1,030-1,042 kg/m^3 at 80 degC (doc/parameters.md §2, M)")
+    coolant_cp_J_kgK: float = param("J/(kg*K)", 2000.0, 4500.0, "50/50 ethylene glycol about 3.5 kJ/(kg K) (doc/parameters.md §2, M)")
+    pump_flow_gain_m3_per_rad: float = param("m^3/rad", 1e-6, 1e-3, "assumed: 500 L/min at 2000 rpm engine speed (doc/parameters.md §2: 300-500 L/min at rated, L)")
     oil_cooler_fraction: float = param("-", 0.0, 0.5, "assumed: small oil-cooler branch back to the pump (thesis 4, Fig. 4.1)")
     retarder_hx_tau_s: float = param("s", 0.1, 60.0, "assumed: oil + metal lag of a few s (thesis 5.1: first-order with tau_ret_m, value in the unpublished appendix)")
     retarder_hx_coolant_volume_m3: float = param("m^3", 1e-4, 0.02, "assumed: 2 L coolant side of the heat exchanger")
-    engine_coolant_volume_m3: float = param("m^3", 1e-3, 0.1, "assumed: 15 L in the engine jacket; whole circuit about 45 L (PARAMETER_FACTS 2: 40-60 L with retarder, L)")
-    engine_block_capacity_J_K: float = param("J/K", 1e4, 5e6, "assumed: about 600 kg of 1,050 kg engine metal active at 0.5 kJ/(kg K) (PARAMETER_FACTS 2, engine mass)")
+    engine_coolant_volume_m3: float = param("m^3", 1e-3, 0.1, "assumed: 15 L in the engine jacket; whole circuit about 45 L (doc/parameters.md §2: 40-60 L with retarder, L)")
+    engine_block_capacity_J_K: float = param("J/K", 1e4, 5e6, "assumed: about 600 kg of 1,050 kg engine metal active at 0.5 kJ/(kg K) (doc/parameters.md §2, engine mass)")
     engine_block_conductance_W_K: float = param("W/K", 100.0, 1e5, "assumed: block follows the coolant within about 40 s")
     engine_walls_tau_s: float = param("s", 0.1, 300.0, "assumed: combustion-chamber walls lag (thesis 5.2, tau_eng_walls)")
-    engine_efficiency: float = param("-", 0.1, 0.6, "about 40 % of fuel energy becomes work (PARAMETER_FACTS 2, heat to coolant row, M)")
+    engine_efficiency: float = param("-", 0.1, 0.6, "about 40 % of fuel energy becomes work (doc/parameters.md §2, heat to coolant row, M)")
     engine_idle_fuel_power_W: float = param("W", 0.0, 1e5, "assumed: 8 kW fuel power at idle/no load")
     coolant_share_load: tuple = param("-", 0.0, 1.0, "load points (fraction of full-load torque) of the heat balance table (thesis Fig. 5.6)", length=3, order="increasing")
-    coolant_share: tuple = param("-", 0.0, 1.0, "assumed after thesis Fig. 5.6: coolant share of fuel power, higher at part load; about 30 % at full load (PARAMETER_FACTS 2, M)", length=3)
+    coolant_share: tuple = param("-", 0.0, 1.0, "assumed after thesis Fig. 5.6: coolant share of fuel power, higher at part load; about 30 % at full load (doc/parameters.md §2, M)", length=3)
     intercooler_share: tuple = param("-", 0.0, 0.5, "assumed after thesis Fig. 5.6: intercooler share of fuel power", length=3)
     motoring_heat_share: float = param("-", 0.0, 1.0, "assumed: share of engine motoring (friction/engine-brake) power into the coolant; the thesis omitted it (5.2), 0.3 here")
     engine_channel_volume_m3: float = param("m^3", 1e-4, 0.05, "assumed: engine coolant channel volume setting the delay tau_d_eng = V / flow (thesis 5.2)")
@@ -75,16 +76,16 @@ class CoolingParams:
     fan_ratio: float = param("-", 0.5, 3.0, "assumed: fan drive ratio i_fan (thesis 5.4)")
     fan_tau_s: float = param("s", 0.1, 60.0, "assumed: fan first-order time constant (thesis 5.4)")
     fan_stick_delay_s: float = param("s", 0.0, 120.0, "assumed: clutch purge 'stick' time on deceleration (thesis 5.4: fixed delay)")
-    fan_idle_slip_ratio: float = param("-", 0.0, 1.0, "disengaged viscous fan turns at about 33 % of shaft speed (PARAMETER_FACTS 2, viscous fan row, L)")
+    fan_idle_slip_ratio: float = param("-", 0.0, 1.0, "disengaged viscous fan turns at about 33 % of shaft speed (doc/parameters.md §2, viscous fan row, L)")
     fan_on_degC: float = param("degC", 50.0, 130.0, "assumed: engine controller starts the fan (thesis 5.4 after Nevels 2001)")
     fan_full_degC: float = param("degC", 50.0, 130.0, "assumed: full fan demand")
-    thermostat_min_degC: float = param("degC", 50.0, 120.0, "assumed between analogues 82/96 and 88/102 degC (PARAMETER_FACTS 2, thermostat, L)")
-    thermostat_max_degC: float = param("degC", 50.0, 130.0, "assumed between analogues (PARAMETER_FACTS 2, thermostat, L)")
+    thermostat_min_degC: float = param("degC", 50.0, 120.0, "assumed between analogues 82/96 and 88/102 degC (doc/parameters.md §2, thermostat, L)")
+    thermostat_max_degC: float = param("degC", 50.0, 130.0, "assumed between analogues (doc/parameters.md §2, thermostat, L)")
     thermostat_hysteresis_K: float = param("K", 0.0, 20.0, "assumed: wax element hysteresis width (thesis Fig. 5.13)")
     thermostat_tau_s: float = param("s", 0.1, 300.0, "assumed: wax thermostat lag (thesis 5.5, first order)")
     thermostat_leak: float = param("-", 0.0, 0.5, "assumed: radiator flow fraction with the thermostat closed")
     sensor_tau_s: float = param("s", 0.01, 60.0, "assumed: temperature sensor lag (thesis 5.7)")
-    ntc_r25_ohm: float = param("ohm", 10.0, 1e6, "assumed, because the EST 42 sensor table is n/f (PARAMETER_FACTS 1): common automotive NTC")
+    ntc_r25_ohm: float = param("ohm", 10.0, 1e6, "assumed, because the EST 42 sensor table is n/f (doc/parameters.md §1): common automotive NTC")
     ntc_beta_K: float = param("K", 1000.0, 10000.0, "assumed: typical NTC B25/85 constant")
     max_delay_s: float = param("s", 1.0, 600.0, "numerics: longest transport delay kept in the buffers; slower flow is clipped to it")
     substeps: float = param("-", 1.0, 100.0, "numerics: explicit-Euler substeps per call (20 ms at 10 Hz)")
@@ -222,13 +223,13 @@ def thermostat_target(p, t_eff):
 @njit(cache=True)
 def ntc_resistance(r25, beta, t_degC):
     """NTC resistance [ohm] at t_degC (B-parameter equation)."""
-    return r25 * math.exp(beta * (1.0 / (t_degC + 273.15) - 1.0 / 298.15))
+    return r25 * math.exp(beta * (1.0 / (t_degC + ZERO_C_IN_K) - 1.0 / 298.15))
 
 
 @njit(cache=True)
 def ntc_temperature(r25, beta, r_ohm):
     """Inverse of ntc_resistance [degC]."""
-    return 1.0 / (1.0 / 298.15 + math.log(r_ohm / r25) / beta) - 273.15
+    return 1.0 / (1.0 / 298.15 + math.log(r_ohm / r25) / beta) - ZERO_C_IN_K
 
 
 @njit(cache=True)
@@ -256,27 +257,22 @@ def _table(xs0, ys0, p, n, v):
 
 
 @njit(cache=True)
-def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, p_eb_coolant_W=0.0):
-    """Advance the cooling circuit by dt_s with the mean retarder power p_ret_W
-    (and the engine brake's mean heat into the coolant p_eb_coolant_W)."""
-    n_sub = int(p[P_SUBSTEPS])
-    h = dt_s / n_sub
-    rho_cp = p[P_RHO] * p[P_CP]
-    n_buf = int(x[X_NBUF])
-
-    # engine heat sources (constant over the step)
+def _engine_heat(x, p, p_eng_W, load, dt_s, p_eb_coolant_W):
+    """Engine heat sources, constant over the step (thesis 5.6): into the coolant
+    (fuel share, motoring, engine brake) and into the intercooler [W]."""
     p_fuel = p[P_P_IDLE] + max(p_eng_W, 0.0) / p[P_ETA]
     share_c = _table(P_SHARE_LOAD, P_SHARE_COOL, p, 3, load)
     share_ic = _table(P_SHARE_LOAD, P_SHARE_IC, p, 3, load)
     p_cool_src = share_c * p_fuel + p[P_MOTOR] * max(-p_eng_W, 0.0) + max(p_eb_coolant_W, 0.0)
     x[X_E_EB_IN] += max(p_eb_coolant_W, 0.0) * dt_s
     p_ic_src = share_ic * p_fuel
+    return p_cool_src, p_ic_src
 
-    # flows
-    q_pump = max(p[P_KPUMP] * abs(w_eng_rad_s), 1e-5)
-    q_ret = (1.0 - p[P_FOC]) * q_pump
 
-    # fan demand and clutch (once per call)
+@njit(cache=True)
+def _fan(x, p, w_eng_rad_s, dt_s):
+    """Viscous fan (thesis 5.4): demand from the engine-out sensor, clutch lag and
+    stick-slip, once per call; returns the fan speed [rad/s]."""
     fan_frac = (x[X_T_SENS_ENG] - p[P_FAN_ON]) / max(p[P_FAN_FULL] - p[P_FAN_ON], 1e-6)
     fan_frac = min(max(fan_frac, 0.0), 1.0)
     shaft = p[P_IFAN] * abs(w_eng_rad_s)
@@ -297,6 +293,113 @@ def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, 
         fan += (fan_target - fan) * (1.0 - math.exp(-dt_s / p[P_TAU_FAN]))
         fan = min(fan, shaft)
     x[X_FAN] = fan
+    return fan
+
+
+@njit(cache=True)
+def _heat_exchanger(x, p, p_ret_W, t_ret_in, q_ret, a_hx, c_hx, rho_cp, h):
+    """Retarder heat exchanger (thesis 5.1): oil/metal lag, then the coolant node."""
+    p_hx_old = x[X_P_HX]
+    x[X_P_HX] = p_hx_old + (p_ret_W - p_hx_old) * a_hx
+    # exact energy into coolant over the substep for a constant input
+    e_hx = p_ret_W * h - p[P_TAU_HX] * (x[X_P_HX] - p_hx_old)
+    t_ret = x[X_T_RET]
+    x[X_T_RET] = t_ret + (e_hx + q_ret * rho_cp * (t_ret_in - t_ret) * h) / c_hx
+    x[X_E_COOL] += e_hx
+    x[X_E_RET_IN] += p_ret_W * h
+
+
+@njit(cache=True)
+def _thermostat(x, p, hyst, a_th):
+    """Thermostat on the retarder outlet temperature with play hysteresis (Fig. 5.13);
+    returns the temperature it sees and its open fraction (leak included)."""
+    t_th = x[X_T_RET]
+    if t_th > x[X_TH_TEFF] + hyst:
+        x[X_TH_TEFF] = t_th - hyst
+    elif t_th < x[X_TH_TEFF] - hyst:
+        x[X_TH_TEFF] = t_th + hyst
+    x[X_TH_POS] += (thermostat_target(p, x[X_TH_TEFF]) - x[X_TH_POS]) * a_th
+    open_frac = p[P_TH_LEAK] + (1.0 - p[P_TH_LEAK]) * x[X_TH_POS]
+    return t_th, open_frac
+
+
+@njit(cache=True)
+def _radiator(x, p, q_rad, t_th, ua, t_amb_degC, p_ic_src, a_ic, rho_cp, h):
+    """Radiator node with the intercooler's heat on the same air (thesis 5.3);
+    returns the heat to air [W]."""
+    t_rad = x[X_T_RAD]
+    x[X_P_IC] += (p_ic_src - x[X_P_IC]) * a_ic
+    p_rad_air = max(ua * (t_rad - t_amb_degC) - x[X_P_IC], 0.0)
+    x[X_T_RAD] = t_rad + (q_rad * rho_cp * (t_th - t_rad) - p_rad_air) * h / p[P_C_RAD]
+    x[X_E_RAD] += p_rad_air * h
+    return p_rad_air
+
+
+@njit(cache=True)
+def _engine(x, p, p_cool_src, t_eng_in, q_pump, a_walls, c_eng, rho_cp, h):
+    """Engine (thesis 5.6): walls lag, block, coolant node."""
+    x[X_P_WALLS] += (p_cool_src - x[X_P_WALLS]) * a_walls
+    q_block = p[P_G_BLOCK] * (x[X_T_BLOCK] - x[X_T_ENG])
+    x[X_T_BLOCK] += (x[X_P_WALLS] - q_block) * h / p[P_C_BLOCK]
+    t_eng = x[X_T_ENG]
+    x[X_T_ENG] = t_eng + (q_block + q_pump * rho_cp * (t_eng_in - t_eng)) * h / c_eng
+    x[X_E_ENG] += x[X_P_WALLS] * h
+
+
+@njit(cache=True)
+def _sensors_and_delays(x, n_buf, ptr, t_eng_out, t_ret_in, t_rad_out, a_sens):
+    """Temperature sensors (thesis 5.7), then the transport-delay buffers' inputs."""
+    x[X_T_SENS_RET] += (x[X_T_RET] - x[X_T_SENS_RET]) * a_sens
+    x[X_T_SENS_ENG] += (t_eng_out - x[X_T_SENS_ENG]) * a_sens
+    ptr = (ptr + 1) % n_buf
+    x[N_X_HEAD + ptr] = x[X_T_ENG]
+    x[N_X_HEAD + n_buf + ptr] = t_eng_out
+    x[N_X_HEAD + 2 * n_buf + ptr] = x[X_T_RAD]
+    x[X_PTR] = ptr
+    x[X_T_ENG_OUT] = t_eng_out
+    x[X_T_RET_IN] = t_ret_in
+    x[X_T_RAD_OUT] = t_rad_out
+
+
+@njit(cache=True)
+def _outputs(x, p, t_eng_in, p_rad_air, q_pump, y):
+    y[Y_T_RET_OUT] = x[X_T_RET]
+    y[Y_T_RET_IN] = x[X_T_RET_IN]
+    y[Y_T_ENG_OUT] = x[X_T_ENG_OUT]
+    y[Y_T_ENG_IN] = t_eng_in
+    y[Y_T_RAD] = x[X_T_RAD]
+    y[Y_T_SENS_RET] = x[X_T_SENS_RET]
+    y[Y_T_SENS_ENG] = x[X_T_SENS_ENG]
+    y[Y_NTC_OHM] = ntc_resistance(p[P_R25], p[P_BETA], x[X_T_SENS_RET])
+    y[Y_P_HX] = x[X_P_HX]
+    y[Y_P_RAD] = p_rad_air
+    y[Y_FLOW] = q_pump
+    y[Y_TH_POS] = x[X_TH_POS]
+    y[Y_FAN] = x[X_FAN]
+    y[Y_E_COOL] = x[X_E_COOL]
+    y[Y_T_BLOCK] = x[X_T_BLOCK]
+    y[Y_E_STORED] = p[P_TAU_HX] * x[X_P_HX]
+
+
+@njit(cache=True)
+def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, p_eb_coolant_W=0.0):
+    """Advance the cooling circuit by dt_s with the mean retarder power p_ret_W
+    (and the engine brake's mean heat into the coolant p_eb_coolant_W).
+
+    Per call: engine heat sources and the fan; then n_sub substeps of heat
+    exchanger, thermostat, radiator, pump-inlet mixing, engine and sensors."""
+    n_sub = int(p[P_SUBSTEPS])
+    h = dt_s / n_sub
+    rho_cp = p[P_RHO] * p[P_CP]
+    n_buf = int(x[X_NBUF])
+
+    p_cool_src, p_ic_src = _engine_heat(x, p, p_eng_W, load, dt_s, p_eb_coolant_W)
+
+    # flows
+    q_pump = max(p[P_KPUMP] * abs(w_eng_rad_s), 1e-5)
+    q_ret = (1.0 - p[P_FOC]) * q_pump
+
+    fan = _fan(x, p, w_eng_rad_s, dt_s)
     ua = p[P_UA_MIN] + p[P_UA_RAM] * abs(v_mps) + p[P_UA_FAN] * fan / p[P_FAN_REF]
 
     a_hx = 1.0 - math.exp(-h / p[P_TAU_HX])
@@ -316,77 +419,21 @@ def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, 
         t_eng_out = _delayed(x, 0, n_buf, ptr, p[P_V_CHAN] / q_pump / h)
         t_ret_in = _delayed(x, 1, n_buf, ptr, p[P_V_DUCT] / q_ret / h)
 
-        # retarder heat exchanger: oil/metal lag, then coolant node
-        p_hx_old = x[X_P_HX]
-        x[X_P_HX] = p_hx_old + (p_ret_W - p_hx_old) * a_hx
-        # exact energy into coolant over the substep for a constant input
-        e_hx = p_ret_W * h - p[P_TAU_HX] * (x[X_P_HX] - p_hx_old)
-        t_ret = x[X_T_RET]
-        x[X_T_RET] = t_ret + (e_hx + q_ret * rho_cp * (t_ret_in - t_ret) * h) / c_hx
-        x[X_E_COOL] += e_hx
-        x[X_E_RET_IN] += p_ret_W * h
-
-        # thermostat on the retarder outlet temperature (play hysteresis)
-        t_th = x[X_T_RET]
-        if t_th > x[X_TH_TEFF] + hyst:
-            x[X_TH_TEFF] = t_th - hyst
-        elif t_th < x[X_TH_TEFF] - hyst:
-            x[X_TH_TEFF] = t_th + hyst
-        x[X_TH_POS] += (thermostat_target(p, x[X_TH_TEFF]) - x[X_TH_POS]) * a_th
-        open_frac = p[P_TH_LEAK] + (1.0 - p[P_TH_LEAK]) * x[X_TH_POS]
+        _heat_exchanger(x, p, p_ret_W, t_ret_in, q_ret, a_hx, c_hx, rho_cp, h)
+        t_th, open_frac = _thermostat(x, p, hyst, a_th)
         q_rad = open_frac * q_ret
         q_byp = q_ret - q_rad
-
-        # radiator
-        t_rad = x[X_T_RAD]
-        x[X_P_IC] += (p_ic_src - x[X_P_IC]) * a_ic
-        p_rad_air = max(ua * (t_rad - t_amb_degC) - x[X_P_IC], 0.0)
-        x[X_T_RAD] = t_rad + (q_rad * rho_cp * (t_th - t_rad) - p_rad_air) * h / p[P_C_RAD]
-        x[X_E_RAD] += p_rad_air * h
+        p_rad_air = _radiator(x, p, q_rad, t_th, ua, t_amb_degC, p_ic_src, a_ic, rho_cp, h)
         t_rad_out = _delayed(x, 2, n_buf, ptr, p[P_V_RAD] / max(q_rad, 1e-6) / h)
 
         # pump inlet mixing: radiator + bypass + oil-cooler branch
         q_oc = q_pump - q_ret
         t_eng_in = (q_rad * t_rad_out + q_byp * t_th + q_oc * t_eng_out) / q_pump
 
-        # engine: walls lag, block, coolant node
-        x[X_P_WALLS] += (p_cool_src - x[X_P_WALLS]) * a_walls
-        q_block = p[P_G_BLOCK] * (x[X_T_BLOCK] - x[X_T_ENG])
-        x[X_T_BLOCK] += (x[X_P_WALLS] - q_block) * h / p[P_C_BLOCK]
-        t_eng = x[X_T_ENG]
-        x[X_T_ENG] = t_eng + (q_block + q_pump * rho_cp * (t_eng_in - t_eng)) * h / c_eng
-        x[X_E_ENG] += x[X_P_WALLS] * h
+        _engine(x, p, p_cool_src, t_eng_in, q_pump, a_walls, c_eng, rho_cp, h)
+        _sensors_and_delays(x, n_buf, ptr, t_eng_out, t_ret_in, t_rad_out, a_sens)
 
-        # sensors
-        x[X_T_SENS_RET] += (x[X_T_RET] - x[X_T_SENS_RET]) * a_sens
-        x[X_T_SENS_ENG] += (t_eng_out - x[X_T_SENS_ENG]) * a_sens
-
-        # write delay inputs
-        ptr = (ptr + 1) % n_buf
-        x[N_X_HEAD + ptr] = x[X_T_ENG]
-        x[N_X_HEAD + n_buf + ptr] = t_eng_out
-        x[N_X_HEAD + 2 * n_buf + ptr] = x[X_T_RAD]
-        x[X_PTR] = ptr
-        x[X_T_ENG_OUT] = t_eng_out
-        x[X_T_RET_IN] = t_ret_in
-        x[X_T_RAD_OUT] = t_rad_out
-
-    y[Y_T_RET_OUT] = x[X_T_RET]
-    y[Y_T_RET_IN] = x[X_T_RET_IN]
-    y[Y_T_ENG_OUT] = x[X_T_ENG_OUT]
-    y[Y_T_ENG_IN] = t_eng_in
-    y[Y_T_RAD] = x[X_T_RAD]
-    y[Y_T_SENS_RET] = x[X_T_SENS_RET]
-    y[Y_T_SENS_ENG] = x[X_T_SENS_ENG]
-    y[Y_NTC_OHM] = ntc_resistance(p[P_R25], p[P_BETA], x[X_T_SENS_RET])
-    y[Y_P_HX] = x[X_P_HX]
-    y[Y_P_RAD] = p_rad_air
-    y[Y_FLOW] = q_pump
-    y[Y_TH_POS] = x[X_TH_POS]
-    y[Y_FAN] = x[X_FAN]
-    y[Y_E_COOL] = x[X_E_COOL]
-    y[Y_T_BLOCK] = x[X_T_BLOCK]
-    y[Y_E_STORED] = p[P_TAU_HX] * x[X_P_HX]
+    _outputs(x, p, t_eng_in, p_rad_air, q_pump, y)
 
 
 def stored_hx_energy_J(x: np.ndarray, p: np.ndarray) -> float:

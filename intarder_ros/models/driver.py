@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import RPM_PER_RAD_S
 from . import vehicle as veh
 from .jit import njit
 from .params import index, param
@@ -37,8 +38,8 @@ class DriverParams:
     accel_ki_1_per_m: float = param("1/m", 0.0, 10.0, "assumed: integral action removes the steady error within about 20 s")
     brake_kp_s_per_m: float = param("s/m", 0.0, 10.0, "assumed: service brake gain above target + margin")
     brake_margin_mps: float = param("m/s", 0.0, 10.0, "assumed: driver tolerates about 5 km/h over target before braking")
-    upshift_rpm: float = param("rpm", 800.0, 2500.0, "assumed: economy upshift point, below the 1,000-1,400 rpm torque plateau end (PARAMETER_FACTS 2)")
-    downshift_rpm: float = param("rpm", 500.0, 2000.0, "assumed: downshift at the lower end of the torque plateau (PARAMETER_FACTS 2)")
+    upshift_rpm: float = param("rpm", 800.0, 2500.0, "assumed: economy upshift point, below the 1,000-1,400 rpm torque plateau end (doc/parameters.md §2)")
+    downshift_rpm: float = param("rpm", 500.0, 2000.0, "assumed: downshift at the lower end of the torque plateau (doc/parameters.md §2)")
     shift_interval_s: float = param("s", 0.0, 30.0, "assumed: at least 3 s between shift requests (shift itself 2 s)")
     engine_brake_gear_rpm: float = param("rpm", 1000.0, 3500.0, "the engine brake's maximum braking speed (engine_brake.max_braking_rpm, 2,300 rpm): automated truck gearboxes hold the engine brake near it")
     brake_gear_hysteresis_rpm: float = param("rpm", 0.0, 1000.0, "assumed: a brake downshift must leave 100 rpm below the limit, so the gearbox does not hunt")
@@ -97,7 +98,7 @@ def step(x, p, pv, v_mps, gear_now, target_mps, retarder_applied, brake_enabled,
     x[X_SINCE_SHIFT] += dt_s
     gear = int(x[X_GEAR_REQ])
     w_ds = v_mps / pv[veh.P_R] * pv[veh.P_IA]
-    rpm_now = w_ds * veh.gear_ratio(pv, gear) * veh.RPM_PER_RAD_S
+    rpm_now = w_ds * veh.gear_ratio(pv, gear) * RPM_PER_RAD_S
     rpm_limit = pv[veh.P_ENG_MAX] - p[P_OVER_MARGIN]
     if gear_now >= 1 and x[X_SINCE_SHIFT] >= p[P_INTERVAL]:
         rpm = rpm_now
@@ -136,7 +137,7 @@ def brake_gear_for(p, pv, w_ds_rad_s, rpm_max, gear):
     """
     best = veh.N_GEARS
     for g in range(1, veh.N_GEARS + 1):
-        rpm = w_ds_rad_s * veh.gear_ratio(pv, g) * veh.RPM_PER_RAD_S
+        rpm = w_ds_rad_s * veh.gear_ratio(pv, g) * RPM_PER_RAD_S
         limit = rpm_max if g >= gear else rpm_max - p[P_EB_HYST]
         if rpm <= limit:
             best = g

@@ -23,11 +23,11 @@ Runs every `cycle_s` (values held in between). Per cycle:
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from .cooling import ntc_temperature
 from .jit import njit
 from .params import index, param
 
@@ -35,15 +35,15 @@ from .params import index, param
 @dataclass(frozen=True)
 class EcuParams:
     cycle_s: float = param("s", 1e-3, 0.1, "assumed, because the EST42 cycle is n/f: 10 ms, common for transmission ECUs")
-    reference_torque_Nm: float = param("Nm", 100.0, 10000.0, "ZF Intarder 4,000 Nm maximum braking torque (PARAMETER_FACTS 1, H); = 100 % of ERC1")
-    max_power_W: float = param("W", 1e4, 2e6, "ZF Intarder on DAF: 500 kW 'if not reduced due to high engine temperatures' (PARAMETER_FACTS 1, H)")
+    reference_torque_Nm: float = param("Nm", 100.0, 10000.0, "ZF Intarder 4,000 Nm maximum braking torque (doc/parameters.md §1, H); = 100 % of ERC1")
+    max_power_W: float = param("W", 1e4, 2e6, "ZF Intarder on DAF: 500 kW 'if not reduced due to high engine temperatures' (doc/parameters.md §1, H)")
     ip_zero_torque_A: float = param("A", 0.0, 1.0, "assumed ECU calibration: Ip at the start of torque, from the default retarder map at 200 rad/s rotor speed")
     ip_per_torque_A_per_Nm: float = param("A/Nm", 1e-6, 1e-2, "assumed ECU calibration: slope of the default retarder map (0.93 A at 4 kNm)")
-    ip_max_A: float = param("A", 0.1, 5.0, "assumed: proportional valve current range 0-1 A (valve current n/f, PARAMETER_FACTS 1)")
+    ip_max_A: float = param("A", 0.1, 5.0, "assumed: proportional valve current range 0-1 A (valve current n/f, doc/parameters.md §1)")
     booster_min_torque_Nm: float = param("Nm", 0.0, 10000.0, "assumed: booster only for large torque steps")
     booster_pulse_s: float = param("s", 0.0, 10.0, "assumed: booster valve held for the fill transient")
-    cutback_start_degC: float = param("degC", 60.0, 140.0, "assumed, because the Intarder threshold is n/f (PARAMETER_FACTS 1, temperature management): between the 99 degC engine limit and the 104-110 degC amber warning (PARAMETER_FACTS 2)")
-    cutback_end_degC: float = param("degC", 60.0, 150.0, "assumed: zero torque below the boiling point of pressurised 50/50 glycol (0.7 bar cap, PARAMETER_FACTS 2)")
+    cutback_start_degC: float = param("degC", 60.0, 140.0, "assumed, because the Intarder threshold is n/f (doc/parameters.md §1, temperature management): between the 99 degC engine limit and the 104-110 degC amber warning (doc/parameters.md §2)")
+    cutback_end_degC: float = param("degC", 60.0, 150.0, "assumed: zero torque below the boiling point of pressurised 50/50 glycol (0.7 bar cap, doc/parameters.md §2)")
     bremso_ramp_A_per_s: float = param("A/s", 0.0, 10.0, "assumed: EST42 constant-slope Ip ramp (thesis 6.2, Fig. 6.10), tuned to a limit cycle of about 1 km/h (Fig. 6.3)")
     bremso_kp_nl_A_s_per_m: float = param("A*s/m", 0.0, 10.0, "assumed: proportional part of the nonlinear controller (thesis: 'PI-type')")
     pi_kp_A_s_per_m: float = param("A*s/m", 0.0, 10.0, "assumed: linear PI gain (the thesis's proposed replacement experiment)")
@@ -123,7 +123,7 @@ def step(x, p, v_mps, w_ds_rad_s, ntc_ohm, lever_pct, demand_pct, set_mps, linea
     cyc = p[P_CYCLE]
     if x[X_TIMER] >= cyc - 1e-9:
         x[X_TIMER] = 0.0 if x[X_TIMER] > 2.0 * cyc else x[X_TIMER] - cyc
-        t_meas = 1.0 / (1.0 / 298.15 + math.log(max(ntc_ohm, 1e-3) / p[P_R25]) / p[P_BETA]) - 273.15
+        t_meas = ntc_temperature(p[P_R25], p[P_BETA], max(ntc_ohm, 1e-3))
         derate = (p[P_T_END] - t_meas) / (p[P_T_END] - p[P_T_START])
         derate = min(max(derate, 0.0), 1.0)
         m_lim = min(p[P_MREF], p[P_PMAX] / max(abs(w_ds_rad_s), 1.0)) * derate

@@ -38,18 +38,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import PA_PER_BAR
 from .jit import njit
 from .params import index, param
-
-PA_PER_BAR = 1.0e5
 
 
 @dataclass(frozen=True)
 class RetarderParams:
-    step_up_ratio: float = param("-", 1.0, 4.0, "assumed, because the Intarder ratio is n/f: Voith's step-up 'a good double' of cardan speed (PARAMETER_FACTS 1, step-up row, M)")
+    step_up_ratio: float = param("-", 1.0, 4.0, "assumed, because the Intarder ratio is n/f: Voith's step-up 'a good double' of cardan speed (doc/parameters.md §1, step-up row, M)")
     prop_valve_tau_s: float = param("s", 1e-3, 1.0, "assumed, because thesis 3.4 gives a first-order valve but no value; tens of ms is typical of pilot pressure valves")
     prop_valve_p0_bar: float = param("bar", -2.0, 2.0, "assumed: steering pressure offset so Ip of about 0.07 A starts the valve (thesis 3.4: stationary p_st linear in Ip)")
-    prop_valve_gain_bar_per_A: float = param("bar/A", 0.1, 10.0, "assumed: 0-1.3 bar steering range over 0-1 A, after Voith VHBK 0-1.2 bar control air (PARAMETER_FACTS 1, control pressure row, H for Voith)")
+    prop_valve_gain_bar_per_A: float = param("bar/A", 0.1, 10.0, "assumed: 0-1.3 bar steering range over 0-1 A, after Voith VHBK 0-1.2 bar control air (doc/parameters.md §1, control pressure row, H for Voith)")
     steering_pressure_max_bar: float = param("bar", 0.1, 10.0, "assumed: valve supply limit, slightly above the 1.2 bar control range")
     switching_pressure_bar: float = param("bar", 0.0, 2.0, "assumed: switching valves close at a small steering pressure (thesis 3.4)")
     switching_dead_time_s: float = param("s", 0.0, 1.0, "assumed, because thesis 3.4 models a constant dead time from measurements but its value (appendix) is not public")
@@ -61,14 +60,14 @@ class RetarderParams:
     control_valve_area_m2: float = param("m^2", 1e-6, 1e-2, "assumed: volume control valve full opening; fills about as fast as the pump delivers and drains about 6 L/s at 6 bar, slower than the booster empties (hence the Fig. 3.7 overshoot)")
     control_valve_gain: float = param("-", 0.5, 20.0, "assumed: stationary p_ro = K_v * p_st (thesis 3.4: linear p_st-p_ro relation); 1.2 bar p_st holds about 4 kNm at the driveshaft")
     control_valve_band_bar: float = param("bar", 0.01, 5.0, "assumed: pressure error that opens the valve fully")
-    booster_volume_max_m3: float = param("m^3", 0.0, 0.01, "assumed: 1.5 L accumulator, a quarter of the 6 L circuit (oil volumes 5-10 L, PARAMETER_FACTS 1, L)")
-    booster_area_m2: float = param("m^2", 1e-6, 1e-2, "assumed: empties 1.5 L in about 0.2 s at 8 bar, matching '4000 Nm within one second' (ZF press, PARAMETER_FACTS 1)")
+    booster_volume_max_m3: float = param("m^3", 0.0, 0.01, "assumed: 1.5 L accumulator, a quarter of the 6 L circuit (oil volumes 5-10 L, doc/parameters.md §1, L)")
+    booster_area_m2: float = param("m^2", 1e-6, 1e-2, "assumed: empties 1.5 L in about 0.2 s at 8 bar, matching '4000 Nm within one second' (ZF press, doc/parameters.md §1)")
     booster_refill_area_m2: float = param("m^2", 1e-7, 1e-2, "assumed: refill orifice, refill limited by pump flow (thesis 3.4)")
     booster_outlet_pressure_bar: float = param("bar", 0.0, 20.0, "thesis 3.4: assumed 0 bar for lack of measurements (source of the Fig. 3.7 overshoot error)")
     booster_dead_time_s: float = param("s", 0.0, 1.0, "assumed, because thesis 3.4 names a booster-to-turbine transport delay without a public value")
-    turbine_volume_max_m3: float = param("m^3", 1e-4, 0.05, "assumed: 6 L working circuit (retarder oil 5-10 L, PARAMETER_FACTS 1, L)")
-    shape_factor: float = param("-", 1e-4, 1.0, "assumed, fitted so full fill gives about 3.2 kNm at the driveshaft at 500 rpm (no public lambda, PARAMETER_FACTS 4)")
-    rotor_diameter_m: float = param("m", 0.1, 1.0, "assumed: 0.38 m profile diameter, compact unit of 65 kg (PARAMETER_FACTS 1); only lambda*D^5 matters")
+    turbine_volume_max_m3: float = param("m^3", 1e-4, 0.05, "assumed: 6 L working circuit (retarder oil 5-10 L, doc/parameters.md §1, L)")
+    shape_factor: float = param("-", 1e-4, 1.0, "assumed, fitted so full fill gives about 3.2 kNm at the driveshaft at 500 rpm (no public lambda, doc/parameters.md §4)")
+    rotor_diameter_m: float = param("m", 0.1, 1.0, "assumed: 0.38 m profile diameter, compact unit of 65 kg (doc/parameters.md §1); only lambda*D^5 matters")
     viscous_transition_rad_s: float = param("rad/s", 10.0, 5000.0, "assumed: torque flattens from w^2 towards w over the working range (thesis 3.4, exponential transition)")
     outlet_c1_bar_per_Nm: float = param("bar/Nm", 1e-5, 0.1, "assumed: p_ro about 6 bar at 2 kNm rotor torque (thesis 3.4: p_ro about linear in torque)")
     outlet_c2_bar_s_per_rad: float = param("bar*s/rad", 0.0, 0.1, "assumed: p_ro rises with speed so torque falls slightly with speed at fixed Ip (thesis 3.4)")
@@ -171,6 +170,46 @@ def fill_torque(p, fill, w_r):
 
 
 @njit(cache=True)
+def _volume_valve(p, engaged, pst, p_ro, p_p, q_pump):
+    """Volume control valve flow into the circuit [m^3/s] (thesis 3.4); open
+    switching valves (not engaged) drain the circuit."""
+    if engaged > 0.5:
+        a = (p[P_KV] * pst - p_ro) / p[P_BAND]
+        a = min(max(a, -1.0), 1.0)
+    else:
+        a = -1.0
+    rho = p[P_RHO]
+    if a > 0.0:
+        q_v = a * orifice_flow(p[P_CD], p[P_AV], max(p_p - p_ro, 0.0), rho)
+        q_v = min(q_v, q_pump)
+    else:
+        q_v = a * orifice_flow(p[P_CD], p[P_AV], max(p_ro, 0.0), rho)
+    return q_v
+
+
+@njit(cache=True)
+def _booster(x, p, ib, psys_bar, p_p, q_pump, q_v, dt_s):
+    """Booster accumulator: emptied by air pressure while ib is on, refilled from
+    the pump's spare flow otherwise; returns its volume and outflow."""
+    rho = p[P_RHO]
+    vb = x[X_VB]
+    q_b_out = 0.0
+    if ib > 0.5:
+        if vb > 0.0:
+            q_b_out = orifice_flow(p[P_CD], p[P_AB], max(psys_bar - p[P_PB], 0.0), rho)
+            q_b_out = min(q_b_out, vb / dt_s)
+        vb -= q_b_out * dt_s
+    else:
+        room = p[P_VB_MAX] - vb
+        if room > 0.0:
+            q_in = orifice_flow(p[P_CD], p[P_AB_FILL], p_p, rho)
+            q_in = min(q_in, max(q_pump - max(q_v, 0.0), 0.0), room / dt_s)
+            vb += q_in * dt_s
+    x[X_VB] = vb
+    return vb, q_b_out
+
+
+@njit(cache=True)
 def step(x, p, ip_A, ib, psys_bar, w_ds_rad_s, dt_s, y):
     """Advance the retarder by dt_s; write outputs into y (see Y_*)."""
     w_r = p[P_IR] * abs(w_ds_rad_s)
@@ -198,34 +237,8 @@ def step(x, p, ip_A, ib, psys_bar, w_ds_rad_s, dt_s, y):
     m_r = m_fill + p[P_KE] * w_r * w_r * (1.0 - fill)
     p_ro = p[P_CR1] * m_fill + p[P_CR2] * w_r + p[P_CR3] * w_r * w_r + p[P_CR4]
 
-    # volume control valve; open switching valves drain the circuit
-    if engaged > 0.5:
-        a = (p[P_KV] * pst - p_ro) / p[P_BAND]
-        a = min(max(a, -1.0), 1.0)
-    else:
-        a = -1.0
-    rho = p[P_RHO]
-    if a > 0.0:
-        q_v = a * orifice_flow(p[P_CD], p[P_AV], max(p_p - p_ro, 0.0), rho)
-        q_v = min(q_v, q_pump)
-    else:
-        q_v = a * orifice_flow(p[P_CD], p[P_AV], max(p_ro, 0.0), rho)
-
-    # booster
-    vb = x[X_VB]
-    q_b_out = 0.0
-    if ib > 0.5:
-        if vb > 0.0:
-            q_b_out = orifice_flow(p[P_CD], p[P_AB], max(psys_bar - p[P_PB], 0.0), rho)
-            q_b_out = min(q_b_out, vb / dt_s)
-        vb -= q_b_out * dt_s
-    else:
-        room = p[P_VB_MAX] - vb
-        if room > 0.0:
-            q_in = orifice_flow(p[P_CD], p[P_AB_FILL], p_p, rho)
-            q_in = min(q_in, max(q_pump - max(q_v, 0.0), 0.0), room / dt_s)
-            vb += q_in * dt_s
-    x[X_VB] = vb
+    q_v = _volume_valve(p, engaged, pst, p_ro, p_p, q_pump)
+    vb, q_b_out = _booster(x, p, ib, psys_bar, p_p, q_pump, q_v, dt_s)
     i_b = N_X_HEAD + n_sw + ptr % n_b
     q_b_turbine = x[i_b]
     x[i_b] = q_b_out

@@ -23,35 +23,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import G_MPS2, RPM_PER_RAD_S
 from .jit import njit
 from .params import index, param
 
 N_GEARS = 12
 N_ENGINE_TABLE = 9
-G = 9.80665
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    mass_kg: float = param("kg", 1000.0, 80000.0, "40 t gross (thesis Fig. 6.1); VECTO 40 t generic curb 7,100 + load 32,900 kg (PARAMETER_FACTS 3, H)")
-    wheel_radius_m: float = param("m", 0.2, 1.0, "315/70 R22.5 dynamic radius 0.492 m (PARAMETER_FACTS 3, H)")
-    wheel_inertia_kg_m2: float = param("kg*m^2", 0.0, 1000.0, "12 tyres x 14.9 kg m^2 (315/70 R22.5, PARAMETER_FACTS 3, H)")
-    axle_ratio: float = param("-", 1.0, 10.0, "VECTO Class 5 generic rear axle 2.64 (PARAMETER_FACTS 3, H)")
-    gear_ratios: tuple = param("-", 0.5, 20.0, "VECTO generic 12-speed AMT, direct drive (PARAMETER_FACTS 3, H)", length=N_GEARS, order="decreasing")
-    shift_time_s: float = param("s", 0.0, 5.0, "VECTO generic AMT shift time 2 s (PARAMETER_FACTS 3, H)")
+    mass_kg: float = param("kg", 1000.0, 80000.0, "40 t gross (thesis Fig. 6.1); VECTO 40 t generic curb 7,100 + load 32,900 kg (doc/parameters.md §3, H)")
+    wheel_radius_m: float = param("m", 0.2, 1.0, "315/70 R22.5 dynamic radius 0.492 m (doc/parameters.md §3, H)")
+    wheel_inertia_kg_m2: float = param("kg*m^2", 0.0, 1000.0, "12 tyres x 14.9 kg m^2 (315/70 R22.5, doc/parameters.md §3, H)")
+    axle_ratio: float = param("-", 1.0, 10.0, "VECTO Class 5 generic rear axle 2.64 (doc/parameters.md §3, H)")
+    gear_ratios: tuple = param("-", 0.5, 20.0, "VECTO generic 12-speed AMT, direct drive (doc/parameters.md §3, H)", length=N_GEARS, order="decreasing")
+    shift_time_s: float = param("s", 0.0, 5.0, "VECTO generic AMT shift time 2 s (doc/parameters.md §3, H)")
     gearbox_efficiency: float = param("-", 0.5, 1.0, "assumed: 98 % for a direct-drive AMT")
     axle_efficiency: float = param("-", 0.5, 1.0, "assumed: 96 % for a hypoid rear axle")
-    rolling_coeff: float = param("-", 0.0, 0.05, "VECTO Class 5: 0.0055 steer, 0.0065 drive, 0.0055 trailer, load-weighted about 0.006 (PARAMETER_FACTS 3, H)")
-    drag_area_m2: float = param("m^2", 0.5, 15.0, "VECTO Class 5 example CdA 5.3 m^2 (PARAMETER_FACTS 3, H)")
+    rolling_coeff: float = param("-", 0.0, 0.05, "VECTO Class 5: 0.0055 steer, 0.0065 drive, 0.0055 trailer, load-weighted about 0.006 (doc/parameters.md §3, H)")
+    drag_area_m2: float = param("m^2", 0.5, 15.0, "VECTO Class 5 example CdA 5.3 m^2 (doc/parameters.md §3, H)")
     air_density_kg_m3: float = param("kg/m^3", 0.8, 1.5, "physics: air at about 20 degC, sea level")
-    engine_inertia_kg_m2: float = param("kg*m^2", 0.0, 50.0, "VECTO 40 t generic engine 5.147 kg m^2 (PARAMETER_FACTS 2, H)")
-    engine_idle_rpm: float = param("rpm", 300.0, 1000.0, "VECTO 40 t generic idle 560 rpm (PARAMETER_FACTS 2, H)")
-    engine_speed_table_rpm: tuple = param("rpm", 0.0, 4000.0, "BharatVECTO 325 kW / 12.7 L engine curve speeds (PARAMETER_FACTS 2, H)", length=N_ENGINE_TABLE, order="increasing")
-    engine_full_load_Nm: tuple = param("Nm", 0.0, 5000.0, "BharatVECTO 325 kW full-load torque (PARAMETER_FACTS 2, H)", length=N_ENGINE_TABLE)
+    engine_inertia_kg_m2: float = param("kg*m^2", 0.0, 50.0, "VECTO 40 t generic engine 5.147 kg m^2 (doc/parameters.md §2, H)")
+    engine_idle_rpm: float = param("rpm", 300.0, 1000.0, "VECTO 40 t generic idle 560 rpm (doc/parameters.md §2, H)")
+    engine_speed_table_rpm: tuple = param("rpm", 0.0, 4000.0, "BharatVECTO 325 kW / 12.7 L engine curve speeds (doc/parameters.md §2, H)", length=N_ENGINE_TABLE, order="increasing")
+    engine_full_load_Nm: tuple = param("Nm", 0.0, 5000.0, "BharatVECTO 325 kW full-load torque (doc/parameters.md §2, H)", length=N_ENGINE_TABLE)
     engine_motoring_Nm: tuple = param("Nm", -2000.0, 0.0, "BharatVECTO motoring torque, interpolated to the same speeds; 600 and 800 rpm extrapolated (assumed)", length=N_ENGINE_TABLE)
     service_brake_force_max_N: float = param("N", 0.0, 1e6, "assumed: about 0.6 g for 40 t")
-    engine_max_rpm: float = param("rpm", 1500.0, 4000.0, "assumed, because the MX-13 overrun limit is n/f: 200 rpm above the 2,300 rpm no-load governor speed (DAF XE, PARAMETER_FACTS 2, H); above it the run leaves the engine's envelope")
+    engine_max_rpm: float = param("rpm", 1500.0, 4000.0, "assumed, because the MX-13 overrun limit is n/f: 200 rpm above the 2,300 rpm no-load governor speed (DAF XE, doc/parameters.md §2, H); above it the run leaves the engine's envelope")
 
 
 P = index(VehicleParams)
@@ -144,6 +143,24 @@ def make_state(p: np.ndarray, speed_mps: float) -> np.ndarray:
     return x
 
 
+def initial_speed_mps(scenario, p: np.ndarray) -> float:
+    """Initial vehicle speed [m/s] of a scenario (anything with `dyno_rpm` and
+    `initial_speed_mps`); on the dyno, the speed that matches the held shaft speed."""
+    if scenario.dyno_rpm:
+        return scenario.dyno_rpm / RPM_PER_RAD_S / p[P_IA] * p[P_R]
+    return scenario.initial_speed_mps
+
+
+@njit(cache=True)
+def dyno_hold(y, p, dyno_w):
+    """The dyno holds the driveshaft at dyno_w [rad/s]: outputs of a vehicle that is
+    not integrated (speed to match, engine at least idle, top gear)."""
+    y[Y_W_DS] = dyno_w
+    y[Y_V] = dyno_w / p[P_IA] * p[P_R]
+    y[Y_W_ENG] = max(dyno_w, p[P_IDLE] / RPM_PER_RAD_S)
+    y[Y_GEAR] = N_GEARS
+
+
 def initial_outputs(p: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Outputs matching a state from make_state (before the first step)."""
     y = np.zeros(N_Y)
@@ -157,20 +174,37 @@ def initial_outputs(p: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb_Nm=0.0):
-    """Advance the vehicle by dt_s. accel, brake in [0, 1]; gear_request 1..12;
-    t_eb_Nm the engine brake's torque at the crankshaft (>= 0, braking)."""
-    v = x[X_V]
-    r = p[P_R]
-    ia = p[P_IA]
-    m = p[P_MASS]
-    # start a shift when the driver asks for another gear
+def _shift(x, p, gear_request, dt_s):
+    """Start a shift when the driver asks for another gear; True while shifting
+    (clutch open for the shift time)."""
     if x[X_SHIFT] <= 0.0 and int(gear_request) != int(x[X_GEAR]) and gear_request >= 1:
         x[X_GEAR] = min(max(int(gear_request), 1), N_GEARS)
         x[X_SHIFT] = p[P_T_SHIFT]
     shifting = x[X_SHIFT] > 0.0
     if shifting:
         x[X_SHIFT] -= dt_s
+    return shifting
+
+
+@njit(cache=True)
+def _road_loads(p, m, v, grade_rad):
+    """Grade, rolling and aerodynamic resistance [N] (positive against forward
+    motion) and the smooth direction of motion used for rolling resistance."""
+    direction = math.tanh(v / 0.05)
+    f_grade = m * G_MPS2 * math.sin(grade_rad)
+    f_roll = m * G_MPS2 * math.cos(grade_rad) * p[P_CRR] * direction
+    f_aero = 0.5 * p[P_RHO_AIR] * p[P_CDA] * v * abs(v)
+    return direction, f_grade, f_roll, f_aero
+
+
+@njit(cache=True)
+def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb_Nm=0.0):
+    """Advance by dt_s: accel, brake in [0, 1]; gear_request 1..12; t_eb_Nm engine brake at the crank (>= 0)."""
+    v = x[X_V]
+    r = p[P_R]
+    ia = p[P_IA]
+    m = p[P_MASS]
+    shifting = _shift(x, p, gear_request, dt_s)
     ig = gear_ratio(p, x[X_GEAR])
     w_ds = v / r * ia
     w_idle = p[P_IDLE] / RPM_PER_RAD_S
@@ -194,10 +228,7 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
         if t_eb_Nm > 0.0:
             t_eb = t_eb_Nm
             f_eb = t_eb * i_tot / r / eta
-    direction = math.tanh(v / 0.05)
-    f_grade = m * G * math.sin(grade_rad)
-    f_roll = m * G * math.cos(grade_rad) * p[P_CRR] * direction
-    f_aero = 0.5 * p[P_RHO_AIR] * p[P_CDA] * v * abs(v)
+    direction, f_grade, f_roll, f_aero = _road_loads(p, m, v, grade_rad)
     f_ret = m_ret_ds_Nm * ia / r * direction
     f_brake = min(max(brake, 0.0), 1.0) * p[P_BRAKE_MAX] * direction
     f_eb = f_eb * direction

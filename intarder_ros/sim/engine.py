@@ -17,6 +17,7 @@ import dataclasses
 import math
 import sys
 import time
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +27,7 @@ from ..models.jit import njit
 from ..models.parameter_set import ModelSet
 from ..models.parameter_set import load as load_params
 from ..models.params import replace
+from ..units import KMH_PER_MPS, RPM_PER_RAD_S
 from .scenario import SLOW_DT_S, Scenario, command_state_at
 
 FAST_DT_S = 1e-3
@@ -75,7 +77,8 @@ LOG_COLUMNS = (
 )
 L = {name: i for i, (name, _) in enumerate(LOG_COLUMNS)}
 N_LOG = len(LOG_COLUMNS)
-RPM = 60.0 / (2.0 * math.pi)
+RPM = RPM_PER_RAD_S  # old name, still imported by nodes/vehicle_dynamics.py
+initial_speed_mps = vehicle.initial_speed_mps  # moved to models/vehicle.py; nodes/ still imports it from here
 
 
 @njit(cache=True)
@@ -92,11 +95,11 @@ def injection_at(inj, t):
 @njit(cache=True)
 def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
     log[row, 0] = t
-    log[row, 1] = yv[vehicle.Y_V] * 3.6
+    log[row, 1] = yv[vehicle.Y_V] * KMH_PER_MPS
     log[row, 2] = math.tan(cmd[C_GRADE_RAD]) * 100.0
     log[row, 3] = yv[vehicle.Y_S]
     log[row, 4] = yv[vehicle.Y_GEAR]
-    log[row, 5] = yv[vehicle.Y_W_ENG] * RPM
+    log[row, 5] = yv[vehicle.Y_W_ENG] * RPM_PER_RAD_S
     log[row, 6] = yd[driver.Y_ACCEL]
     log[row, 7] = yd[driver.Y_BRAKE]
     log[row, 8] = ye[ecu.Y_IP]
@@ -117,12 +120,12 @@ def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
     log[row, 23] = yc[cooling.Y_T_RAD]
     log[row, 24] = yc[cooling.Y_T_SENS_RET]
     log[row, 25] = yc[cooling.Y_TH_POS]
-    log[row, 26] = yc[cooling.Y_FAN] * RPM
+    log[row, 26] = yc[cooling.Y_FAN] * RPM_PER_RAD_S
     log[row, 27] = yc[cooling.Y_P_RAD] * 1e-3
     log[row, 28] = cmd[C_LEVER]
-    log[row, 29] = cmd[C_SET_MPS] * 3.6
-    log[row, 30] = cmd[C_DRIVER_MPS] * 3.6
-    log[row, 31] = yv[vehicle.Y_W_DS] * RPM
+    log[row, 29] = cmd[C_SET_MPS] * KMH_PER_MPS
+    log[row, 30] = cmd[C_DRIVER_MPS] * KMH_PER_MPS
+    log[row, 31] = yv[vehicle.Y_W_DS] * RPM_PER_RAD_S
     log[row, 32] = yl[blending.Y_RET_PCT]
     log[row, 33] = yl[blending.Y_EB_REQ]
     log[row, 34] = yb[engine_brake.Y_LEVEL]
@@ -134,20 +137,32 @@ def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
     log[row, 40] = xv[vehicle.X_E_BRAKE] * 1e-6
 
 
+# what run_period works on, grouped (numba compiles named tuples of arrays):
+# one model's state x, parameter vector p and outputs y ...
+Model = namedtuple("Model", "x p y")
+# ... the seven fast-rate models (cooling is stepped per period, outside) ...
+Models = namedtuple("Models", "retarder vehicle driver ecu cooling engine_brake blending")
+# ... and where the log rows (every log_every steps) and the 1 kHz record (if fast_on) go
+Output = namedtuple("Output", "log log_every fast fast_on")
+
+
 @njit(cache=True)
-def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
-               xr, pr, yr, xv, pv, yv, xd, pd, yd, xe, pe, ye, xc, pc, yc,
-               log, log_every, log_row0, fast, fast_on, fast_row0,
-               xb, pb, yb, xl, pl, yl):
-    """n fast steps from step k0 (Jacobi: each model sees the others' k-1 outputs).
+def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
+    """n fast steps from step k0 (Jacobi: each model sees the others' k-1 outputs) on
+    `m` (Models of Model(x, p, y)); returns the log rows written from row log_row0.
 
-    The controller side runs blending (lever -> retarder demand + engine-brake
-    request) then the ECU; the vehicle side runs the engine brake on the
-    previous request, then the driver and the vehicle with its torque.
-
-    Returns the number of log rows written. `fast` (if fast_on) receives u, v
-    and vehicle speed at every step, for frequency-response analysis.
+    Controller side: blending (lever -> retarder demand + engine-brake request), then
+    the ECU. Vehicle side: engine brake on the previous request, driver, vehicle. If
+    out.fast_on, out.fast gets u, v and vehicle speed of every step from row k0 (FRF).
     """
+    xr, pr, yr = m.retarder
+    xv, pv, yv = m.vehicle
+    xd, pd, yd = m.driver
+    xe, pe, ye = m.ecu
+    yc = m.cooling.y
+    xb, pb, yb = m.engine_brake
+    xl, pl, yl = m.blending
+    log, log_every, fast, fast_on = out
     yr_prev = yr.copy()
     yv_prev = yv.copy()
     ye_prev = ye.copy()
@@ -171,10 +186,7 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
         retarder.step(xr, pr, u, ye_prev[ecu.Y_IB], air_bar, yv_prev[vehicle.Y_W_DS], dt, yr)
         # driver + vehicle on the previous retarder torque
         if dyno_w > 0.0:
-            yv[vehicle.Y_W_DS] = dyno_w
-            yv[vehicle.Y_V] = dyno_w / pv[vehicle.P_IA] * pv[vehicle.P_R]
-            yv[vehicle.Y_W_ENG] = max(dyno_w, pv[vehicle.P_IDLE] / RPM)
-            yv[vehicle.Y_GEAR] = vehicle.N_GEARS
+            vehicle.dyno_hold(yv, pv, dyno_w)
             engine_brake.step(xb, pb, 0.0, yv[vehicle.Y_W_ENG], 0.0, 0.0, dt, yb)
         else:
             eb_req = yl_prev[blending.Y_EB_REQ]
@@ -187,9 +199,9 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar,
             vehicle.step(xv, pv, yd[driver.Y_ACCEL], yd[driver.Y_BRAKE], yd[driver.Y_GEAR_REQ],
                          cmd[C_GRADE_RAD], yr_prev[retarder.Y_MR_DS], dt, yv, yb[engine_brake.Y_TORQUE])
         if fast_on:
-            fast[fast_row0 + i, 0] = u
-            fast[fast_row0 + i, 1] = ye_prev[ecu.Y_IP]
-            fast[fast_row0 + i, 2] = yv[vehicle.Y_V]
+            fast[k0 + i, 0] = u
+            fast[k0 + i, 1] = ye_prev[ecu.Y_IP]
+            fast[k0 + i, 2] = yv[vehicle.Y_V]
         if (k + 1) % log_every == 0:
             _log_row(log, log_row0 + rows, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv)
             rows += 1
@@ -230,13 +242,6 @@ class Result:
     summary: dict = field(default_factory=dict)
 
 
-def initial_speed_mps(scenario: Scenario, pv: np.ndarray) -> float:
-    """Initial vehicle speed; on the dyno, the speed that matches the held shaft speed."""
-    if scenario.dyno_rpm:
-        return scenario.dyno_rpm / RPM / pv[vehicle.P_IA] * pv[vehicle.P_R]
-    return scenario.initial_speed_mps
-
-
 def effective_params(scenario: Scenario, params: ModelSet | None = None) -> ModelSet:
     """The parameter set with the scenario's overrides (vehicle mass)."""
     ps = params or load_params()
@@ -275,32 +280,21 @@ class Progress:
             sys.stderr.write("\n")
 
 
-def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection | None = None,
-        log_hz: float = 100.0, record_fast: bool = False, progress: bool | None = None,
-        summary: bool = True) -> Result:
-    """Run a scenario closed loop in this process and return its signals and summary."""
-    ps = effective_params(scenario, params)
-    vec = ps.vectors()
+def initial_models(scenario: Scenario, ps: ModelSet, vec: dict, dt: float) -> tuple[Models, float]:
+    """Every model's initial state and outputs for a scenario, and the dyno shaft speed [rad/s] (0: no dyno)."""
     pr, pc, pv, pd, pe = vec["retarder"], vec["cooling"], vec["vehicle"], vec["driver"], vec["ecu"]
     pb, pl = vec["engine_brake"], vec["blending"]
-    dt = FAST_DT_S
-    if log_hz <= 0 or (1000.0 / log_hz) != int(1000.0 / log_hz) or log_hz > 1000.0:
-        raise ValueError(f"log_hz = {log_hz}: must divide 1000 (e.g. 1000, 100, 50, 10)")
-    log_every = int(round(1000.0 / log_hz))
-    n_periods = int(round(scenario.duration_s / SLOW_DT_S))
-    n_steps = n_periods * STEPS_PER_SLOW
-
     xr = retarder.make_state(pr, dt)
     yr = np.zeros(retarder.N_Y)
     xc = cooling.make_state(pc, SLOW_DT_S, scenario.initial_coolant_degC)
     yc = cooling.initial_outputs(pc, scenario.initial_coolant_degC)
-    dyno_w = (scenario.dyno_rpm / RPM) if scenario.dyno_rpm else 0.0
-    xv = vehicle.make_state(pv, initial_speed_mps(scenario, pv))
+    dyno_w = (scenario.dyno_rpm / RPM_PER_RAD_S) if scenario.dyno_rpm else 0.0
+    xv = vehicle.make_state(pv, vehicle.initial_speed_mps(scenario, pv))
     if scenario.bremsomatic_engine_brake and not dyno_w:
         # armed for the engine brake from the start: the gearbox is already in its brake gear
         w_ds0 = xv[vehicle.X_V] / pv[vehicle.P_R] * pv[vehicle.P_IA]
         xv[vehicle.X_GEAR] = driver.brake_gear_for(pd, pv, w_ds0, ps.driver.engine_brake_gear_rpm, vehicle.N_GEARS)
-        xv[vehicle.X_W_ENG] = max(w_ds0 * vehicle.gear_ratio(pv, xv[vehicle.X_GEAR]), pv[vehicle.P_IDLE] / RPM)
+        xv[vehicle.X_W_ENG] = max(w_ds0 * vehicle.gear_ratio(pv, xv[vehicle.X_GEAR]), pv[vehicle.P_IDLE] / RPM_PER_RAD_S)
     yv = vehicle.initial_outputs(pv, xv)
     xd = driver.make_state(int(xv[vehicle.X_GEAR]))
     yd = np.zeros(driver.N_Y)
@@ -310,14 +304,65 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     yb = np.zeros(engine_brake.N_Y)
     xl = blending.make_state()
     yl = np.zeros(blending.N_Y)
-    inj = injection.vector() if injection else np.zeros(N_I)
+    models = Models(Model(xr, pr, yr), Model(xv, pv, yv), Model(xd, pd, yd), Model(xe, pe, ye),
+                    Model(xc, pc, yc), Model(xb, pb, yb), Model(xl, pl, yl))
+    return models, dyno_w
 
-    log = np.zeros((n_steps // log_every + 1, N_LOG))
-    fast = np.zeros((n_steps, 3)) if record_fast else np.zeros((1, 3))
+
+def initial_commands(scenario: Scenario) -> np.ndarray:
+    """The command vector's constant entries (ambient, lever mapping, Bremsomatic engine-brake stage)."""
     cmd = np.zeros(N_C)
     cmd[C_AMBIENT] = scenario.ambient_degC
     cmd[C_MAPPING] = blending.MAPPING_THESIS if scenario.lever_mapping == "thesis" else blending.MAPPING_DAF
     cmd[C_BREMSO_EB] = 1.0 if scenario.bremsomatic_engine_brake else 0.0
+    return cmd
+
+
+def _result(scenario: Scenario, ps: ModelSet, log: np.ndarray, log_hz: float, wall: float, models: Models,
+            fast: np.ndarray | None) -> Result:
+    """A run's Result (no summary yet) from its log rows and the models' final states."""
+    xr, xv, xb = models.retarder.x, models.vehicle.x, models.engine_brake.x
+    xc, pc = models.cooling.x, models.cooling.p
+    signals = {name: log[:, i].copy() for i, (name, _) in enumerate(LOG_COLUMNS)}
+    units = dict(LOG_COLUMNS)
+    nan = bool(not np.all(np.isfinite(log)) or not np.all(np.isfinite(xr)) or not np.all(np.isfinite(xc)))
+    return Result(
+        scenario=scenario, signals=signals, units=units, log_hz=log_hz, wall_time_s=wall,
+        energy_retarder_J=float(xr[retarder.X_ENERGY]),
+        energy_into_coolant_J=float(xc[cooling.X_E_COOL]),
+        energy_stored_hx_J=cooling.stored_hx_energy_J(xc, pc),
+        nan_detected=nan, fast=fast,
+        energy_engine_brake_J=float(xb[engine_brake.X_E]),
+        energy_engine_brake_exhaust_J=float(xb[engine_brake.X_E_EXH]),
+        energy_engine_brake_coolant_J=float(xc[cooling.X_E_EB_IN]),
+        energy_engine_brake_wheel_J=float(xv[vehicle.X_E_EB]),
+        driveline_efficiency=float(ps.vehicle.gearbox_efficiency * ps.vehicle.axle_efficiency),
+        engine_max_rpm=float(ps.vehicle.engine_max_rpm),
+    )
+
+
+def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection | None = None,
+        log_hz: float = 100.0, record_fast: bool = False, progress: bool | None = None,
+        summary: bool = True) -> Result:
+    """Run a scenario closed loop in this process and return its signals and summary."""
+    ps = effective_params(scenario, params)
+    vec = ps.vectors()
+    dt = FAST_DT_S
+    if log_hz <= 0 or (1000.0 / log_hz) != int(1000.0 / log_hz) or log_hz > 1000.0:
+        raise ValueError(f"log_hz = {log_hz}: must divide 1000 (e.g. 1000, 100, 50, 10)")
+    log_every = int(round(1000.0 / log_hz))
+    n_periods = int(round(scenario.duration_s / SLOW_DT_S))
+    n_steps = n_periods * STEPS_PER_SLOW
+
+    models, dyno_w = initial_models(scenario, ps, vec, dt)
+    xr, yv, xb = models.retarder.x, models.vehicle.y, models.engine_brake.x
+    xc, pc, yc = models.cooling
+    inj = injection.vector() if injection else np.zeros(N_I)
+
+    log = np.zeros((n_steps // log_every + 1, N_LOG))
+    fast = np.zeros((n_steps, 3)) if record_fast else np.zeros((1, 3))
+    cmd = initial_commands(scenario)
+    out = Output(log, log_every, fast, bool(record_fast))
 
     def apply_slow(t_s: float):
         state = command_state_at(scenario, t_s)
@@ -334,9 +379,7 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     for n in range(n_periods):
         apply_slow(n * SLOW_DT_S)
         k0 = n * STEPS_PER_SLOW
-        rows += run_period(k0, STEPS_PER_SLOW, dt, cmd, inj, dyno_w, ps.air_pressure_bar,
-                           xr, pr, yr, xv, pv, yv, xd, pd, yd, xe, pe, ye, xc, pc, yc,
-                           log, log_every, rows, fast, record_fast, k0, xb, pb, yb, xl, pl, yl)
+        rows += run_period(k0, STEPS_PER_SLOW, dt, cmd, inj, dyno_w, ps.air_pressure_bar, models, out, rows)
         e_now = xr[retarder.X_ENERGY]
         p_mean = (e_now - e_last) / SLOW_DT_S
         e_last = e_now
@@ -349,23 +392,7 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
             bar.update((n + 1) * SLOW_DT_S)
     bar.done(scenario.duration_s)
     wall = time.perf_counter() - t_wall
-    log = log[:rows]
-    signals = {name: log[:, i].copy() for i, (name, _) in enumerate(LOG_COLUMNS)}
-    units = dict(LOG_COLUMNS)
-    nan = bool(not np.all(np.isfinite(log)) or not np.all(np.isfinite(xr)) or not np.all(np.isfinite(xc)))
-    res = Result(
-        scenario=scenario, signals=signals, units=units, log_hz=log_hz, wall_time_s=wall,
-        energy_retarder_J=float(xr[retarder.X_ENERGY]),
-        energy_into_coolant_J=float(xc[cooling.X_E_COOL]),
-        energy_stored_hx_J=cooling.stored_hx_energy_J(xc, pc),
-        nan_detected=nan, fast=fast if record_fast else None,
-        energy_engine_brake_J=float(xb[engine_brake.X_E]),
-        energy_engine_brake_exhaust_J=float(xb[engine_brake.X_E_EXH]),
-        energy_engine_brake_coolant_J=float(xc[cooling.X_E_EB_IN]),
-        energy_engine_brake_wheel_J=float(xv[vehicle.X_E_EB]),
-        driveline_efficiency=float(ps.vehicle.gearbox_efficiency * ps.vehicle.axle_efficiency),
-        engine_max_rpm=float(ps.vehicle.engine_max_rpm),
-    )
+    res = _result(scenario, ps, log[:rows], log_hz, wall, models, fast if record_fast else None)
     if summary:
         from .summary import summarize, warn_overspeed
 

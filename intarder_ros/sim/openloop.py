@@ -46,6 +46,7 @@ import numpy as np
 from ..models import cooling, retarder, vehicle
 from ..models.jit import njit
 from ..models.params import vector
+from ..units import KMH_PER_MPS, RPM_PER_RAD_S
 
 RETARDER_DT_S = 1e-3
 VEHICLE_DT_S = 1e-3
@@ -171,16 +172,6 @@ def replay_retarder(t_s, ip_A, ib, psys_bar, w_ds_rad_s, params=None, dt_s: floa
 # cooling
 # --------------------------------------------------------------------------
 
-def _cooling_initial_outputs(p: np.ndarray, temp_degC: float) -> np.ndarray:
-    y = np.zeros(cooling.N_Y)
-    for i in (cooling.Y_T_RET_OUT, cooling.Y_T_RET_IN, cooling.Y_T_ENG_OUT, cooling.Y_T_ENG_IN,
-              cooling.Y_T_RAD, cooling.Y_T_SENS_RET, cooling.Y_T_SENS_ENG, cooling.Y_T_BLOCK):
-        y[i] = temp_degC
-    y[cooling.Y_NTC_OHM] = cooling.ntc_resistance(p[cooling.P_R25], p[cooling.P_BETA], temp_degC)
-    y[cooling.Y_TH_POS] = cooling.thermostat_target(p, temp_degC)
-    return y
-
-
 @njit(cache=True)
 def _cooling_loop(x, p, p_ret, w_eng, p_eng, load, v, t_amb, dt_s, y, ys):
     for k in range(p_ret.size):
@@ -242,7 +233,7 @@ def replay_cooling(t_s, retarder_power_W, engine_speed_rad_s, engine_power_W, en
              (engine_load, "engine_load"), (vehicle_speed_mps, "vehicle_speed_mps"),
              (ambient_degC, "ambient_degC"))]
     x = cooling.make_state(p, dt_s, float(initial_temp_degC))
-    y0 = _cooling_initial_outputs(p, float(initial_temp_degC))
+    y0 = cooling.initial_outputs(p, float(initial_temp_degC))
     y = y0.copy()
     ys = np.zeros((tg.size, cooling.N_Y))
     _cooling_loop(x, p, p_ret, rest[0], rest[1], rest[2], rest[3], rest[4], dt_s, y, ys)
@@ -314,7 +305,7 @@ def replay_vehicle(t_s, accel, brake, gear, grade_rad, retarder_torque_ds_Nm, in
     x[vehicle.X_GEAR] = min(max(int(g[0]), 1), vehicle.N_GEARS)
     ig = vehicle.gear_ratio(p, x[vehicle.X_GEAR])
     w_ds0 = float(initial_speed_mps) / p[vehicle.P_R] * p[vehicle.P_IA]
-    x[vehicle.X_W_ENG] = max(w_ds0 * ig, p[vehicle.P_IDLE] / vehicle.RPM_PER_RAD_S)
+    x[vehicle.X_W_ENG] = max(w_ds0 * ig, p[vehicle.P_IDLE] / RPM_PER_RAD_S)
     y0 = np.zeros(vehicle.N_Y)
     y0[vehicle.Y_V] = x[vehicle.X_V]
     y0[vehicle.Y_W_DS] = w_ds0
@@ -330,9 +321,6 @@ def replay_vehicle(t_s, accel, brake, gear, grade_rad, retarder_torque_ds_Nm, in
 # inputs from a run's logged signals (names and units of engine.LOG_COLUMNS)
 # --------------------------------------------------------------------------
 
-KMH_PER_MPS = 3.6
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
-
 
 ENGINE_STEP_S = 1e-3
 
@@ -342,6 +330,27 @@ def _delayed(t: np.ndarray, x: np.ndarray, delay_s: float, x0: float) -> np.ndar
     tq = t - delay_s
     out = resample(t, x, tq, "hold")
     return np.where(tq < t[0] - 1e-9, x0, out)
+
+
+def _cooling_inputs(sig, t, ambient_degC, engine_log, initial_speed_mps, params) -> dict:
+    """replay_cooling's inputs (see inputs_from_signals); engine power and load
+    from a vehicle replay when the signals do not carry them."""
+    if ambient_degC is None:
+        raise ValueError("cooling replay needs the ambient temperature (not in the log)")
+    if "engine_power" in sig and "engine_load" in sig:
+        p_eng = np.asarray(sig["engine_power"], float) * 1e3
+        load = np.asarray(sig["engine_load"], float)
+    else:
+        kw = inputs_from_signals(sig, "vehicle", engine_log=engine_log, initial_speed_mps=initial_speed_mps)
+        veh = replay_vehicle(**kw, params=None if params is None else params.vehicle)
+        p_eng, load = veh["engine_power_W"], veh["engine_load"]
+    return {"t_s": t, "retarder_power_W": np.asarray(sig["retarder_power"], float) * 1e3,
+            "engine_speed_rad_s": np.asarray(sig["engine_speed"], float) / RPM_PER_RAD_S,
+            "engine_power_W": p_eng, "engine_load": load,
+            "vehicle_speed_mps": np.asarray(sig["speed"], float) / KMH_PER_MPS,
+            "ambient_degC": float(ambient_degC),
+            "initial_temp_degC": float(np.asarray(sig["retarder_outlet_temp"], float)[0]),
+            "outputs_after_step_end": bool(engine_log)}
 
 
 def inputs_from_signals(sig: Mapping[str, np.ndarray], model: str, air_pressure_bar: float = 8.0,
@@ -394,22 +403,7 @@ def inputs_from_signals(sig: Mapping[str, np.ndarray], model: str, air_pressure_
                 "retarder_torque_ds_Nm": _delayed(t, m_ret, d, 0.0) if d else m_ret,
                 "initial_speed_mps": v0}
     if model == "cooling":
-        if ambient_degC is None:
-            raise ValueError("cooling replay needs the ambient temperature (not in the log)")
-        if "engine_power" in sig and "engine_load" in sig:
-            p_eng = np.asarray(sig["engine_power"], float) * 1e3
-            load = np.asarray(sig["engine_load"], float)
-        else:
-            kw = inputs_from_signals(sig, "vehicle", engine_log=engine_log, initial_speed_mps=initial_speed_mps)
-            veh = replay_vehicle(**kw, params=None if params is None else params.vehicle)
-            p_eng, load = veh["engine_power_W"], veh["engine_load"]
-        return {"t_s": t, "retarder_power_W": np.asarray(sig["retarder_power"], float) * 1e3,
-                "engine_speed_rad_s": np.asarray(sig["engine_speed"], float) / RPM_PER_RAD_S,
-                "engine_power_W": p_eng, "engine_load": load,
-                "vehicle_speed_mps": np.asarray(sig["speed"], float) / KMH_PER_MPS,
-                "ambient_degC": float(ambient_degC),
-                "initial_temp_degC": float(np.asarray(sig["retarder_outlet_temp"], float)[0]),
-                "outputs_after_step_end": bool(engine_log)}
+        return _cooling_inputs(sig, t, ambient_degC, engine_log, initial_speed_mps, params)
     raise ValueError(f"model = {model!r}: valid retarder, cooling, vehicle")
 
 
