@@ -19,12 +19,7 @@ PKG = Path(__file__).resolve().parents[1] / "intarder_ros"
 
 # files not yet converted, each owned by another branch (the lead: nodes/; sweep/):
 # they empty this list. A file listed here without a finding fails the test: take it off.
-ALLOW = {
-    "nodes/test_harness.py",
-    "nodes/vehicle_dynamics.py",
-    "sweep/cases.py",
-    "sweep/evaluate.py",
-}
+ALLOW: set[str] = set()
 
 BARE = {3.6, 9.81, 9.80665, 273.15}
 RPM_FACTOR = re.compile(r"60(\.0*)?/\(2(\.0*)?\*(math\.|np\.|numpy\.)?pi\)|30(\.0*)?/(math\.|np\.|numpy\.)?pi\b"

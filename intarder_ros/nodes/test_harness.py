@@ -40,6 +40,8 @@ from ..sim import scenario as scenario_mod
 from ..sim.engine import LOG_COLUMNS
 from ..sim.output import write_run
 from ..sim.summary import check_expect, figures
+from ..units import KMH_PER_MPS
+from ..units import RPM_PER_RAD_S as RPM
 from . import harness_io
 from .base import (
     CATCHUP_KEY,
@@ -55,7 +57,6 @@ from .base import (
     run,
 )
 
-RPM = 60.0 / (2.0 * math.pi)
 STATE_TOPICS = {
     "/vehicle/state": ("vehicle_dynamics", topics.VEHICLE_STATE),
     "/retarder/state": ("retarder_plant", topics.RETARDER_STATE),
@@ -298,8 +299,8 @@ class TestHarness(ModelNode):
         cmd = scenario_mod.command_state_at(self.sc, max(n - 1, 0) * scenario_mod.SLOW_DT_S)
         row["grade"] = self.grade_pct.get(max(n - 1, 0), 0.0)
         row["lever"] = cmd["lever_pct"]
-        row["set_speed"] = cmd["bremsomatic_set_mps"] * 3.6
-        row["driver_speed"] = cmd["driver_speed_mps"] * 3.6
+        row["set_speed"] = cmd["bremsomatic_set_mps"] * KMH_PER_MPS
+        row["driver_speed"] = cmd["driver_speed_mps"] * KMH_PER_MPS
 
         def get(topic, name, scale=1.0):
             v = states.get(topic)
@@ -309,7 +310,7 @@ class TestHarness(ModelNode):
 
         V, R, C, E = "/vehicle/state", "/retarder/state", "/cooling/state", "/controller/state"
         row.update(
-            speed=get(V, "speed_mps", 3.6), distance=get(V, "distance_m"), gear=get(V, "gear"),
+            speed=get(V, "speed_mps", KMH_PER_MPS), distance=get(V, "distance_m"), gear=get(V, "gear"),
             engine_speed=get(V, "engine_rad_s", RPM), accelerator=get(V, "accelerator"),
             service_brake=get(V, "service_brake"), driveshaft_speed=get(V, "driveshaft_rad_s", RPM),
             ip_cmd=get(E, "ip_A"), ip=get(E, "ip_A"), ib=get(E, "ib"), torque_cmd=get(E, "torque_cmd_Nm"),

@@ -19,7 +19,9 @@ from sensor_msgs.msg import JointState, Joy
 from .. import topics
 from ..models import blending, driver, engine_brake, vehicle
 from ..models.params import replace
-from ..sim.engine import RPM, initial_speed_mps
+from ..models.vehicle import initial_speed_mps
+from ..units import KMH_PER_MPS
+from ..units import RPM_PER_RAD_S as RPM
 from . import cdr, harness_io
 from .base import (
     FAST_NS,
@@ -85,7 +87,7 @@ class VehicleDynamics(LoopNode):
         self.inputs.add("/engine_brake/request", JointState, parse_engine_brake_request)
         # the envelope (as the summary's `overspeed`): engine maximum speed, the scenario's speed limit
         self.w_eng_max = self.params["vehicle"].engine_max_rpm / RPM
-        self.v_max = (self.scenario.max_speed_kmh if self.scenario else 100.0) / 3.6
+        self.v_max = (self.scenario.max_speed_kmh if self.scenario else 100.0) / KMH_PER_MPS
         self.overspeed_at: float | None = None
 
     def _engine_brake_step(self, h):
@@ -121,11 +123,8 @@ class VehicleDynamics(LoopNode):
         pv, pd = self.vectors["vehicle"], self.vectors["driver"]
         h = v["/harness/inputs"]
         y = self.y
-        if self.dyno_w > 0.0:
-            y[vehicle.Y_W_DS] = self.dyno_w
-            y[vehicle.Y_V] = self.dyno_w / pv[vehicle.P_IA] * pv[vehicle.P_R]
-            y[vehicle.Y_W_ENG] = max(self.dyno_w, pv[vehicle.P_IDLE] / RPM)
-            y[vehicle.Y_GEAR] = vehicle.N_GEARS
+        if self.dyno_w > 0.0:  # test-bench mode: the shaft speed is held, the vehicle not simulated
+            vehicle.dyno_hold(y, pv, self.dyno_w)
             return
         t_eb, eb_req = self._engine_brake_step(h)
         applied = 1.0 if (h[AX["lever_pct"]] > 0.0 or h[AX["demand_pct"]] > 0.0 or eb_req > 0.0) else 0.0
@@ -142,8 +141,8 @@ class VehicleDynamics(LoopNode):
         y = self.y
         self.health.level = WARN
         self.health.message = (f"overspeed from t = {self.overspeed_at:.1f} s: engine {y[vehicle.Y_W_ENG] * RPM:.0f} rpm "
-                               f"(max {self.w_eng_max * RPM:.0f}), vehicle {y[vehicle.Y_V] * 3.6:.1f} km/h "
-                               f"(limit {self.v_max * 3.6:.0f})")
+                               f"(max {self.w_eng_max * RPM:.0f}), vehicle {y[vehicle.Y_V] * KMH_PER_MPS:.1f} km/h "
+                               f"(limit {self.v_max * KMH_PER_MPS:.0f})")
         self.get_logger().warning(f"the run left the envelope: {self.health.message}")
 
     def publish(self, k, t_ns):
@@ -157,7 +156,7 @@ class VehicleDynamics(LoopNode):
             self.pub_eb.publish(make_named_vector(topics.ENGINE_BRAKE_STATE, self.yb, t_ns))
 
     def update_diagnostics(self):
-        self.health.values["speed [km/h]"] = f"{self.y[vehicle.Y_V] * 3.6:.2f}"
+        self.health.values["speed [km/h]"] = f"{self.y[vehicle.Y_V] * KMH_PER_MPS:.2f}"
         self.health.values["gear"] = f"{self.y[vehicle.Y_GEAR]:.0f}"
         self.health.values["engine brake [Nm]"] = f"{self.yb[engine_brake.Y_TORQUE]:.0f}"
 

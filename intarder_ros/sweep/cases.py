@@ -25,6 +25,7 @@ from ..models.parameter_set import ModelSet
 from ..models.params import ParameterError, replace
 from ..sim import scenario as scenario_mod
 from ..sim.scenario import Scenario, ScenarioError
+from ..units import KMH_PER_MPS
 from .spec import SweepError
 
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+|\*)\])?$")
@@ -205,7 +206,7 @@ def salib_problem(spec) -> dict:
 
 
 def _set_speed_kmh(sc: Scenario) -> float:
-    return max((c.changes.get("bremsomatic_set_mps", 0.0) * 3.6 for c in sc.commands), default=0.0)
+    return max((c.changes.get("bremsomatic_set_mps", 0.0) * KMH_PER_MPS for c in sc.commands), default=0.0)
 
 
 def _cut_commands(doc: dict) -> None:

@@ -16,6 +16,7 @@ import traceback
 
 from ..sim import engine
 from ..sim.scenario import Road
+from ..units import KMH_PER_MPS
 
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
@@ -56,7 +57,7 @@ def steepest_grade_held_pct(case) -> float:
     resolution is max_pct / 2**iterations); 0.0 if none of the tries held.
     """
     sg = case.steepest_grade
-    v_set = max(c.changes.get("bremsomatic_set_mps", 0.0) * 3.6 for c in case.scenario.commands)
+    v_set = max(c.changes.get("bremsomatic_set_mps", 0.0) * KMH_PER_MPS for c in case.scenario.commands)
     limit = v_set + sg.tolerance_kmh
     lo, hi = 0.0, sg.max_pct
     for _ in range(sg.iterations):
