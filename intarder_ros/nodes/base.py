@@ -635,22 +635,59 @@ def make_executor():
 
 
 class Samples:
-    """A bounded buffer of float samples with percentile summaries (for /diagnostics)."""
+    """Timing samples [s] as a histogram of 10 us bins from -10 ms to 200 ms (one more bin each side
+    for what falls outside; the maximum is kept exactly).
 
-    def __init__(self, capacity: int = 200_000):
-        self.buf = np.empty(capacity)
+    O(1) per sample and a percentile in microseconds: the once-a-second /diagnostics of a composed
+    process must not stall its 1 kHz loop. np.percentile over a 30,000-sample buffer (the first
+    version) took about 1 ms a call, four calls a node: a stall of several ms every second, measured
+    as 2 % deadline misses of the composed pacer. Two histograms take turns every `window` samples,
+    so the figures cover the last one to two windows (30-60 s at 1 kHz).
+    """
+
+    LO_S, HI_S, BIN_S = -0.01, 0.2, 1e-5
+
+    def __init__(self, window: int = 30_000):
+        self.nbins = int(round((self.HI_S - self.LO_S) / self.BIN_S)) + 2
+        self.hist = [np.zeros(self.nbins, dtype=np.int64), np.zeros(self.nbins, dtype=np.int64)]
+        self.peak = [-math.inf, -math.inf]
+        self.cur = 0
+        self.in_cur = 0
+        self.window = window
         self.n = 0
 
     def add(self, v: float) -> None:
-        self.buf[self.n % len(self.buf)] = v
+        i = int((v - self.LO_S) / self.BIN_S) + 1 if v == v else self.nbins - 1
+        i = 0 if i < 0 else (self.nbins - 1 if i >= self.nbins else i)
+        c = self.cur
+        self.hist[c][i] += 1
+        if v > self.peak[c]:
+            self.peak[c] = v
         self.n += 1
+        self.in_cur += 1
+        if self.in_cur >= self.window:  # the other histogram starts afresh
+            self.cur = c = 1 - c
+            self.hist[c][:] = 0
+            self.peak[c] = -math.inf
+            self.in_cur = 0
+
+    def _value(self, i: int) -> float:
+        return self.LO_S + (i - 0.5) * self.BIN_S
 
     def summary(self, scale: float = 1e3) -> dict:
-        data = self.buf[: min(self.n, len(self.buf))]
-        if data.size == 0:
+        h = self.hist[0] + self.hist[1]
+        total = int(h.sum())
+        if total == 0:
             return {}
-        p50, p99 = np.percentile(data, (50, 99))
-        return {"p50": p50 * scale, "p99": p99 * scale, "max": data.max() * scale, "n": int(data.size)}
+        c = np.cumsum(h)
+        p50, p99 = (self._value(int(np.searchsorted(c, q * total))) for q in (0.5, 0.99))
+        peak = max(self.peak)
+        return {"p50": min(p50, peak) * scale, "p99": min(p99, peak) * scale, "max": peak * scale, "n": total}
+
+    def count_above(self, limit_s: float) -> int:
+        """Samples in the window above limit_s (to the bin)."""
+        i = int((limit_s - self.LO_S) / self.BIN_S) + 1
+        return int(self.hist[0][i:].sum() + self.hist[1][i:].sum())
 
 
 class LoopNode(ModelNode):
@@ -696,7 +733,6 @@ class LoopNode(ModelNode):
         self._resolved = False
         # real-time timing statistics over the last 30 s, reported on /diagnostics
         self.periods = Samples(STATS_WINDOW)
-        self.missed = Samples(STATS_WINDOW)
         self._last_tick = None
         self._anchor = None  # (wall time, step) the real-time loop counts from
         self.skipped_steps = 0
@@ -711,9 +747,8 @@ class LoopNode(ModelNode):
             out["period p50 [ms]"] = f"{ps['p50']:.3f}"
             out["period p99 [ms]"] = f"{ps['p99']:.3f}"
             out["period max [ms]"] = f"{ps['max']:.3f}"
-            n = min(self.missed.n, len(self.missed.buf))
-            out["deadline misses"] = str(int(self.missed.buf[:n].sum()))
-            out["ticks"] = str(n)
+            out["deadline misses"] = str(self.periods.count_above(2.0 * self.period_ns * 1e-9))
+            out["ticks"] = str(ps["n"])
             out[CATCHUP_KEY] = str(self.catchup_ticks)
             out["skipped steps"] = str(self.skipped_steps)
             out[SKIPPED_KEY] = f"{self.skipped_steps * self.period_ns * 1e-9:.3f}"
@@ -841,7 +876,6 @@ class LoopNode(ModelNode):
         if self._last_tick is not None:
             dt = now - self._last_tick
             self.periods.add(dt)
-            self.missed.add(1.0 if dt > 2.0 * self.period_ns * 1e-9 else 0.0)
         self._last_tick = now
         t_now = self.get_clock().now().nanoseconds
         for topic, t in self.inputs.latest_stamp.items():
