@@ -56,3 +56,33 @@ def node_pids(dom: int) -> list[int]:
         if b"intarder_ros.nodes." in cmd and f"ROS_DOMAIN_ID={dom}".encode() in env:
             pids.append(int(d.name))
     return pids
+
+
+def summary(folder: Path) -> dict:
+    """A run's summary.json."""
+    import json
+
+    return json.loads((folder / "summary.json").read_text())
+
+
+def numbers(d, prefix=""):
+    """Every numeric leaf of a summary, by dotted key."""
+    out = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            out.update(numbers(v, f"{prefix}{k}."))
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            out.update(numbers(v, f"{prefix}{i}."))
+    elif isinstance(d, (int, float)) and not isinstance(d, bool):
+        out[prefix[:-1]] = d
+    return out
+
+
+#: the only summary keys that depend on the machine
+WALL_KEYS = {"wall_time_s", "realtime_factor"}
+
+
+def physics(s: dict) -> dict:
+    """The summary's numbers that must not depend on scheduling."""
+    return {k: v for k, v in numbers(s).items() if k not in WALL_KEYS}

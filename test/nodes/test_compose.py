@@ -20,35 +20,19 @@ import sys
 import textwrap
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
 from intarder_ros.nodes import container
 from intarder_ros.nodes.graph import container_command, node_command, ros_env, run_graph
 
-from .rosutil import domain, node_pids
+from .rosutil import WALL_KEYS, domain, node_pids, numbers, summary
 
 SHORT_S = 25.0  # past mountain_sine's first cutback (about 19 s)
-WALL_KEYS = {"wall_time_s", "realtime_factor"}  # the only summary keys that depend on the machine
 
 
-def _summary(folder: Path) -> dict:
-    return json.loads((folder / "summary.json").read_text())
 
 
-def _numbers(d, prefix=""):
-    """Every numeric leaf of a summary, by dotted key."""
-    out = {}
-    if isinstance(d, dict):
-        for k, v in d.items():
-            out.update(_numbers(v, f"{prefix}{k}."))
-    elif isinstance(d, list):
-        for i, v in enumerate(d):
-            out.update(_numbers(v, f"{prefix}{i}."))
-    elif isinstance(d, (int, float)) and not isinstance(d, bool):
-        out[prefix[:-1]] = d
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -63,10 +47,10 @@ def sim_runs(tmp_path_factory):
 
 
 def test_composed_sim_time_equals_separate_exactly(sim_runs):
-    sums = {k: _summary(out) for k, (code, out) in sim_runs.items()}
+    sums = {k: summary(out) for k, (code, out) in sim_runs.items()}
     assert all(code in (0, 1) for code, _ in sim_runs.values())  # 1: the 400 s scenario's checks, cut at 25 s
-    sep = {k: v for k, v in _numbers(sums["separate"]).items() if k not in WALL_KEYS}
-    comp = {k: v for k, v in _numbers(sums["composed_1"]).items() if k not in WALL_KEYS}
+    sep = {k: v for k, v in numbers(sums["separate"]).items() if k not in WALL_KEYS}
+    comp = {k: v for k, v in numbers(sums["composed_1"]).items() if k not in WALL_KEYS}
     assert len(sep) > 20 and sep.keys() == comp.keys()
     assert sums["separate"]["cutback_first_s"] is not None  # the run reached the interesting part
     diff = {k: (sep[k], comp[k]) for k in sep if sep[k] != comp[k]}
@@ -74,8 +58,8 @@ def test_composed_sim_time_equals_separate_exactly(sim_runs):
 
 
 def test_composed_sim_time_is_reproducible(sim_runs):
-    a = {k: v for k, v in _numbers(_summary(sim_runs["composed_1"][1])).items() if k not in WALL_KEYS}
-    b = {k: v for k, v in _numbers(_summary(sim_runs["composed_2"][1])).items() if k not in WALL_KEYS}
+    a = {k: v for k, v in numbers(summary(sim_runs["composed_1"][1])).items() if k not in WALL_KEYS}
+    b = {k: v for k, v in numbers(summary(sim_runs["composed_2"][1])).items() if k not in WALL_KEYS}
     assert a == b
     assert (sim_runs["composed_1"][1] / "logs" / "container.log").is_file()
 
@@ -123,7 +107,7 @@ def test_outside_subscriber_gets_every_model_millisecond_of_a_composed_real_time
         if listener.poll() is None:
             listener.kill()
     assert code in (0, 1), code  # bench_descent_60s's checks for 60 s: a 20 s run may miss the cutback count
-    s = _summary(tmp_path / "run")
+    s = summary(tmp_path / "run")
     assert s["sim_time_s"] == pytest.approx(20.0)
     stamps = json.loads((tmp_path / "stamps.json").read_text())
     # model time a node skipped (a stall past its 0.25 s catch-up on a loaded machine) is no model
@@ -205,7 +189,7 @@ def test_composed_graph_with_an_outside_controller(tmp_path):
     code = run_graph(sc, tmp_path, sim_time=True, quiet=True, domain_id=dom, compose=True,
                      without=("bremsomatic_controller",), extra_nodes=[("outside_controller", cmd)])
     assert code == 0, (tmp_path / "logs" / "test_harness.log").read_text()[-2000:]
-    s = _summary(tmp_path)
+    s = summary(tmp_path)
     assert s["max_torque_ds_Nm"] > 500.0  # the outside controller's command reached the composed retarder
     assert "bremsomatic_controller" not in (tmp_path / "logs" / "container.log").read_text()
 

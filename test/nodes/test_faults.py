@@ -22,31 +22,15 @@ from intarder_ros import topics
 from intarder_ros.nodes import graph
 from intarder_ros.nodes.graph import node_command, ros_env, run_graph
 
-from .rosutil import domain
+from .rosutil import domain, physics, summary
 
 STEP = "retarder_step_500rpm_20pct"  # 12 s, the fastest scenario with a retarder torque to compare
-WALL_KEYS = {"wall_time_s", "realtime_factor"}
 
 
-def _summary(folder: Path) -> dict:
-    return json.loads((folder / "summary.json").read_text())
 
 
-def _numbers(d, prefix=""):
-    out = {}
-    if isinstance(d, dict):
-        for k, v in d.items():
-            out.update(_numbers(v, f"{prefix}{k}."))
-    elif isinstance(d, list):
-        for i, v in enumerate(d):
-            out.update(_numbers(v, f"{prefix}{i}."))
-    elif isinstance(d, (int, float)) and not isinstance(d, bool):
-        out[prefix[:-1]] = d
-    return out
 
 
-def _physics(s: dict) -> dict:
-    return {k: v for k, v in _numbers(s).items() if k not in WALL_KEYS}
 
 
 def _in_thread(**kwargs):
@@ -86,7 +70,7 @@ def clean_step(tmp_path_factory):
     out = tmp_path_factory.mktemp("clean_step")
     code = run_graph(STEP, out, sim_time=True, quiet=True, domain_id=domain(), compose=True)
     assert code == 0
-    return _summary(out)
+    return summary(out)
 
 
 # --- 1. a stopped harness is not a pass ------------------------------------------------------
@@ -101,7 +85,7 @@ def test_a_stopped_harness_is_never_a_pass(tmp_path, sig, capsys):
     err = capsys.readouterr().err
     assert f"test_harness stopped by {signal.Signals(sig).name}" in err
     if sig != signal.SIGKILL:  # a killed harness writes nothing; a signalled one its partial summary
-        s = _summary(tmp_path)
+        s = summary(tmp_path)
         assert s["complete"] is False
         assert s["incomplete"]["reason"] == f"interrupted by {signal.Signals(sig).name}"
         assert 0 < s["incomplete"]["reached_s"] < 200.0
@@ -155,8 +139,8 @@ def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical(tmp_path, clean_ste
             flood.kill()
     assert code == 0
     assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
-    s = _summary(tmp_path)
-    assert _physics(s) == _physics(clean_step)
+    s = summary(tmp_path)
+    assert physics(s) == physics(clean_step)
     assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
     rejected = [ln for ln in (tmp_path / "logs" / "container.log").read_text().splitlines()
                 if "rejected input on /retarder/command" in ln]
@@ -175,7 +159,7 @@ def test_sim_time_stall_exits_4_naming_the_node(tmp_path, capsys):
     finally:
         _cont(procs["cooling_system"])
     assert result["code"] == 4
-    s = _summary(tmp_path)
+    s = summary(tmp_path)
     reason = s["incomplete"]["reason"]
     assert s["complete"] is False and "cooling_system" in reason, reason
     assert not all(n in reason for n in ("vehicle_dynamics", "retarder_plant")), reason  # not every state topic
@@ -192,7 +176,7 @@ def test_real_time_hung_node_is_named_and_ends_the_run(tmp_path):
     finally:
         _cont(procs["retarder_plant"])
     assert result["code"] == 4
-    s = _summary(tmp_path)
+    s = summary(tmp_path)
     assert s["complete"] is False and s["hung_nodes"] == ["retarder_plant"]
     assert s["sim_time_s"] < 30.0  # ended within seconds of the hang, not at the end of the 40 s
     assert s["real_time"]["vehicle_dynamics"]["stale_input_s"] > 0.5  # its torque input went stale
@@ -209,7 +193,7 @@ def test_real_time_hung_gateway_zeroes_the_command_and_is_named(tmp_path):
     finally:
         _cont(procs["can_gateway"])
     assert result["code"] == 4
-    s = _summary(tmp_path)
+    s = summary(tmp_path)
     assert "can_gateway" in s["hung_nodes"]
     assert s["real_time"]["retarder_plant"]["stale_input_s"] > 1.0  # its command went stale ...
     from intarder_ros.sim.output import read_signals_csv
@@ -266,8 +250,8 @@ def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_
         out = ahead.communicate()[0]
     assert code == 0
     assert "Traceback" not in out
-    s = _summary(tmp_path)
-    assert _physics(s) == _physics(clean_step)
+    s = summary(tmp_path)
+    assert physics(s) == physics(clean_step)
     assert s["extra_publishers"]["/vehicle/joint_states"] == ["/ahead_vehicle", "/vehicle_dynamics"]
     log = (tmp_path / "logs" / "container.log").read_text()
     assert "ms ahead of this node's time" in log
@@ -279,7 +263,7 @@ def test_a_second_vehicle_dynamics_is_in_the_summary(tmp_path):
     code = run_graph("bench_descent_60s", tmp_path, sim_time=False, duration_s=8.0, quiet=True, domain_id=domain(),
                      compose=True, extra_nodes=[("second_vehicle", cmd)])
     assert code in (0, 1)
-    s = _summary(tmp_path)
+    s = summary(tmp_path)
     assert s["extra_publishers"]["/vehicle/joint_states"] == ["/vehicle_dynamics", "/vehicle_dynamics_2"]
     assert "more than one publisher on /vehicle/joint_states" in (tmp_path / "logs" / "test_harness.log").read_text()
 
@@ -348,7 +332,7 @@ def test_an_absurd_energy_is_refused(tmp_path, clean_step, energy):
         inj.kill()
         out = inj.communicate()[0]
     assert code == 0, out
-    s = _summary(tmp_path)
+    s = summary(tmp_path)
     assert s["max_retarder_outlet_temp_degC"] == clean_step["max_retarder_outlet_temp_degC"]
     assert s["out_of_range"] == {}
     assert "rejected input on /retarder/state" in (tmp_path / "logs" / "container.log").read_text()
@@ -412,4 +396,4 @@ def test_graph_rerun_moves_the_previous_run_aside(tmp_path):
     code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=domain(), compose=True)
     assert code == 0
     assert json.loads((tmp_path / "previous_run" / "summary.json").read_text()) == {"scenario": "an earlier run"}
-    assert _summary(tmp_path)["scenario"] == STEP and _summary(tmp_path)["complete"] is True
+    assert summary(tmp_path)["scenario"] == STEP and summary(tmp_path)["complete"] is True
