@@ -1,4 +1,4 @@
-"""No function over 60 lines in models/ and sim/ (issue 14): long kernels are split
+"""No function over 60 lines in models/, sim/ and nodes/ (issue 14): long kernels are split
 into named sub-steps. EXCEPTIONS lists any that must stay long, with the reason."""
 import ast
 from pathlib import Path
@@ -14,8 +14,8 @@ def long_functions(src: str, name: str) -> list[str]:
             and f"{name}:{n.name}" not in EXCEPTIONS]
 
 
-def test_no_long_functions_in_models_and_sim():
-    found = [f for folder in ("models", "sim") for path in sorted((PKG / folder).rglob("*.py"))
+def test_no_long_functions_in_models_sim_and_nodes():
+    found = [f for folder in ("models", "sim", "nodes") for path in sorted((PKG / folder).rglob("*.py"))
              for f in long_functions(path.read_text(), path.relative_to(PKG).as_posix())]
     assert not found, found
 

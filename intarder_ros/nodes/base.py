@@ -553,13 +553,7 @@ def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
     parameter, missing file: a one-line error naming the node), else the
     first non-zero `exit_code` a node set (the harness's verdict), else 0.
 
-    Spins in slices of SPIN_SLICE_S: EventsExecutor.spin() does not return on
-    SIGINT/SIGTERM in this rclpy, the loop does (rclpy.ok() turns false). Each
-    slice is one spin_until_future_complete with a timeout, which runs every
-    event that comes in the slice in C++; a loop of spin_once went back to
-    Python after every event (three a millisecond in a 1 kHz node). A signal
-    completes the slice's future, so the loop ends at once. A node ends the
-    run by setting `stop_requested` (the harness at the end).
+    A node ends the run by setting `stop_requested` (the harness at the end).
     `settings`: realtime.apply's keyword arguments (default: from the environment).
     """
     rclpy.init(args=args)
@@ -587,13 +581,7 @@ def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
             nodes.append(factory())
         building = None
         realtime.freeze_heap()
-        executor = make_executor()
-        for n in nodes:
-            executor.add_node(n)
-        while rclpy.ok() and not stop[0] and not any(getattr(n, "stop_requested", False) for n in nodes):
-            # a fresh future per slice: this rclpy never removes the done callback it adds
-            slice_done[0] = Future()
-            executor.spin_until_future_complete(slice_done[0], timeout_sec=SPIN_SLICE_S)
+        _spin(nodes, slice_done, stop)
         if stop[0]:  # a node that must not pass for a run it did not finish (the harness) says so
             for n in nodes:
                 if hasattr(n, "on_interrupted"):
@@ -611,6 +599,23 @@ def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
             n.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _spin(nodes: list, slice_done: list, stop: list) -> None:
+    """One executor for all the nodes, spun in slices until a signal or a node asks to stop.
+
+    Slices of SPIN_SLICE_S: EventsExecutor.spin() does not return on SIGINT/SIGTERM in this
+    rclpy, the loop does (rclpy.ok() turns false). Each slice is one spin_until_future_complete
+    with a timeout, which runs every event of the slice in C++; a loop of spin_once went back to
+    Python after every event (three a millisecond in a 1 kHz node). A signal completes the
+    slice's future, so the loop ends at once."""
+    executor = make_executor()
+    for n in nodes:
+        executor.add_node(n)
+    while rclpy.ok() and not stop[0] and not any(getattr(n, "stop_requested", False) for n in nodes):
+        # a fresh future per slice: this rclpy never removes the done callback it adds
+        slice_done[0] = Future()
+        executor.spin_until_future_complete(slice_done[0], timeout_sec=SPIN_SLICE_S)
 
 
 def _one_line(exc: Exception) -> str:

@@ -102,52 +102,46 @@ class _Hog:
         self.p.wait(timeout=5)
 
 
-def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = False, rt: dict | None = None,
-                 scenario: str = BENCH_SCENARIO) -> dict:
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    listener = _DiagListener()
-    procs: dict[str, int] = {}
-    hosted: dict[str, tuple] = {}
-    cpu0: dict[str, tuple[float, float]] = {}
-    cpu_last: dict[str, tuple[float, float]] = {}
-    sampling = {"on": True}
+class _CpuSampler:
+    """Each process's CPU time from /proc, sampled every 0.5 s in a thread: cores used over the run."""
 
-    def started(g):
+    def __init__(self):
+        self.procs: dict[str, int] = {}
+        self.hosted: dict[str, tuple] = {}
+        self.first: dict[str, tuple[float, float]] = {}
+        self.last: dict[str, tuple[float, float]] = {}
+        self.on = True
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def started(self, g) -> None:  # run_graph's on_started
         for p in g.procs:
-            procs[p.name] = p.popen.pid
-            hosted[p.name] = p.nodes
+            self.procs[p.name] = p.popen.pid
+            self.hosted[p.name] = p.nodes
 
-    def sampler():
-        while sampling["on"]:
-            for name, pid in list(procs.items()):
+    def _run(self) -> None:
+        while self.on:
+            for name, pid in list(self.procs.items()):
                 c = _cpu_s(pid)
                 if c is not None:
                     now = time.monotonic()
-                    cpu0.setdefault(name, (now, c))
-                    cpu_last[name] = (now, c)
+                    self.first.setdefault(name, (now, c))
+                    self.last[name] = (now, c)
             time.sleep(0.5)
 
-    th = threading.Thread(target=sampler, daemon=True)
-    th.start()
-    load = _Hog() if hog else None
-    try:
-        code = run_graph(scenario, out_dir, sim_time=False, duration_s=duration_s, on_started=started,
-                         quiet=True, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "42")), compose=compose, rt=rt)
-    finally:
-        if load is not None:
-            load.stop()
-        sampling["on"] = False
-        th.join(timeout=2.0)
-        diag = dict(listener.latest)
-        listener.close()
-    processes = {}
-    total_cpu = 0.0
-    for name in procs:
-        cpu = None
-        if name in cpu0 and name in cpu_last and cpu_last[name][0] > cpu0[name][0]:
-            cpu = (cpu_last[name][1] - cpu0[name][1]) / (cpu_last[name][0] - cpu0[name][0])
-            total_cpu += cpu
-        processes[name] = {"cpu_cores": cpu, "nodes": list(hosted.get(name) or (name,))}
+    def stop(self) -> dict:
+        self.on = False
+        self.thread.join(timeout=2.0)
+        out = {}
+        for name in self.procs:
+            a, b = self.first.get(name), self.last.get(name)
+            cpu = (b[1] - a[1]) / (b[0] - a[0]) if a and b and b[0] > a[0] else None
+            out[name] = {"cpu_cores": cpu, "nodes": list(self.hosted.get(name) or (name,))}
+        return out
+
+
+def _node_figures(diag: dict, processes: dict) -> dict:
+    """Per node, from its newest /diagnostics: timing, misses, skipped and stale time, what it was granted."""
     nodes = {}
     for name, d in diag.items():
         ticks = _f(d, "ticks")
@@ -168,15 +162,40 @@ def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = Fa
             "catchup_ticks": _f(d, CATCHUP_KEY),
             "rt_granted": {k: v for k, v in d.items() if k.startswith("rt ")},
         }
-    r = diag.get("retarder_plant", {})
-    v = diag.get("vehicle_dynamics", {})
+    return nodes
+
+
+def _latency(diag: dict) -> dict:
+    r, v = diag.get("retarder_plant", {}), diag.get("vehicle_dynamics", {})
     lat = {}
     for q in ("p50", "p99"):
         a = _f(r, f"input age /retarder/command {q} [ms]")
         b = _f(v, f"input age /retarder/joint_states {q} [ms]")
         lat[f"command_to_torque_{q}_ms"] = (a + b) if a is not None and b is not None else None
+    return lat
+
+
+def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = False, rt: dict | None = None,
+                 scenario: str = BENCH_SCENARIO) -> dict:
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    listener = _DiagListener()
+    cpu = _CpuSampler()
+    load = _Hog() if hog else None
+    try:
+        code = run_graph(scenario, out_dir, sim_time=False, duration_s=duration_s, on_started=cpu.started,
+                         quiet=True, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "42")), compose=compose, rt=rt)
+    finally:
+        if load is not None:
+            load.stop()
+        processes = cpu.stop()
+        diag = dict(listener.latest)
+        listener.close()
+    nodes = _node_figures(diag, processes)
     fast = [nodes[n] for n in FAST_NODES if n in nodes]
-    summary = _summary(out_dir)
+
+    def worst(key):
+        return max((n[key] or 0.0) for n in fast) if fast else None
+
     return {
         "mode": "composed" if compose else "separate",
         "time": "real",
@@ -185,13 +204,14 @@ def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = Fa
         "duration_s": duration_s,
         "processes": processes,
         "nodes": nodes,
-        "total_cpu_cores": total_cpu,
-        "worst_fast_period_p50_ms": max((n["period_p50_ms"] or 0.0) for n in fast) if fast else None,
-        "worst_fast_period_p99_ms": max((n["period_p99_ms"] or 0.0) for n in fast) if fast else None,
-        "worst_fast_period_max_ms": max((n["period_max_ms"] or 0.0) for n in fast) if fast else None,
-        "worst_fast_miss_fraction": max((n["deadline_miss_fraction"] or 0.0) for n in fast) if fast else None,
-        "model_time_skipped_s": {n: k["model_time_skipped_s"] for n, k in (summary.get("real_time") or {}).items()},
-        "latency": lat,
+        "total_cpu_cores": sum(p["cpu_cores"] or 0.0 for p in processes.values()),
+        "worst_fast_period_p50_ms": worst("period_p50_ms"),
+        "worst_fast_period_p99_ms": worst("period_p99_ms"),
+        "worst_fast_period_max_ms": worst("period_max_ms"),
+        "worst_fast_miss_fraction": worst("deadline_miss_fraction"),
+        "model_time_skipped_s": {n: k["model_time_skipped_s"]
+                                 for n, k in (_summary(out_dir).get("real_time") or {}).items()},
+        "latency": _latency(diag),
     }
 
 

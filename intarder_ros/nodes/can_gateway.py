@@ -176,6 +176,10 @@ class CanGateway(ModelNode):
 
     def __init__(self, **node_kwargs):
         super().__init__("can_gateway", **node_kwargs)
+        self._declare_own_parameters()
+        self._setup()
+
+    def _declare_own_parameters(self) -> None:
         ro = dict(read_only=True)
         self.declare_parameter("interface", "", ParameterDescriptor(
             description="python-can interface (virtual, socketcan, pcan, kvaser, vector, ...); '' = no bus", **ro))
@@ -210,6 +214,8 @@ class CanGateway(ModelNode):
             description="[Hz] ecu role: rate of ecu/vehicle/joint_states (ETC1 comes every 10 ms)",
             floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0, step=0.0)], **ro))
 
+    def _setup(self) -> None:
+        """Open the bus with the declared parameters and set up the configured role(s)."""
         p = {n: self.get_parameter(n).value for n in (
             "interface", "channel", "bitrate", "role", "config", "ecu_timeout_s", "can_log", "allow_raw",
             "reference_torque_Nm", "publish_controller_state", "vehicle_joint_states", "ecu_rate_hz")}

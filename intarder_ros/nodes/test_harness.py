@@ -80,6 +80,10 @@ RECORDER_TOPIC = "/bag_recorder/recorded_until"
 class TestHarness(ModelNode):
     def __init__(self, **node_kwargs):
         super().__init__("test_harness", **node_kwargs)
+        self._declare_own_parameters()
+        self._setup()
+
+    def _declare_own_parameters(self) -> None:
         self.declare_parameter("output_dir", "out/harness", ParameterDescriptor(
             description="folder for summary.json, signals.csv and plots", read_only=True))
         self.declare_parameter("expected_nodes", list(ALL_NODES), ParameterDescriptor(
@@ -99,6 +103,8 @@ class TestHarness(ModelNode):
         self.declare_parameter("hung_timeout_s", 5.0, ParameterDescriptor(
             description="[s] real time: a node whose /diagnostics or outputs stop this long is hung: "
                         "the run ends with exit 4 naming it (warned from 2 s)", read_only=True))
+
+    def _setup(self) -> None:
         self.sc = self.load_scenario()
         if self.sc is None:
             raise ValueError("test_harness needs the 'scenario' parameter (name or YAML path)")

@@ -11,7 +11,9 @@ runs to have kept real time: a node that stalls longer than its catch-up
 skips model time (summary.json "real_time"), and a retarder or cooling
 system that skipped time put less heat into the coolant, so its cutback
 comes later by about the time skipped. With more than MAX_SKIPPED_S skipped
-in either run the comparison is skipped, naming the figures.
+in either run the comparison fails, naming the figures (it used to be skipped:
+a skip is for a missing capability, never for a slow machine). Both runs are
+composed, as `intarder graph` starts them by default.
 """
 from __future__ import annotations
 
@@ -75,11 +77,12 @@ def closed_loop(tmp_path_factory):
     sc = short_mountain_sine(base)
     t0 = time.monotonic()
     direct = base / "direct"
-    code_d = run_graph(str(sc), direct, sim_time=False, quiet=True, domain_id=_domain())
+    # composed, as `intarder graph` runs them by default (the gateway in the container with --can)
+    code_d = run_graph(str(sc), direct, sim_time=False, quiet=True, domain_id=_domain(), compose=True)
     t1 = time.monotonic()
     via_can = base / "can"
     code_c = run_graph(str(sc), via_can, can="virtual", can_log=str(via_can / "frames.blf"), quiet=True,
-                       domain_id=_domain())
+                       domain_id=_domain(), compose=True)
     t2 = time.monotonic()
     print(f"\nwall time: direct {t1 - t0:.0f} s, --can virtual {t2 - t1:.0f} s")
     return {"direct": (code_d, direct), "can": (code_c, via_can)}
@@ -144,24 +147,20 @@ def test_cutback_follows_the_ecu_temperature_through_can(closed_loop):
         full = _mean_torque(sig, BRAKE_ON_S, FULL_END_S)
         after = sig["torque_ds"][(sig["t"] >= cut) & (sig["t"] <= cut + 5.0)]
         assert after.min() < full - 50.0, f"{name}: no torque drop after the cutback ({full:.0f} -> {after.min():.0f})"
-    if not checked:
-        pytest.skip("no run got hot enough for the cutback: both fell behind real time (a loaded machine)")
+    assert checked == 2, "a run's sensor never got hot enough for the cutback: it fell behind real time"
 
 
 @pytest.mark.slow
 def test_cutback_and_torque_match_the_direct_run(closed_loop):
     (s_d, sig_d), (s_c, sig_c) = _run(closed_loop["direct"][1]), _run(closed_loop["can"][1])
     lost = {"direct": skipped_s(s_d), "can": skipped_s(s_c)}
-    if max(lost.values()) > MAX_SKIPPED_S:
-        pytest.skip(f"a run did not keep real time: its heat path skipped {lost['direct']:.3f} s (direct) / "
-                    f"{lost['can']:.3f} s (CAN) of model time, limit {MAX_SKIPPED_S} s: the machine is too "
-                    f"loaded to compare the runs ({ {n: s_c['real_time'][n] for n in HEAT_NODES} })")
+    # no skip for a loaded machine (a skip is for a missing capability): composed, the runs keep real time
+    assert max(lost.values()) <= MAX_SKIPPED_S, (
+        f"a run did not keep real time: its heat path skipped {lost['direct']:.3f} s (direct) / "
+        f"{lost['can']:.3f} s (CAN) of model time, limit {MAX_SKIPPED_S} s")
     start = _ecu_cutback_start_degC()
     hot = {"direct": np.nanmax(sig_d["retarder_sensor_temp"]), "can": np.nanmax(sig_c["retarder_sensor_temp"])}
-    if min(hot.values()) < start + HOT_ENOUGH_K:  # as in the test above: a cutback needs a hot sensor
-        pytest.skip(f"a run's retarder sensor stayed below the ECU's cutback start + {HOT_ENOUGH_K} K "
-                    f"(direct {hot['direct']:.1f}, CAN {hot['can']:.1f}, start {start} degC) within {SHORT_S} s: "
-                    f"on a slow or loaded machine the CAN path lags; the cutback times cannot be compared")
+    assert min(hot.values()) >= start + HOT_ENOUGH_K, (hot, start)
     cut_d, cut_c = s_d["cutback_first_s"], s_c["cutback_first_s"]
     assert cut_d is not None and cut_c is not None, (cut_d, cut_c)
     assert 12.0 < cut_c < SHORT_S and abs(cut_c - cut_d) <= TOL_CUTBACK_S, (cut_d, cut_c)
