@@ -65,6 +65,18 @@ def _wait_for_progress(folder: Path, word: str = "progress:", timeout: float = 6
     raise AssertionError(f"no '{word}' in {log}")
 
 
+LONG_S = 30.0  # a sim-time run long enough (5-10 s wall) for an intruder to be matched and heard
+
+
+@pytest.fixture(scope="module")
+def clean_long(tmp_path_factory):
+    out = tmp_path_factory.mktemp("clean_long")
+    code = run_graph("mountain_sine", out, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=domain(),
+                     compose=True)
+    assert code in (0, 1)  # 1: the 400 s scenario's checks, cut at 30 s
+    return summary(out)
+
+
 @pytest.fixture(scope="module")
 def clean_step(tmp_path_factory):
     out = tmp_path_factory.mktemp("clean_step")
@@ -108,7 +120,7 @@ FLOOD = textwrap.dedent('''
     m.name = ["proportional_valve", "booster_valve"]
     m.effort = [math.nan, math.nan]
     print("ready", flush=True)
-    while not started:  # the run has started (the harness publishes /clock from its first slot)
+    while not started or pub.get_subscription_count() == 0:  # the run has started and the retarder hears us
         rclpy.spin_once(node, timeout_sec=0.01)
     t0 = time.monotonic()
     n = 0
@@ -125,22 +137,23 @@ FLOOD = textwrap.dedent('''
 ''')
 
 
-def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical(tmp_path, clean_step):
+def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical(tmp_path, clean_long):
     dom = domain()
     flood = subprocess.Popen([sys.executable, "-c", FLOOD, "/retarder/command", "2.0", "10000"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert flood.stdout.readline().strip() == "ready"
-        code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=dom, compose=True)
+        code = run_graph("mountain_sine", tmp_path, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=dom,
+                         compose=True)
         flood.wait(timeout=30)
         sent = int(flood.stdout.read().split("sent ")[-1])
     finally:
         if flood.poll() is None:
             flood.kill()
-    assert code == 0
+    assert code in (0, 1)
     assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
     s = summary(tmp_path)
-    assert physics(s) == physics(clean_step)
+    assert physics(s) == physics(clean_long)
     assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
     rejected = [ln for ln in (tmp_path / "logs" / "container.log").read_text().splitlines()
                 if "rejected input on /retarder/command" in ln]
@@ -233,25 +246,29 @@ AHEAD = textwrap.dedent('''
                 m.header.stamp.sec, m.header.stamp.nanosec = t // 10**9, t % 10**9
                 pub.publish(m)
                 sent += 1
+            if sent == 20:
+                print("publishing ahead", flush=True)
             now[0] = None
     print(f"sent {sent}", flush=True)
 ''')
 
 
-def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_step):
+def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_long):
     dom = domain()
-    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.1", "25"], env=ros_env(dom),
+    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.1", "60"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
-        code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=dom, compose=True)
+        code = run_graph("mountain_sine", tmp_path, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=dom,
+                         compose=True)
     finally:
         ahead.kill()
         out = ahead.communicate()[0]
-    assert code == 0
+    assert code in (0, 1)
     assert "Traceback" not in out
+    assert "publishing ahead" in out  # it heard the graph's vehicle and published during the run
     s = summary(tmp_path)
-    assert physics(s) == physics(clean_step)
+    assert physics(s) == physics(clean_long)
     assert s["extra_publishers"]["/vehicle/joint_states"] == ["/ahead_vehicle", "/vehicle_dynamics"]
     log = (tmp_path / "logs" / "container.log").read_text()
     assert "ms ahead of this node's time" in log
