@@ -100,6 +100,10 @@ SLOW_WINDOW_NS = 300_000_000  # a 10 Hz input at most 300 ms ahead
 # [s wall] without a valid one (a peer that sent garbage must not stall the lockstep; a flood of garbage
 # from an intruder must not take the place of the peer's message, which comes within milliseconds)
 HOLD_GRACE_S = 2.0
+# sim time, a node that may join a running graph (join_running, a restarted node) waits this long [s wall]
+# for its consumers' history before it takes step 0: 0.5 s (the first choice) was too short on a loaded
+# host, and a restarted cooling_system then started at step 0 and stalled the graph (measured in CI)
+CONSUMER_WAIT_S = 3.0
 STALE_CHECK_S = 0.02  # real time: how often a loop node judges its inputs' age [s wall]
 
 
@@ -712,6 +716,9 @@ class LoopNode(ModelNode):
             description="real time: 'auto' (follow the trigger input if the node has one, else a wall timer), "
                         "'timer' (own wall timer at rate_hz) or 'input' (follow the trigger input)",
             read_only=True))
+        self.declare_parameter("join_running", True, ParameterDescriptor(
+            description="sim time: start where the running graph's consumers wait (a restarted node); false: "
+                        "start at step 0 (intarder graph's fresh start)", read_only=True))
         pacing = str(self.get_parameter("pacing").value)
         if pacing not in ("auto", "timer", "input"):
             raise ValueError(f"pacing = {pacing!r}: valid auto, timer, input")
@@ -818,9 +825,15 @@ class LoopNode(ModelNode):
     consumers: tuple = ()
 
     def _watch_consumers(self) -> None:
+        """Sim time: learn where to start from the consumers' newest outputs (a node joining a running
+        graph). With `join_running: false` (intarder graph's fresh start) the node starts at step 0 at
+        once: no other publisher on a consumer topic (a stray node, stamps from the future) can move it."""
         self._consumer_newest: dict[str, int] = {}
         self._consumer_subs = []
         self._t_started = time.monotonic()
+        if not self.get_parameter("join_running").value:
+            self._t_started = -math.inf  # no wait for the consumers' history
+            return
         for topic, _ in self.consumers:
             def cb(msg, topic=topic):
                 self._consumer_newest[topic] = max(stamp_ns(msg), self._consumer_newest.get(topic, -1))
@@ -835,14 +848,16 @@ class LoopNode(ModelNode):
         The consumers' newest outputs say which step of ours they wait for: on a
         fresh start that is step 1 (k = 0); after a restart mid-run it is the
         step after the last one the previous instance published. The model
-        state restarts fresh (see on_resume). Waits up to 0.5 s for the
+        state restarts fresh (see on_resume). Waits up to CONSUMER_WAIT_S for the
         consumers' history (transient local) to arrive.
         """
         if not all(self.inputs.newest_stamp.get(t, -1) >= 0 for t in self.required(1)):
             return False
-        if len(self._consumer_newest) < len(self.consumers) and time.monotonic() - self._t_started < 0.5:
+        if len(self._consumer_newest) < len(self.consumers) and time.monotonic() - self._t_started < CONSUMER_WAIT_S:
             return False
         ks = [f(self._consumer_newest[t]) for t, f in self.consumers if t in self._consumer_newest]
+        if not self.get_parameter("join_running").value:
+            ks = []
         self.k = max(0, min(ks, default=0))
         # what came before we knew our place: a message stamped beyond the lockstep window of where we
         # start cannot be a peer's (they wait for us); it goes, so the peer's own message is taken later

@@ -299,7 +299,10 @@ def start_processes(plan: Plan, g: GraphRun, extra_nodes) -> Proc:
     ckpt = plan.out_dir / "checkpoints" / "cooling_system.npz"
     ckpt.parent.mkdir(exist_ok=True)
     ckpt.unlink(missing_ok=True)  # a checkpoint is for restarts within this run only
-    per_node = {"cooling_system": {"checkpoint_file": str(ckpt)}}
+    # a fresh graph: every model node starts at step 0 (nothing to join; a stray publisher on a consumer
+    # topic must not move a node's start)
+    per_node = {n: {"join_running": False} for n in plan.models}
+    per_node["cooling_system"] = {**per_node.get("cooling_system", {}), "checkpoint_file": str(ckpt)}
     gw = plan.gateway
     loop_args = {n: ros_args(n, {**common, **per_node.get(n, {}), **plan.node_params.get(n, {})})
                  + (gw["remap"].get(n, []) if gw is not None else []) for n in plan.models}

@@ -183,7 +183,7 @@ def test_can_log_of_the_closed_loop(closed_loop):
     # the run is SHORT_S plus start-up: ERC1 every 100 ms, the I/O box's HILIO and ETC1 every 10 ms
     assert ids.get(erc1, 0) >= 10 * SHORT_S and ids.get(hilio_box, 0) >= 100 * SHORT_S
     assert ids.get(etc1, 0) >= 100 * SHORT_S
-    gw_log = (folder / "logs" / "can_gateway.log").read_text()
+    gw_log = (folder / "logs" / "container.log").read_text()  # composed: the gateway is in the container
     assert "role both" in gw_log
 
 

@@ -230,8 +230,8 @@ AHEAD = textwrap.dedent('''
     node = rclpy.create_node("ahead_vehicle")
     pub = node.create_publisher(JointState, "/vehicle/joint_states", LOOP_QOS)
     now = [None]
-    # the graph's time: the real vehicle's newest stamp (the lockstep's nodes are within a step of it)
-    node.create_subscription(JointState, "/vehicle/joint_states", lambda m: now.__setitem__(0, header_stamp_ns(m)),
+    # the graph's time: the real vehicle's newest 10 Hz state (not /vehicle/joint_states: that has our own too)
+    node.create_subscription(JointState, "/vehicle/state", lambda m: now.__setitem__(0, header_stamp_ns(m)),
                              10, raw=True)
     m = JointState()
     m.name = ["vehicle", "driveshaft", "engine"]
@@ -255,7 +255,7 @@ AHEAD = textwrap.dedent('''
 
 def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_long):
     dom = domain()
-    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.1", "60"], env=ros_env(dom),
+    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.2", "60"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
