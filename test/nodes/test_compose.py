@@ -238,3 +238,26 @@ def test_killed_container_is_named_and_sigint_leaves_nothing(tmp_path, capsys):
     assert p.returncode == 130, err
     assert stopped_s < 5.0, stopped_s
     assert node_pids(dom) == []
+
+
+def test_real_time_bag_of_a_composed_run_has_every_model_millisecond(tmp_path):
+    """The bag recorder (volatile subscriptions in real time) gets the 1 kHz topics of a composed
+    real-time run, catch-up steps included: one message per model millisecond."""
+    from intarder_ros.bags.reader import open_bag
+    from intarder_ros.bags.writer import header_stamp_ns
+
+    bag = tmp_path / "bag"
+    code = run_graph("bench_descent_60s", tmp_path / "out", sim_time=False, duration_s=10.0, bag=str(bag),
+                     quiet=True, domain_id=domain(), compose=True)
+    assert code in (0, 1), code  # a 10 s cut of a 60 s scenario's checks
+    skipped = summary(tmp_path / "out")["real_time"]["vehicle_dynamics"]["model_time_skipped_s"]
+    stamps = {"/vehicle/joint_states": set(), "/retarder/joint_states": set(), "/retarder/command": set()}
+    for m in open_bag(bag).messages(list(stamps)):
+        stamps[m.topic].add(header_stamp_ns(m.data))
+    for topic, ts in stamps.items():
+        ts = sorted(ts)
+        ts = [t for t in ts if ts[0] + 1_000_000_000 <= t <= ts[-1] - 500_000_000]  # as the listener test
+        span_ms = round((ts[-1] - ts[0]) / 1e6) + 1
+        distinct = len({round((t - ts[0]) / 1e6) for t in ts})
+        assert span_ms > 7_000, (topic, span_ms)
+        assert distinct / (span_ms - round(skipped * 1000.0)) >= 0.999, (topic, distinct, span_ms)

@@ -325,7 +325,7 @@ ENERGY = textwrap.dedent('''
     end = time.monotonic() + float(sys.argv[2])
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.01)
-        if now[0] is not None and now[0] >= 2 * 10**9:
+        if now[0] is not None and now[0] >= 2 * 10**9 and pub.get_subscription_count() > 0:
             t = now[0] + 100_000_000  # the next slot: before the retarder's own message, in a race
             m.header.stamp.sec, m.header.stamp.nanosec = t // 10**9, t % 10**9
             pub.publish(m)
@@ -336,21 +336,23 @@ ENERGY = textwrap.dedent('''
 
 
 @pytest.mark.parametrize("energy", [1e12, 5e9])
-def test_an_absurd_energy_is_refused(tmp_path, clean_step, energy):
+def test_an_absurd_energy_is_refused(tmp_path, clean_long, energy):
     """1e12 J is outside energy's physical range; 5e9 J inside it but more than a retarder delivers
     in the elapsed seconds: both refused, the coolant stays as in the clean run."""
     dom = domain()
-    inj = subprocess.Popen([sys.executable, "-c", ENERGY, str(energy), "25"], env=ros_env(dom),
+    inj = subprocess.Popen([sys.executable, "-c", ENERGY, str(energy), "60"], env=ros_env(dom),
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
-        code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=dom, compose=True)
+        code = run_graph("mountain_sine", tmp_path, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=dom,
+                         compose=True)
     finally:
         inj.kill()
         out = inj.communicate()[0]
-    assert code == 0, out
+    assert code in (0, 1), out
     s = summary(tmp_path)
-    assert s["max_retarder_outlet_temp_degC"] == clean_step["max_retarder_outlet_temp_degC"]
+    assert s["max_retarder_outlet_temp_degC"] == clean_long["max_retarder_outlet_temp_degC"]
+    assert s["energy_into_coolant_J"] == clean_long["energy_into_coolant_J"]
     assert s["out_of_range"] == {}
     assert "rejected input on /retarder/state" in (tmp_path / "logs" / "container.log").read_text()
 
