@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -232,7 +233,9 @@ def run_bench(out_path: Path, duration_s: float = 60.0, sim_duration_s: float = 
               say=print, modes: tuple = ("separate", "composed"), hog: bool = True) -> dict:
     """Separate and composed real time on the same scenario and span, then both with a CPU hog,
     then both in sim time; one JSON with the per-mode figures."""
-    work = Path(out_path).parent / "bench_graph_runs"
+    # the runs' folders (summaries, logs) go to a temporary folder, not beside the JSON (often in the repo)
+    work = Path(tempfile.mkdtemp(prefix="intarder_bench_graph_"))
+    say(f"[bench graph] runs in {work}", flush=True)
     runs = []
     plan = [("real", m, False) for m in modes] + ([("real", m, True) for m in modes] if hog else []) \
         + [("sim", m, False) for m in modes]
