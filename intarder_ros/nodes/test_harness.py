@@ -180,7 +180,15 @@ class TestHarness(ModelNode):
         self._advance_sim()
 
     def _recorder_behind(self, n: int) -> bool:
-        return self.wait_for_recorder and n > 0 and self.recorded_until_ns < n * SLOW_NS - RECORDER_LEAD_NS
+        if not self.wait_for_recorder:
+            return False
+        if n == 0:  # /clock is volatile: the recorder must hear it before the first slot (or the bag misses it)
+            try:
+                subs = self.get_subscriptions_info_by_topic("/clock")
+            except Exception:  # a context shutting down
+                return True
+            return not any(i.node_name == "bag_recorder" for i in subs)
+        return self.recorded_until_ns < n * SLOW_NS - RECORDER_LEAD_NS
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
