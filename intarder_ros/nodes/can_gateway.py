@@ -353,7 +353,7 @@ class CanGateway(ModelNode):
         pct = self.plant.engine_brake_request()  # None without a fresh TSC1 to 0x0F: no request
         value = 0.0 if pct is None else min(pct, 100.0) / 100.0
         self.pub_eb_request.publish(make_named_vector(topics.ENGINE_BRAKE_REQUEST, [value],
-                                                      self.get_clock().now().nanoseconds))
+                                                      self.ros_now_ns()))
 
     def _vehicle_state(self, fast_speeds: bool):
         speeds = ("speed_mps", "driveshaft_rad_s", "engine_rad_s")
@@ -375,7 +375,7 @@ class CanGateway(ModelNode):
 
     def _publish_command(self) -> None:
         c = self.plant.command()
-        self.pub_cmd.publish(self.cmd.encode(self.get_clock().now().nanoseconds, effort=(c.ip_A, c.ib)))
+        self.pub_cmd.publish(self.cmd.encode(self.ros_now_ns(), effort=(c.ip_A, c.ib)))
         self.count_step()
         if c.valid != self._valid:
             if self._valid is not None:
@@ -408,7 +408,7 @@ class CanGateway(ModelNode):
             "mode": mode_of(c.torque_mode, intended) if c.valid else 0.0,
         }
         self.pub_ctrl.publish(make_named_vector(topics.CONTROLLER_STATE, [y[n] for n in topics.CONTROLLER_STATE],
-                                                self.get_clock().now().nanoseconds))
+                                                self.ros_now_ns()))
 
     # --- ecu role: controller topics -> bus, bus -> ecu/ topics ------------------------
     def _setup_ecu(self, rate_hz: float) -> None:
@@ -444,7 +444,7 @@ class CanGateway(ModelNode):
         if i.speed_mps is None or i.driveshaft_rad_s is None:
             return  # stale: the controller holds its last input; /diagnostics says why
         msg = self.vjs
-        set_stamp(msg, self.get_clock().now().nanoseconds)
+        set_stamp(msg, self.ros_now_ns())
         msg.velocity = [float(i.speed_mps), float(i.driveshaft_rad_s), float(i.engine_rad_s or 0.0)]
         self.pub_vjs.publish(msg)
 
@@ -457,7 +457,7 @@ class CanGateway(ModelNode):
         values[C["ntc_ohm"]] = float(i.ntc_ohm)
         if i.coolant_degC is not None:
             values[C["engine_outlet_degC"]] = float(i.coolant_degC)
-        self.pub_cool.publish(make_named_vector(topics.COOLING_STATE, values, self.get_clock().now().nanoseconds))
+        self.pub_cool.publish(make_named_vector(topics.COOLING_STATE, values, self.ros_now_ns()))
 
     # --- raw frames (allow_raw only) ------------------------------------------------
     def _on_raw(self, msg: UInt8MultiArray) -> None:

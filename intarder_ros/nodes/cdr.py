@@ -12,7 +12,7 @@ change:
 - `decode` reads a message received with `raw=True`: when its content bytes
   other than stamp and values equal the template's (same names, order, array
   lengths, empty frame_id; padding is not compared, the serializer leaves it
-  uninitialised) the values are read in place; any other layout (another tool's
+  uninitialised) the values are read straight from the bytes; any other layout (another tool's
   publisher, a reordered joint list) is deserialized the ordinary way, so
   the input checks see the same message either way.
 
@@ -22,7 +22,9 @@ rules put them), so a changed serializer fails loudly, not silently.
 """
 from __future__ import annotations
 
+import functools
 import struct
+from collections import deque
 
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
@@ -31,8 +33,6 @@ from sensor_msgs.msg import JointState
 FIELDS = ("position", "velocity", "effort")
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time: int32 sec, uint32 nanosec
 _STAMP_AT = 4  # after the 4-byte CDR encapsulation header
-_EMPTY = np.empty(0)
-_EMPTY.flags.writeable = False  # shared by every view: an array a field does not carry
 
 
 class _Stamp:
@@ -86,8 +86,10 @@ class JointStateLayout:
         self._buf[:4] = template[:4]  # encapsulation header (its options bytes are not compared)
         for a, b, ref in self._static:
             self._buf[a:b] = ref
-        self._views = {f: np.frombuffer(self._buf, "<f8", n, off) for f, off in self.offsets.items()}
+        self._pack = {f: (struct.Struct(f"<{n}d"), off) for f, off in self.offsets.items()}
         self._n = n
+        # the last messages encoded here: handed over in-process, they are known to be our layout
+        self._recent: deque = deque(maxlen=8)
 
     def _walk(self, n: int):
         """(static byte spans, value offsets per field) of our JointState, by the XCDR1 rules."""
@@ -121,14 +123,29 @@ class JointStateLayout:
     def encode(self, t_ns: int, **values) -> bytes:
         """The message's bytes for stamp t_ns and values per field (each len(names) floats)."""
         _STAMP.pack_into(self._buf, _STAMP_AT, int(t_ns // 1_000_000_000), int(t_ns % 1_000_000_000))
-        for f, view in self._views.items():
-            view[:] = values[f]
-        return bytes(self._buf)
+        buf = self._buf
+        for f, (st, off) in self._pack.items():
+            st.pack_into(buf, off, *values[f])
+        out = bytes(buf)
+        self._recent.append(out)
+        return out
 
     # --- receiving -------------------------------------------------------
     def matches(self, raw: bytes) -> bool:
-        """Whether raw is our layout: same names, array lengths, empty frame_id (padding ignored)."""
+        """Whether raw is our layout: same names, array lengths, empty frame_id (padding ignored).
+        One of the bytes objects encode() just returned (in-process delivery) is, without a look."""
+        for r in self._recent:
+            if raw is r:
+                return True
         return len(raw) >= self.size and all(raw[a:b] == ref for a, b, ref in self._static)
+
+    def stamp(self, raw: bytes) -> int | None:
+        """The header stamp [ns] read straight from little-endian CDR bytes (before any decoding), or
+        None where the bytes are not little-endian CDR of that length (decode then says what they are)."""
+        if len(raw) < _STAMP_AT + 8 or raw[:2] != b"\x00\x01":
+            return None
+        sec, nsec = _STAMP.unpack_from(raw, _STAMP_AT)
+        return sec * 1_000_000_000 + nsec
 
     def decode(self, raw: bytes):
         """A JointStateView for our layout, else the deserialized JointState (ValueError if it is not one)."""
@@ -142,14 +159,17 @@ class JointStateLayout:
         stamp.sec, stamp.nanosec = _STAMP.unpack_from(raw, _STAMP_AT)
         head.stamp, head.frame_id = stamp, ""
         view.header, view.name = head, self.names
-        for f in FIELDS:
-            off = self.offsets.get(f)
-            setattr(view, f, _EMPTY if off is None else np.frombuffer(raw, "<f8", self._n, off))
+        pack = self._pack
+        for f in FIELDS:  # tuples of floats: cheaper to make and to index than arrays for 2-3 values
+            p = pack.get(f)
+            setattr(view, f, () if p is None else p[0].unpack_from(raw, p[1]))
         return view
 
 
+@functools.cache
 def layout(topic: str) -> JointStateLayout:
-    """The layout of one of the 1 kHz loop topics, shared by its publisher and its subscribers."""
+    """The layout of one of the 1 kHz loop topics, shared by its publisher and its subscribers (one
+    instance a process: in a container, a subscriber knows the bytes its publisher just encoded)."""
     from .. import topics
 
     names, fields = {

@@ -8,19 +8,21 @@ validated by itself), logger, /diagnostics status and topics are those it has
 when started alone (`ros2 run intarder_ros retarder_plant`), and the nodes
 talk only over their ROS topics, so `ros2 topic echo`, a bag recorder or a
 real ECU's gateway sees the same graph. What changes is the cost: one process,
-one executor thread and one DDS participant instead of one each, so a 1 kHz
-message between two composed nodes is a call within the process (Fast DDS
-intra-process delivery) rather than a wake-up of another process.
+one executor thread and one DDS participant instead of one each, and a message
+between two composed nodes is handed over in the process without DDS
+(intra.py: in-process delivery, the container's choice; it goes out on DDS as
+well when something outside the process subscribes).
 
 Arguments:
 - `--nodes NAME ...`: which nodes (any of NODES), built in that order;
 - `--node-args NAME 'ARGS'` (repeatable): ROS arguments for that node only,
   e.g. `--node-args retarder_plant '--params-file f.yaml -p rate_hz:=1000.0 -r a:=b'`;
   they take precedence over the process-wide `--ros-args` (which every node sees);
+- `--dds-only`: no in-process delivery (every message through DDS, as before it existed);
 - `--rt-priority N`, `--cpus LIST`, `--lock-memory`: the real-time process
   settings of intarder_ros.nodes.realtime (granted or refused quietly, reported
   on /diagnostics).
-Exit code: that of base.run_nodes (0, the harness's 1, 2 for a node that
+Exit code: that of runner.run_nodes (0, the harness's 1, 2 for a node that
 cannot start, naming it).
 """
 from __future__ import annotations
@@ -31,7 +33,8 @@ import importlib
 import shlex
 import sys
 
-from .base import run_nodes
+from . import intra
+from .runner import run_nodes
 
 #: node name -> class in intarder_ros.nodes.<name>
 NODES = {
@@ -54,6 +57,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--nodes", nargs="+", required=True, metavar="NODE", help=f"nodes to compose: {', '.join(NODES)}")
     p.add_argument("--node-args", nargs=2, action="append", default=[], metavar=("NODE", "ARGS"),
                    help="ROS arguments for one node only (quoted), e.g. '--params-file f.yaml -p k:=v'")
+    p.add_argument("--dds-only", action="store_true",
+                   help="no in-process delivery: the composed nodes' messages go through DDS")
     p.add_argument("--rt-priority", type=int, metavar="N", help="SCHED_FIFO priority 1..99 (if permitted)")
     p.add_argument("--cpus", metavar="LIST", help="CPU affinity, e.g. 1 or 0,1")
     p.add_argument("--lock-memory", action="store_true", help="mlockall (if permitted)")
@@ -76,7 +81,7 @@ def factories(nodes: list[str], node_args: list) -> list:
     for name in nodes:
         kwargs = {"cli_args": ["--ros-args", *own[name]]} if own.get(name) else {}
         f = functools.partial(node_class(name), **kwargs)
-        f.node_name = name  # what base.run_nodes names in a start-up error
+        f.node_name = name  # what runner.run_nodes names in a start-up error
         out.append(f)
     return out
 
@@ -94,6 +99,10 @@ def main(args=None) -> int:
     settings = {"rt_priority": opts.rt_priority, "cpus": opts.cpus, "lock_memory": opts.lock_memory}
     if not any(settings.values()):
         settings = None  # from the environment (intarder graph --rt-priority)
+    if opts.dds_only:
+        intra.turned_off("--dds-only")
+    else:
+        intra.enable()  # before rclpy.init: the participant is made to ignore its own endpoints
     return run_nodes(fs, args=argv, settings=settings)
 
 

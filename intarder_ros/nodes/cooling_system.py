@@ -90,6 +90,37 @@ def parse_vehicle(msg: JointState) -> np.ndarray:
     return out
 
 
+CKPT_MAGIC = b"intarder cooling checkpoint 1\n"
+
+
+def write_checkpoint(path: str, now: tuple, prev: tuple) -> None:
+    """The states after step k and after the step before, atomically (write, then rename): raw
+    float64 after a magic line (np.savez took about 0.5 ms a save, ten saves a sim-time second)."""
+    head = [now[0], prev[0], now[3], prev[3], now[1].size, now[2].size]
+    arr = np.concatenate([np.array(head, dtype=float), now[1], now[2], prev[1], prev[2]])
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as f:
+        f.write(CKPT_MAGIC + arr.tobytes())
+    os.replace(tmp, path)
+
+
+def read_checkpoint(path: str, x_shape: tuple, y_shape: tuple) -> dict:
+    """{step: (x, y, e_prev)} from a checkpoint file; {} if it does not fit these state sizes."""
+    data = open(path, "rb").read()
+    if not data.startswith(CKPT_MAGIC):
+        raise ValueError("not a cooling checkpoint")
+    a = np.frombuffer(data, dtype=float, offset=len(CKPT_MAGIC))
+    if a.size < 6 or (int(a[4]),) != x_shape or (int(a[5]),) != y_shape or a.size != 6 + 2 * (a[4] + a[5]):
+        return {}
+    nx, ny = int(a[4]), int(a[5])
+    out = {}
+    for i, off in ((0, 6), (1, 6 + nx + ny)):
+        x, y = a[off:off + nx].copy(), a[off + nx:off + nx + ny].copy()
+        if np.all(np.isfinite(x)):
+            out[int(a[i])] = (x, y, float(a[2 + i]))
+    return out
+
+
 class CoolingSystem(LoopNode):
     model_sections = (("cooling", "model"),)
     restart_only = ("max_delay_s", "substeps")
@@ -126,14 +157,9 @@ class CoolingSystem(LoopNode):
         if not path or not os.path.exists(path):
             return
         try:
-            with np.load(path) as d:
-                for tag in ("", "prev_"):
-                    x = d[tag + "x"]
-                    if x.shape == self.x.shape and np.all(np.isfinite(x)):
-                        self._ckpt[int(d[tag + "k"])] = (x, d[tag + "y"], float(d[tag + "e_prev"]))
-        except (OSError, KeyError, ValueError) as exc:
+            self._ckpt = read_checkpoint(path, self.x.shape, self.y.shape)
+        except (OSError, ValueError) as exc:
             self.get_logger().error(f"checkpoint {path} unreadable ({exc}); starting fresh")
-            self._ckpt = {}
             return
         if not self._ckpt:
             self.get_logger().error(f"checkpoint {path} does not fit this parameter set; starting fresh")
@@ -146,13 +172,10 @@ class CoolingSystem(LoopNode):
         path = self.get_parameter("checkpoint_file").value
         if not path:
             return
-        tmp = path + ".tmp.npz"
         now = (k, self.x.copy(), self.y.copy(), self.e_prev if self.e_prev is not None else 0.0)
         prev = self._last_saved or now
         try:
-            np.savez(tmp, k=now[0], x=now[1], y=now[2], e_prev=now[3],
-                     prev_k=prev[0], prev_x=prev[1], prev_y=prev[2], prev_e_prev=prev[3])
-            os.replace(tmp, path)
+            write_checkpoint(path, now, prev)
         except OSError as exc:
             self.health.level, self.health.message = WARN, f"checkpoint not written: {exc}"
         self._last_saved = now
@@ -178,7 +201,7 @@ class CoolingSystem(LoopNode):
     def tick(self):
         # real time: mean power from the energy difference over the actual interval
         e = self.inputs.latest.get("/retarder/state")
-        now = self.get_clock().now().nanoseconds
+        now = self.ros_now_ns()
         if e is not None and self.e_prev is not None and self.t_prev_ns is not None:
             self._p_real = (e - self.e_prev) / max((now - self.t_prev_ns) * 1e-9, 1e-3)
         else:

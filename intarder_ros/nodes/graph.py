@@ -296,7 +296,7 @@ def start_processes(plan: Plan, g: GraphRun, extra_nodes) -> Proc:
     for name, cmd in extra_nodes:
         g.start(name, cmd)
     common = {"use_sim_time": plan.sim_time, "scenario": plan.scenario_file}
-    ckpt = plan.out_dir / "checkpoints" / "cooling_system.npz"
+    ckpt = plan.out_dir / "checkpoints" / "cooling_system.ckpt"
     ckpt.parent.mkdir(exist_ok=True)
     ckpt.unlink(missing_ok=True)  # a checkpoint is for restarts within this run only
     # a fresh graph: every model node starts at step 0 (nothing to join; a stray publisher on a consumer

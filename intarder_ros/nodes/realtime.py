@@ -20,6 +20,8 @@ from __future__ import annotations
 import ctypes
 import gc
 import os
+import re
+from pathlib import Path
 
 ENV_PRIORITY = "INTARDER_RT_PRIORITY"
 ENV_CPUS = "INTARDER_CPUS"
@@ -69,23 +71,48 @@ def env_for(rt_priority: int | None = None, cpus: str | None = None, lock_memory
     return out
 
 
+def thread_ids() -> list[int]:
+    """Every thread of this process (Linux /proc/self/task; elsewhere the calling one)."""
+    try:
+        return sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError:
+        return [0]
+
+
+def thread_kind(tid: int) -> str:
+    """A thread's kind for the report: 'main', or its name without numbers (dds.udp, dds.ev, python)."""
+    if tid in (0, os.getpid()):
+        return "main"
+    try:
+        name = Path(f"/proc/self/task/{tid}/comm").read_text().strip()
+    except OSError:
+        return "?"
+    return re.sub(r"(\.\d+)+$", "", name) or name
+
+
 def apply(rt_priority: int | None = None, cpus: str | None = None, lock_memory: bool = False) -> dict:
-    """Ask the OS for what was requested; returns (and remembers) what was granted, never raises for a refusal."""
+    """Ask the OS for what was requested, for every thread of the process (the DDS threads that
+    rclpy.init started, the executor's): a thread started later inherits it from its creator. Returns
+    (and remembers) what was granted, per kind of thread; never raises for a refusal."""
+    if rt_priority and not 1 <= int(rt_priority) <= 99:
+        raise ValueError(f"rt_priority = {rt_priority}: valid 1 .. 99 (SCHED_FIFO)")
+    want = parse_cpus(cpus) if cpus else None
+    refused: dict[str, str] = {}
+    for tid in thread_ids():
+        if rt_priority:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
+            except (OSError, AttributeError) as exc:
+                refused.setdefault("rt scheduling", f"refused ({exc.__class__.__name__}: {exc}); SCHED_OTHER")
+        if want:
+            try:
+                os.sched_setaffinity(tid, want)
+            except (OSError, AttributeError) as exc:
+                refused.setdefault("rt cpus", f"refused ({exc}); all")
     if rt_priority:
-        if not 1 <= int(rt_priority) <= 99:
-            raise ValueError(f"rt_priority = {rt_priority}: valid 1 .. 99 (SCHED_FIFO)")
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
-            _granted["rt scheduling"] = f"SCHED_FIFO {int(rt_priority)}"
-        except (OSError, AttributeError) as exc:
-            _granted["rt scheduling"] = f"refused ({exc.__class__.__name__}: {exc}); SCHED_OTHER"
-    if cpus:
-        want = parse_cpus(cpus)
-        try:
-            os.sched_setaffinity(0, want)
-            _granted["rt cpus"] = ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
-        except (OSError, AttributeError) as exc:
-            _granted["rt cpus"] = f"refused ({exc}); all"
+        _granted["rt scheduling"] = refused.get("rt scheduling", f"SCHED_FIFO {int(rt_priority)}")
+    if want:
+        _granted["rt cpus"] = refused.get("rt cpus") or ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
     if lock_memory:
         try:
             libc = ctypes.CDLL(None, use_errno=True)
@@ -94,7 +121,30 @@ def apply(rt_priority: int | None = None, cpus: str | None = None, lock_memory: 
             _granted["rt memory"] = "locked (mlockall)"
         except (OSError, AttributeError) as exc:
             _granted["rt memory"] = f"not locked ({exc})"
+    if rt_priority or want:
+        _granted["rt threads"] = threads_report()
     return dict(_granted)
+
+
+def threads_report() -> str:
+    """What each kind of thread has: 'main: SCHED_FIFO 50, cpus 1; dds.udp x3: SCHED_FIFO 50, cpus 1; ...'."""
+    kinds: dict[str, dict[str, int]] = {}
+    for tid in thread_ids():
+        try:
+            policy = os.sched_getscheduler(tid)
+            prio = os.sched_getparam(tid).sched_priority
+            cpus = ",".join(str(c) for c in sorted(os.sched_getaffinity(tid)))
+        except OSError:  # the thread ended meanwhile
+            continue
+        what = (f"SCHED_FIFO {prio}" if policy == os.SCHED_FIFO else
+                f"policy {policy}" if policy != os.SCHED_OTHER else "SCHED_OTHER") + f", cpus {cpus}"
+        d = kinds.setdefault(thread_kind(tid), {})
+        d[what] = d.get(what, 0) + 1
+    parts = []
+    for kind, whats in sorted(kinds.items(), key=lambda kv: (kv[0] != "main", kv[0])):
+        for what, n in whats.items():
+            parts.append(f"{kind}{f' x{n}' if n > 1 else ''}: {what}")
+    return "; ".join(parts)
 
 
 def freeze_heap() -> None:

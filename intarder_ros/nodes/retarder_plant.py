@@ -43,6 +43,7 @@ class RetarderPlant(LoopNode):
     restart_only = ("switching_dead_time_s", "booster_dead_time_s")
     trigger = "/vehicle/joint_states"  # real time: each vehicle step steps this node (one pacing clock)
     consumers = (("/vehicle/joint_states", fast_resume),)
+    latency_input = "/retarder/command"  # real time: command -> torque, measured here (LATENCY_KEY)
 
     def __init__(self, **node_kwargs):
         super().__init__("retarder_plant", **node_kwargs)

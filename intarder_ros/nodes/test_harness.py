@@ -286,7 +286,7 @@ class TestHarness(ModelNode):
             if time.monotonic() - self.t_created < self.start_delay or unmatched:
                 return
             if missing:
-                self._publish_slot(0, self.get_clock().now().nanoseconds, 0.0)
+                self._publish_slot(0, self.ros_now_ns(), 0.0)
                 return
             self.health.level, self.health.message = OK, "running"
             self.t_start = time.monotonic()
@@ -296,7 +296,7 @@ class TestHarness(ModelNode):
         vs = self.latest.get("/vehicle/state")
         dist = float(vs[topics.VEHICLE_STATE.index("distance_m")]) if vs is not None else 0.0
         if n < self.n_slots:
-            self._publish_slot(n, self.get_clock().now().nanoseconds, dist)
+            self._publish_slot(n, self.ros_now_ns(), dist)
         self._record(n, dict(self.latest))
         self.n_real += 1
         self.last_progress = time.monotonic()

@@ -83,8 +83,10 @@ class VehicleDynamics(LoopNode):
         self.eb_request = 0.0  # this step's request, used by the next step (as the in-process engine)
         self.mapping = blending.mapping_code(self.scenario.lever_mapping if self.scenario else "daf")
         self.pub_eb = self.loop_publisher(JointState, "/engine_brake/state")
-        # not in required(): a bench input (TSC1 through can_gateway), the newest value counts
-        self.inputs.add("/engine_brake/request", JointState, parse_engine_brake_request)
+        # not in required(): a bench input (TSC1 through can_gateway, real time only), the newest value
+        # counts; in sim time it is not taken at all: a value by arrival would depend on the wall clock
+        if not self.sim_time:
+            self.inputs.add("/engine_brake/request", JointState, parse_engine_brake_request)
         # the envelope (as the summary's `overspeed`): engine maximum speed, the scenario's speed limit
         self.w_eng_max = self.params["vehicle"].engine_max_rpm / RPM
         self.v_max = (self.scenario.max_speed_kmh if self.scenario else 100.0) / KMH_PER_MPS

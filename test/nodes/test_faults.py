@@ -137,27 +137,94 @@ FLOOD = textwrap.dedent('''
 ''')
 
 
-def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical(tmp_path, clean_long):
+class _BusyCores:
+    """One busy process per core for the duration of a test (a loaded CI machine, made on purpose)."""
+
+    def __enter__(self):
+        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 2)]
+        return self
+
+    def __exit__(self, *exc):
+        for p in self.procs:
+            p.kill()
+            p.wait(timeout=5)
+
+
+def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
+    """A sim-time run of LONG_S with a 10 kHz NaN flood on /retarder/command while it steps; (exit, sent)."""
     dom = domain()
-    flood = subprocess.Popen([sys.executable, "-c", FLOOD, "/retarder/command", "2.0", "10000"], env=ros_env(dom),
+    flood = subprocess.Popen([sys.executable, "-c", FLOOD, "/retarder/command", "3.0", "10000"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert flood.stdout.readline().strip() == "ready"
-        code = run_graph("mountain_sine", tmp_path, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=dom,
-                         compose=True)
+        code = run_graph("mountain_sine", folder, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=dom,
+                         compose=compose)
         flood.wait(timeout=30)
         sent = int(flood.stdout.read().split("sent ")[-1])
     finally:
         if flood.poll() is None:
             flood.kill()
-    assert code in (0, 1)
-    assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
-    s = summary(tmp_path)
-    assert physics(s) == physics(clean_long)
-    assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
-    rejected = [ln for ln in (tmp_path / "logs" / "container.log").read_text().splitlines()
-                if "rejected input on /retarder/command" in ln]
-    assert rejected  # the flood reached the retarder and was refused
+    return code, sent
+
+
+@pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
+def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path, clean_long, compose):
+    """Three flooded runs in a row with every core busy: each equals the clean run to the last digit
+    (no sim-time decision about a value reads the wall clock: doc/faults.md)."""
+    log = "container.log" if compose else "retarder_plant.log"
+    with _BusyCores():
+        for i in range(3):
+            folder = tmp_path / f"run{i}"
+            code, sent = _flooded_run(folder, compose)
+            assert code in (0, 1)
+            assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
+            s = summary(folder)
+            assert physics(s) == physics(clean_long), i
+            assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
+            assert "rejected input on /retarder/command" in (folder / "logs" / log).read_text()
+
+
+# an outside controller (the package's own, as an outside ECU emulator would be) whose command is
+# NaN for the steps given: a peer that really sends garbage for some stamps
+GARBAGE_CONTROLLER = textwrap.dedent('''
+    import math, sys
+    from intarder_ros.nodes.bremsomatic_controller import BremsomaticController
+    from intarder_ros.nodes.runner import run
+    BAD = {int(k) for k in sys.argv[1].split(",")}
+
+    class GarbageController(BremsomaticController):
+        def publish(self, k, t_ns):
+            if k in BAD:
+                self.pub_cmd.publish(self.cmd.encode(t_ns, effort=(math.nan, 0.0)))
+                return
+            super().publish(k, t_ns)
+
+    sys.exit(run(GarbageController))
+''')
+GARBAGE_STEPS = (2_501, 5_003, 8_007, 11_001)  # inside the 12 s run, none at a 10 Hz slot
+
+
+def _garbage_peer_run(folder: Path) -> tuple[int, list[str]]:
+    sc = STEP
+    cmd = [sys.executable, "-c", GARBAGE_CONTROLLER, ",".join(map(str, GARBAGE_STEPS)), "--ros-args",
+           *graph.ros_args("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})]
+    code = run_graph(sc, folder, sim_time=True, quiet=True, domain_id=domain(), compose=True,
+                     without=("bremsomatic_controller",), extra_nodes=[("garbage_controller", cmd)])
+    held = [ln.split("stamp ")[1].split(" s")[0] for ln in (folder / "logs" / "container.log").read_text().splitlines()
+            if "was rejected and its writer has moved on" in ln]
+    return code, held
+
+
+def test_a_peer_that_sends_garbage_for_some_stamps_does_not_stall_the_run(tmp_path, clean_step):
+    """The retarder holds the command of the step before each garbage stamp, on the evidence that the
+    controller has moved on; the same stamps, the same values, every time."""
+    runs = [_garbage_peer_run(tmp_path / f"run{i}") for i in range(2)]
+    for code, held in runs:
+        assert code == 0
+        assert held == [f"{k * 1e-3:.3f}" for k in GARBAGE_STEPS]  # each garbage stamp held once, logged
+    a, b = (physics(summary(tmp_path / f"run{i}")) for i in range(2))
+    assert a == b
+    assert a["max_torque_ds_Nm"] == pytest.approx(clean_step["max_torque_ds_Nm"], rel=0.02)
 
 
 # --- 3 and 4. a stall is 4 and names the node; real time notices a hung node -------------------

@@ -90,7 +90,7 @@ def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
     """Kill cooling_system mid-run in sim time, start a new one: it resumes from its checkpoint."""
     dom = domain()
     sc_file = str(scenario.scenario_path("mountain_sine"))
-    ckpt = tmp_path / "cooling.npz"
+    ckpt = tmp_path / "cooling.ckpt"
     common = {"use_sim_time": True, "scenario": sc_file}
     logs = tmp_path / "logs"
     logs.mkdir()

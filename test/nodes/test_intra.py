@@ -1,0 +1,274 @@
+"""In-process delivery between composed nodes (intarder_ros.nodes.intra).
+
+- each local subscription gets every message once, in publish order, as the form it asked for
+  (CDR bytes or the object); nothing comes twice through DDS (the participant ignores its own
+  endpoints); a QoS DDS would refuse is refused; a late transient-local subscription gets the history;
+- a subscriber in another process gets every message published after it matched;
+- bad values handed over in-process are rejected and counted exactly as through DDS;
+- the spin loop stops within 1 s of SIGINT, SIGTERM and stop_requested, idle or busy.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from intarder_ros.nodes.graph import container_command, node_command, ros_env
+
+from .rosutil import domain
+
+UNIT = textwrap.dedent('''
+    import json, sys, time
+    from intarder_ros.nodes import intra, cdr
+    if sys.argv[1] == "intra":
+        intra.enable()
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from intarder_ros.nodes.model_node import ModelNode
+    from intarder_ros.nodes.qos import LOOP_QOS, loop_qos
+    from intarder_ros.nodes.runner import make_executor
+    rclpy.init()
+    a, b = ModelNode("pub_node"), ModelNode("sub_node")
+    lay = cdr.layout("/retarder/command")
+    pub = a.create_publisher(JointState, "/retarder/command", loop_qos(False))  # reliable, volatile
+    got = {"raw": [], "obj": [], "transient_local": []}
+    b.create_subscription(JointState, "/retarder/command", lambda m: got["raw"].append(lay.stamp(m)),
+                          loop_qos(False, 10), raw=True)
+    b.create_subscription(JointState, "/retarder/command",
+                          lambda m: got["obj"].append(m.header.stamp.nanosec // 1000), loop_qos(False, 10))
+    tl = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+    b.create_subscription(JointState, "/retarder/command", lambda m: got["transient_local"].append(1), tl, raw=True)
+    hist = a.create_publisher(JointState, "/history", LOOP_QOS)  # transient local, depth 200
+    ex = make_executor()
+    ex.add_node(a)
+    ex.add_node(b)
+    mgr = intra.manager()
+    if mgr is not None:
+        mgr.start()
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and pub.get_subscription_count() < 2:  # DDS: wait for the local matches
+        ex.spin_once(timeout_sec=0.05)
+    for i in range(1, 101):
+        pub.publish(lay.encode(i * 1000, effort=(0.5, 0.0)))
+        hist.publish(lay.encode(i * 1000, effort=(0.5, 0.0)))
+        end = time.monotonic() + 1.0  # DDS: let it arrive (a burst would overflow the readers' depth of 10)
+        while (len(got["raw"]) < i or len(got["obj"]) < i) and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+    late = []
+    b.create_subscription(JointState, "/history", lambda m: late.append(lay.stamp(m)), LOOP_QOS, raw=True)
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    got["late_history"] = late
+    got["figures"] = mgr.figures() if mgr is not None else {}
+    print(json.dumps(got), flush=True)
+''')
+
+
+@pytest.fixture(scope="module")
+def unit_runs():
+    out = {}
+    for mode in ("intra", "dds"):
+        r = subprocess.run([sys.executable, "-c", UNIT, mode], env=ros_env(domain()), capture_output=True, text=True,
+                           timeout=60)
+        assert r.returncode == 0, r.stderr[-2000:]
+        out[mode] = json.loads(r.stdout.strip().splitlines()[-1])
+    return out
+
+
+def test_each_local_subscription_gets_every_message_once_in_order(unit_runs):
+    got = unit_runs["intra"]
+    stamps = [i * 1000 for i in range(1, 101)]
+    assert got["raw"] == stamps  # once each (no second copy through DDS), in publish order
+    assert got["obj"] == [s // 1000 for s in stamps]  # the object form, deserialized from the same bytes
+    assert got["transient_local"] == []  # what DDS would not match: a transient-local reader of a volatile writer
+    assert "in-process /retarder/command" in got["figures"]  # and the refusal is said on /diagnostics
+    assert got["late_history"] == stamps  # a late transient-local subscription gets the kept history
+
+
+def test_in_process_delivery_gives_what_dds_gives(unit_runs):
+    a, b = unit_runs["intra"], unit_runs["dds"]
+    for key in ("raw", "obj", "transient_local", "late_history"):
+        assert a[key] == b[key], key
+
+
+OUTSIDE = textwrap.dedent('''
+    import json, sys, time
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from rclpy.qos import QoSProfile
+    rclpy.init()
+    n = rclpy.create_node("outside_listener")
+    got = []
+    n.create_subscription(JointState, "/retarder/command", lambda m: got.append(m.header.stamp.nanosec), QoSProfile(depth=500))
+    print("listening", flush=True)
+    end = time.monotonic() + float(sys.argv[1])
+    while time.monotonic() < end:
+        rclpy.spin_once(n, timeout_sec=0.05)
+    print(json.dumps(got), flush=True)
+''')
+
+PUBLISHER = textwrap.dedent('''
+    import sys, time
+    from intarder_ros.nodes import intra, cdr
+    intra.enable()
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from intarder_ros.nodes.model_node import ModelNode
+    from intarder_ros.nodes.qos import loop_qos
+    from intarder_ros.nodes.runner import make_executor
+    rclpy.init()
+    a = ModelNode("pub_node")
+    lay = cdr.layout("/retarder/command")
+    pub = a.create_publisher(JointState, "/retarder/command", loop_qos(False))
+    ex = make_executor()
+    ex.add_node(a)
+    intra.manager().start()
+    end = time.monotonic() + 20.0
+    while time.monotonic() < end and pub.outside == 0:  # counted every 50 ms by the manager's timer
+        ex.spin_once(timeout_sec=0.01)
+    print("matched", pub.outside, flush=True)
+    for i in range(1, 301):
+        pub.publish(lay.encode(i, effort=(0.5, 0.0)))
+        ex.spin_once(timeout_sec=0.001)
+    time.sleep(1.0)
+''')
+
+
+def test_a_subscriber_outside_the_process_gets_what_is_published_after_it_matched():
+    env = ros_env(domain())
+    listener = subprocess.Popen([sys.executable, "-c", OUTSIDE, "15"], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert listener.stdout.readline().strip() == "listening"
+        r = subprocess.run([sys.executable, "-c", PUBLISHER], env=env, capture_output=True, text=True, timeout=60)
+        assert "matched 1" in r.stdout, r.stdout + r.stderr[-2000:]
+        got = json.loads(listener.communicate(timeout=30)[0].strip().splitlines()[-1])
+    finally:
+        if listener.poll() is None:
+            listener.kill()
+    assert got == list(range(1, 301))
+
+
+BAD = textwrap.dedent('''
+    import json, math, sys, time
+    from intarder_ros.nodes import intra, cdr
+    if sys.argv[1] == "intra":
+        intra.enable()
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from intarder_ros.nodes.model_node import ModelNode
+    from intarder_ros.nodes.retarder_plant import RetarderPlant
+    from intarder_ros.nodes.runner import make_executor
+    rclpy.init(args=["x", "--ros-args", "-p", "use_sim_time:=true", "-p", "join_running:=false"])
+    rp = RetarderPlant()
+    inj = ModelNode("injector")
+    pub = inj.loop_publisher(JointState, "/retarder/command")
+    vpub = inj.loop_publisher(JointState, "/vehicle/joint_states")
+    ex = make_executor()
+    ex.add_node(rp)
+    ex.add_node(inj)
+    if intra.manager() is not None:
+        intra.manager().start()
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and pub.get_subscription_count() < 1:
+        ex.spin_once(timeout_sec=0.05)
+    lay = cdr.layout("/retarder/command")
+    # step 0 of its inputs: the retarder knows where it starts (k = 0), so the lockstep window applies
+    vpub.publish(cdr.layout("/vehicle/joint_states").encode(0, position=(0, 0, 0), velocity=(10.0, 50.0, 100.0),
+                                                            effort=(0, 0, 0)))
+    pub.publish(lay.encode(0, effort=(0.0, 0.0)))
+    wrong = JointState()
+    wrong.name, wrong.effort = ["proportional_valve"], [0.5]
+    wrong.header.stamp.nanosec = 4_000_000
+    msgs = [lay.encode(1_000_000, effort=(0.5, 0.0)),  # good
+            lay.encode(2_000_000, effort=(math.nan, 0.0)),  # NaN
+            lay.encode(3_000_000, effort=(99.0, 0.0)),  # out of range
+            wrong,  # a wrong layout (as an object)
+            lay.encode(5_000_000, effort=(0.5, 0.5)),  # booster neither 0 nor 1
+            lay.encode(900_000_000, effort=(0.5, 0.0)),  # stamped beyond the lockstep window
+            lay.encode(1_000_000, effort=(0.7, 0.0))]  # a second, different message for a held stamp
+    for m in msgs:
+        pub.publish(m)
+        for _ in range(20):
+            ex.spin_once(timeout_sec=0.01)
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    held = sorted(rp.inputs.by_stamp["/retarder/command"])
+    print(json.dumps({"rejected": rp.health.rejected.get("/retarder/command", 0), "held": held, "k": rp.k,
+                      "reasons": rp.health.last_reason.get("/retarder/command")}), flush=True)
+''')
+
+
+def test_bad_values_handed_over_in_process_are_rejected_as_through_dds():
+    out = {}
+    for mode in ("intra", "dds"):
+        r = subprocess.run([sys.executable, "-c", BAD, mode], env=ros_env(domain()), capture_output=True, text=True,
+                           timeout=90)
+        assert r.returncode == 0, r.stderr[-2000:]
+        out[mode] = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["intra"] == out["dds"]
+    assert out["intra"]["rejected"] == 6  # all but the good ones
+    assert out["intra"]["held"] == [0, 1_000_000]
+    assert out["intra"]["k"] == 1  # it stepped on the good step-0 inputs, and waits for the vehicle's step 1
+
+
+STOPPER = textwrap.dedent('''
+    import sys, time
+    from intarder_ros.nodes.model_node import ModelNode
+    from intarder_ros.nodes.runner import run
+    class Stopper(ModelNode):
+        def __init__(self):
+            super().__init__("stopper")
+            self.t0 = time.monotonic()
+            self.create_timer(0.05, self.check)
+        def check(self):
+            if time.monotonic() - self.t0 > 2.0 and not self.stop_requested:
+                print("stop requested", time.monotonic(), flush=True)
+                self.stop_requested = True
+    sys.exit(run(Stopper))
+''')
+
+
+def _time_to_exit(cmd, env, sig, wait_s):
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    try:
+        time.sleep(wait_s)
+        assert p.poll() is None, p.stdout.read()
+        t0 = time.monotonic()
+        p.send_signal(sig)
+        p.wait(timeout=10)
+        return time.monotonic() - t0, p
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_idle_node_and_a_container_stop_within_a_second_of_a_signal(sig):
+    env = ros_env(domain())
+    # an idle node: sim time, no inputs, so nothing but its 1 s diagnostics timer ever runs
+    alone = node_command("cooling_system", {"use_sim_time": True})
+    dt, p = _time_to_exit(alone, env, sig, 4.0)
+    assert dt < 1.0, dt
+    assert p.returncode == 0, p.stdout.read()[-2000:]
+    box = container_command({n: ["-p", "use_sim_time:=true"] for n in ("retarder_plant", "cooling_system")})
+    dt, p = _time_to_exit(box, env, sig, 5.0)
+    assert dt < 1.0, dt
+    assert p.returncode == 0
+
+
+def test_stop_requested_ends_the_spin_at_once():
+    r = subprocess.run([sys.executable, "-c", STOPPER], env=ros_env(domain()), capture_output=True, text=True,
+                       timeout=60)
+    t_end = time.monotonic()
+    assert r.returncode == 0, r.stderr[-2000:]
+    line = [ln for ln in r.stdout.splitlines() if ln.startswith("stop requested")][-1]
+    assert t_end - float(line.split()[-1]) < 1.0  # interpreter shut-down included
