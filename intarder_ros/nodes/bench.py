@@ -1,34 +1,49 @@
-"""`intarder bench graph`: the node graph's timing and CPU, written as JSON.
+"""`intarder bench graph`: the node graph's timing and CPU against the platform's floor, as JSON.
 
-Side by side in one run, on the same scenario and span (default 60 s of
-bench_descent_60s, whose checks hold over those 60 s): real time with the
-nodes one per process and composed in one process, the same two with a CPU
-hog (a busy process pinned to the last core), then both in sim time. During
-each real-time run this process listens to /diagnostics (1 Hz, negligible
-cost) and reads each process's CPU time from /proc (a container's is that of
-all its nodes; each node also reports the CPU of its own model steps). The
-nodes measure themselves: period p50/p99/max (of the pacer's timer, of a
-follower's trigger) and deadline misses (period > 2 ms) over the last 30 s,
-model time skipped, and the age of each input when used. The controller-
-command-to-torque-seen-by-the-vehicle latency is the age of /retarder/command
-at the retarder plus the age of /retarder/joint_states at the vehicle (p50 and
-p99 added: an upper bound for p99). The sim-time runs give the lockstep's
-realtime factor.
+In one run, on the same scenario and span (default 60 s of bench_descent_60s, whose checks hold over
+those 60 s):
+1. the floor: a bare 1 kHz timer on the graph's executor and spin loop, doing no work (floor.py),
+   with the graph's real-time settings;
+2. real time, composed (in-process delivery) and one process per node; the composed graph with every
+   message through DDS (`--dds-only`, the layout before in-process delivery); both layouts again with a
+   CPU hog (a busy process on a CPU the loop does not use when `--cpus` is given, else the last one);
+   composed with a bag recording every topic;
+3. sim time, composed and separate: the lockstep's real-time factor.
+During each real-time run this process listens to /diagnostics (1 Hz) and reads each process's CPU
+time from /proc. The nodes measure themselves: period p50/p99/max and deadline misses (period over
+2 ms) over the last 30 s, model time skipped, the age of each input, the command -> torque latency
+(the retarder, from the controller's publish of a new command to its own publish of the first torque
+computed from it; in-process exact, from another process from the command's arrival), and where the
+container's loop thread spends its time (costs.py: model steps, in-process delivery, DDS publishing
+for outside subscribers, input parsing and checks, the rest). Misses and p99 are also given as a ratio
+to the floor's.
 """
 from __future__ import annotations
 
 import json
 import os
 import platform
+import subprocess
+import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
-from .base import CATCHUP_KEY, SKIPPED_KEY
-from .graph import MODEL_NODES, run_graph
+from . import realtime
+from .graph import MODEL_NODES, ros_env, run_graph
+from .loop_node import CATCHUP_KEY, LATENCY_KEY, SKIPPED_KEY
 
 CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+BENCH_SCENARIO = "bench_descent_60s"  # its expect checks hold over the benched span: a bad run exits 1
+FAST_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller")
+COST_KEYS = ("model steps", "input parsing and checks", "in-process delivery",
+             "DDS publishing for outside subscribers", "the rest")
+TARGETS = {  # issue 17, for the composed graph on a quiet 2-core host
+    "container_cpu_cores_max": 0.30, "container_cpu_cores_goal": 0.20, "miss_fraction_max": 0.001,
+    "miss_ratio_to_floor_max": 2.0, "period_p99_ms_max": 1.2, "latency_p99_ms_max": 2.0, "latency_p50_ms_min": 0.0,
+    "hog_miss_fraction_max": 0.005, "bag_miss_fraction_max": 0.002, "model_time_skipped_s": 0.0,
+    "simtime_realtime_factor_min": 10.0}
 
 
 def _cpu_s(pid: int) -> float | None:
@@ -50,6 +65,7 @@ class _DiagListener:
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node("bench_diag_listener", context=self.ctx)
         self.latest: dict[str, dict] = {}
+        self.first: dict[str, dict] = {}
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._cb, 50)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
@@ -61,6 +77,7 @@ class _DiagListener:
         for st in msg.status:
             name = st.name.split(": ", 1)[-1]
             self.latest[name] = {kv.key: kv.value for kv in st.values}
+            self.first.setdefault(name, self.latest[name])
 
     def _spin(self):
         while not self.stop and self.ctx.ok():
@@ -76,24 +93,27 @@ class _DiagListener:
 def _f(d: dict, key: str):
     try:
         return float(d[key])
-    except (KeyError, ValueError):
+    except (KeyError, ValueError, TypeError):
         return None
 
 
-BENCH_SCENARIO = "bench_descent_60s"  # its expect checks hold over the benched span: a bad run exits 1
-FAST_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller")
+def hog_cpu(rt: dict | None) -> int | None:
+    """Where the hog runs: a CPU the loop does not use when --cpus is given (a bench PC's isolated
+    core), else the last one (the loop may run anywhere)."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    cpus = sorted(os.sched_getaffinity(0))
+    if rt and rt.get("cpus"):
+        free = [c for c in cpus if c not in realtime.parse_cpus(rt["cpus"])]
+        return free[-1] if free else None
+    return cpus[-1]
 
 
 class _Hog:
-    """A busy process pinned to one core (the last), for the 'loaded bench' figures."""
+    """A busy process pinned to one core, for the 'loaded bench' figures."""
 
-    def __init__(self):
-        import subprocess
-        import sys
-
-        cpu = max(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
-        code = ("import os\n"
-                + (f"os.sched_setaffinity(0, {{{cpu}}})\n" if cpu is not None else "")
+    def __init__(self, cpu: int | None):
+        code = ("import os\n" + (f"os.sched_setaffinity(0, {{{cpu}}})\n" if cpu is not None else "")
                 + "while True:\n    pass\n")
         self.cpu = cpu
         self.p = subprocess.Popen([sys.executable, "-c", code])
@@ -141,8 +161,8 @@ class _CpuSampler:
         return out
 
 
-def _node_figures(diag: dict, processes: dict) -> dict:
-    """Per node, from its newest /diagnostics: timing, misses, skipped and stale time, what it was granted."""
+def _node_figures(diag: dict, first: dict, processes: dict) -> dict:
+    """Per node, from its newest /diagnostics: timing, misses, skipped time, latency, costs, what it was granted."""
     nodes = {}
     for name, d in diag.items():
         ticks = _f(d, "ticks")
@@ -153,6 +173,7 @@ def _node_figures(diag: dict, processes: dict) -> dict:
             "process_cpu_cores": processes[proc]["cpu_cores"] if proc else None,
             "cpu_in_steps_cores": _f(d, "cpu in steps [cores]"),
             "pacing": d.get("pacing"),
+            "in_process_delivery": d.get("in-process delivery"),
             "achieved_rate_hz": _f(d, "achieved rate [Hz]"),
             "period_p50_ms": _f(d, "period p50 [ms]"),
             "period_p99_ms": _f(d, "period p99 [ms]"),
@@ -161,58 +182,80 @@ def _node_figures(diag: dict, processes: dict) -> dict:
             "deadline_miss_fraction": (misses / ticks) if (misses is not None and ticks) else None,
             "model_time_skipped_s": _f(d, SKIPPED_KEY),
             "catchup_ticks": _f(d, CATCHUP_KEY),
+            "latency_p50_ms": _f(d, f"{LATENCY_KEY} p50 [ms]"),
+            "latency_p99_ms": _f(d, f"{LATENCY_KEY} p99 [ms]"),
+            "latency_max_ms": _f(d, f"{LATENCY_KEY} max [ms]"),
+            "costs_cores": {k: _f(d, f"cost {k} [cores]") for k in COST_KEYS},
+            "loop_thread_cores": _f(d, "cpu loop thread [cores]"),
+            "allocated_blocks": {"first": _f(first.get(name, {}), "allocated blocks"), "last": _f(d, "allocated blocks")},
             "rt_granted": {k: v for k, v in d.items() if k.startswith("rt ")},
         }
     return nodes
 
 
-def _latency(diag: dict) -> dict:
-    r, v = diag.get("retarder_plant", {}), diag.get("vehicle_dynamics", {})
-    lat = {}
-    for q in ("p50", "p99"):
-        a = _f(r, f"input age /retarder/command {q} [ms]")
-        b = _f(v, f"input age /retarder/joint_states {q} [ms]")
-        lat[f"command_to_torque_{q}_ms"] = (a + b) if a is not None and b is not None else None
-    return lat
+def _worst(nodes: dict, key: str):
+    vals = [nodes[n][key] for n in FAST_NODES if n in nodes and nodes[n][key] is not None]
+    return max(vals) if vals else None
+
+
+def floor_run(duration_s: float, out_dir: Path, rt: dict | None = None) -> dict:
+    """The bare 1 kHz timer (floor.py) in a process of its own, with the graph's real-time settings."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    out = out_dir / "floor.json"
+    env = {**ros_env(), **realtime.env_for(**(rt or {}))}
+    cmd = [sys.executable, "-m", "intarder_ros.nodes.floor", "--ros-args", "-p", f"duration_s:={float(duration_s)}",
+           "-p", f"output:={out}"]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration_s + 120)
+    if r.returncode != 0 or not out.exists():
+        return {"time": "floor", "exit_code": r.returncode, "error": (r.stdout + r.stderr)[-2000:]}
+    return {"time": "floor", "exit_code": 0, **json.loads(out.read_text())}
 
 
 def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = False, rt: dict | None = None,
-                 scenario: str = BENCH_SCENARIO) -> dict:
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+                 scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True) -> dict:
     listener = _DiagListener()
     cpu = _CpuSampler()
-    load = _Hog() if hog else None
+    load = _Hog(hog_cpu(rt)) if hog else None
     try:
         code = run_graph(scenario, out_dir, sim_time=False, duration_s=duration_s, on_started=cpu.started,
-                         quiet=True, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "42")), compose=compose, rt=rt)
+                         quiet=True, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "42")), compose=compose, rt=rt,
+                         bag=str(out_dir / "bag") if bag else None, in_process=in_process)
     finally:
         if load is not None:
             load.stop()
         processes = cpu.stop()
-        diag = dict(listener.latest)
+        diag, first = dict(listener.latest), dict(listener.first)
         listener.close()
-    nodes = _node_figures(diag, processes)
-    fast = [nodes[n] for n in FAST_NODES if n in nodes]
-
-    def worst(key):
-        return max((n[key] or 0.0) for n in fast) if fast else None
-
+    nodes = _node_figures(diag, first, processes)
+    veh = nodes.get("vehicle_dynamics", {})
+    ret = nodes.get("retarder_plant", {})
     return {
         "mode": "composed" if compose else "separate",
         "time": "real",
+        "in_process_delivery": in_process if compose else None,
+        "bag": bag,
         "cpu_hog": {"cpu": load.cpu} if load is not None else None,
         "exit_code": code,
         "duration_s": duration_s,
         "processes": processes,
         "nodes": nodes,
         "total_cpu_cores": sum(p["cpu_cores"] or 0.0 for p in processes.values()),
-        "worst_fast_period_p50_ms": worst("period_p50_ms"),
-        "worst_fast_period_p99_ms": worst("period_p99_ms"),
-        "worst_fast_period_max_ms": worst("period_max_ms"),
-        "worst_fast_miss_fraction": worst("deadline_miss_fraction"),
+        "container_cpu_cores": processes.get("container", {}).get("cpu_cores"),
+        "worst_fast_period_p50_ms": _worst(nodes, "period_p50_ms"),
+        "worst_fast_period_p99_ms": _worst(nodes, "period_p99_ms"),
+        "worst_fast_period_max_ms": _worst(nodes, "period_max_ms"),
+        "worst_fast_miss_fraction": _worst(nodes, "deadline_miss_fraction"),
         "model_time_skipped_s": {n: k["model_time_skipped_s"]
                                  for n, k in (_summary(out_dir).get("real_time") or {}).items()},
-        "latency": _latency(diag),
+        "latency": {"command_to_torque_p50_ms": ret.get("latency_p50_ms"),
+                    "command_to_torque_p99_ms": ret.get("latency_p99_ms"),
+                    "command_to_torque_max_ms": ret.get("latency_max_ms"),
+                    "basis": "in-process: publish to publish" if (compose and in_process) else
+                             "another process: the command's arrival to the torque's publish (no DDS source "
+                             "timestamp: this rclpy's EventsExecutor hands no message info to a callback)"},
+        "cost_split_cores": veh.get("costs_cores") if compose else None,
+        "loop_thread_cores": veh.get("loop_thread_cores") if compose else None,
+        "allocated_blocks": veh.get("allocated_blocks"),
     }
 
 
@@ -229,41 +272,118 @@ def simtime_run(duration_s: float, out_dir: Path, compose: bool, scenario: str =
             "realtime_factor": s.get("realtime_factor")}
 
 
+def plan(modes=("separate", "composed"), hog: bool = True, bag: bool = True, dds_only: bool = True) -> list[dict]:
+    """The runs, in order: the floor first, then real time, then sim time."""
+    runs = [{"label": "floor: bare 1 kHz timer", "kind": "floor"}]
+    for m in modes:
+        runs.append({"label": f"{m} real time", "kind": "real", "mode": m})
+    if dds_only and "composed" in modes:
+        runs.append({"label": "composed real time, every message through DDS", "kind": "real", "mode": "composed",
+                     "in_process": False})
+    if hog:
+        runs += [{"label": f"{m} real time + CPU hog", "kind": "real", "mode": m, "hog": True} for m in modes]
+    if bag and "composed" in modes:
+        runs.append({"label": "composed real time + bag of every topic", "kind": "real", "mode": "composed",
+                     "bag": True})
+    runs += [{"label": f"{m} sim time", "kind": "sim", "mode": m} for m in modes]
+    return runs
+
+
+def _one(spec: dict, work: Path, duration_s: float, sim_duration_s: float, rt: dict | None) -> dict:
+    folder = work / spec["label"].replace(" ", "_").replace(":", "").replace(",", "").replace("+", "with")
+    if spec["kind"] == "floor":
+        return floor_run(duration_s, folder, rt)
+    if spec["kind"] == "sim":
+        return simtime_run(sim_duration_s, folder, spec["mode"] == "composed")
+    return realtime_run(duration_s, folder, spec["mode"] == "composed", hog=spec.get("hog", False), rt=rt,
+                        bag=spec.get("bag", False), in_process=spec.get("in_process", True))
+
+
+def _said(r: dict) -> str:
+    if r["time"] == "floor":
+        return (f"misses {r.get('deadline_miss_fraction')}, p99 {r.get('period_p99_ms')} ms, "
+                f"cpu {r.get('cpu_cores')}, exit {r['exit_code']}")
+    if r["time"] == "sim":
+        return f"{r['realtime_factor']}x real time, exit {r['exit_code']}"
+    return (f"cpu {r['total_cpu_cores']:.2f} cores (container {r['container_cpu_cores']}), p99 "
+            f"{r['worst_fast_period_p99_ms']} ms, misses {r['worst_fast_miss_fraction']}, latency p50/p99 "
+            f"{r['latency']['command_to_torque_p50_ms']}/{r['latency']['command_to_torque_p99_ms']} ms, "
+            f"exit {r['exit_code']}")
+
+
+def _ratios(runs: list, floor: dict) -> None:
+    """Each real-time run's misses and p99 as a ratio to the floor's (None where the floor has none)."""
+    fm, fp = floor.get("deadline_miss_fraction"), floor.get("period_p99_ms")
+    for r in runs:
+        if r["time"] != "real":
+            continue
+        m, p = r["worst_fast_miss_fraction"], r["worst_fast_period_p99_ms"]
+        r["miss_ratio_to_floor"] = (m / fm) if (m is not None and fm) else None
+        r["p99_ratio_to_floor"] = (p / fp) if (p is not None and fp) else None
+
+
+def verdict(runs: list, floor: dict) -> dict:
+    """Each issue-17 target with the figure it is judged on and whether it was met."""
+    def find(**kw):
+        return next((r for r in runs if all(r.get(k) == v for k, v in kw.items())), None)
+
+    comp = find(time="real", mode="composed", cpu_hog=None, bag=False, in_process_delivery=True)
+    hog = next((r for r in runs if r["time"] == "real" and r.get("mode") == "composed" and r.get("cpu_hog")), None)
+    bag = find(time="real", mode="composed", bag=True)
+    sim = find(time="sim", mode="composed")
+    out = {}
+    if comp:
+        lat = comp["latency"]
+        out["container_cpu_cores"] = (comp["container_cpu_cores"], TARGETS["container_cpu_cores_max"])
+        out["miss_fraction"] = (comp["worst_fast_miss_fraction"], TARGETS["miss_fraction_max"])
+        out["miss_ratio_to_floor"] = (comp.get("miss_ratio_to_floor"), TARGETS["miss_ratio_to_floor_max"])
+        out["period_p99_ms"] = (comp["worst_fast_period_p99_ms"], TARGETS["period_p99_ms_max"])
+        out["latency_p99_ms"] = (lat["command_to_torque_p99_ms"], TARGETS["latency_p99_ms_max"])
+        out["model_time_skipped_s"] = (max(comp["model_time_skipped_s"].values(), default=None),
+                                       TARGETS["model_time_skipped_s"])
+    if hog:
+        out["hog_miss_fraction"] = (hog["worst_fast_miss_fraction"], TARGETS["hog_miss_fraction_max"])
+    if bag:
+        out["bag_miss_fraction"] = (bag["worst_fast_miss_fraction"], TARGETS["bag_miss_fraction_max"])
+    judged = {k: {"figure": v, "target_max": t, "met": v is not None and v <= t} for k, (v, t) in out.items()}
+    if comp:
+        p50 = comp["latency"]["command_to_torque_p50_ms"]
+        judged["latency_p50_ms"] = {"figure": p50, "target_min": 0.0, "met": p50 is not None and p50 >= 0.0}
+    if sim:
+        f = sim["realtime_factor"]
+        judged["simtime_realtime_factor"] = {"figure": f, "target_min": TARGETS["simtime_realtime_factor_min"],
+                                             "met": f is not None and f >= TARGETS["simtime_realtime_factor_min"]}
+    return judged
+
+
 def run_bench(out_path: Path, duration_s: float = 60.0, sim_duration_s: float = 60.0, rt: dict | None = None,
-              say=print, modes: tuple = ("separate", "composed"), hog: bool = True) -> dict:
-    """Separate and composed real time on the same scenario and span, then both with a CPU hog,
-    then both in sim time; one JSON with the per-mode figures."""
+              say=print, modes: tuple = ("separate", "composed"), hog: bool = True, bag: bool = True,
+              dds_only: bool = True) -> dict:
+    """The floor, then every run of plan(); one JSON with the per-run figures, ratios and targets."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     # the runs' folders (summaries, logs) go to a temporary folder, not beside the JSON (often in the repo)
     work = Path(tempfile.mkdtemp(prefix="intarder_bench_graph_"))
     say(f"[bench graph] runs in {work}", flush=True)
     runs = []
-    plan = [("real", m, False) for m in modes] + ([("real", m, True) for m in modes] if hog else []) \
-        + [("sim", m, False) for m in modes]
-    for i, (kind, mode, with_hog) in enumerate(plan, 1):
-        label = f"{mode} {kind} time" + (" + CPU hog" if with_hog else "")
-        say(f"[bench graph] {i}/{len(plan)}: {label} ...", flush=True)
-        folder = f"{kind}_{mode}" + ("_hog" if with_hog else "")
-        if kind == "real":
-            r = realtime_run(duration_s, work / folder, mode == "composed", hog=with_hog, rt=rt)
-            say(f"[bench graph]   cpu {r['total_cpu_cores']:.2f} cores, p99 {r['worst_fast_period_p99_ms']} ms, "
-                f"misses {r['worst_fast_miss_fraction']}, latency p99 {r['latency']['command_to_torque_p99_ms']} ms, "
-                f"exit {r['exit_code']}", flush=True)
-        else:
-            r = simtime_run(sim_duration_s, work / folder, mode == "composed")
-            say(f"[bench graph]   {r['realtime_factor']}x real time, exit {r['exit_code']}", flush=True)
-        r["label"] = label
+    specs = plan(modes, hog, bag, dds_only)
+    for i, spec in enumerate(specs, 1):
+        say(f"[bench graph] {i}/{len(specs)}: {spec['label']} ...", flush=True)
+        r = _one(spec, work, duration_s, sim_duration_s, rt)
+        r["label"] = spec["label"]
+        say(f"[bench graph]   {_said(r)}", flush=True)
         runs.append(r)
+    floor = runs[0]
+    _ratios(runs, floor)
     result = {
         "benchmark": "intarder bench graph",
         "date": time.strftime("%Y-%m-%d"),
         "scenario": BENCH_SCENARIO,
+        "floor": floor,
         "runs": runs,
-        "targets": {"composed": {"total_cpu_cores_max": 0.8, "deadline_miss_fraction_max": 0.001,
-                                 "period_p99_ms_max": 1.5, "latency_p99_ms_max": 3.0, "model_time_skipped_s": 0.0,
-                                 "with_cpu_hog_deadline_miss_fraction_max": 0.01,
-                                 "simtime_realtime_factor_min": 3.0}},
+        "targets": verdict(runs, floor),
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
-                    "executor": os.environ.get("INTARDER_EXECUTOR", "events"), "rt_requested": rt or {}},
+                    "executor": os.environ.get("INTARDER_EXECUTOR", "events"), "rt_requested": rt or {},
+                    "load_average_at_end": os.getloadavg() if hasattr(os, "getloadavg") else None},
         "model_nodes": list(MODEL_NODES),
     }
     Path(out_path).parent.mkdir(parents=True, exist_ok=True)

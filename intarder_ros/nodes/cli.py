@@ -88,9 +88,11 @@ def cmd_bench_graph(args) -> int:
     rt = {"rt_priority": args.rt_priority, "cpus": args.cpus, "lock_memory": args.lock_memory}
     result = run_bench(Path(args.out), duration_s=args.duration, sim_duration_s=args.sim_duration, rt=rt,
                        say=lambda *a, **k: print(*a, file=sys.stderr, **k),
-                       modes=tuple(args.modes), hog=not args.no_hog)
-    for r in result["runs"]:
-        print(json.dumps({k: v for k, v in r.items() if k not in ("nodes", "processes")}))
+                       modes=tuple(args.modes), hog=not args.no_hog, bag=not args.no_bag,
+                       dds_only=not args.no_dds_only)
+    for name, t in result["targets"].items():
+        bound = f"<= {t['target_max']}" if "target_max" in t else f">= {t['target_min']}"
+        print(f"{name}: {t['figure']} (target {bound}): {'met' if t['met'] else 'MISSED'}")
     print(f"wrote {args.out}")
     return 0
 
@@ -103,6 +105,9 @@ def register_bench(bench) -> None:
     p.add_argument("--modes", nargs="+", choices=("separate", "composed"), default=["separate", "composed"],
                    help="which process layouts to bench (default both)")
     p.add_argument("--no-hog", action="store_true", help="leave out the runs with a CPU hog")
+    p.add_argument("--no-bag", action="store_true", help="leave out the composed run with a bag of every topic")
+    p.add_argument("--no-dds-only", action="store_true",
+                   help="leave out the composed run with every message through DDS (no in-process delivery)")
     p.add_argument("--rt-priority", type=int, metavar="N", help="SCHED_FIFO priority for the model nodes")
     p.add_argument("--cpus", metavar="LIST", help="CPU affinity for the model nodes")
     p.add_argument("--lock-memory", action="store_true", help="mlockall the model nodes")

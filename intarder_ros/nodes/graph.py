@@ -107,10 +107,13 @@ def node_command(name: str, params: dict, params_file: bool = True) -> list[str]
     return [sys.executable, "-m", f"intarder_ros.nodes.{name}", "--ros-args", *ros_args(name, params, params_file)]
 
 
-def container_command(node_args: dict[str, list[str]], settings: dict | None = None) -> list[str]:
+def container_command(node_args: dict[str, list[str]], settings: dict | None = None,
+                      in_process: bool = True) -> list[str]:
     """The container process (intarder_ros.nodes.container) hosting the nodes of `node_args`
-    (name -> that node's own ROS arguments), in that order."""
+    (name -> that node's own ROS arguments), in that order; in_process False: `--dds-only`."""
     cmd = [sys.executable, "-m", "intarder_ros.nodes.container", "--nodes", *node_args]
+    if not in_process:
+        cmd.append("--dds-only")
     for name, args in node_args.items():
         if args:
             cmd += ["--node-args", name, shlex.join(args)]
@@ -260,6 +263,7 @@ class Plan:
     duration_s: float | None
     budget_s: float
     node_params: dict
+    in_process: bool = True  # composed: in-process delivery (False: --dds-only, every message through DDS)
 
 
 def plan_run(scenario_name: str, out_dir: Path, sim_time: bool, without, node_params: dict | None,
@@ -309,7 +313,7 @@ def start_processes(plan: Plan, g: GraphRun, extra_nodes) -> Proc:
     if plan.compose:
         hosted = {"can_gateway": gw["args"], **loop_args} if gw is not None else dict(loop_args)
         if hosted:
-            g.start("container", container_command(hosted, plan.rt), nodes=tuple(hosted))
+            g.start("container", container_command(hosted, plan.rt, plan.in_process), nodes=tuple(hosted))
     else:
         if gw is not None:
             g.start("can_gateway", gw["command"])
@@ -366,14 +370,16 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
               node_params: dict | None = None, budget_s: float | None = None, quiet: bool = False,
               domain_id: int | None = None, duration_s: float | None = None, on_started=None,
               can: str | None = None, can_log: str | None = None, bag: str | None = None,
-              compose: bool = False, rt: dict | None = None) -> int:
+              compose: bool = False, rt: dict | None = None, in_process: bool = True) -> int:
     """Run a scenario on the node graph; returns the exit code (see module doc): plan, start, supervise, collect.
 
     compose: the model nodes (and the CAN gateway) in one container process on one executor,
     else one process per node. rt: real-time process settings (realtime.apply's keywords:
-    rt_priority, cpus, lock_memory) for the model nodes."""
+    rt_priority, cpus, lock_memory) for the model nodes. in_process: composed nodes hand their
+    messages over in the process (False: every message through DDS, for comparison)."""
     plan = plan_run(scenario_name, out_dir, sim_time, without, node_params, budget_s, duration_s, can, can_log, bag,
                     compose, rt)
+    plan.in_process = in_process
     plan.out_dir.mkdir(parents=True, exist_ok=True)
     # a rerun into the same folder: what this run will write is moved aside first, so a failed run
     # never leaves the previous run's summary and plots looking like its own

@@ -15,7 +15,7 @@ What no other traffic can do to them:
 - real time: a message stamped more than input_window_ns ahead of the wall clock is refused (counted);
 - sim-time subscriptions keep all (reliable, KEEP_ALL): a burst cannot evict the peers' messages
   the lockstep waits for; what is kept is bounded (KEEP_STAMPS a topic, the rejected stamps inside
-  the lockstep window).
+  the lockstep window), so a step allocates nothing that stays.
 """
 from __future__ import annotations
 
@@ -25,10 +25,12 @@ import numpy as np
 
 from . import costs, intra, timing
 from .messages import InputError, stamp_ns
-from .qos import INPUT_DEPTH, TRIGGER_DEPTH, input_window_ns
+from .qos import FAST_WINDOW_NS, INPUT_DEPTH, TRIGGER_DEPTH, input_window_ns
 from .timing import Samples
 
-KEEP_STAMPS = 400  # sim time: accepted stamps kept a topic (the oldest half goes when there are more)
+# sim time: accepted stamps kept a topic, the oldest half going when there are more: 0.4 s of a 1 kHz
+# topic, 4 s of a 10 Hz one (a step needs its peers' newest; a restart, the last few)
+KEEP_STAMPS = {True: 400, False: 40}
 KEEP_REJECTED = 1000  # sim time, before a node knows its start step: rejected stamps kept a topic
 STATS_WINDOW = 30_000  # timing statistics cover the last 30 s at 1 kHz (steady state, not start-up)
 PARSE_ERRORS = (InputError, ValueError, IndexError, TypeError)
@@ -111,11 +113,12 @@ class Inputs:
     def _sim_callback(self, topic, parse, raw_layout, window):
         acc = costs.ACCOUNT
         buf, seen, rejected = self.by_stamp[topic], self.raw_seen[topic], self.rejected[topic]
+        keep = KEEP_STAMPS[window == FAST_WINDOW_NS]
 
         def cb(msg):
             acc.enter(costs.INPUTS)
             try:
-                accepted = self._check_sim(topic, msg, parse, raw_layout, window, buf, seen, rejected)
+                accepted = self._check_sim(topic, msg, parse, raw_layout, window, buf, seen, rejected, keep)
             finally:
                 acc.leave()
             if accepted:
@@ -124,7 +127,7 @@ class Inputs:
 
         return cb
 
-    def _check_sim(self, topic, msg, parse, raw_layout, window, buf, seen, rejected) -> bool:
+    def _check_sim(self, topic, msg, parse, raw_layout, window, buf, seen, rejected, keep) -> bool:
         """Sim time: check one message, cheapest test first; True if it was accepted."""
         node = self.node
         raw = msg if raw_layout is not None else None
@@ -137,8 +140,11 @@ class Inputs:
             node.health.reject(topic, str(exc))
             return False
         if t in buf:  # the first valid message for a stamp wins; an identical repeat is no news
-            if raw is None or seen.get(t) != raw:
-                self._second(topic, t, msg, parse, raw_layout if raw is not None else None)
+            if raw is None:
+                self._second(topic, t, msg, parse)
+            elif seen.get(t) != raw:  # other bytes: refused unparsed (a flood on held stamps costs little)
+                node.health.reject(topic, f"a second, different message for stamp {t * 1e-9:.3f} s "
+                                          "(a second publisher?): the first is kept")
             return False
         if node._resolved and t > node.k * node.period_ns + window:  # refused before it is parsed
             node.health.reject(topic, f"stamp {t * 1e-9:.3f} s is more than {window * 1e-6:.0f} ms ahead of "
@@ -158,14 +164,14 @@ class Inputs:
         self.latest[topic] = value
         self.latest_stamp[topic] = t
         self.newest_stamp[topic] = max(t, self.newest_stamp.get(topic, -1))
-        if len(buf) > KEEP_STAMPS:
-            self._prune(topic)
+        if len(buf) > keep:
+            self._prune(topic, keep // 2)
         return True
 
-    def _second(self, topic, t, msg, parse, raw_layout) -> None:
-        """A second message for a stamp we hold: the first is kept; a different one is counted."""
+    def _second(self, topic, t, msg, parse) -> None:
+        """A second message object for a stamp we hold: the first is kept; a different one is counted."""
         try:
-            value = parse(raw_layout.decode(msg) if raw_layout is not None else msg)
+            value = parse(msg)
         except PARSE_ERRORS as exc:
             self.node.health.reject(topic, str(exc))
             return
@@ -173,9 +179,9 @@ class Inputs:
             self.node.health.reject(topic, f"a second, different message for stamp {t * 1e-9:.3f} s "
                                            "(a second publisher?): the first is kept")
 
-    def _prune(self, topic: str) -> None:
+    def _prune(self, topic: str, n: int) -> None:
         buf, seen = self.by_stamp[topic], self.raw_seen[topic]
-        for old in sorted(buf)[:KEEP_STAMPS // 2]:
+        for old in sorted(buf)[:n]:
             del buf[old]
             seen.pop(old, None)
         floor = min(buf)

@@ -11,8 +11,11 @@ from intarder_ros.nodes.graph import node_command, ros_env
 
 
 def domain() -> int:
-    """A ROS_DOMAIN_ID for one test (parallel runs and other tests do not meet)."""
-    return random.Random(os.getpid() * 1000 + time.monotonic_ns()).randint(10, 99)
+    """A ROS_DOMAIN_ID for one test that no process on the host uses (parallel runs and other tests do not meet)."""
+    from intarder_ros.nodes.graph import domains_in_use
+
+    free = sorted(set(range(10, 100)) - domains_in_use()) or list(range(10, 100))
+    return random.Random(os.getpid() * 1000 + time.monotonic_ns()).choice(free)
 
 
 def spawn(name: str, params: dict, log: Path, dom: int) -> subprocess.Popen:

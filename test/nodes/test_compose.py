@@ -92,41 +92,59 @@ LISTENER = textwrap.dedent('''
 ''')
 
 
-def test_outside_subscriber_gets_every_model_millisecond_of_a_composed_real_time_run(tmp_path):
+def _listen(tmp_path, name: str, dom: int):
+    return subprocess.Popen([sys.executable, "-c", LISTENER, str(tmp_path / f"{name}.json"), "90",
+                             str(tmp_path / "stop")], env=ros_env(dom), stdout=subprocess.PIPE, text=True)
+
+
+def test_outside_subscribers_get_every_model_millisecond_of_a_composed_real_time_run(tmp_path):
+    """One listener from the start, one that subscribes 5 s after the graph started: each gets every
+    model millisecond from the moment it matched (the container starts publishing on DDS for it)."""
     dom = domain()
-    stop_file = tmp_path / "stop"
-    listener = subprocess.Popen([sys.executable, "-c", LISTENER, str(tmp_path / "stamps.json"), "90", str(stop_file)],
-                                env=ros_env(dom), stdout=subprocess.PIPE, text=True)
+    early = _listen(tmp_path, "early", dom)
+    procs, result = {}, {}
+    late = None
     try:
-        assert listener.stdout.readline().strip() == "listening"
-        code = run_graph("bench_descent_60s", tmp_path / "run", sim_time=False, duration_s=20.0, quiet=True,
-                         domain_id=dom, compose=True)
-        stop_file.touch()
-        listener.wait(timeout=30)
+        assert early.stdout.readline().strip() == "listening"
+        th = threading.Thread(target=lambda: result.update(code=run_graph(
+            "bench_descent_60s", tmp_path / "run", sim_time=False, duration_s=20.0, quiet=True, domain_id=dom,
+            compose=True, on_started=lambda g: procs.update({p.name: p for p in g.procs}))))
+        th.start()
+        t0 = time.monotonic()
+        while "container" not in procs and time.monotonic() - t0 < 30:
+            time.sleep(0.1)
+        time.sleep(5.0)
+        late = _listen(tmp_path, "late", dom)
+        th.join(timeout=180)
+        (tmp_path / "stop").touch()
+        for p in (early, late):
+            p.wait(timeout=30)
     finally:
-        if listener.poll() is None:
-            listener.kill()
-    assert code in (0, 1), code  # bench_descent_60s's checks for 60 s: a 20 s run may miss the cutback count
+        for p in (early, late):
+            if p is not None and p.poll() is None:
+                p.kill()
+    assert result.get("code") in (0, 1), result  # bench_descent_60s's checks for 60 s: a 20 s run may miss some
     s = summary(tmp_path / "run")
     assert s["sim_time_s"] == pytest.approx(20.0)
-    stamps = json.loads((tmp_path / "stamps.json").read_text())
     # model time a node skipped (a stall past its 0.25 s catch-up on a loaded machine) is no model
     # millisecond: nothing could be published for it; the run says how much that was
     skipped = {"/vehicle/joint_states": s["real_time"]["vehicle_dynamics"]["model_time_skipped_s"],
                "/retarder/joint_states": s["real_time"]["retarder_plant"]["model_time_skipped_s"]}
-    for topic, ts in stamps.items():
-        assert len(ts) > 15_000, (topic, len(ts))
-        ts = sorted(set(ts))
-        # the listener's span: not the first second (its subscription matches each publisher in the
-        # graph's first moments, and the topics are volatile: what came before the match is not ours
-        # to judge) nor the last half second (the supervisor stopping the graph after the run)
-        ts = [t for t in ts if ts[0] + 1_000_000_000 <= t <= ts[-1] - 500_000_000]
-        first, last = ts[0], ts[-1]
-        span_ms = round((last - first) / 1e6) + 1
-        model_ms = span_ms - round(skipped[topic] * 1000.0)
-        distinct = len({round((t - first) / 1e6) for t in ts})
-        assert distinct / model_ms >= 0.999, (topic, distinct, span_ms, model_ms)
-        assert span_ms >= 15_000, (topic, span_ms)  # most of the run's 20 s (the listener matches late)
+    for name, least_ms in (("early", 15_000), ("late", 10_000)):
+        stamps = json.loads((tmp_path / f"{name}.json").read_text())
+        for topic, ts in stamps.items():
+            assert len(ts) > least_ms, (name, topic, len(ts))
+            ts = sorted(set(ts))
+            # each listener's span: not its first second (its subscription matches each publisher then,
+            # and the topics are volatile: what came before the match is not ours to judge) nor the last
+            # half second (the supervisor stopping the graph after the run)
+            ts = [t for t in ts if ts[0] + 1_000_000_000 <= t <= ts[-1] - 500_000_000]
+            first, last = ts[0], ts[-1]
+            span_ms = round((last - first) / 1e6) + 1
+            model_ms = span_ms - round(skipped[topic] * 1000.0)
+            distinct = len({round((t - first) / 1e6) for t in ts})
+            assert distinct / model_ms >= 0.999, (name, topic, distinct, span_ms, model_ms)
+            assert span_ms >= least_ms, (name, topic, span_ms)
 
 
 def test_container_builds_only_the_nodes_it_is_asked_for(tmp_path):

@@ -272,3 +272,86 @@ def test_stop_requested_ends_the_spin_at_once():
     assert r.returncode == 0, r.stderr[-2000:]
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("stop requested")][-1]
     assert t_end - float(line.split()[-1]) < 1.0  # interpreter shut-down included
+
+
+FLAT = textwrap.dedent('''
+    import array, json, math, sys, time
+    from intarder_ros.nodes import intra
+    intra.enable()
+    import rclpy
+    from sensor_msgs.msg import JointState, Joy
+    from intarder_ros import topics
+    from intarder_ros.nodes import harness_io
+    from intarder_ros.nodes.model_node import ModelNode
+    from intarder_ros.nodes.runner import run_nodes
+    from intarder_ros.nodes.retarder_plant import RetarderPlant
+    from intarder_ros.nodes.vehicle_dynamics import VehicleDynamics
+    from intarder_ros.nodes.bremsomatic_controller import BremsomaticController
+    from intarder_ros.nodes.cooling_system import CoolingSystem
+    from intarder_ros.sim import scenario as scenario_mod
+    STEPS = int(sys.argv[1])
+    blocks = array.array("q", bytes(8 * (STEPS // 1000 + 200)))  # filled in place: counting allocates nothing
+
+    class Feeder(ModelNode):
+        """The harness's slots without its records: /harness/inputs for slot n once the vehicle is there."""
+        def __init__(self):
+            super().__init__("feeder")
+            self.sc = scenario_mod.load("mountain_sine")
+            self.pub = self.loop_publisher(Joy, "/harness/inputs")
+            self.loop_subscription(JointState, "/vehicle/state", self.on_state, depth=10)
+            self.create_timer(0.2, self.sample, clock=self._wall)
+            self.n = 0
+            self.on_state(None)
+
+        def on_state(self, msg):
+            t = -1 if msg is None else msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            while self.n * 100_000_000 <= t + 1 or self.n == 0:
+                cmd = scenario_mod.command_state_at(self.sc, self.n * 0.1)
+                v = {**cmd, "grade_rad": math.atan(self.sc.road.grade_pct_at(self.n * 0.1, 0.0) / 100.0),
+                     "ambient_degC": self.sc.ambient_degC}
+                self.pub.publish(harness_io.build(v, self.n * 100_000_000))
+                self.n += 1
+
+        def sample(self):
+            if nodes[1].k >= STEPS:
+                self.stop_requested = True
+
+    class Vehicle(VehicleDynamics):
+        """Counts the live blocks every 1000 steps, at the same points of the lockstep every run."""
+        def publish(self, k, t_ns):
+            super().publish(k, t_ns)
+            if k % 1000 == 0 and k // 1000 < len(blocks):
+                blocks[k // 1000] = sys.getallocatedblocks()
+
+    nodes = []
+    args = ["x", "--ros-args", "-p", "use_sim_time:=true", "-p", "scenario:=mountain_sine", "-p", "join_running:=false"]
+    def build(cls):
+        def f():
+            n = cls()
+            nodes.append(n)
+            return n
+        return f
+    code = run_nodes([build(RetarderPlant), build(Vehicle), build(BremsomaticController), build(CoolingSystem),
+                      Feeder], args=args)
+    print(json.dumps({"code": code, "blocks": list(blocks), "steps": nodes[1].k}), flush=True)
+''')
+
+
+def test_a_composed_step_allocates_nothing_that_stays():
+    """Sim time, the four model nodes and a feeder in one process with in-process delivery: after
+    warm-up the number of live allocated blocks stays flat while the steps go on (no per-step growth:
+    every buffer is bounded, no statistics object is made per step)."""
+    r = subprocess.run([sys.executable, "-c", FLAT, "62000"], env=ros_env(domain()), capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["code"] == 0
+    # after warm-up: caches made, the inputs' buffers full (4 s of a 10 Hz topic), the transient-local
+    # publishers' history full (200 messages: 20 s of a 10 Hz topic)
+    assert out["steps"] >= 60_000
+    b = out["blocks"]  # live blocks at every 1000th step
+    # the means of two 10-step stretches: the bounded buffers fill and halve (a saw of some 100 blocks);
+    # one object that stayed per step would be 1000 blocks per 1000 steps
+    early, late = sum(b[20:30]) / 10, sum(b[50:60]) / 10
+    growth = (late - early) / 30  # blocks per 1000 steps
+    assert growth < 5.0, (growth, b[20:30], b[50:60])
