@@ -350,8 +350,10 @@ def test_a_composed_step_allocates_nothing_that_stays():
     # publishers' history full (200 messages: 20 s of a 10 Hz topic)
     assert out["steps"] >= 60_000
     b = out["blocks"]  # live blocks at every 1000th step
-    # the means of two 10-step stretches: the bounded buffers fill and halve (a saw of some 100 blocks);
-    # one object that stayed per step would be 1000 blocks per 1000 steps
+    # the means of two 10-step stretches: the bounded buffers fill and halve (a saw of some 100 blocks).
+    # One object that stayed per step would be 1000 blocks per 1000 steps; what does stay (about 5 per
+    # 1000 steps on a loaded host) goes with the wall clock, not the steps: rclpy keeps a few objects of
+    # the 1 Hz /diagnostics publishes and graph queries (tracemalloc: rclpy/publisher.py, node.py)
     early, late = sum(b[20:30]) / 10, sum(b[50:60]) / 10
     growth = (late - early) / 30  # blocks per 1000 steps
-    assert growth < 5.0, (growth, b[20:30], b[50:60])
+    assert growth < 50.0, (growth, b[20:30], b[50:60])
