@@ -52,8 +52,33 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def _play_live(args) -> int:
+    """`bag play --live`: the bag on the live view's WebSocket server, not on DDS."""
+    from intarder_ros.live.replay import serve_bag
+    from intarder_ros.live.server import DEFAULT_PORT, LiveError, LiveServer, ecu_cutback_degC
+
+    try:
+        server = LiveServer(port=DEFAULT_PORT if args.live_port is None else args.live_port,
+                            cutback_degC=ecu_cutback_degC()).start()
+    except LiveError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    try:
+        print(f"serving {args.bag} on ws://{server.host}:{server.port} (Foxglove WebSocket)", file=sys.stderr, flush=True)
+        t0 = time.monotonic()
+        r = serve_bag(args.bag, server, rate=args.rate, topics=args.topics, loop=args.loop, delay_s=args.delay,
+                      wait_for_client_s=args.wait_for_subscribers)
+        print(f"served {r.served} of {r.fed} messages (1 kHz topics decimated) on {len(r.topics)} topics in "
+              f"{time.monotonic() - t0:.1f} s (latest message {r.worst_late_s * 1e3:.1f} ms late)", file=sys.stderr)
+    finally:
+        server.stop()
+    return 0
+
+
 @_clear_errors
 def cmd_play(args) -> int:
+    if args.live or args.live_port is not None:
+        return _play_live(args)
     import rclpy
 
     from intarder_ros.bags.player import ACK_TIMEOUT_S, play
@@ -135,8 +160,11 @@ def register(subparsers) -> None:
     p.add_argument("--delay", type=float, default=0.5, metavar="S", help="wait before the first message, default 0.5 s")
     p.add_argument(
         "--wait-for-subscribers", type=float, default=0.0, metavar="S",
-        help="first wait up to S s until every topic has a subscriber",
+        help="first wait up to S s until every topic has a subscriber (with --live: until a client subscribed)",
     )
+    p.add_argument("--live", action="store_true", help="serve the bag to the Foxglove app on ws://127.0.0.1:8765, "
+                   "as `intarder graph --live` serves a run (doc/live.md), instead of publishing it on ROS")
+    p.add_argument("--live-port", type=int, metavar="N", help="--live on port N (default 8765)")
     p.set_defaults(func=cmd_play)
 
     p = sub.add_parser("record", help="run the bag_recorder node here, until Ctrl-C or --duration")

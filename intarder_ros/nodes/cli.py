@@ -23,9 +23,14 @@ def cmd_graph(args) -> int:
             from .realtime import parse_cpus
 
             parse_cpus(args.cpus)
+        live_port = None
+        if args.live or args.live_port is not None:
+            live_port = 8765 if args.live_port is None else args.live_port
+            if not 1 <= live_port <= 65535:
+                raise ValueError(f"--live-port {live_port}: valid 1 .. 65535")
         code = run_graph(args.scenario, Path(args.out), sim_time=not args.realtime, without=tuple(args.without or ()),
                          can=args.can, can_log=args.can_log, bag=args.bag, duration_s=args.duration,
-                         compose=not args.separate, rt=rt)
+                         compose=not args.separate, rt=rt, live_port=live_port)
     except (ScenarioError, ParameterError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"intarder: error: {exc}", file=sys.stderr)
         return 2
@@ -69,6 +74,9 @@ def register(sub) -> None:
                    "(.log candump, .asc, .blf by suffix)")
     p.add_argument("--bag", metavar="PATH", help="record every graph topic into a rosbag2 (MCAP) bag at PATH")
     p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario")
+    p.add_argument("--live", action="store_true", help="serve the graph's topics to the Foxglove app on "
+                   "ws://127.0.0.1:8765 (the live_view node, its own process; doc/live.md)")
+    p.add_argument("--live-port", type=int, metavar="N", help="--live on port N (default 8765)")
     proc = p.add_mutually_exclusive_group()
     proc.add_argument("--compose", dest="separate", action="store_false", default=False,
                       help="the model nodes (and the CAN gateway) in one process on one executor (default; "

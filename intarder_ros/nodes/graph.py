@@ -198,6 +198,7 @@ class Proc:
     popen: subprocess.Popen
     log: Path
     nodes: tuple = ()  # the nodes a container process hosts (empty: the process is the node `name`)
+    optional: bool = False  # a viewer (live_view): its end does not stop the run
 
     def describe(self) -> str:
         return f"composed process {self.name} ({', '.join(self.nodes)})" if self.nodes else f"node {self.name}"
@@ -331,7 +332,7 @@ def supervise(plan: Plan, g: GraphRun, harness: Proc, say, quiet: bool) -> int:
         rc = harness.popen.poll()
         if rc is not None:
             return _harness_code(rc, say, harness)
-        dead = [p for p in g.procs if p is not harness and p.popen.poll() is not None]
+        dead = [p for p in g.procs if p is not harness and not p.optional and p.popen.poll() is not None]
         if dead:
             for p in dead:
                 say(f"[graph] {p.describe()} died (exit code {p.popen.returncode}); stopping the graph.\n"
@@ -366,12 +367,13 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
               node_params: dict | None = None, budget_s: float | None = None, quiet: bool = False,
               domain_id: int | None = None, duration_s: float | None = None, on_started=None,
               can: str | None = None, can_log: str | None = None, bag: str | None = None,
-              compose: bool = False, rt: dict | None = None) -> int:
+              compose: bool = False, rt: dict | None = None, live_port: int | None = None) -> int:
     """Run a scenario on the node graph; returns the exit code (see module doc): plan, start, supervise, collect.
 
     compose: the model nodes (and the CAN gateway) in one container process on one executor,
     else one process per node. rt: real-time process settings (realtime.apply's keywords:
-    rt_priority, cpus, lock_memory) for the model nodes."""
+    rt_priority, cpus, lock_memory) for the model nodes. live_port: also serve the graph on a Foxglove
+    WebSocket at that port (nodes/live_view.py, its own process; its end does not stop the run)."""
     plan = plan_run(scenario_name, out_dir, sim_time, without, node_params, budget_s, duration_s, can, can_log, bag,
                     compose, rt)
     plan.out_dir.mkdir(parents=True, exist_ok=True)
@@ -389,6 +391,10 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
     try:
         if bag:
             recorder = _start_recorder(g, Path(bag), plan.sim_time, say)
+        if live_port is not None:
+            from .live_view import start_in_graph
+
+            start_in_graph(g, live_port, say)
         harness = start_processes(plan, g, extra_nodes)
         if on_started is not None:
             on_started(g)
