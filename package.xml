@@ -30,6 +30,9 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
   <exec_depend>python3-salib-pip</exec_depend>
+  <!-- live_view: Foxglove WebSocket server -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -18,6 +18,7 @@ NODES = [
     "can_gateway",
     "test_harness",
     "bag_recorder",
+    "live_view",
 ]
 
 setup(
@@ -30,6 +31,7 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.dbc")),
         ("share/" + package_name + "/config/scenarios", glob("config/scenarios/*.yaml")),
         ("share/" + package_name + "/config/sweeps", glob("config/sweeps/*.yaml")),
+        ("share/" + package_name + "/config/foxglove", glob("config/foxglove/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=[
@@ -50,6 +52,10 @@ setup(
         "xarray>=2023.1",
         "tqdm>=4.60",
         "pandas",
+        # live_view: the Foxglove WebSocket server (speaks the foxglove.sdk.v1 subprotocol)
+        "foxglove-sdk>=0.30,<1",
+        # a Foxglove WebSocket client for the live view's cost benchmark (and the tests' own client)
+        "websockets>=12",
     ],
     extras_require={
         # pip-only installs take ROS 2 Jazzy's Python packages from PyPI;

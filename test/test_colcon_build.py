@@ -58,7 +58,8 @@ def test_ament_index_and_share(install):
     assert (install / "share" / "ament_index" / "resource_index" / "packages" / PKG).is_file()
     share = install / "share" / PKG
     assert (share / "package.xml").read_text() == (ROOT / "package.xml").read_text()
-    for pattern in ("config/*.yaml", "config/*.dbc", "config/scenarios/*.yaml", "launch/*.launch.py"):
+    for pattern in ("config/*.yaml", "config/*.dbc", "config/scenarios/*.yaml", "config/foxglove/*.json",
+                    "launch/*.launch.py"):
         want = {p.name for p in ROOT.glob(pattern)}
         assert want, pattern
         assert want == {p.name for p in share.glob(pattern)}, pattern
