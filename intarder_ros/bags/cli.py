@@ -109,6 +109,14 @@ def cmd_play(args) -> int:
 
 
 @_clear_errors
+def cmd_preview(args) -> int:
+    from intarder_ros.live.layout import draw
+
+    print(draw(args.bag, args.out))
+    return 0
+
+
+@_clear_errors
 def cmd_record(args) -> int:
     from rclpy.parameter import Parameter
 
@@ -166,6 +174,11 @@ def register(subparsers) -> None:
                    "as `intarder graph --live` serves a run (doc/live.md), instead of publishing it on ROS")
     p.add_argument("--live-port", type=int, metavar="N", help="--live on port N (default 8765)")
     p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser("preview", help="the live view's Foxglove layout panels drawn from a bag, as one PNG")
+    p.add_argument("bag")
+    p.add_argument("--out", required=True, metavar="FILE.png")
+    p.set_defaults(func=cmd_preview)
 
     p = sub.add_parser("record", help="run the bag_recorder node here, until Ctrl-C or --duration")
     p.add_argument("output", help="bag folder to create (must not exist)")
