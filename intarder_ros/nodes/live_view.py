@@ -37,6 +37,7 @@ from rclpy.task import Future
 
 from intarder_ros.bags.player import message_class
 from intarder_ros.bags.recording import known_types
+from intarder_ros.live.channels import is_fast
 from intarder_ros.live.server import (
     DEFAULT_DECIMATE_HZ,
     DEFAULT_HOST,
@@ -49,8 +50,13 @@ from intarder_ros.live.server import (
 from .. import topics as graph_topics
 
 RECONCILE_PERIOD_S = 0.2  # how often client subscriptions are turned into ROS subscriptions
+DRAIN_PERIOD_S = 0.01  # the 1 kHz topics are taken in batches this often, not one callback a message
 SUB_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
                      durability=DurabilityPolicy.VOLATILE)
+# 1 kHz topics: room for 1 s of messages at 1 kHz between two drains (a live view starved for longer
+# on a loaded machine drops the oldest: screen samples, not the loop's)
+FAST_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
 READY_LINE = "live view serving"  # the log line the graph supervisor waits for
 
 
@@ -77,7 +83,14 @@ class LiveView(Node):
         self.live.add_topics((t, types[t]) for t in names)
         self.subs: dict[str, object] = {}
         self.received = 0
-        self.create_timer(RECONCILE_PERIOD_S, self._reconcile, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # the 1 kHz subscriptions live on a node no executor spins: DDS queues their messages and
+        # _drain takes them every 10 ms (measured: one executor callback a message cost the process
+        # 0.15 core with one client; doc/live.md)
+        self.batch = rclpy.create_node("live_view_fast", context=self.context, start_parameter_services=False)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(RECONCILE_PERIOD_S, self._reconcile, clock=steady)
+        self.drain_timer = self.create_timer(DRAIN_PERIOD_S, self._drain, clock=steady)
+        self.drain_timer.cancel()  # runs only while a 1 kHz topic is subscribed
         self.get_logger().info(f"{READY_LINE} {len(names)} topics on ws://{host}:{self.live.port} "
                                f"(1 kHz topics at {hz:g} Hz)")
 
@@ -88,11 +101,31 @@ class LiveView(Node):
         """Subscribe what clients want, drop what no client wants any more."""
         wanted = self.live.wanted()
         for topic in [t for t in self.subs if t not in wanted]:
-            self.destroy_subscription(self.subs.pop(topic))
+            sub = self.subs.pop(topic)
+            (self.batch if is_fast(topic) else self).destroy_subscription(sub)
         for topic in wanted - set(self.subs):
-            msgtype = self.live.topics[topic].msgtype
-            self.subs[topic] = self.create_subscription(
-                message_class(msgtype, topic, "the graph"), topic, self._callback(topic), SUB_QOS, raw=True)
+            cls = message_class(self.live.topics[topic].msgtype, topic, "the graph")
+            if is_fast(topic):
+                self.subs[topic] = self.batch.create_subscription(cls, topic, _never, FAST_QOS, raw=True)
+            else:
+                self.subs[topic] = self.create_subscription(cls, topic, self._callback(topic), SUB_QOS, raw=True)
+        draining = any(is_fast(t) for t in self.subs)
+        if draining == self.drain_timer.is_canceled():
+            self.drain_timer.reset() if draining else self.drain_timer.cancel()
+
+    def _drain(self) -> None:
+        """Take what DDS queued on the 1 kHz subscriptions and feed it (decimated there)."""
+        now = time.time_ns()
+        for topic, sub in self.subs.items():
+            if not is_fast(topic):
+                continue
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                self.received += 1
+                self.live.feed(topic, got[0], now)
 
     def _callback(self, topic: str):
         feed = self.live.feed
@@ -106,6 +139,11 @@ class LiveView(Node):
 
     def close(self) -> None:
         self.live.stop()
+        self.batch.destroy_node()
+
+
+def _never(msg) -> None:  # the 1 kHz subscriptions' callback: never spun, _drain takes their messages
+    raise AssertionError("live_view_fast is not spun")
 
 
 def command(port: int = DEFAULT_PORT, params: dict | None = None) -> list[str]:
