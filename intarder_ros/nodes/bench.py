@@ -7,7 +7,8 @@ those 60 s):
 2. real time, composed (in-process delivery) and one process per node; the composed graph with every
    message through DDS (`--dds-only`, the layout before in-process delivery); both layouts again with a
    CPU hog (a busy process on a CPU the loop does not use when `--cpus` is given, else the last one);
-   composed with a bag recording every topic;
+   composed with a bag recording every topic; composed with the live view (live_view.py) and one
+   client, then with no client (its CPU, and the loop's misses against the composed run without it);
 3. sim time, composed and separate: the lockstep's real-time factor.
 During each real-time run this process listens to /diagnostics (1 Hz) and reads each process's CPU
 time from /proc. The nodes measure themselves: period p50/p99/max and deadline misses (period over
@@ -272,7 +273,8 @@ def simtime_run(duration_s: float, out_dir: Path, compose: bool, scenario: str =
             "realtime_factor": s.get("realtime_factor")}
 
 
-def plan(modes=("separate", "composed"), hog: bool = True, bag: bool = True, dds_only: bool = True) -> list[dict]:
+def plan(modes=("separate", "composed"), hog: bool = True, bag: bool = True, dds_only: bool = True,
+         live: bool = True) -> list[dict]:
     """The runs, in order: the floor first, then real time, then sim time."""
     runs = [{"label": "floor: bare 1 kHz timer", "kind": "floor"}]
     for m in modes:
@@ -285,6 +287,9 @@ def plan(modes=("separate", "composed"), hog: bool = True, bag: bool = True, dds
     if bag and "composed" in modes:
         runs.append({"label": "composed real time + bag of every topic", "kind": "real", "mode": "composed",
                      "bag": True})
+    if live and "composed" in modes:
+        runs += [{"label": "composed real time + live view, one client", "kind": "live", "client": True},
+                 {"label": "composed real time + live view, no client", "kind": "live", "client": False}]
     runs += [{"label": f"{m} sim time", "kind": "sim", "mode": m} for m in modes]
     return runs
 
@@ -295,6 +300,11 @@ def _one(spec: dict, work: Path, duration_s: float, sim_duration_s: float, rt: d
         return floor_run(duration_s, folder, rt)
     if spec["kind"] == "sim":
         return simtime_run(sim_duration_s, folder, spec["mode"] == "composed")
+    if spec["kind"] == "live":
+        from .live_bench import _with_live
+
+        r = _with_live(duration_s, folder, spec["client"], rt, BENCH_SCENARIO)
+        return {**r, "time": "live", "mode": "composed", "with_client": spec["client"]}
     return realtime_run(duration_s, folder, spec["mode"] == "composed", hog=spec.get("hog", False), rt=rt,
                         bag=spec.get("bag", False), in_process=spec.get("in_process", True))
 
@@ -305,10 +315,22 @@ def _said(r: dict) -> str:
                 f"cpu {r.get('cpu_cores')}, exit {r['exit_code']}")
     if r["time"] == "sim":
         return f"{r['realtime_factor']}x real time, exit {r['exit_code']}"
+    if r["time"] == "live":
+        return (f"live view {r['live_view_cpu_cores']:.3f} cores, misses {r['worst_fast_miss_fraction']}, "
+                f"exit {r['exit_code']}")
     return (f"cpu {r['total_cpu_cores']:.2f} cores (container {r['container_cpu_cores']}), p99 "
             f"{r['worst_fast_period_p99_ms']} ms, misses {r['worst_fast_miss_fraction']}, latency p50/p99 "
             f"{r['latency']['command_to_torque_p50_ms']}/{r['latency']['command_to_torque_p99_ms']} ms, "
             f"exit {r['exit_code']}")
+
+
+def ratio(a, b):
+    """a / b for figures that may be 0 or missing: 0 / 0 is 1 (as good as the reference), x / 0 has none."""
+    if a is None or b is None:
+        return None
+    if b == 0:
+        return 1.0 if a == 0 else None
+    return a / b
 
 
 def _ratios(runs: list, floor: dict) -> None:
@@ -318,8 +340,8 @@ def _ratios(runs: list, floor: dict) -> None:
         if r["time"] != "real":
             continue
         m, p = r["worst_fast_miss_fraction"], r["worst_fast_period_p99_ms"]
-        r["miss_ratio_to_floor"] = (m / fm) if (m is not None and fm) else None
-        r["p99_ratio_to_floor"] = (p / fp) if (p is not None and fp) else None
+        r["miss_ratio_to_floor"] = ratio(m, fm)
+        r["p99_ratio_to_floor"] = ratio(p, fp)
 
 
 def verdict(runs: list, floor: dict) -> dict:
@@ -349,6 +371,15 @@ def verdict(runs: list, floor: dict) -> dict:
     if comp:
         p50 = comp["latency"]["command_to_torque_p50_ms"]
         judged["latency_p50_ms"] = {"figure": p50, "target_min": 0.0, "met": p50 is not None and p50 >= 0.0}
+    for r in runs:
+        if r["time"] == "live" and comp:
+            key = "live_view_one_client" if r["with_client"] else "live_view_no_client"
+            limit = 0.1 if r["with_client"] else 0.02
+            cpu = r["live_view_cpu_cores"]
+            judged[f"{key}_cpu_cores"] = {"figure": cpu, "target_max": limit, "met": cpu is not None and cpu <= limit}
+            base, m = comp["worst_fast_miss_fraction"], r["worst_fast_miss_fraction"]
+            q = ratio(m, base)
+            judged[f"{key}_miss_ratio"] = {"figure": q, "target_max": 1.2, "met": q is not None and q <= 1.2}
     if sim:
         f = sim["realtime_factor"]
         judged["simtime_realtime_factor"] = {"figure": f, "target_min": TARGETS["simtime_realtime_factor_min"],
@@ -358,14 +389,14 @@ def verdict(runs: list, floor: dict) -> dict:
 
 def run_bench(out_path: Path, duration_s: float = 60.0, sim_duration_s: float = 60.0, rt: dict | None = None,
               say=print, modes: tuple = ("separate", "composed"), hog: bool = True, bag: bool = True,
-              dds_only: bool = True) -> dict:
+              dds_only: bool = True, live: bool = True) -> dict:
     """The floor, then every run of plan(); one JSON with the per-run figures, ratios and targets."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     # the runs' folders (summaries, logs) go to a temporary folder, not beside the JSON (often in the repo)
     work = Path(tempfile.mkdtemp(prefix="intarder_bench_graph_"))
     say(f"[bench graph] runs in {work}", flush=True)
     runs = []
-    specs = plan(modes, hog, bag, dds_only)
+    specs = plan(modes, hog, bag, dds_only, live)
     for i, spec in enumerate(specs, 1):
         say(f"[bench graph] {i}/{len(specs)}: {spec['label']} ...", flush=True)
         r = _one(spec, work, duration_s, sim_duration_s, rt)

@@ -97,7 +97,7 @@ def cmd_bench_graph(args) -> int:
     result = run_bench(Path(args.out), duration_s=args.duration, sim_duration_s=args.sim_duration, rt=rt,
                        say=lambda *a, **k: print(*a, file=sys.stderr, **k),
                        modes=tuple(args.modes), hog=not args.no_hog, bag=not args.no_bag,
-                       dds_only=not args.no_dds_only)
+                       dds_only=not args.no_dds_only, live=not args.no_live)
     for name, t in result["targets"].items():
         bound = f"<= {t['target_max']}" if "target_max" in t else f">= {t['target_min']}"
         print(f"{name}: {t['figure']} (target {bound}): {'met' if t['met'] else 'MISSED'}")
@@ -114,6 +114,7 @@ def register_bench(bench) -> None:
                    help="which process layouts to bench (default both)")
     p.add_argument("--no-hog", action="store_true", help="leave out the runs with a CPU hog")
     p.add_argument("--no-bag", action="store_true", help="leave out the composed run with a bag of every topic")
+    p.add_argument("--no-live", action="store_true", help="leave out the runs with the live view")
     p.add_argument("--no-dds-only", action="store_true",
                    help="leave out the composed run with every message through DDS (no in-process delivery)")
     p.add_argument("--rt-priority", type=int, metavar="N", help="SCHED_FIFO priority for the model nodes")
