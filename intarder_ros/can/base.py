@@ -22,6 +22,7 @@ import can
 from can.broadcastmanager import ThreadBasedCyclicSendTask
 
 from . import j1939
+from .bus import is_bus_lost
 from .config import ConfigError, RoleConfig, load_role_config
 from .dbc import Codec, CodecError
 from .dbc import load as load_codec
@@ -63,9 +64,24 @@ CALLER_REJECTS = ("tx_rejected_nan", "tx_rejected_range")
 STAT_KEYS = MALFORMED + CALLER_REJECTS + (
     "rx_frames", "rx_ignored", "rx_internal_errors", "rx_timeouts",
     "tx_frames", "tx_errors", "tx_refused", "tx_encode_errors",
-    "bus_off", "error_passive", "address_lost", "address_contests",
+    "bus_off", "bus_lost", "error_passive", "address_lost", "address_contests",
     "requests_answered", "requests_nacked", "tp_sent", "tp_received", "tp_unavailable", "service_errors",
 )
+
+
+class _OneLine(logging.Filter):
+    """python-can logs every failed send of a thread-based periodic task with its traceback (`can.bcm`,
+    ERROR) before our on_error counts it: keep the one line, drop the traceback."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info:
+            exc = record.exc_info[1]
+            record.msg, record.args = f"periodic send failed: {type(exc).__name__}: {exc}", ()
+            record.exc_info = record.exc_text = None
+        return True
+
+
+_BCM_FILTER = _OneLine()
 
 
 class _TxSlot:
@@ -178,6 +194,9 @@ class Role:
         self._stop_evt = threading.Event()
         self._bus_off_frame = False
         self._bus_off_state = False
+        self._bus_lost: str | None = None
+        if _BCM_FILTER not in logging.getLogger("can.bcm").filters:
+            logging.getLogger("can.bcm").addFilter(_BCM_FILTER)
         self._init_values()
 
     # --- lifecycle -------------------------------------------------------------
@@ -242,6 +261,22 @@ class Role:
     def addresses(self) -> dict[str, int]:
         """Node name -> source address this role claims."""
         return {ns.node.name: a for a, ns in self._nodes.items()}
+
+    @property
+    def bus_lost(self) -> str | None:
+        """Why the bus is gone for good (a remote server went away, the interface vanished), else None."""
+        return self._bus_lost
+
+    def _lose_bus(self, exc: BaseException) -> None:
+        """The bus is gone: say so once (ERROR in status, `bus_lost`), stop the periodic tasks."""
+        with self._lock:
+            if self._bus_lost is not None:
+                return
+            self._bus_lost = str(exc) if isinstance(exc, can.CanError) else f"{type(exc).__name__}: {exc}"
+            self._count("bus_lost", self._bus_lost)
+            for slot in self._tx.values():
+                self._stop_task(slot)
+        log.error("%s role: CAN bus lost: %s", self.ROLE, self._bus_lost)
 
     def tx_plan(self) -> dict[int, float]:
         """CAN ID -> period [s] of every periodic frame this role may send."""
@@ -342,6 +377,9 @@ class Role:
             slot.task = None
 
     def _on_periodic_error(self, exc: Exception) -> bool:
+        if is_bus_lost(exc):
+            self._lose_bus(exc)
+            return False  # this task stops: nothing to send on
         self._count("tx_errors", f"periodic send: {exc}")
         return True
 
@@ -377,6 +415,8 @@ class Role:
         try:
             self.bus.send(can.Message(arbitration_id=can_id, is_extended_id=is_extended_id, data=data))
         except Exception as exc:  # CanError, OSError, closed bus
+            if is_bus_lost(exc):
+                self._lose_bus(exc)
             self._count("tx_errors", f"send {can_id:#x}: {exc}")
             return False
         self.stats["tx_frames"] += 1
@@ -394,7 +434,11 @@ class Role:
             log.exception("CAN receive path")
 
     def on_error(self, exc: Exception) -> None:
-        """Called by the Notifier when bus.recv() raises (e.g. interface down)."""
+        """Called by the Notifier when bus.recv() raises (e.g. interface down, remote server gone)."""
+        if is_bus_lost(exc):
+            self._lose_bus(exc)
+            time.sleep(0.2)  # the bus will not come back: the Notifier's retries stay rare and quiet
+            return
         self._count("rx_internal_errors", f"recv: {exc}")
         time.sleep(0.05)  # don't spin on a dead interface
 
@@ -627,6 +671,8 @@ class Role:
         errors: list[str] = []
         warns: list[str] = []
         with self._lock:
+            if self._bus_lost is not None:
+                errors.append(f"bus lost: {self._bus_lost}")
             if not self._running:
                 warns.append("not started" if self._started_at is None else "stopped")
             for ns in self._nodes.values():
@@ -657,6 +703,8 @@ class Role:
                 warns.append("rejected: " + ", ".join(f"{k}={self.stats[k]} ({self._last_detail.get(k, '')})"
                                                       for k in bad))
             values = {k: str(v) for k, v in self.stats.items()}
+            if self._bus_lost is not None:
+                values["bus lost"] = self._bus_lost
             values.update({f"address_{ns.node.name}": f"{a:#04x}{'' if ns.held else ' (not held)'}"
                            for a, ns in self._nodes.items()})
             for slot in self._rx.values():

@@ -61,6 +61,15 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_serve(args) -> int:
+    from .serve import serve
+
+    if not 0 <= args.port <= 65535:
+        print(f"intarder can serve: error: --port {args.port}: valid 0 .. 65535 (0: any free port)", file=sys.stderr)
+        return 2
+    return serve(args.host, args.port, args.channel)
+
+
 def register(sub) -> None:
     p = sub.add_parser("can", help="CAN gateway: what each bus role claims, sends and reads")
     csub = p.add_subparsers(dest="can_command", required=True, metavar="WHAT")
@@ -68,6 +77,18 @@ def register(sub) -> None:
     info.add_argument("--config", help="role/TX YAML (default: the package's config/can_gateway.yaml)")
     info.add_argument("--json", action="store_true", help="print JSON")
     info.set_defaults(func=cmd_info)
+    from .bus import DEFAULT_REMOTE_PORT, DEFAULT_VIRTUAL_CHANNEL
+    from .serve import DEFAULT_HOST
+
+    serve = csub.add_parser("serve", help="serve one CAN bus over WebSocket (python-can-remote) that several "
+                            "processes join with --can remote:ws://HOST:PORT/; NO authentication: loopback only")
+    serve.add_argument("--port", type=int, default=DEFAULT_REMOTE_PORT,
+                       help=f"TCP port (default {DEFAULT_REMOTE_PORT}; 0: any free port, printed)")
+    serve.add_argument("--host", default=DEFAULT_HOST,
+                       help=f"address to listen on (default {DEFAULT_HOST}); the server has no authentication: "
+                       "never beyond loopback on a vehicle or office network without a firewall")
+    serve.add_argument("--channel", default=DEFAULT_VIRTUAL_CHANNEL, help="name of the served virtual channel")
+    serve.set_defaults(func=cmd_serve)
 
 
 def register_bench(bench) -> None:

@@ -70,6 +70,8 @@ class VehicleInputs:
     brake_switch: bool | None = None  # CCVS1 SPN 597
     ntc_ohm: float | None = None  # HILIO from the HIL host: coolant NTC resistance [Ohm]
     retarder_limit_pct: float | None = None  # TSC1 limit in braking % (0 disables); None: no limit
+    lever_pct: float | None = None  # HILIO from the HIL host: the stalk position at the ECU's lever input [%]
+    set_speed_mps: float | None = None  # CCVS1 SPN 86: the Bremsomatic set speed [m/s] (0: off)
     all_fresh: bool = False  # every watched message arrived within its timeout
     stale: tuple = ()  # names of watched messages that are stale
 
@@ -105,6 +107,10 @@ class PlantSide(Role):
                         ("CCVS1", "BrakeSwitch", lambda x: 1 if x > 0 else 0)],
         "brake_switch": [("CCVS1", "BrakeSwitch", _flag)],
         "ntc_ohm": [("HILIO", "CoolantSensorResistance", float)],
+        # what a driver sets, for an ECU on its own side of the bus: the stalk position the I/O box
+        # presents at the ECU's lever input, and the Bremsomatic set speed (CCVS1 SPN 86; 0 = off)
+        "lever_pct": [("HILIO", "LeverPosition", lambda x: float(round(x)))],
+        "set_speed_mps": [("CCVS1", "CruiseControlSetSpeed", lambda v: float(round(units.mps_to_kmh(v))))],
     }
 
     ENGINE_RETARDER = "EngineRetarder"  # DBC node of the engine brake (SA 0x0F)
@@ -174,14 +180,16 @@ class PlantSide(Role):
 
     def update(self, *, speed_mps=None, driveshaft_rad_s=None, engine_rad_s=None, engine_torque_pct=None,
                gear=None, gear_ratio=None, coolant_degC=None, brake_pedal=None, brake_switch=None,
-               ntc_ohm=None) -> int:
+               ntc_ohm=None, lever_pct=None, set_speed_mps=None) -> int:
         """Store the vehicle state (None: unchanged); J1939 scaling is done here.
 
         speed_mps [m/s] (magnitude), driveshaft_rad_s and engine_rad_s [rad/s],
         engine_torque_pct [%], gear (0 neutral, negative reverse), gear_ratio [-],
         coolant_degC [degC] (engine coolant, ET1), brake_pedal [0..1] (also sets
         the brake switch unless brake_switch is given), ntc_ohm [Ohm] (the
-        retarder coolant NTC resistance the I/O box shall present).
+        retarder coolant NTC resistance the I/O box shall present), lever_pct [%] (the stalk
+        position the box presents at the ECU's lever input, HILIO) and set_speed_mps [m/s] (the
+        Bremsomatic set speed, CCVS1 SPN 86 in whole km/h; 0 = off).
 
         Non-finite or out-of-range values are rejected and counted
         (tx_rejected_nan / tx_rejected_range); the last good value stays.
@@ -190,7 +198,8 @@ class PlantSide(Role):
         return self._update(dict(
             speed_mps=speed_mps, driveshaft_rad_s=driveshaft_rad_s, engine_rad_s=engine_rad_s,
             engine_torque_pct=engine_torque_pct, gear=gear, gear_ratio=gear_ratio, coolant_degC=coolant_degC,
-            brake_pedal=brake_pedal, brake_switch=brake_switch, ntc_ohm=ntc_ohm))
+            brake_pedal=brake_pedal, brake_switch=brake_switch, ntc_ohm=ntc_ohm, lever_pct=lever_pct,
+            set_speed_mps=set_speed_mps))
 
     def set_retarder_limit(self, limit_pct: float | None) -> bool:
         """TSC1 to the retarder: limit braking to `limit_pct` [%] (0 disables), None releases."""
@@ -221,7 +230,7 @@ class PlantSide(Role):
             e = erc1.values if erc1_ok else {}
             ip = io.values.get("ProportionalValveCurrent") if io_ok else None
             booster = io.values.get("BoosterValve") if io_ok else None
-            valid = erc1_ok and io_ok and ip is not None
+            valid = erc1_ok and io_ok and ip is not None and self._bus_lost is None
             oil = rf.values.get("HydraulicRetarderOilTemperature") if self._fresh(rf, now) else None
             ref = self._rc.get("ReferenceRetarderTorque") if self._rc else None
             return RetarderCommand(
@@ -377,6 +386,8 @@ class EcuSide(Role):
                 brake_switch=None if switch not in (0, 1) else bool(switch),
                 ntc_ohm=io.get("CoolantSensorResistance"),
                 retarder_limit_pct=self._tsc1_limit(now),
+                lever_pct=io.get("LeverPosition"),
+                set_speed_mps=_map(ccvs.get("CruiseControlSetSpeed"), units.kmh_to_mps),
                 all_fresh=not stale,
                 stale=stale,
             )
