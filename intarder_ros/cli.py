@@ -18,6 +18,7 @@ COMMAND_MODULES = [
     "intarder_ros.bags.cli",
     "intarder_ros.can.cli",
     "intarder_ros.nodes.cli",  # graph, bench graph
+    "intarder_ros.nodes.ecu_program",  # ecu: the emulated ECU on its own side of a CAN bus
     "intarder_ros.sweep.cli",  # sweep, sweeps, bench sweep
 ]
 

@@ -6,7 +6,8 @@ Read back with `can.LogReader(FILE)`.
 
 The recorder opens its *own* bus on the same interface and channel, like
 candump: on `virtual` and SocketCAN it then sees the frames of every role,
-including their periodic frames. Interfaces that allow one handle per
+including their periodic frames; on `remote` it is one more client of the
+bus server and sees every other client's frames. Interfaces that allow one handle per
 channel (PCAN) cannot do that: pass the role's bus opened with
 `receive_own_messages=True` to a role as a listener instead (see
 :class:`CanLogWriter`).
@@ -56,6 +57,10 @@ class CanLogRecorder:
     def __init__(self, path: str | Path, bus: can.BusABC | None = None, *,
                  interface: str | None = None, channel=None, **bus_kwargs):
         self._own_bus = bus is None
+        if bus is None and interface == "remote":  # a client of its own on the bus server, like candump
+            from .bus import open_remote
+
+            bus = open_remote(channel, **bus_kwargs)
         self.bus = bus if bus is not None else can.Bus(interface=interface, channel=channel, **bus_kwargs)
         self.writer = CanLogWriter(path)
         self._notifier = can.Notifier(self.bus, [self.writer], timeout=0.1)

@@ -45,7 +45,7 @@ from std_msgs.msg import UInt8MultiArray
 from .. import topics
 from ..can import CanLogRecorder, CanLogWriter, ConfigError, Level, load_role_config, make_role, open_bus
 from ..can.bus import DEFAULT_BITRATE, DEFAULT_VIRTUAL_CHANNEL
-from . import cdr, harness_io
+from . import can_link, cdr, harness_io
 from .base import (
     INPUT_DEPTH,
     WARN,
@@ -61,7 +61,7 @@ from .base import (
 
 ROLES = ("plant", "ecu", "both")
 # interfaces on which a second bus object on the same channel sees every frame (the log recorder's own bus)
-SHARED_CHANNEL_INTERFACES = ("virtual", "socketcan")
+SHARED_CHANNEL_INTERFACES = ("virtual", "socketcan", "remote")
 
 V = {n: topics.VEHICLE_STATE.index(n) for n in
      ("speed_mps", "driveshaft_rad_s", "engine_rad_s", "engine_load", "gear", "service_brake")}
@@ -210,6 +210,9 @@ class CanGateway(ModelNode):
         self.declare_parameter("vehicle_joint_states", False, ParameterDescriptor(
             description="plant role: take the speeds from /vehicle/joint_states (1 kHz) instead of /vehicle/state",
             **ro))
+        self.declare_parameter("exit_on_bus_lost", False, ParameterDescriptor(
+            description=f"end the node (exit {can_link.EXIT_BUS_LOST}) when the bus is lost for good (intarder ecu); "
+                        "else stay in the safe state and report it on /diagnostics", read_only=True))
         self.declare_parameter("ecu_rate_hz", 100.0, ParameterDescriptor(
             description="[Hz] ecu role: rate of ecu/vehicle/joint_states (ETC1 comes every 10 ms)",
             floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0, step=0.0)], **ro))
@@ -250,6 +253,9 @@ class CanGateway(ModelNode):
         self._warned: set = set()
         self.cooling = None  # newest parsed /cooling/state
         self._ecu_cmd = None  # ecu: last (Ip, Ib) stored in the I/O box frame
+        self.silence = can_link.SilenceLog()  # plant: when the ECU's command was missing
+        self.spec = f"{self.interface}:{channel}" if channel else self.interface
+        self._lost_said = False
         self.plant = self.roles.get("plant")
         self.ecu = self.roles.get("ecu")
         if self.plant is not None:
@@ -257,6 +263,8 @@ class CanGateway(ModelNode):
                               bool(p["publish_controller_state"]) and self.role_name == "plant")
         if self.ecu is not None:
             self._setup_ecu(float(p["ecu_rate_hz"]))
+        if self.roles:
+            self.sub(Joy, "harness/inputs", harness_io.parse, self._on_harness)
         if p["allow_raw"]:
             self.create_subscription(UInt8MultiArray, "~/raw_tx", self._guard(self._on_raw), 10)
         self.get_logger().info(
@@ -377,6 +385,8 @@ class CanGateway(ModelNode):
         c = self.plant.command()
         self.pub_cmd.publish(self.cmd.encode(self.ros_now_ns(), effort=(c.ip_A, c.ib)))
         self.count_step()
+        if c.valid != self._valid or not c.valid:
+            self.silence.update(c.valid, self.get_clock().now().nanoseconds * 1e-9)
         if c.valid != self._valid:
             if self._valid is not None:
                 self._report_transition(
@@ -392,8 +402,8 @@ class CanGateway(ModelNode):
         return float(ref) if ref else self.ref_torque_default
 
     def _publish_controller_state(self) -> None:
-        if self.cooling is None:
-            return  # coolant_ecu_degC comes from /cooling/state
+        if self.cooling is None or not self.silence.heard:
+            return  # coolant_ecu_degC comes from /cooling/state; the harness's run starts once the ECU is heard
         c = self.plant.command()
         ref = float(c.reference_torque_Nm or self.ref_torque_default)
         intended = (c.intended_braking_pct or 0.0) if c.valid else 0.0
@@ -417,14 +427,33 @@ class CanGateway(ModelNode):
                  raw_layout=cdr.layout("/retarder/command"))
         self.sub(JointState, "controller/state", parse_controller_state, lambda kw: e.update(**kw))
         self.sub(JointState, "retarder/state", parse_retarder_torque, lambda m: e.update(actual_torque_Nm=m))
-        self.sub(Joy, "harness/inputs", harness_io.parse,
-                 lambda h: e.update(driver_demand_pct=max(h[AX["lever_pct"]], h[AX["demand_pct"]])))
         self.pub_vjs = self.create_publisher(JointState, "ecu/vehicle/joint_states", loop_qos(False))
         self.pub_cool = self.create_publisher(JointState, "ecu/cooling/state", loop_qos(False))
         self.vjs = JointState()
         self.vjs.name = list(topics.VEHICLE_JOINTS)
         self.create_timer(1.0 / rate_hz, self._guard(self._publish_vehicle), clock=self._wall)
         self.create_timer(0.1, self._guard(self._publish_cooling), clock=self._wall)
+        if self.role_name == "ecu":  # an ECU program without a harness: the driver's settings come over the bus
+            self.pub_harness = self.create_publisher(Joy, "ecu/harness/inputs", loop_qos(False))
+            self.create_timer(0.1, self._guard(self._publish_harness), clock=self._wall)
+
+    def _on_harness(self, h) -> None:
+        """The driver's settings: to the bus as a HIL host would set them (plant), into ERC1's driver
+        demand (ecu)."""
+        if self.plant is not None:
+            self.plant.update(lever_pct=h[AX["lever_pct"]], set_speed_mps=h[AX["bremsomatic_set_mps"]])
+        if self.ecu is not None:
+            self.ecu.update(driver_demand_pct=max(h[AX["lever_pct"]], h[AX["demand_pct"]]))
+
+    def _publish_harness(self) -> None:
+        """ecu/harness/inputs (10 Hz): the lever and the Bremsomatic set speed from the bus; nothing
+        while HILIO (host) or CCVS1 is stale (the controller then goes to its safe state)."""
+        h = can_link.harness_from_bus(self.ecu.inputs())
+        if h is None:
+            return
+        self.ecu.update(driver_demand_pct=h[AX["lever_pct"]])
+        self.pub_harness.publish(harness_io.build(dict(zip(topics.HARNESS_AXES, h)),
+                                                  self.get_clock().now().nanoseconds))
 
     def _on_ecu_command(self, v: tuple[float, float]) -> None:
         # 1 kHz from the controller; the I/O box frame only needs a changed value
@@ -534,7 +563,9 @@ class CanGateway(ModelNode):
             messages.append(f"{name}: {st.message}")
             for k, v in st.values.items():
                 self.health.values[f"{name}.{k}"] = v
+        self._check_bus_lost()
         if self.plant is not None:
+            self.health.values.update(self.silence.values(self.get_clock().now().nanoseconds * 1e-9))
             c = self.plant.command()
             self.health.values["command Ip [A]"] = f"{c.ip_A:.3f}"
             self.health.values["command Ib"] = str(c.ib)
@@ -547,6 +578,21 @@ class CanGateway(ModelNode):
             messages.append("use_sim_time ignored: CAN runs in real time")
         self.health.level = bytes([int(level)])
         self.health.message = "; ".join(messages) if level != Level.OK else "ok"
+
+
+    def _check_bus_lost(self) -> None:
+        """A bus gone for good (a remote server stopped, the adapter unplugged): one line naming it; the
+        plant's command is already zero (the role's command() is invalid); the ECU program ends."""
+        lost = next((r.bus_lost for r in self.roles.values() if r.bus_lost), None)
+        if lost is None or self._lost_said:
+            return
+        self._lost_said = True
+        self.health.values[can_link.BUS_LOST_KEY] = f"{self.spec}: {lost}"
+        what = "retarder command forced to zero" if self.plant is not None else "the ECU stops"
+        self.get_logger().error(f"CAN bus {self.spec} lost: {lost}; {what}")
+        if self.get_parameter("exit_on_bus_lost").value:
+            self.exit_code = can_link.EXIT_BUS_LOST
+            self.stop_requested = True
 
 
 def _age(a) -> str:

@@ -41,6 +41,7 @@ from pathlib import Path
 from ..paths import config_dir
 from ..sim.output import RUN_OUTPUTS, set_aside_previous
 from . import realtime
+from .can_link import EXIT_CAN
 
 MODEL_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller", "cooling_system")
 ALL_NODES = MODEL_NODES + ("can_gateway", "test_harness")
@@ -418,7 +419,7 @@ def _harness_code(rc: int, say, harness: Proc) -> int:
     by a signal or died) is an incomplete run: 3, never 0."""
     if rc in (0, 1):
         return rc
-    if rc in (2, 4):
+    if rc in (2, 4, EXIT_CAN):  # EXIT_CAN: the ECU on the bus fell silent, or the bus was lost (named)
         say(f"[graph] test_harness ended with code {rc}:\n{tail(harness.log)}")
         return rc
     how = f"stopped by {signal.Signals(-rc).name}" if rc < 0 else (

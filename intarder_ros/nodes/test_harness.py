@@ -42,7 +42,7 @@ from ..sim.output import write_run
 from ..sim.summary import check_expect, figures
 from ..units import KMH_PER_MPS
 from ..units import RPM_PER_RAD_S as RPM
-from . import harness_io
+from . import can_link, harness_io
 from .base import (
     CATCHUP_KEY,
     DIAG_PREFIX,
@@ -131,6 +131,8 @@ class TestHarness(ModelNode):
         self.extra_publishers: dict[str, list[str]] = {}  # topic -> the publishers seen when there were several
         self.out_of_range: dict[str, dict] = {}  # state topic -> first field outside its physical range, count
         self.hung: list[str] = []
+        self.can_values: dict | None = None  # the can_gateway's newest /diagnostics values (a --can run)
+        self.t_start_ros_s: float | None = None  # ROS time [s] at the run's start (real time)
         self.timing_at_start: dict[str, dict] = {}
         if not self.sim_time:
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
@@ -198,6 +200,8 @@ class TestHarness(ModelNode):
             if name != self.get_name():
                 self.diag_seen[name] = time.monotonic()
             vals = {kv.key: kv.value for kv in st.values}
+            if name == "can_gateway":
+                self._on_gateway(vals)
             if not all(k in vals for k in TIMING):
                 continue  # not a loop node, or no tick yet
             try:
@@ -207,6 +211,30 @@ class TestHarness(ModelNode):
                 self.health.reject("/diagnostics", f"{st.name}: {exc}")
                 continue
             self.timing[st.name[len(DIAG_PREFIX):]] = counters
+
+    def _on_gateway(self, vals: dict) -> None:
+        """A --can run: keep the gateway's ECU-silence record; a lost bus ends the run (EXIT_CAN, named)."""
+        self.can_values = vals
+        lost = vals.get(can_link.BUS_LOST_KEY)
+        if lost and not self.done:
+            self.get_logger().error(f"CAN bus lost: {lost}; ending the run")
+            self._finish(complete=False, reason=f"CAN bus lost: {lost}")
+            self.exit_code = can_link.EXIT_CAN
+
+    def can_record(self) -> dict | None:
+        """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
+        after it had been heard, their total, and a lost bus; None unless a plant-side gateway reported."""
+        v = self.can_values
+        if v is None or can_link.HEARD_KEY not in v:
+            return None
+        spans, since, heard = can_link.parse_spans(v)
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if since is not None:
+            spans.append((since, now))
+        t0 = self.t_start_ros_s if self.t_start_ros_s is not None else now
+        run = [[round(max(a - t0, 0.0), 3), round(b - t0, 3)] for a, b in spans if b > t0]
+        return {"ecu_heard": heard, "ecu_silent_spans": run, "ecu_silent_s": round(sum(b - a for a, b in run), 3),
+                "bus_lost": v.get(can_link.BUS_LOST_KEY)}
 
     def real_time_kept(self) -> dict:
         """Per node: what it skipped and caught up between the start and now (see the module docstring)."""
@@ -290,6 +318,7 @@ class TestHarness(ModelNode):
                 return
             self.health.level, self.health.message = OK, "running"
             self.t_start = time.monotonic()
+            self.t_start_ros_s = self.get_clock().now().nanoseconds * 1e-9
             self.timing_at_start = {n: dict(c) for n, c in self.timing.items()}
             self.n_real = 0
         n = self.n_real
@@ -388,6 +417,11 @@ class TestHarness(ModelNode):
                 f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
                 f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
             self.exit_code = 1 if failed else 0
+            silent = (summary.get("can") or {}).get("ecu_silent_spans")
+            if silent:  # the verdict is void: the ECU was not there all the time
+                self.get_logger().warning(f"the ECU on the bus was silent during the run (retarder command zero) "
+                                          f"at {silent} s: exit {can_link.EXIT_CAN}")
+                self.exit_code = can_link.EXIT_CAN
         else:
             self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
                                     f"{self.sc.duration_s:.1f} s; wrote {[str(f) for f in files]} marked complete: false")
@@ -434,6 +468,9 @@ class TestHarness(ModelNode):
                 f"{t}: {e['first']} at {e['first_t_s']:.1f} s ({e['rows']} rows)" for t, e in self.out_of_range.items()))
         if self.hung:
             summary["hung_nodes"] = list(self.hung)
+        can = self.can_record()
+        if can is not None:
+            summary["can"] = can
 
     def _write_incomplete_without_rows(self, reason: str) -> None:
         import json
