@@ -52,9 +52,11 @@ def cmd_info(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    if args.processes:
+        return cmd_bench_processes(args)
     from .bench import run
 
-    res = run(args.out, args.duration)
+    res = run(args.out, args.duration or 10.0)
     c = res["cycle"]
     print(f"wrote {args.out}: CPU {c['process_cpu_fraction_of_one_core']:.2f} core, "
           f"{c['frames_per_s']} frames/s, decode median {res['codec_us_median']['decode_us']} us")
@@ -68,6 +70,17 @@ def cmd_serve(args) -> int:
         print(f"intarder can serve: error: --port {args.port}: valid 0 .. 65535 (0: any free port)", file=sys.stderr)
         return 2
     return serve(args.host, args.port, args.channel)
+
+
+def cmd_bench_processes(args) -> int:
+    from .bench_processes import run
+
+    res = run(args.out, args.scenario, args.duration or 60.0, virtual=not args.no_virtual)
+    for t in res["targets"]:
+        verdict = {True: "met", False: "MISSED", None: "not measured"}[t["met"]]
+        print(f"{t['figure']}: {t['value']} (target {t['target']}): {verdict}")
+    print(f"wrote {args.out}")
+    return 0
 
 
 def register(sub) -> None:
@@ -92,7 +105,13 @@ def register(sub) -> None:
 
 
 def register_bench(bench) -> None:
-    p = bench.add_parser("can", help="CAN roles on the virtual bus: cycle-time error per TX message, codec cost, CPU")
+    p = bench.add_parser("can", help="CAN roles on the virtual bus: cycle-time error per TX message, codec cost, CPU; "
+                         "--processes: plant and ECU programs on one bus served over WebSocket, seen by a listener")
     p.add_argument("--out", required=True, metavar="FILE.json")
-    p.add_argument("--duration", type=float, default=10.0, metavar="S", help="timing run [s] (default 10)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="timing run [s] (default 10; with --processes the real-time runs, default 60)")
+    p.add_argument("--processes", action="store_true", help="bus server, `intarder ecu`, the plant graph and a "
+                   "listener process in real time (doc/can.md, 'Across processes')")
+    p.add_argument("--scenario", default="mountain_sine", help="with --processes: the scenario (default mountain_sine)")
+    p.add_argument("--no-virtual", action="store_true", help="with --processes: leave out the --can virtual run")
     p.set_defaults(func=cmd_bench)
