@@ -41,6 +41,7 @@ import numpy as np
 
 from . import listener
 
+MATCH_WINDOW_S = 1.0  # an Ip step not in the plant's command within this long counts as not found
 TARGETS = {"cutback_vs_engine_s": 1.5, "cutback_virtual_vs_processes_s": 0.5, "cycle_p99_over": 0.20,
            "cycle_max_over": 1.00, "frames_outside_plan": 0, "valve_to_torque_p99_ms": 15.0,
            "model_time_skipped_s": 0.0}
@@ -102,7 +103,7 @@ def _link_receiver(url: str, n_max: int, duration_s: float, q) -> None:
         while time.monotonic() < end and len(lat) < n_max:
             m = bus.recv(0.2)
             if m is not None and len(m.data) == 8:
-                lat.append(time.time() - struct.unpack("<d", bytes(m.data))[0])
+                lat.append((time.time(), struct.unpack("<d", bytes(m.data))[0]))
     finally:
         q.put(lat)
         bus.shutdown()
@@ -145,47 +146,59 @@ def link_figures(url: str, duration_s: float = 10.0, burst: int = 5000) -> dict:
     rx.start()
     time.sleep(1.0)
     tx = ctx.Process(target=_link_sender, args=(url, periods, duration_s, burst))
-    t0 = time.time()
     tx.start()
     lat = q.get(timeout=duration_s + 60.0)
     tx.join()
     rx.join()
-    plan_lat, burst_lat = np.array(lat[:n_plan]) * 1e3, np.array(lat[n_plan:]) * 1e3
+    t = np.array(lat).reshape(-1, 2)
+    plan_lat, burst_t = (t[:n_plan, 0] - t[:n_plan, 1]) * 1e3, t[n_plan:]
+    span = burst_t[-1, 0] - burst_t[0, 1] if len(burst_t) > 1 else None
     return {"frames_per_s_at_plan": round(n_plan / duration_s, 1), "received": len(lat), "sent": n_plan + burst,
             "latency_at_plan_ms": listener._stats(plan_lat),
-            "burst": {"frames": burst, "received": int(burst_lat.size),
-                      "frames_per_s": round(burst / max(time.time() - t0 - duration_s - 1.5, 1e-3), 0)
-                      if burst_lat.size else None,
-                      "latency_ms": listener._stats(burst_lat)}}
+            "burst": {"frames": burst, "received": len(burst_t),
+                      "frames_per_s": round(len(burst_t) / span) if span else None,
+                      "note": "sent as fast as one client can: latency is queueing, the rate is the figure"}}
 
 
 # --- the plant's record: bus frame -> plant command -> retarder step -------------------------
 def valve_to_torque(bag_path: Path, steps: list) -> dict:
-    """Latency [ms] from each Ip step on the bus (listener time) to the plant's /retarder/command with it
-    and to the first /retarder/joint_states after that command (bag receive times, same clock)."""
+    """Latency [ms] from each Ip step on the bus (the listener's bus timestamp) to the plant's own
+    wall-clock records in its bag (header stamps; the recorder's receive times lag when it falls
+    behind): the gateway's /retarder/command carrying the new Ip (stamped when published), then the
+    first retarder step stamped after it (/retarder/joint_states: the step that used it)."""
     from ..bags.reader import open_bag
+
+    def stamp(msg) -> float:
+        return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
     cmd_t, cmd_ip, js_t = [], [], []
     with open_bag(bag_path) as bag:
         for m in bag.messages(["/retarder/command", "/retarder/joint_states"]):
+            msg = bag.decode(m)
             if m.topic == "/retarder/command":
-                cmd_t.append(m.timestamp_ns * 1e-9)
-                cmd_ip.append(float(bag.decode(m).effort[0]))
+                cmd_t.append(stamp(msg))
+                cmd_ip.append(float(msg.effort[0]))
             else:
-                js_t.append(m.timestamp_ns * 1e-9)
-    cmd_t, cmd_ip, js_t = np.array(cmd_t), np.array(cmd_ip), np.array(js_t)
-    to_cmd, to_torque, missed = [], [], 0
-    for t_bus, ip in steps:
+                js_t.append(stamp(msg))
+    order = np.argsort(cmd_t)
+    cmd_t, cmd_ip, js_t = np.array(cmd_t)[order], np.array(cmd_ip)[order], np.sort(js_t)
+    to_cmd, to_torque, missed, out_of_sync = [], [], 0, 0
+    for t_bus, ip, prev in steps:
         i = int(np.searchsorted(cmd_t, t_bus))
-        j = next((j for j in range(i, min(i + 300, cmd_t.size)) if abs(cmd_ip[j] - ip) < 6e-4), None)
+        if i == 0 or i >= cmd_t.size or abs(cmd_ip[i - 1] - prev) >= 6e-4:
+            out_of_sync += 1  # the plant was not following the ECU then (its silence, the run's start or end)
+            continue
+        end = int(np.searchsorted(cmd_t, t_bus + MATCH_WINDOW_S))
+        j = next((j for j in range(i, end) if abs(cmd_ip[j] - ip) < 6e-4), None)
         k = int(np.searchsorted(js_t, cmd_t[j], side="right")) if j is not None else js_t.size
         if j is None or k >= js_t.size:
             missed += 1
             continue
         to_cmd.append((cmd_t[j] - t_bus) * 1e3)
         to_torque.append((js_t[k] - t_bus) * 1e3)
-    return {"ip_steps_on_bus": len(steps), "matched": len(to_torque), "not_found": missed,
-            "bus_to_plant_command": listener._stats(to_cmd), "bus_to_torque_step": listener._stats(to_torque)}
+    return {"ip_steps_on_bus": len(steps), "matched": len(to_torque), "not_following": out_of_sync,
+            "not_within_1s": missed, "bus_to_plant_command": listener._stats(to_cmd),
+            "bus_to_torque_step": listener._stats(to_torque)}
 
 
 def _skipped(summary: dict) -> dict:

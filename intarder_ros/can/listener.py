@@ -7,7 +7,8 @@ suffix) until SIGINT/SIGTERM (or `--duration`), then reads its log back with
 `can.LogReader`, decodes it with cantools and our DBC, and writes its verdict:
 per CAN ID the cycle time's p50/p99/max against the DBC's GenMsgCycleTime and
 the planned period, the frames outside the gateway's TX plan, and the valve
-current Ip steps of the I/O box's HILIO (for the ECU-to-plant latency).
+current Ip steps of the I/O box's HILIO ([bus time, new Ip, previous Ip], for
+the ECU-to-plant latency).
 
 Independent of the gateway on purpose: it uses python-can, cantools and the
 YAML of `config/can_gateway.yaml` only, never the roles' code
@@ -111,10 +112,10 @@ def analyse(log: str | Path, config=None, skip_s: float = 0.0, since: float | No
             "planned_ms": p["planned_ms"], "cycle_ms": cyc,
             "p99_over_planned": round(cyc["p99"] / p["planned_ms"] - 1.0, 3) if cyc else None,
             "max_over_planned": round(cyc["max"] / p["planned_ms"] - 1.0, 3) if cyc else None}
-    steps = [(t, ip) for (t, ip), (_, prev) in zip(hilio[1:], hilio[:-1]) if abs(ip - prev) > 0.0005]
+    steps = [(t, ip, prev) for (t, ip), (_, prev) in zip(hilio[1:], hilio[:-1]) if abs(ip - prev) > 0.0005]
     return {"log": str(log), "frames": len(frames), "span_s": round(frames[-1].timestamp - t0, 3) if frames else 0.0,
             "frames_outside_plan": sum(outside.values()), "outside_plan_ids": outside, "per_id": per_id,
-            "hilio_ip_steps": [[round(t, 6), ip] for t, ip in steps]}
+            "hilio_ip_steps": [[round(t, 6), ip, prev] for t, ip, prev in steps]}
 
 
 def record(spec: str, log: str | Path, duration_s: float | None = None, ready=None) -> int:
