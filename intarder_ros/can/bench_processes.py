@@ -84,7 +84,7 @@ def _stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout_s: float = 20.0) ->
 def serve_process(workdir: Path) -> tuple[subprocess.Popen, str]:
     """`intarder can serve --port 0` as a subprocess; (process, its ws:// URL)."""
     log = workdir / "serve.log"
-    p = _start([sys.executable, "-m", "intarder_ros.cli", "can", "serve", "--port", "0"], log)
+    p = _start([sys.executable, "-m", "intarder_ros.can.serve", "--port", "0"], log)
     line = _wait_for(log, " at ws://", p, 30.0)
     return p, line.split(" at ", 1)[1].split()[0]
 

@@ -64,12 +64,9 @@ def cmd_bench(args) -> int:
 
 
 def cmd_serve(args) -> int:
-    from .serve import serve
+    from .serve import main
 
-    if not 0 <= args.port <= 65535:
-        print(f"intarder can serve: error: --port {args.port}: valid 0 .. 65535 (0: any free port)", file=sys.stderr)
-        return 2
-    return serve(args.host, args.port, args.channel)
+    return main(["--port", str(args.port), "--host", args.host, "--channel", args.channel])
 
 
 def cmd_bench_processes(args) -> int:

@@ -102,7 +102,8 @@ def analyse(log: str | Path, config=None, skip_s: float = 0.0, since: float | No
                                         decode_choices=False)["ProportionalValveCurrent"]
             except Exception:  # a frame that does not decode is the gateway's problem, counted there
                 continue
-            hilio.append((m.timestamp, float(ip)))
+            if 0.0 <= ip <= 5.0:  # the DBC's range; above it: not available / error codes
+                hilio.append((m.timestamp, float(ip)))
     per_id = {}
     for fid, p in sorted(plan["periodic"].items()):
         ts = by_id.get(fid, [])

@@ -100,3 +100,23 @@ def serve(host: str = DEFAULT_HOST, port: int = DEFAULT_REMOTE_PORT, channel: st
         server.server_close()
     say("intarder can serve: stopped", flush=True)
     return 0
+
+
+def main(argv=None) -> int:
+    """`python -m intarder_ros.can.serve [--port N] [--host H]`: the same as `intarder can serve`,
+    without loading the other commands (the benchmark and the tests start it this way)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m intarder_ros.can.serve", description=__doc__.splitlines()[0])
+    ap.add_argument("--port", type=int, default=DEFAULT_REMOTE_PORT)
+    ap.add_argument("--host", default=DEFAULT_HOST)
+    ap.add_argument("--channel", default=DEFAULT_VIRTUAL_CHANNEL)
+    a = ap.parse_args(argv)
+    if not 0 <= a.port <= 65535:
+        print(f"intarder can serve: error: --port {a.port}: valid 0 .. 65535 (0: any free port)", file=sys.stderr)
+        return 2
+    return serve(a.host, a.port, a.channel)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
