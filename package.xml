@@ -23,6 +23,7 @@
   <exec_depend>python3-cantools-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-can-j1939-pip</exec_depend>
+  <exec_depend>python3-can-remote-pip</exec_depend>
   <!-- intarder sweep: tables, designs, plots, Dask -->
   <exec_depend>python3-pandas</exec_depend>
   <exec_depend>python3-pyarrow-pip</exec_depend>

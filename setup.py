@@ -43,6 +43,8 @@ setup(
         "cantools>=39",
         "rosbags>=0.11",
         "can-j1939>=2.0",
+        # CAN across processes (intarder can serve, --can remote:ws://...): a bus served over WebSocket
+        "python-can-remote>=0.3",
         # intarder sweep: results table, Dask cluster, sensitivity designs, plots, progress
         "pyarrow>=14",
         "distributed>=2024.1",
