@@ -5,7 +5,9 @@ Starts `intarder can serve` (python-can-remote, 127.0.0.1, a free port), a
 listener process (intarder_ros.can.listener: python-can + cantools + our
 DBC, not the roles' code), `intarder ecu SCENARIO` on a ROS domain of its own
 and the plant graph `intarder graph SCENARIO --can remote:... --without
-bremsomatic_controller --bag ...` on another, in real time. Figures:
+bremsomatic_controller` on another, in real time, with a bag recorder of
+the plant's /retarder/command, /retarder/joint_states and /controller/state.
+Figures:
 
 - `link`: the bus server alone, two raw clients in two processes: frame latency
   at our J1939 plan (both roles' periodic frames, each stamped with its send
@@ -41,6 +43,7 @@ import numpy as np
 
 from . import listener
 
+BAG_TOPICS = ("/retarder/command", "/retarder/joint_states", "/controller/state")
 MATCH_WINDOW_S = 1.0  # an Ip step not in the plant's command within this long counts as not found
 TARGETS = {"cutback_vs_engine_s": 1.5, "cutback_virtual_vs_processes_s": 0.5, "cycle_p99_over": 0.20,
            "cycle_max_over": 1.00, "frames_outside_plan": 0, "valve_to_torque_p99_ms": 15.0,
@@ -220,6 +223,7 @@ def two_processes(work: Path, scenario: str, duration_s: float, url: str, domain
                   say) -> dict:
     """Listener, ECU program and plant graph on the bus at `url`; the plant's summary, the listener's
     verdict and the latency, the CPU of the ECU program."""
+    from ..bags.recording import recorder_command
     from ..nodes.graph import run_graph
 
     spec = f"remote:{url}"
@@ -231,19 +235,21 @@ def two_processes(work: Path, scenario: str, duration_s: float, url: str, domain
     _wait_for(work / "ecu.log", "role ecu", ecu)
     say(f"[bench can] ECU program up (ROS_DOMAIN_ID={domains[0]}); plant graph for {duration_s:.0f} s")
     plant = work / "plant"
+    # the plant's records for the latency, in a recorder of their own (a full --bag costs the plant CPU)
+    rec = ("bag_recorder", recorder_command(work / "bag", topics=BAG_TOPICS))
     ecu_cpu0, t0 = cpu_s(ecu.pid), time.monotonic()
     try:
         code = run_graph(scenario, plant, sim_time=False, without=("bremsomatic_controller",), can=spec,
-                         bag=str(plant / "bag"), duration_s=duration_s, domain_id=domains[1], compose=True,
+                         extra_nodes=[rec], duration_s=duration_s, domain_id=domains[1], compose=True,
                          quiet=True)
         ecu_cpu = (cpu_s(ecu.pid) - ecu_cpu0) / (time.monotonic() - t0)
     finally:
         _stop(lst)
         ecu_rc = _stop(ecu)
     summary = json.loads((plant / "summary.json").read_text())
-    first_state = _first_message_s(plant / "bag", "/controller/state")
+    first_state = _first_message_s(work / "bag", "/controller/state")
     bus = listener.analyse(work / "bus.blf", since=first_state)
-    lat = valve_to_torque(plant / "bag", bus.pop("hilio_ip_steps"))
+    lat = valve_to_torque(work / "bag", bus.pop("hilio_ip_steps"))
     return {"exit_code": code, "ecu_exit_code": ecu_rc, "cutback_s": summary.get("cutback_first_s"),
             "model_time_skipped_s": _skipped(summary), "can": summary.get("can"),
             "ecu_program_cpu_cores": round(ecu_cpu, 3), "bus": bus, "latency_ms": lat}

@@ -579,7 +579,6 @@ class CanGateway(ModelNode):
         self.health.level = bytes([int(level)])
         self.health.message = "; ".join(messages) if level != Level.OK else "ok"
 
-
     def _check_bus_lost(self) -> None:
         """A bus gone for good (a remote server stopped, the adapter unplugged): one line naming it; the
         plant's command is already zero (the role's command() is invalid); the ECU program ends."""

@@ -233,8 +233,8 @@ class TestHarness(ModelNode):
             spans.append((since, now))
         t0 = self.t_start_ros_s if self.t_start_ros_s is not None else now
         run = [[round(max(a - t0, 0.0), 3), round(b - t0, 3)] for a, b in spans if b > t0]
-        return {"ecu_heard": heard, "ecu_silent_spans": run, "ecu_silent_s": round(sum(b - a for a, b in run), 3),
-                "bus_lost": v.get(can_link.BUS_LOST_KEY)}
+        return {"role": v.get("role"), "ecu_heard": heard, "ecu_silent_spans": run,
+                "ecu_silent_s": round(sum(b - a for a, b in run), 3), "bus_lost": v.get(can_link.BUS_LOST_KEY)}
 
     def real_time_kept(self) -> dict:
         """Per node: what it skipped and caught up between the start and now (see the module docstring)."""
@@ -417,8 +417,9 @@ class TestHarness(ModelNode):
                 f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
                 f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
             self.exit_code = 1 if failed else 0
-            silent = (summary.get("can") or {}).get("ecu_silent_spans")
-            if silent:  # the verdict is void: the ECU was not there all the time
+            can = summary.get("can") or {}
+            silent = can.get("ecu_silent_spans") if can.get("role") == "plant" else None
+            if silent:  # an ECU in another process or on hardware was not there all the time: the verdict is void
                 self.get_logger().warning(f"the ECU on the bus was silent during the run (retarder command zero) "
                                           f"at {silent} s: exit {can_link.EXIT_CAN}")
                 self.exit_code = can_link.EXIT_CAN

@@ -204,3 +204,16 @@ def test_listener_plan_and_log_read_back(tmp_path, server):
     assert [(round(ip, 3), round(prev, 3)) for _, ip, prev in r["hilio_ip_steps"]] == [(0.7, 0.5)]
     assert load_codec().message("HILIO").cycle_time == r["per_id"]["HILIO@0xe1"]["dbc_cycle_ms"] == 10
     assert r["per_id"]["HILIO@0xe1"]["planned_ms"] == 100.0
+
+
+def test_listener_is_independent_of_the_roles_code():
+    """The outside listener judges the gateway: it must not decode or plan through the gateway's code."""
+    import ast
+
+    import intarder_ros.can.listener as lst
+
+    tree = ast.parse(Path(lst.__file__).read_text())
+    names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    names |= {("." * n.level) + (n.module or "") for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert names <= {"argparse", "json", "signal", "sys", "time", "pathlib", "can", "cantools", "numpy", "yaml",
+                     "__future__", "..paths"}, names

@@ -123,6 +123,10 @@ class Bench:
             if log.exists() else []
         return float(lines[-1].split("progress: t = ")[1].split()[0]) if lines else 0.0
 
+    def wait_run_time(self, plant: threading.Thread, t_s: float) -> None:
+        while plant.is_alive() and self.run_time() < t_s:
+            time.sleep(0.05)
+
     def close(self) -> None:
         for p in self.ecus + [self.listener, self.server]:
             stop(p, signal.SIGTERM if p is self.server else signal.SIGINT)
@@ -195,13 +199,11 @@ def ecu_fault(tmp_path_factory):
     b = Bench(tmp_path_factory.mktemp("can_ecu_fault"))
     try:
         t = b.run_plant()
-        while t.is_alive() and b.run_time() < KILL_AT_S:
-            time.sleep(0.05)
+        b.wait_run_time(t, KILL_AT_S)
         b.killed_at = time.time()
         os.killpg(b.ecus[0].pid, signal.SIGKILL)
         b.ecus[0].wait(10)
-        while t.is_alive() and b.run_time() < RESTART_AT_S:
-            time.sleep(0.05)
+        b.wait_run_time(t, RESTART_AT_S)
         b.start_ecu()
         t.join(RUN_S + 240.0)
     finally:
@@ -242,8 +244,7 @@ def server_killed(tmp_path_factory):
     b = Bench(tmp_path_factory.mktemp("can_server_killed"))
     try:
         t = b.run_plant()
-        while t.is_alive() and b.run_time() < KILL_AT_S:
-            time.sleep(0.05)
+        b.wait_run_time(t, KILL_AT_S)
         b.killed_at = time.time()
         os.killpg(b.server.pid, signal.SIGKILL)
         b.ecu_code = b.ecus[0].wait(60)  # the ECU program ends by itself
