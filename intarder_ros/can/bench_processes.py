@@ -310,9 +310,7 @@ def run(out_path: str | Path, scenario: str = "mountain_sine", duration_s: float
 
     say = say or (lambda *a: print(*a, file=sys.stderr, flush=True))
     work = Path(tempfile.mkdtemp(prefix="intarder_bench_can_processes_"))
-    d1 = free_domain()
-    d2 = next(d for d in (free_domain() for _ in range(50)) if d != d1)
-    r = {"benchmark": "can --processes", "scenario": scenario, "duration_s": duration_s,
+    r = {"benchmark": "can --processes", "date": time.strftime("%Y-%m-%d"), "scenario": scenario, "duration_s": duration_s,
          "python": platform.python_version(), "python_can": can.__version__,
          "python_can_remote": version("python-can-remote"), "work_dir": str(work),
          "machine": {"cpus": os.cpu_count(), "loadavg_1min_at_start": round(os.getloadavg()[0], 2)}}
@@ -323,13 +321,15 @@ def run(out_path: str | Path, scenario: str = "mountain_sine", duration_s: float
         say(f"[bench can] bus server at {url}: link figures")
         r["link"] = link_figures(url)
         srv0, t0 = cpu_s(server.pid), time.monotonic()
+        d1 = free_domain()  # each run's domains chosen just before it starts: another session may take a free one
+        d2 = next(d for d in (free_domain() for _ in range(50)) if d != d1)
         r["processes"] = two_processes(work, scenario, duration_s, url, (d1, d2), say)
         r["server_cpu_cores"] = round((cpu_s(server.pid) - srv0) / (time.monotonic() - t0), 3)
     finally:
         _stop(server, signal.SIGTERM)
     if virtual:
         say("[bench can] the same run on --can virtual (one process)")
-        r["virtual"] = virtual_run(work, scenario, duration_s, d2)
+        r["virtual"] = virtual_run(work, scenario, duration_s, free_domain())
     r["machine"]["loadavg_1min_at_end"] = round(os.getloadavg()[0], 2)
     r["targets"] = judge(r)
     Path(out_path).write_text(json.dumps(r, indent=2) + "\n", encoding="utf-8")
