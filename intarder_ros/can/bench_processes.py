@@ -312,9 +312,9 @@ def run(out_path: str | Path, scenario: str = "mountain_sine", duration_s: float
     work = Path(tempfile.mkdtemp(prefix="intarder_bench_can_processes_"))
     r = {"benchmark": "can --processes", "date": time.strftime("%Y-%m-%d"), "scenario": scenario, "duration_s": duration_s,
          "python": platform.python_version(), "python_can": can.__version__,
-         "python_can_remote": version("python-can-remote"), "work_dir": str(work),
+         "python_can_remote": version("python-can-remote"),
          "machine": {"cpus": os.cpu_count(), "loadavg_1min_at_start": round(os.getloadavg()[0], 2)}}
-    say("[bench can] in-process engine")
+    say(f"[bench can] logs and the runs' folders in {work}; in-process engine")
     r["engine_cutback_s"] = engine_cutback(scenario, duration_s)
     server, url = serve_process(work)
     try:
