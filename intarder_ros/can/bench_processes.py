@@ -249,6 +249,7 @@ def two_processes(work: Path, scenario: str, duration_s: float, url: str, domain
     summary = json.loads((plant / "summary.json").read_text())
     first_state = _first_message_s(work / "bag", "/controller/state")
     bus = listener.analyse(work / "bus.blf", since=first_state)
+    bus["log"] = "bus.blf"  # in the work folder
     lat = valve_to_torque(work / "bag", bus.pop("hilio_ip_steps"))
     return {"exit_code": code, "ecu_exit_code": ecu_rc, "cutback_s": summary.get("cutback_first_s"),
             "model_time_skipped_s": _skipped(summary), "can": summary.get("can"),
