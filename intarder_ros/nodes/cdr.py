@@ -44,9 +44,36 @@ class _Header:
 
 
 class JointStateView:
-    """What `decode` returns for our layout: the attributes the input parsers read."""
+    """What `decode` returns for our layout: the attributes the input parsers read, each read from
+    the bytes when it is asked for (a parser reads one field of three: the others cost nothing)."""
 
-    __slots__ = ("header", "name", "position", "velocity", "effort")
+    __slots__ = ("raw", "layout")
+
+    def __init__(self, raw: bytes, layout: JointStateLayout):
+        self.raw, self.layout = raw, layout
+
+    @property
+    def name(self) -> tuple:
+        return self.layout.names
+
+    @property
+    def header(self) -> _Header:
+        head, stamp = _Header(), _Stamp()
+        stamp.sec, stamp.nanosec = _STAMP.unpack_from(self.raw, _STAMP_AT)
+        head.stamp, head.frame_id = stamp, ""
+        return head
+
+    @property
+    def position(self) -> tuple:
+        return self.layout.field(self.raw, "position")
+
+    @property
+    def velocity(self) -> tuple:
+        return self.layout.field(self.raw, "velocity")
+
+    @property
+    def effort(self) -> tuple:
+        return self.layout.field(self.raw, "effort")
 
 
 class JointStateLayout:
@@ -154,16 +181,13 @@ class JointStateLayout:
                 return deserialize_message(raw, JointState)
             except Exception as exc:  # rclpy raises its own error types for bad CDR
                 raise ValueError(f"not a sensor_msgs/JointState: {exc}") from None
-        view = JointStateView()
-        head, stamp = _Header(), _Stamp()
-        stamp.sec, stamp.nanosec = _STAMP.unpack_from(raw, _STAMP_AT)
-        head.stamp, head.frame_id = stamp, ""
-        view.header, view.name = head, self.names
-        pack = self._pack
-        for f in FIELDS:  # tuples of floats: cheaper to make and to index than arrays for 2-3 values
-            p = pack.get(f)
-            setattr(view, f, () if p is None else p[0].unpack_from(raw, p[1]))
-        return view
+        return JointStateView(raw, self)
+
+    def field(self, raw: bytes, name: str) -> tuple:
+        """One field's values from our layout's bytes, as floats (cheaper to make and to index than
+        an array for 2-3 values); () for a field the layout does not carry."""
+        p = self._pack.get(name)
+        return () if p is None else p[0].unpack_from(raw, p[1])
 
 
 @functools.cache

@@ -415,7 +415,12 @@ class LoopNode(ModelNode):
         extra = {}
         for topic in self.inputs.by_stamp:
             try:
-                pubs = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+                name = self.resolve_topic_name(topic)
+                # count first (20 us): the names (0.4 ms a topic here) only when there is more than one;
+                # four nodes asking for names every second cost a 1 kHz loop about 0.4 % deadline misses
+                if self.count_publishers(name) <= 1:
+                    continue
+                pubs = self.get_publishers_info_by_topic(name)
             except Exception:  # a context shutting down
                 continue
             if len(pubs) > 1:

@@ -25,7 +25,7 @@ def set_stamp(msg, t_ns: int) -> None:
 _INDEX: dict[tuple, tuple] = {}  # (message names, wanted names) -> indices, for the fixed layouts (tuples)
 
 
-def joint_values(msg: JointState, names: tuple, field: str, lo: float, hi: float) -> np.ndarray:
+def joint_values(msg: JointState, names: tuple, field: str, lo: float, hi: float) -> list:
     """Values of `field` (velocity/effort/position) for `names`, checked finite and in [lo, hi]."""
     values = getattr(msg, field)
     got = msg.name
@@ -34,23 +34,26 @@ def joint_values(msg: JointState, names: tuple, field: str, lo: float, hi: float
     fixed = type(got) is tuple  # a cdr view: the layout's own names, the same object every time
     idx = _INDEX.get((got, names)) if fixed else None
     if idx is None:
-        if len(got) >= len(names) and all(got[j] == n for j, n in enumerate(names)):
-            idx = tuple(range(len(names)))  # the usual case: our own layout
-        else:
-            index = {n: i for i, n in enumerate(got)}
-            missing = [n for n in names if n not in index]
-            if missing:
-                raise InputError(f"joint(s) {missing} missing (got {list(got)})")
-            idx = tuple(index[n] for n in names)
+        idx = _indices(got, names)
         if fixed:
             _INDEX[(got, names)] = idx
-    out = np.empty(len(names))
+    out = []
     for j, i in enumerate(idx):
         v = float(values[i])
         if not (lo <= v <= hi):  # also false for NaN
             raise InputError(f"{names[j]}.{field} = {v!r} outside {lo} .. {hi}")
-        out[j] = v
+        out.append(v)
     return out
+
+
+def _indices(got, names: tuple) -> tuple:
+    if len(got) >= len(names) and all(got[j] == n for j, n in enumerate(names)):
+        return tuple(range(len(names)))  # the usual case: our own layout
+    index = {n: i for i, n in enumerate(got)}
+    missing = [n for n in names if n not in index]
+    if missing:
+        raise InputError(f"joint(s) {missing} missing (got {list(got)})")
+    return tuple(index[n] for n in names)
 
 
 _BOUNDS_CACHE: dict[tuple, tuple] = {}
@@ -59,7 +62,7 @@ _BOUNDS_CACHE: dict[tuple, tuple] = {}
 def named_vector(msg: JointState, names: tuple) -> np.ndarray:
     """A 10 Hz named-vector message (name[i] -> position[i]) as an array in `names` order, every
     field checked finite and inside its physical range (intarder_ros.bounds)."""
-    v = joint_values(msg, names, "position", -math.inf, math.inf)
+    v = np.array(joint_values(msg, names, "position", -math.inf, math.inf))
     lo, hi = _BOUNDS_CACHE.get(names) or _BOUNDS_CACHE.setdefault(names, tuple(map(np.array, bounds.table(names))))
     bad = ~((v >= lo) & (v <= hi))
     if bad.any():

@@ -48,6 +48,9 @@ class Samples:
         self.nbins = int(round((self.HI_S - self.LO_S) / self.BIN_S)) + 2
         self.hist = [np.zeros(self.nbins, dtype=np.int64), np.zeros(self.nbins, dtype=np.int64)]
         self.peak = [-math.inf, -math.inf]
+        # the bins each histogram has used: a summary reads those only (a 1 kHz period fills some
+        # hundreds of the 21,000; all of them took 0.15 ms a summary, five a node each second)
+        self.used = [[self.nbins, -1], [self.nbins, -1]]
         self.cur = 0
         self.in_cur = 0
         self.window = window
@@ -58,30 +61,49 @@ class Samples:
         i = 0 if i < 0 else (self.nbins - 1 if i >= self.nbins else i)
         c = self.cur
         self.hist[c][i] += 1
+        u = self.used[c]
+        if i < u[0]:
+            u[0] = i
+        if i > u[1]:
+            u[1] = i
         if v > self.peak[c]:
             self.peak[c] = v
         self.n += 1
         self.in_cur += 1
         if self.in_cur >= self.window:  # the other histogram starts afresh
             self.cur = c = 1 - c
-            self.hist[c][:] = 0
+            u = self.used[c]
+            if u[1] >= u[0]:
+                self.hist[c][u[0]:u[1] + 1] = 0
+            self.used[c] = [self.nbins, -1]
             self.peak[c] = -math.inf
             self.in_cur = 0
+
+    def _span(self) -> tuple[int, int]:
+        lo = min(self.used[0][0], self.used[1][0])
+        hi = max(self.used[0][1], self.used[1][1])
+        return lo, hi
 
     def _value(self, i: int) -> float:
         return self.LO_S + (i - 0.5) * self.BIN_S
 
     def summary(self, scale: float = 1e3) -> dict:
-        h = self.hist[0] + self.hist[1]
+        lo, hi = self._span()
+        if hi < lo:
+            return {}
+        h = self.hist[0][lo:hi + 1] + self.hist[1][lo:hi + 1]
         total = int(h.sum())
         if total == 0:
             return {}
         c = np.cumsum(h)
-        p50, p99 = (self._value(int(np.searchsorted(c, q * total))) for q in (0.5, 0.99))
+        p50, p99 = (self._value(lo + int(np.searchsorted(c, q * total))) for q in (0.5, 0.99))
         peak = max(self.peak)
         return {"p50": min(p50, peak) * scale, "p99": min(p99, peak) * scale, "max": peak * scale, "n": total}
 
     def count_above(self, limit_s: float) -> int:
         """Samples in the window above limit_s (to the bin)."""
-        i = int((limit_s - self.LO_S) / self.BIN_S) + 1
-        return int(self.hist[0][i:].sum() + self.hist[1][i:].sum())
+        lo, hi = self._span()
+        i = max(int((limit_s - self.LO_S) / self.BIN_S) + 1, lo)
+        if hi < i:
+            return 0
+        return int(self.hist[0][i:hi + 1].sum() + self.hist[1][i:hi + 1].sum())
