@@ -12,7 +12,8 @@ What no other traffic can do to them:
   publish order), so the writer's message for that stamp was the rejected one: the run's values never
   depend on when messages arrive (doc/faults.md, "Sim time and the wall clock"). Substitutions are
   counted on /diagnostics;
-- real time: a message stamped more than input_window_ns ahead of the wall clock is refused (counted);
+- real time: a message stamped more than input_window_ns ahead of the wall clock, or more than
+  PAST_WINDOW_NS behind it, is refused (counted) before it is parsed;
 - sim-time subscriptions keep all (reliable, KEEP_ALL): a burst cannot evict the peers' messages
   the lockstep waits for; what is kept is bounded (KEEP_STAMPS a topic, the rejected stamps inside
   the lockstep window), so a step allocates nothing that stays.
@@ -32,6 +33,10 @@ from .timing import Samples
 # topic, 4 s of a 10 Hz one (a step needs its peers' newest; a restart, the last few)
 KEEP_STAMPS = {True: 400, False: 40}
 KEEP_REJECTED = 1000  # sim time, before a node knows its start step: rejected stamps kept a topic
+# real time: an input stamped further behind the wall clock than this is refused: a catch-up burst is at
+# most MAX_CATCHUP steps (0.25 s) old, and a sim-time graph that met ours on a ROS domain (stamps of
+# seconds since 0) counted 1.8e9 s of "model time skipped" in a follower before (seen in a bench run)
+PAST_WINDOW_NS = 1_000_000_000
 STATS_WINDOW = 30_000  # timing statistics cover the last 30 s at 1 kHz (steady state, not start-up)
 PARSE_ERRORS = (InputError, ValueError, IndexError, TypeError)
 
@@ -90,9 +95,14 @@ class Inputs:
                 if t is None:  # not our little-endian CDR: decode it whole to learn its stamp
                     msg, raw = raw_layout.decode(raw), None
                     t = stamp_ns(msg)
-                if t > timing.ros_ns(now) + window:  # refused before it is parsed
+                clock = timing.ros_ns(now)
+                if t > clock + window:  # refused before it is parsed
                     node.health.reject(topic, f"stamp {t * 1e-9:.3f} s is more than {window * 1e-6:.0f} ms ahead "
                                               "of the clock (a second publisher or a wrong clock?)")
+                    return
+                if t < clock - PAST_WINDOW_NS:  # a sim-time graph on this domain, a bag replayed, a wrong clock
+                    node.health.reject(topic, f"stamp {t * 1e-9:.3f} s is more than {PAST_WINDOW_NS * 1e-9:.0f} s "
+                                              "behind the clock (another graph on this ROS domain, or a wrong clock?)")
                     return
                 value = parse(raw_layout.decode(raw) if raw is not None else msg)
             except PARSE_ERRORS as exc:

@@ -357,3 +357,46 @@ def test_a_composed_step_allocates_nothing_that_stays():
     early, late = sum(b[20:30]) / 10, sum(b[50:60]) / 10
     growth = (late - early) / 30  # blocks per 1000 steps
     assert growth < 50.0, (growth, b[20:30], b[50:60])
+
+
+FOREIGN = textwrap.dedent('''
+    import json, time
+    from intarder_ros.nodes import intra, cdr, timing
+    intra.enable()
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from intarder_ros.nodes.model_node import ModelNode
+    from intarder_ros.nodes.retarder_plant import RetarderPlant
+    from intarder_ros.nodes.runner import make_executor
+    rclpy.init(args=["x", "--ros-args", "-p", "use_sim_time:=false"])
+    rp = RetarderPlant()
+    inj = ModelNode("foreign_graph")
+    vpub = inj.loop_publisher(JointState, "/vehicle/joint_states")
+    ex = make_executor()
+    ex.add_node(rp)
+    ex.add_node(inj)
+    intra.manager().start()
+    lay = cdr.layout("/vehicle/joint_states")
+    def js(t):
+        return lay.encode(t, position=(0, 0, 0), velocity=(10.0, 50.0, 100.0), effort=(0, 0, 0))
+    now = timing.ros_ns(timing.mono_ns())
+    vpub.publish(js(5_000_000_000))  # a sim-time graph's stamp (5 s since 0) on our domain
+    vpub.publish(js(now))  # the pacer's step 0 and 1, a millisecond apart
+    vpub.publish(js(now + 1_000_000))
+    vpub.publish(js(4_000_000_000))
+    for _ in range(20):
+        ex.spin_once(timeout_sec=0.01)
+    print(json.dumps({"rejected": rp.health.rejected.get("/vehicle/joint_states", 0), "k": rp.k,
+                      "skipped": rp.skipped_steps, "reason": rp.health.last_reason.get("/vehicle/joint_states")}))
+''')
+
+
+def test_real_time_refuses_stamps_far_behind_the_clock():
+    """Another graph in sim time on the same ROS domain (stamps of seconds since 0) neither steps a
+    follower nor counts as skipped model time."""
+    r = subprocess.run([sys.executable, "-c", FOREIGN], env=ros_env(domain()), capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["rejected"] == 2 and "behind the clock" in out["reason"]
+    assert out["k"] == 1 and out["skipped"] == 0  # stepped once, on the real pacer's second message
