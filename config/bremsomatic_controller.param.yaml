@@ -30,3 +30,4 @@ bremsomatic_controller:
       bremso_eb_on_mps: 0.3
       bremso_eb_ramp_per_s: 0.5
       bremso_eb_saturated: 0.98
+      bremso_eb_preselect_hold_s: 20.0

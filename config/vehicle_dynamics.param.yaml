@@ -35,6 +35,8 @@ vehicle_dynamics:
       shift_interval_s: 3.0
       engine_brake_gear_rpm: 2300.0
       brake_gear_hysteresis_rpm: 100.0
+      brake_gear_low_rpm: 1800.0
+      lowest_brake_gear: 4.0
       overspeed_margin_rpm: 100.0
     engine_brake:
       speed_table_rpm: [800.0, 1000.0, 1200.0, 1500.0, 1800.0, 2100.0, 2300.0, 2600.0]
@@ -44,6 +46,7 @@ vehicle_dynamics:
       build_up_tau_s: 0.3
       release_tau_s: 0.1
       min_engine_rpm: 900.0
+      cut_in_hysteresis_rpm: 200.0
       max_braking_rpm: 2300.0
       coolant_heat_share: 0.1
       reference_torque_Nm: 1200.0

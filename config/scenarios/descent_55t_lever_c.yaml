@@ -17,5 +17,6 @@ commands:
 expect:
   - {key: overspeed_detected, equals: false}
   - {key: energy_engine_brake_balance_rel_error, max: 0.02}
+  - {key: road_energy_balance_rel_error, max: 0.01}
   - {key: energy_balance_rel_error, max: 0.02}
   - {key: nan_detected, equals: false}

@@ -19,4 +19,5 @@ expect:
   - {key: r13_passed, equals: true}
   - {key: overspeed_detected, equals: false}
   - {key: energy_engine_brake_balance_rel_error, max: 0.02}
+  - {key: road_energy_balance_rel_error, max: 0.01}
   - {key: nan_detected, equals: false}

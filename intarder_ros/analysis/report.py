@@ -31,8 +31,8 @@ SUMMARY_ROWS = (
     ("full_torque_second_s", "full torque, second braking", "s", ".1f"),
     ("speed_oscillation_pp_kmh", "Bremsomatic speed oscillation (p-p)", "km/h", ".2f"),
     ("speed_oscillation_period_s", "Bremsomatic oscillation period", "s", ".1f"),
-    ("energy_retarder_J", "retarder energy", "MJ", "mega"),
-    ("energy_balance_rel_error", "energy balance error", "-", ".2e"),
+    ("energy_retarder_driveshaft_J", "retarder energy (driveshaft)", "MJ", "mega"),
+    ("energy_balance_rel_error", "retarder heat balance error", "-", ".2e"),
     ("nan_detected", "NaN detected", "", None),
 )
 SIM_FIGURES = (("overview.png", "Speed, grade, valve current, torque and temperatures (thesis Fig. 6.1 layout)"),

@@ -12,11 +12,19 @@ bus) adds to the lever's: the larger one wins.
 
 Bremsomatic engine-brake stage (scenario `brakes.bremsomatic_engine_brake`,
 off by default): while the speed is more than `bremso_eb_on_mps` above the
-set speed and the retarder already gives all the ECU allows (its torque
-command at its limit: maximum power or temperature cutback), the engine-
-brake request ramps up at `bremso_eb_ramp_per_s`; below the set speed it
-ramps down at the same rate; otherwise it holds. The retarder stays the
+set speed and still rising although the retarder already gives all the ECU
+allows (its torque command at its limit: maximum power or temperature
+cutback), the engine-brake request ramps up at `bremso_eb_ramp_per_s`;
+below the set speed it ramps down at the same rate; otherwise it holds. The retarder stays the
 first stage; the engine brake only fills what it cannot give.
+
+Brake gear (output `brake_gear`, to the gearbox, driver.py): on while the
+engine brake is requested, and while the Bremsomatic stage is about to be
+used: armed, the retarder at its limit and the speed above the set speed
+and still rising (the condition of the ramp, short of its margin), or the
+stage ramped in; held `bremso_eb_preselect_hold_s` after that ends. So the gearbox pre-selects
+the engine brake's gear just before the stage ramps in, and an armed stage
+that is never needed leaves the gearbox (and the whole run) as unarmed.
 """
 from __future__ import annotations
 
@@ -41,6 +49,7 @@ class BlendingParams:
     bremso_eb_on_mps: float = param("m/s", 0.0, 10.0, "assumed: the engine brake joins at about 1 km/h over the set speed, above the EST42 limit cycle (thesis Fig. 6.3)")
     bremso_eb_ramp_per_s: float = param("1/s", 0.01, 100.0, "assumed: full engine brake within 2 s, slower than the retarder's fill (about 1 s) so the two do not fight")
     bremso_eb_saturated: float = param("-", 0.5, 1.0, "assumed: retarder counts as saturated at 98 % of its torque limit")
+    bremso_eb_preselect_hold_s: float = param("s", 0.0, 300.0, "assumed: the pre-selection is held 20 s after its condition ends, so a retarder command hovering at its limit does not switch the gearbox's strategy back and forth")
 
 
 P = index(BlendingParams)
@@ -51,19 +60,25 @@ P_TH_EB = P["thesis_engine_brake"]
 P_ON = P["bremso_eb_on_mps"]
 P_RAMP = P["bremso_eb_ramp_per_s"]
 P_SAT = P["bremso_eb_saturated"]
+P_PRESEL_HOLD = P["bremso_eb_preselect_hold_s"]
 
 X_BREMSO_EB = 0  # Bremsomatic engine-brake stage [0..1]
-N_X = 1
+X_PRESEL_T = 1  # time since the stage was last about to be used [s]
+X_V_PREV = 2  # the previous step's vehicle speed [m/s]
+N_X = 3
 
 Y_RET_PCT = 0  # retarder lever demand to the ECU [%]
 Y_EB_REQ = 1  # engine-brake request [0..1]
 Y_BREMSO_EB = 2  # of which the Bremsomatic stage [0..1]
-N_Y = 3
-OUTPUT_NAMES = ("retarder_lever_pct", "engine_brake_request", "bremsomatic_engine_brake")
+Y_BRAKE_GEAR = 3  # the gearbox holds the engine brake's gear [0/1]
+N_Y = 4
+OUTPUT_NAMES = ("retarder_lever_pct", "engine_brake_request", "bremsomatic_engine_brake", "brake_gear")
 
 
 def make_state() -> np.ndarray:
-    return np.zeros(N_X)
+    x = np.zeros(N_X)
+    x[X_PRESEL_T] = 1e9
+    return x
 
 
 def mapping_code(name: str) -> float:
@@ -101,16 +116,29 @@ def step(x, p, lever_pct, mapping, eb_demand_pct, bremso_eb_on, set_mps, v_mps, 
     """One tick. mapping 0 = daf, 1 = thesis; eb_demand_pct a direct request [%]."""
     ret = lever_retarder_pct(p, lever_pct, mapping)
     eb = lever_engine_brake(p, lever_pct, mapping)
+    x[X_PRESEL_T] += dt_s
     if bremso_eb_on > 0.5 and set_mps > 0.0 and lever_pct <= 0.0:
-        e = v_mps - set_mps
-        saturated = m_lim_Nm > 0.0 and m_cmd_Nm >= p[P_SAT] * m_lim_Nm
-        if e > p[P_ON] and (saturated or m_lim_Nm <= 0.0):
-            x[X_BREMSO_EB] = min(x[X_BREMSO_EB] + p[P_RAMP] * dt_s, 1.0)
-        elif e < 0.0:
-            x[X_BREMSO_EB] = max(x[X_BREMSO_EB] - p[P_RAMP] * dt_s, 0.0)
+        _bremsomatic_stage(x, p, v_mps - set_mps, v_mps >= x[X_V_PREV], m_cmd_Nm, m_lim_Nm, dt_s)
     else:
         x[X_BREMSO_EB] = 0.0
+        x[X_PRESEL_T] = 1e9
+    x[X_V_PREV] = v_mps
     eb = max(eb, min(max(eb_demand_pct * 0.01, 0.0), 1.0), x[X_BREMSO_EB])
     y[Y_RET_PCT] = ret
     y[Y_EB_REQ] = eb
     y[Y_BREMSO_EB] = x[X_BREMSO_EB]
+    y[Y_BRAKE_GEAR] = 1.0 if (eb > 0.0 or x[X_PRESEL_T] < p[P_PRESEL_HOLD]) else 0.0
+
+
+@njit(cache=True)
+def _bremsomatic_stage(x, p, e_mps, rising, m_cmd_Nm, m_lim_Nm, dt_s):
+    """The engine-brake stage on the speed error e (over the set speed > 0), whether the speed
+    is rising, and the retarder's command against its limit; notes when the stage is about
+    to be used (the brake gear's pre-selection)."""
+    saturated = m_lim_Nm <= 0.0 or m_cmd_Nm >= p[P_SAT] * m_lim_Nm
+    if e_mps > p[P_ON] and saturated and rising:
+        x[X_BREMSO_EB] = min(x[X_BREMSO_EB] + p[P_RAMP] * dt_s, 1.0)
+    elif e_mps < 0.0:
+        x[X_BREMSO_EB] = max(x[X_BREMSO_EB] - p[P_RAMP] * dt_s, 0.0)
+    if x[X_BREMSO_EB] > 0.0 or (e_mps > 0.0 and saturated and rising):
+        x[X_PRESEL_T] = 0.0

@@ -4,16 +4,26 @@ MX-13 class (the thesis names it as left out of its model, 5.2).
 Braking torque at the crankshaft, on top of the engine's own motoring
 friction (vehicle.py, fuel cut):
 
-    T_eb = level * (T_exhaust(n) + T_compression(n))   if active, else 0
-    active = gear engaged and clutch closed and n >= min_engine_rpm
+    T_eb = level * (T_exhaust(n) + T_compression(n))   gear engaged and clutch closed, else 0
+    active = gear engaged and clutch closed and the speed window open
+
+- Speed window with hysteresis: it closes when n falls below `min_engine_rpm`
+  (the cut-off, so the engine cannot stall) and opens again only above
+  `min_engine_rpm + cut_in_hysteresis_rpm` (the cut-in), so an engine
+  speed hovering at the cut-off cannot switch the brake on and off.
+- Low-speed fade: between the cut-in and the cut-off the engine ECU lets
+  through a share of the torque falling linearly to 0 at the cut-off
+  (low_speed_fade), so an engine slowing into its cut-off meets no torque
+  step, and a truck held at full request settles above the cut-off.
 
 - Tables against engine speed n (piecewise linear, clamped), shaped so that
   T_eb + |T_motoring| reaches the MX-13's 360 kW maximum (doc/parameters.md §2)
   at `max_braking_rpm`.
-- Response: a switching request (0 -> > 0 or back) reaches the brake after
-  the valve dead time `valve_delay_s` (solenoid, oil pressure at the rocker
+- Response: every switching of the valves, on or off, whether the request
+  changes or the speed window opens or closes, reaches the brake after the
+  valve dead time `valve_delay_s` (solenoid, oil pressure at the rocker
   actuators, air cylinder of the exhaust flap); level changes while it is on
-  pass at once. `level` follows the command as a first-order lag,
+  pass at once. While the clutch is open (a shift) there is no torque. `level` follows the command as a first-order lag,
   `build_up_tau_s` rising (exhaust back pressure, cylinder charge) and
   `release_tau_s` falling. The request is a fraction [0..1] (continuous;
   the real brake switches cylinder groups).
@@ -47,7 +57,8 @@ class EngineBrakeParams:
     valve_delay_s: float = param("s", 0.0, 2.0, "assumed, because n/f: solenoid + oil pressure at the rocker actuators and exhaust flap cylinder, about 0.15 s")
     build_up_tau_s: float = param("s", 0.01, 5.0, "assumed, because n/f: exhaust back pressure and cylinder charge build up within about 1 s (like the Intarder's 'within one second', doc/parameters.md §1)")
     release_tau_s: float = param("s", 0.01, 5.0, "assumed: release is faster than build-up (flap and valves open, no fill)")
-    min_engine_rpm: float = param("rpm", 0.0, 2000.0, "assumed, because n/f: the engine brake is cut off near idle (525-575 rpm, doc/parameters.md §2) so the engine cannot stall; 900 rpm")
+    min_engine_rpm: float = param("rpm", 0.0, 2000.0, "cut-off: 900 rpm, the minimum operating speed of a DDEC engine brake (doc/parameters.md §6, M; the MX-13's own is n/f), well above idle (525-575 rpm, §2) so the engine cannot stall")
+    cut_in_hysteresis_rpm: float = param("rpm", 0.0, 1000.0, "cut-in 200 rpm above the cut-off: an exhaust brake active only from 1,100 rpm with the DDEC 900 rpm cut-off (doc/parameters.md §6, M); between them the engine ECU fades the torque out linearly: assumed, because the MX-13's low-speed control is n/f (a DDEC modulates braking power progressively, §6, M)")
     max_braking_rpm: float = param("rpm", 1000.0, 3500.0, "speed of the 360 kW maximum in this curve (assumed 2,300 rpm = DAF XE no-load speed, doc/parameters.md §2); the gearbox holds a gear below it while the engine brake is on")
     coolant_heat_share: float = param("-", 0.0, 1.0, "assumed, because n/f: most compression-release work leaves with the exhaust air; the DAF brochure's 'independent of engine temperature' (doc/parameters.md §2, H) fits a small coolant share, 10 %")
     reference_torque_Nm: float = param("Nm", 100.0, 10000.0, "100 % of the engine retarder's ERC1 torque (RC SPN 556): the curve's maximum 1,180 Nm at 2,300 rpm, rounded up (derived)")
@@ -61,24 +72,26 @@ P_DELAY = P["valve_delay_s"]
 P_TAU_UP = P["build_up_tau_s"]
 P_TAU_DOWN = P["release_tau_s"]
 P_MIN_RPM = P["min_engine_rpm"]
+P_CUT_IN = P["cut_in_hysteresis_rpm"]
 P_MAX_RPM = P["max_braking_rpm"]
 P_COOL = P["coolant_heat_share"]
 P_MREF = P["reference_torque_Nm"]
 
-X_PENDING = 0  # latest request [0..1]
-X_TIMER = 1  # time since the request last switched on/off [s]
-X_CMD = 2  # request after the valve delay [0..1]
+X_PENDING = 0  # latest valve command (request inside the speed window) [0..1]
+X_TIMER = 1  # time since the valve command last switched on/off [s]
+X_CMD = 2  # valve command after the dead time [0..1]
 X_LEVEL = 3  # lagged level [0..1]
 X_E = 4  # absorbed work at the crankshaft [J]
 X_E_EXH = 5  # heat to the exhaust [J]
 X_E_COOL = 6  # heat to the coolant [J]
-N_X = 7
+X_WINDOW = 7  # engine speed window open (hysteresis between cut-off and cut-in) [0/1]
+N_X = 8
 
 Y_TORQUE = 0  # braking torque at the crankshaft [Nm] (positive = braking)
 Y_POWER = 1  # absorbed power [W]
 Y_LEVEL = 2  # level [0..1]
 Y_REQUEST = 3  # request [0..1]
-Y_ACTIVE = 4  # conditions met [0/1]
+Y_ACTIVE = 4  # conditions met: gear engaged, clutch closed, speed window open [0/1]
 Y_AVAILABLE = 5  # full-level torque at the present speed [Nm] (0 when not active)
 Y_HEAT_EXH = 6  # heat to exhaust [W]
 Y_HEAT_COOL = 7  # heat to coolant [W]
@@ -94,6 +107,7 @@ OUTPUT_NAMES = (
 def make_state() -> np.ndarray:
     x = np.zeros(N_X)
     x[X_TIMER] = 1e9
+    x[X_WINDOW] = 1.0  # a running engine: the window closes once it falls below the cut-off
     return x
 
 
@@ -116,24 +130,54 @@ def full_torque(p, rpm):
 
 
 @njit(cache=True)
+def speed_window(x, p, rpm):
+    """The engine-speed window with hysteresis: closes below the cut-off, opens above the cut-in."""
+    if rpm < p[P_MIN_RPM]:
+        x[X_WINDOW] = 0.0
+    elif rpm >= p[P_MIN_RPM] + p[P_CUT_IN]:
+        x[X_WINDOW] = 1.0
+    return x[X_WINDOW] > 0.5
+
+
+@njit(cache=True)
+def low_speed_fade(p, rpm):
+    """Share of the torque the engine ECU allows near the cut-off: 0 at the cut-off,
+    rising linearly to 1 at the cut-in."""
+    band = p[P_CUT_IN]
+    if band <= 0.0:
+        return 1.0
+    return min(max((rpm - p[P_MIN_RPM]) / band, 0.0), 1.0)
+
+
+@njit(cache=True)
+def _valves(x, p, cmd, dt_s):
+    """The valve command after the dead time: switching on or off waits `valve_delay_s`,
+    a level change while on passes at once."""
+    if (cmd > 0.0) != (x[X_PENDING] > 0.0):
+        x[X_TIMER] = 0.0  # switching on or off: the valves need their dead time
+    x[X_PENDING] = cmd
+    x[X_TIMER] += dt_s
+    if x[X_TIMER] >= p[P_DELAY] - 1e-12:
+        x[X_CMD] = cmd
+    elif x[X_CMD] > 0.0 and cmd > 0.0:
+        x[X_CMD] = cmd  # on, level change: no switching delay
+
+
+@njit(cache=True)
 def step(x, p, request, w_eng_rad_s, gear, clutch_closed, dt_s, y):
     """Advance by dt_s. request [0..1]; gear 0 = neutral or shifting; clutch_closed 0/1."""
     req = min(max(request, 0.0), 1.0)
-    if (req > 0.0) != (x[X_PENDING] > 0.0):
-        x[X_TIMER] = 0.0  # switching on or off: the valves need their dead time
-    x[X_PENDING] = req
-    x[X_TIMER] += dt_s
-    if x[X_TIMER] >= p[P_DELAY] - 1e-12:
-        x[X_CMD] = req
-    elif x[X_CMD] > 0.0 and req > 0.0:
-        x[X_CMD] = req  # on, level change: no switching delay
     rpm = abs(w_eng_rad_s) * RPM_PER_RAD_S
-    active = gear >= 1.0 and clutch_closed > 0.5 and rpm >= p[P_MIN_RPM]
-    target = x[X_CMD] if active else 0.0
+    window = speed_window(x, p, rpm)
+    _valves(x, p, req if window else 0.0, dt_s)
+    coupled = gear >= 1.0 and clutch_closed > 0.5
+    target = x[X_CMD] if coupled else 0.0
     tau = p[P_TAU_UP] if target > x[X_LEVEL] else p[P_TAU_DOWN]
     x[X_LEVEL] += (target - x[X_LEVEL]) * (1.0 - math.exp(-dt_s / tau))
-    avail = full_torque(p, rpm) if active else 0.0
-    t_eb = x[X_LEVEL] * avail
+    full = full_torque(p, rpm) * low_speed_fade(p, rpm) if coupled else 0.0
+    active = coupled and window
+    avail = full if active else 0.0
+    t_eb = x[X_LEVEL] * full
     power = t_eb * abs(w_eng_rad_s)
     q_cool = p[P_COOL] * power
     x[X_E] += power * dt_s

@@ -11,6 +11,9 @@ m_eff dv/dt = F_engine - F_grade - F_roll - F_aero - F_retarder - F_brake
 - F_eb     = T_eb i_g i_a / (r eta)  (engine brake torque at the crankshaft, engine_brake.py;
                                       0 while shifting)
 - F_brake  = b F_brake_max           (service brake command b in [0, 1])
+The state keeps the work of each force at the wheels (retarder, engine brake,
+service brake, the engine's drag and its drive) and the motoring friction's
+work at the crankshaft (summary: the road-terms energy balance).
 - m_eff    = m + J_wheels / r^2 + J_eng (i_g i_a / r)^2 (clutch closed)
 Engine torque = a T_full(n) + (1 - a) T_motoring(n) for accelerator a in
 [0, 1] (fuel cut at a = 0, so motoring friction brakes). A gear change takes
@@ -81,7 +84,10 @@ X_W_ENG = 4  # engine speed [rad/s]
 X_E_RET = 5  # work of the retarder force at the wheels [J]
 X_E_EB = 6  # work of the engine-brake force at the wheels [J]
 X_E_BRAKE = 7  # work of the service brake at the wheels [J]
-N_X = 8
+X_E_DRAG = 8  # work of the engine's drag (motoring friction, fuel cut) at the wheels [J]
+X_E_DRIVE = 9  # work of the engine's drive at the wheels [J]
+X_E_DRAG_CRANK = 10  # motoring friction work at the crankshaft [J]
+N_X = 11
 
 Y_V = 0  # speed [m/s]
 Y_S = 1  # distance [m]
@@ -198,6 +204,20 @@ def _road_loads(p, m, v, grade_rad):
 
 
 @njit(cache=True)
+def _work(x, v, dt_s, f_ret, f_eb, f_brake, f_eng, p_eng):
+    """The work of each force at the wheels over the step (speed v at its start), and the
+    motoring friction's at the crankshaft (engine power p_eng < 0 when motoring)."""
+    x[X_E_RET] += f_ret * v * dt_s
+    x[X_E_EB] += f_eb * v * dt_s
+    x[X_E_BRAKE] += f_brake * v * dt_s
+    if f_eng < 0.0:
+        x[X_E_DRAG] -= f_eng * v * dt_s
+        x[X_E_DRAG_CRANK] -= p_eng * dt_s
+    else:
+        x[X_E_DRIVE] += f_eng * v * dt_s
+
+
+@njit(cache=True)
 def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb_Nm=0.0):
     """Advance by dt_s: accel, brake in [0, 1]; gear_request 1..12; t_eb_Nm engine brake at the crank (>= 0)."""
     v = x[X_V]
@@ -240,9 +260,7 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
     x[X_V] = v_new
     x[X_S] += 0.5 * (v + v_new) * dt_s
     x[X_W_ENG] = w_eng
-    x[X_E_RET] += f_ret * v * dt_s
-    x[X_E_EB] += f_eb * v * dt_s
-    x[X_E_BRAKE] += f_brake * v * dt_s
+    _work(x, v, dt_s, f_ret, f_eb, f_brake, f_eng, t_eng * w_eng)
 
     y[Y_V] = v_new
     y[Y_S] = x[X_S]

@@ -396,18 +396,19 @@ class TestHarness(ModelNode):
     def _add_endurance(self, summary: dict, sig: dict) -> None:
         """The envelope (`overspeed`, with a warning) and the R13 Type II-A verdict, as `intarder sim` gives
         them (sim.summary). The engine's limit is the package's vehicle parameter (engine_max_rpm); the
-        graph's signals carry no per-brake energies, so the R13 entry judges speed and distance."""
+        graph's signals carry no per-brake energies (the R13 entry has None for them), so it judges speed,
+        distance and engine speed."""
         from ..models import parameter_set
         from ..sim.summary import overspeed, overspeed_message, r13_type_2a
 
-        ov = None if self.sc.dyno_rpm else overspeed(
-            sig, float(parameter_set.section("vehicle").engine_max_rpm), self.sc.max_speed_kmh)
+        engine_max_rpm = float(parameter_set.section("vehicle").engine_max_rpm)
+        ov = None if self.sc.dyno_rpm else overspeed(sig, engine_max_rpm, self.sc.max_speed_kmh)
         summary["overspeed"] = ov
         summary["overspeed_detected"] = ov is not None
         if ov:
             self.get_logger().warning(overspeed_message(self.sc.name, ov))
         if self.sc.r13 is not None:
-            summary["r13"] = r = r13_type_2a(sig, self.sc.r13)
+            summary["r13"] = r = r13_type_2a(sig, self.sc.r13, engine_max_rpm)
             summary["r13_passed"] = r["passed"]
 
     def _add_integrity(self, summary: dict) -> None:

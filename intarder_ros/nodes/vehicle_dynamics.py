@@ -110,8 +110,8 @@ class VehicleDynamics(LoopNode):
     def warm_up(self):
         pv, pd = self.vectors["vehicle"], self.vectors["driver"]
         x, y = self.x.copy(), self.y.copy()
-        driver.step(self.xd.copy(), pd, pv, y[vehicle.Y_V], y[vehicle.Y_GEAR], 0.0, 0.0, 0.0, self.dt, self.yd.copy(),
-                    0.0)
+        driver.step(self.xd.copy(), pd, pv, y, 0.0, 0.0, 0.0, self.dt, self.yd.copy(), 0.0)
+        driver.step(self.xd.copy(), pd, pv, y, 0.0, 0.0, 0.0, self.dt, self.yd.copy(), 1.0)
         vehicle.step(x, pv, 0.0, 0.0, y[vehicle.Y_GEAR], 0.0, 0.0, self.dt, y, 0.0)
         engine_brake.step(self.xb.copy(), self.vectors["engine_brake"], 0.0, 100.0, 1.0, 1.0, self.dt, self.yb.copy())
         blending.lever_engine_brake(self.vectors["blending"], 0.0, self.mapping)
@@ -128,8 +128,8 @@ class VehicleDynamics(LoopNode):
             return
         t_eb, eb_req = self._engine_brake_step(h)
         applied = 1.0 if (h[AX["lever_pct"]] > 0.0 or h[AX["demand_pct"]] > 0.0 or eb_req > 0.0) else 0.0
-        driver.step(self.xd, pd, pv, y[vehicle.Y_V], y[vehicle.Y_GEAR], h[AX["driver_speed_mps"]],
-                    applied, h[AX["service_brake"]], self.dt, self.yd, 1.0 if eb_req > 0.0 else 0.0)
+        driver.step(self.xd, pd, pv, y, h[AX["driver_speed_mps"]], applied, h[AX["service_brake"]], self.dt,
+                    self.yd, 1.0 if eb_req > 0.0 else 0.0)
         vehicle.step(self.x, pv, self.yd[driver.Y_ACCEL], self.yd[driver.Y_BRAKE], self.yd[driver.Y_GEAR_REQ],
                      h[AX["grade_rad"]], v["/retarder/joint_states"], self.dt, y, t_eb)
         if self.overspeed_at is None and (y[vehicle.Y_W_ENG] > self.w_eng_max or y[vehicle.Y_V] > self.v_max):

@@ -27,6 +27,7 @@ from ..models.jit import njit
 from ..models.parameter_set import ModelSet
 from ..models.parameter_set import load as load_params
 from ..models.params import replace
+from ..models.vehicle import VehicleParams
 from ..units import KMH_PER_MPS, RPM_PER_RAD_S
 from .scenario import SLOW_DT_S, Scenario, command_state_at
 
@@ -73,7 +74,9 @@ LOG_COLUMNS = (
     ("driver_speed", "km/h"), ("driveshaft_speed", "rpm"),
     ("retarder_lever", "%"), ("engine_brake_request", "-"), ("engine_brake_level", "-"),
     ("engine_brake_torque", "Nm"), ("engine_brake_power", "kW"), ("engine_brake_active", "-"),
-    ("energy_retarder_wheel", "MJ"), ("energy_engine_brake_wheel", "MJ"), ("energy_service_brake", "MJ"),
+    ("energy_retarder_wheel", "MJ"), ("energy_engine_brake_wheel", "MJ"), ("energy_service_brake_wheel", "MJ"),
+    ("energy_engine_drag_wheel", "MJ"), ("energy_engine_drive_wheel", "MJ"), ("energy_engine_brake_crank", "MJ"),
+    ("energy_engine_drag_crank", "MJ"),
 )
 L = {name: i for i, (name, _) in enumerate(LOG_COLUMNS)}
 N_LOG = len(LOG_COLUMNS)
@@ -135,6 +138,10 @@ def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
     log[row, 38] = xv[vehicle.X_E_RET] * 1e-6
     log[row, 39] = xv[vehicle.X_E_EB] * 1e-6
     log[row, 40] = xv[vehicle.X_E_BRAKE] * 1e-6
+    log[row, 41] = xv[vehicle.X_E_DRAG] * 1e-6
+    log[row, 42] = xv[vehicle.X_E_DRIVE] * 1e-6
+    log[row, 43] = yb[engine_brake.Y_E] * 1e-6
+    log[row, 44] = xv[vehicle.X_E_DRAG_CRANK] * 1e-6
 
 
 # what run_period works on, grouped (numba compiles named tuples of arrays):
@@ -193,9 +200,8 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
             engine_brake.step(xb, pb, eb_req, yv_prev[vehicle.Y_W_ENG], yv_prev[vehicle.Y_GEAR],
                               yv_prev[vehicle.Y_CLUTCH], dt, yb)
             applied = 1.0 if (cmd[C_LEVER] > 0.0 or cmd[C_DEMAND] > 0.0 or eb_req > 0.0) else 0.0
-            brake_gear = 1.0 if (eb_req > 0.0 or (cmd[C_BREMSO_EB] > 0.5 and cmd[C_SET_MPS] > 0.0)) else 0.0
-            driver.step(xd, pd, pv, yv_prev[vehicle.Y_V], yv_prev[vehicle.Y_GEAR], cmd[C_DRIVER_MPS],
-                        applied, cmd[C_BRAKE_EN], dt, yd, brake_gear)
+            driver.step(xd, pd, pv, yv_prev, cmd[C_DRIVER_MPS], applied, cmd[C_BRAKE_EN], dt, yd,
+                        yl_prev[blending.Y_BRAKE_GEAR])
             vehicle.step(xv, pv, yd[driver.Y_ACCEL], yd[driver.Y_BRAKE], yd[driver.Y_GEAR_REQ],
                          cmd[C_GRADE_RAD], yr_prev[retarder.Y_MR_DS], dt, yv, yb[engine_brake.Y_TORQUE])
         if fast_on:
@@ -228,16 +234,20 @@ class Result:
     units: dict  # name -> unit
     log_hz: float
     wall_time_s: float
-    energy_retarder_J: float
+    energy_retarder_driveshaft_J: float  # absorbed by the retarder (its shaft power), the heat into its oil
     energy_into_coolant_J: float
     energy_stored_hx_J: float
     nan_detected: bool
-    energy_engine_brake_J: float = 0.0  # absorbed at the crankshaft
+    energy_engine_brake_crank_J: float = 0.0  # absorbed at the crankshaft
     energy_engine_brake_exhaust_J: float = 0.0
     energy_engine_brake_coolant_J: float = 0.0  # received by the cooling model
     energy_engine_brake_wheel_J: float = 0.0  # work of its force at the wheels
-    driveline_efficiency: float = 1.0
+    energy_engine_drag_crank_J: float = 0.0  # motoring friction (fuel cut) at the crankshaft
+    energy_engine_drag_wheel_J: float = 0.0  # work of the engine's drag at the wheels
+    energy_retarder_wheel_J: float = 0.0  # work of the retarder's force at the wheels
+    energy_service_brake_wheel_J: float = 0.0
     engine_max_rpm: float = 0.0
+    vehicle_params: VehicleParams | None = None  # for the road-terms energy balance
     fast: np.ndarray | None = None  # columns u [A], v [A], speed [m/s] at 1 kHz
     summary: dict = field(default_factory=dict)
 
@@ -290,11 +300,6 @@ def initial_models(scenario: Scenario, ps: ModelSet, vec: dict, dt: float) -> tu
     yc = cooling.initial_outputs(pc, scenario.initial_coolant_degC)
     dyno_w = (scenario.dyno_rpm / RPM_PER_RAD_S) if scenario.dyno_rpm else 0.0
     xv = vehicle.make_state(pv, vehicle.initial_speed_mps(scenario, pv))
-    if scenario.bremsomatic_engine_brake and not dyno_w:
-        # armed for the engine brake from the start: the gearbox is already in its brake gear
-        w_ds0 = xv[vehicle.X_V] / pv[vehicle.P_R] * pv[vehicle.P_IA]
-        xv[vehicle.X_GEAR] = driver.brake_gear_for(pd, pv, w_ds0, ps.driver.engine_brake_gear_rpm, vehicle.N_GEARS)
-        xv[vehicle.X_W_ENG] = max(w_ds0 * vehicle.gear_ratio(pv, xv[vehicle.X_GEAR]), pv[vehicle.P_IDLE] / RPM_PER_RAD_S)
     yv = vehicle.initial_outputs(pv, xv)
     xd = driver.make_state(int(xv[vehicle.X_GEAR]))
     yd = np.zeros(driver.N_Y)
@@ -328,15 +333,19 @@ def _result(scenario: Scenario, ps: ModelSet, log: np.ndarray, log_hz: float, wa
     nan = bool(not np.all(np.isfinite(log)) or not np.all(np.isfinite(xr)) or not np.all(np.isfinite(xc)))
     return Result(
         scenario=scenario, signals=signals, units=units, log_hz=log_hz, wall_time_s=wall,
-        energy_retarder_J=float(xr[retarder.X_ENERGY]),
+        energy_retarder_driveshaft_J=float(xr[retarder.X_ENERGY]),
         energy_into_coolant_J=float(xc[cooling.X_E_COOL]),
         energy_stored_hx_J=cooling.stored_hx_energy_J(xc, pc),
         nan_detected=nan, fast=fast,
-        energy_engine_brake_J=float(xb[engine_brake.X_E]),
+        energy_engine_brake_crank_J=float(xb[engine_brake.X_E]),
         energy_engine_brake_exhaust_J=float(xb[engine_brake.X_E_EXH]),
         energy_engine_brake_coolant_J=float(xc[cooling.X_E_EB_IN]),
         energy_engine_brake_wheel_J=float(xv[vehicle.X_E_EB]),
-        driveline_efficiency=float(ps.vehicle.gearbox_efficiency * ps.vehicle.axle_efficiency),
+        energy_engine_drag_crank_J=float(xv[vehicle.X_E_DRAG_CRANK]),
+        energy_engine_drag_wheel_J=float(xv[vehicle.X_E_DRAG]),
+        energy_retarder_wheel_J=float(xv[vehicle.X_E_RET]),
+        energy_service_brake_wheel_J=float(xv[vehicle.X_E_BRAKE]),
+        vehicle_params=ps.vehicle,
         engine_max_rpm=float(ps.vehicle.engine_max_rpm),
     )
 

@@ -122,13 +122,18 @@ DEFAULT_COMMAND_STATE = {
 }
 EXPECT_KEYS = {
     "scenario", "sim_time_s", "max_speed_kmh", "mean_speed_kmh", "min_speed_kmh",
-    "max_retarder_outlet_temp_degC", "cutback_first_s", "energy_retarder_J",
+    "max_retarder_outlet_temp_degC", "cutback_first_s", "energy_retarder_driveshaft_J",
     "energy_into_coolant_J", "energy_balance_rel_error", "speed_oscillation_pp_kmh",
     "speed_oscillation_period_s", "nan_detected", "max_torque_ds_Nm", "final_speed_kmh",
     "braking_count", "full_torque_first_s", "full_torque_second_s",
-    "max_engine_speed_rpm", "overspeed_detected", "energy_engine_brake_J",
-    "energy_engine_brake_balance_rel_error", "r13_passed",
+    "max_engine_speed_rpm", "overspeed_detected", "energy_retarder_wheel_J", "energy_engine_brake_crank_J",
+    "energy_engine_brake_wheel_J", "energy_engine_drag_crank_J", "energy_engine_drag_wheel_J",
+    "energy_service_brake_wheel_J", "energy_engine_brake_balance_rel_error", "road_energy_balance_rel_error",
+    "r13_passed",
 }
+# summary keys renamed when every energy got the place it is measured in its name (issue 22)
+RENAMED_KEYS = {"energy_retarder_J": "energy_retarder_driveshaft_J",
+                "energy_engine_brake_J": "energy_engine_brake_crank_J"}
 
 
 def _num(value, key: str, lo: float, hi: float, unit: str) -> float:
@@ -236,6 +241,8 @@ def _command(entry, i: int, duration_s: float) -> Command:
 def _expect(entry, i: int) -> Expect:
     key = f"expect[{i}]"
     entry = _mapping(entry, key, {"key", "min", "max", "equals"}, {"key"})
+    if isinstance(entry["key"], str) and entry["key"] in RENAMED_KEYS:
+        raise ScenarioError(f"{key}.key = {entry['key']!r} was renamed {RENAMED_KEYS[entry['key']]!r}")
     if not isinstance(entry["key"], str) or entry["key"] not in EXPECT_KEYS:  # a list or mapping is no key
         raise ScenarioError(f"{key}.key = {_short(entry['key'])}: valid keys: {sorted(EXPECT_KEYS)}")
     lo = entry.get("min")

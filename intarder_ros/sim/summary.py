@@ -11,6 +11,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..units import G_MPS2, KMH_PER_MPS
+
 MODE_LEVER = 1.0
 MODE_BREMSOMATIC = 2.0
 DERATE_CUT = 0.999  # derate below this = temperature cutback acting
@@ -87,7 +89,7 @@ def figures(sig: Mapping[str, np.ndarray], energy_retarder_J: float, energy_into
     out["full_torque_durations_s"] = full
     out["full_torque_first_s"] = full[0] if len(full) > 0 else None
     out["full_torque_second_s"] = full[1] if len(full) > 1 else None
-    out["energy_retarder_J"] = energy_retarder_J
+    out["energy_retarder_driveshaft_J"] = energy_retarder_J
     out["energy_into_coolant_J"] = energy_into_coolant_J
     out["energy_stored_hx_J"] = energy_stored_J
     if energy_retarder_J > 0.0:
@@ -160,45 +162,120 @@ def warn_overspeed(summary: dict) -> None:
         warnings.warn(overspeed_message(str(summary.get("scenario")), ov), OverspeedWarning, stacklevel=3)
 
 
-def r13_type_2a(sig: Mapping[str, np.ndarray], test) -> dict:
+# work at the wheels (cumulative log columns [MJ]) of each brake, and of the engine's drive
+WHEEL_WORK = {"retarder": "energy_retarder_wheel", "engine_brake": "energy_engine_brake_wheel",
+              "engine_drag": "energy_engine_drag_wheel", "service_brake": "energy_service_brake_wheel",
+              "engine_drive": "energy_engine_drive_wheel"}
+CRANK_WORK = {"engine_brake": "energy_engine_brake_crank", "engine_drag": "energy_engine_drag_crank"}
+
+
+def _work(sig: Mapping[str, np.ndarray], col: str, i0: int, i1: int) -> float | None:
+    """Work [J] between log rows i0 and i1 from a cumulative column [MJ] (None if not logged:
+    the node graph's signals carry no per-brake energies)."""
+    x = np.asarray(sig[col]) if col in sig else None
+    if x is None or not (math.isfinite(x[i0]) and math.isfinite(x[i1])):
+        return None
+    return float((x[i1] - x[i0]) * 1e6)
+
+
+def brake_energies(sig: Mapping[str, np.ndarray], i0: int, i1: int) -> dict:
+    """Each brake's work between log rows i0 and i1, named by where it is measured."""
+    out = {f"energy_{name}_wheel_J": _work(sig, col, i0, i1) for name, col in WHEEL_WORK.items()
+           if name != "engine_drive"}
+    out.update({f"energy_{name}_crank_J": _work(sig, col, i0, i1) for name, col in CRANK_WORK.items()})
+    return out
+
+
+def road_energy(sig: Mapping[str, np.ndarray], vp, i0: int, i1: int) -> dict | None:
+    """Energy balance at the wheels between log rows i0 and i1 from road terms (vp: VehicleParams).
+
+    What the grade releases (m g sin(theta) over the distance, positive downhill) against
+    rolling resistance, air drag and the kinetic energy of the truck and of the parts
+    coupled to its wheels (the engine with the clutch closed, per row's gear), plus the
+    brakes' work at the wheels (retarder, engine brake, engine drag, service brake, less
+    the engine's drive). The road terms come from the logged speed, distance, grade and
+    gear, the brakes' work from the vehicle model's own integrals: the two meet only if
+    the brake forces, their energies and the motion agree.
+    """
+    if vp is None or i1 <= i0 or any(k not in sig for k in ("grade", "distance", "speed", "gear", *WHEEL_WORK.values())):
+        return None
+    sl = slice(i0, i1 + 1)
+    v = np.asarray(sig["speed"])[sl] / KMH_PER_MPS
+    ds = np.diff(np.asarray(sig["distance"])[sl])
+    theta = np.arctan(np.asarray(sig["grade"])[sl][1:] / 100.0)
+    v_mid = 0.5 * (v[1:] + v[:-1])
+    m, r = vp.mass_kg, vp.wheel_radius_m
+    gear = np.asarray(sig["gear"])[sl][1:].astype(int)
+    ratio = np.where(gear >= 1, np.asarray(vp.gear_ratios)[np.clip(gear, 1, len(vp.gear_ratios)) - 1], 0.0)
+    m_eff = m + vp.wheel_inertia_kg_m2 / r ** 2 + vp.engine_inertia_kg_m2 * (ratio * vp.axle_ratio / r) ** 2
+    terms = {
+        "grade_J": float(-np.sum(m * G_MPS2 * np.sin(theta) * ds)),
+        "rolling_J": float(np.sum(m * G_MPS2 * np.cos(theta) * vp.rolling_coeff * np.tanh(v_mid / 0.05) * ds)),
+        "air_J": float(np.sum(0.5 * vp.air_density_kg_m3 * vp.drag_area_m2 * v_mid ** 2 * ds)),
+        "kinetic_J": float(np.sum(m_eff * 0.5 * (v[1:] ** 2 - v[:-1] ** 2))),
+    }
+    work = {f"{name}_wheel_J": _work(sig, col, i0, i1) or 0.0 for name, col in WHEEL_WORK.items()}
+    brakes = sum(w for k, w in work.items() if k != "engine_drive_wheel_J") - work["engine_drive_wheel_J"]
+    residual = terms["grade_J"] - terms["rolling_J"] - terms["air_J"] - terms["kinetic_J"] - brakes
+    scale = max(abs(terms["grade_J"]), abs(brakes), 1.0)
+    return {**terms, **work, "brakes_wheel_J": brakes, "residual_J": residual, "rel_error": abs(residual) / scale}
+
+
+def judged_rows(sig: Mapping[str, np.ndarray], test) -> tuple[int, int] | None:
+    """First and last log row of an R13 test's judged distance (None: not reached)."""
+    s = np.asarray(sig["distance"])
+    idx = np.flatnonzero((s >= test.start_distance_m) & (s <= test.start_distance_m + test.distance_m))
+    return (int(idx[0]), int(idx[-1])) if idx.size else None
+
+
+def r13_type_2a(sig: Mapping[str, np.ndarray], test, engine_max_rpm: float = 0.0) -> dict:
     """UN ECE R13 Type II-A judgement over the test distance (doc/r13.md).
 
     Pass: the vehicle covered the whole distance, the service brake did no
-    work there, and the speed stayed within target +/- tolerance (mean) and
-    never rose above target + tolerance: the endurance brakes alone held it.
+    work there, the speed stayed within target +/- tolerance (mean) and
+    never rose above target + tolerance (the endurance brakes alone held it),
+    and the engine stayed at or below its maximum speed (engine_max_rpm > 0).
+    The lead-in before the judged distance is reported, not judged.
     """
     t = np.asarray(sig["t"])
     s = np.asarray(sig["distance"])
     v = np.asarray(sig["speed"])
     a, b = test.start_distance_m, test.start_distance_m + test.distance_m
-    win = (s >= a) & (s <= b)
     covered = float(min(s[-1], b) - a) if len(s) and s[-1] > a else 0.0
     out = {"test": "type_II_A", "target_speed_kmh": test.target_speed_kmh, "tolerance_kmh": test.tolerance_kmh,
            "distance_m": test.distance_m, "start_distance_m": a, "distance_covered_m": covered}
-    if not win.any():
+    lead = s < a
+    if lead.any():
+        out["lead_in_max_speed_kmh"] = float(np.max(v[lead]))
+        out["lead_in_overshoot_kmh"] = max(out["lead_in_max_speed_kmh"] - test.target_speed_kmh, 0.0)
+    rows = judged_rows(sig, test)
+    if rows is None:
         out.update(passed=False, reason="the test distance was not reached")
         return out
-    idx = np.flatnonzero(win)
-    i0, i1 = int(idx[0]), int(idx[-1])
-
-    def delta(name):
-        x = np.asarray(sig[name]) if name in sig else np.zeros_like(t)
-        return float((x[i1] - x[i0]) * 1e6)
-
-    vw = v[win]
-    out["mean_speed_kmh"] = float(np.mean(vw))
-    out["max_speed_kmh"] = float(np.max(vw))
-    out["min_speed_kmh"] = float(np.min(vw))
+    i0, i1 = rows
+    win = slice(i0, i1 + 1)
+    out["mean_speed_kmh"] = float(np.mean(v[win]))
+    out["max_speed_kmh"] = float(np.max(v[win]))
+    out["min_speed_kmh"] = float(np.min(v[win]))
     out["duration_s"] = float(t[i1] - t[i0])
-    out["energy_retarder_J"] = delta("energy_retarder_wheel")
-    out["energy_engine_brake_J"] = delta("energy_engine_brake_wheel")
-    out["energy_service_brake_J"] = delta("energy_service_brake")
+    out.update(brake_energies(sig, i0, i1))
+    if "engine_speed" in sig:
+        out["max_engine_speed_rpm"] = float(np.max(np.asarray(sig["engine_speed"])[win]))
+    out["engine_max_rpm"] = engine_max_rpm
     out["max_retarder_outlet_temp_degC"] = float(np.max(np.asarray(sig["retarder_outlet_temp"])[win]))
     out["max_engine_outlet_temp_degC"] = float(np.max(np.asarray(sig["engine_outlet_temp"])[win]))
+    reasons = _r13_reasons(out, test, covered)
+    out["passed"] = not reasons
+    out["reason"] = "; ".join(reasons) if reasons else "speed held by the endurance brakes over the distance"
+    return out
+
+
+def _r13_reasons(out: dict, test, covered: float) -> list[str]:
+    """Why an R13 Type II-A run fails (empty: it passes)."""
     reasons = []
     if covered < test.distance_m - 1.0:
         reasons.append(f"covered {covered:.0f} m of {test.distance_m:.0f} m")
-    if out["energy_service_brake_J"] > 0.0:
+    if (out["energy_service_brake_wheel_J"] or 0.0) > 0.0:
         reasons.append("the service brake was used")
     hi = test.target_speed_kmh + test.tolerance_kmh
     lo = test.target_speed_kmh - test.tolerance_kmh
@@ -206,9 +283,10 @@ def r13_type_2a(sig: Mapping[str, np.ndarray], test) -> dict:
         reasons.append(f"speed rose to {out['max_speed_kmh']:.1f} km/h, above {hi:.1f} km/h")
     if not lo <= out["mean_speed_kmh"] <= hi:
         reasons.append(f"mean speed {out['mean_speed_kmh']:.1f} km/h outside {lo:.1f} .. {hi:.1f} km/h")
-    out["passed"] = not reasons
-    out["reason"] = "; ".join(reasons) if reasons else "speed held by the endurance brakes over the distance"
-    return out
+    n_max = out["engine_max_rpm"]
+    if n_max > 0.0 and out.get("max_engine_speed_rpm", 0.0) > n_max:
+        reasons.append(f"engine at {out['max_engine_speed_rpm']:.0f} rpm, above its {n_max:.0f} rpm maximum")
+    return reasons
 
 
 def check_expect(expect, summary: dict) -> list[dict]:
@@ -245,7 +323,7 @@ def summarize(res) -> dict:
         "wall_time_s": res.wall_time_s,
         "realtime_factor": sim_time / res.wall_time_s if res.wall_time_s > 0 else None,
     }
-    out.update(figures(res.signals, res.energy_retarder_J, res.energy_into_coolant_J,
+    out.update(figures(res.signals, res.energy_retarder_driveshaft_J, res.energy_into_coolant_J,
                        res.energy_stored_hx_J, res.nan_detected))
     out.update(endurance_figures(res))
     out["expect"] = check_expect(sc.expect, out)
@@ -253,7 +331,8 @@ def summarize(res) -> dict:
 
 
 def endurance_figures(res) -> dict:
-    """Engine brake energies and balance, envelope (`overspeed`), R13 verdict (engine Result)."""
+    """Each brake's energy (named by where it is measured) and the balances, the envelope
+    (`overspeed`), the R13 verdict (engine Result)."""
     sc, sig = res.scenario, res.signals
     out: dict = {}
     out["max_engine_speed_rpm"] = float(np.max(sig["engine_speed"])) if len(sig["t"]) else None
@@ -261,19 +340,26 @@ def endurance_figures(res) -> dict:
     ov = None if sc.dyno_rpm else overspeed(sig, res.engine_max_rpm, sc.max_speed_kmh)
     out["overspeed"] = ov
     out["overspeed_detected"] = ov is not None
-    e_eb = res.energy_engine_brake_J
-    out["energy_engine_brake_J"] = e_eb
+    out["energy_retarder_wheel_J"] = res.energy_retarder_wheel_J
+    out["energy_engine_brake_crank_J"] = res.energy_engine_brake_crank_J
+    out["energy_engine_brake_wheel_J"] = res.energy_engine_brake_wheel_J
     out["energy_engine_brake_exhaust_J"] = res.energy_engine_brake_exhaust_J
     out["energy_engine_brake_coolant_J"] = res.energy_engine_brake_coolant_J
-    out["energy_engine_brake_wheel_J"] = res.energy_engine_brake_wheel_J
-    # work taken from the vehicle at the wheels, less the driveline losses, against
-    # where the heat went (exhaust + what the cooling model received)
-    at_crank = res.energy_engine_brake_wheel_J * res.driveline_efficiency
+    out["energy_engine_drag_crank_J"] = res.energy_engine_drag_crank_J
+    out["energy_engine_drag_wheel_J"] = res.energy_engine_drag_wheel_J
+    out["energy_service_brake_wheel_J"] = res.energy_service_brake_wheel_J
+    # the engine brake's heat paths: absorbed at the crankshaft against the exhaust's share
+    # and what the cooling model received (per 100 ms period)
+    e_eb = res.energy_engine_brake_crank_J
     out["energy_engine_brake_balance_rel_error"] = (
-        abs(at_crank - res.energy_engine_brake_exhaust_J - res.energy_engine_brake_coolant_J) / at_crank
-        if at_crank > 0.0 else 0.0)
+        abs(e_eb - res.energy_engine_brake_exhaust_J - res.energy_engine_brake_coolant_J) / e_eb if e_eb > 0.0 else 0.0)
+    road = None if sc.dyno_rpm or not len(sig["t"]) else road_energy(sig, res.vehicle_params, 0, len(sig["t"]) - 1)
+    out["road_energy"] = road
+    out["road_energy_balance_rel_error"] = road["rel_error"] if road else None
     if sc.r13 is not None:
-        r = r13_type_2a(sig, sc.r13)
+        r = r13_type_2a(sig, sc.r13, res.engine_max_rpm)
+        rows = judged_rows(sig, sc.r13)
+        r["road_energy"] = road_energy(sig, res.vehicle_params, *rows) if rows else None
         out["r13"] = r
         out["r13_passed"] = r["passed"]
     return out

@@ -19,6 +19,7 @@ from typing import Any
 import yaml
 
 from ..paths import config_dir
+from ..sim.scenario import RENAMED_KEYS
 from ..sim.scenario import TOP_KEYS as SCENARIO_KEYS
 
 
@@ -33,10 +34,12 @@ SAMPLED = ("lhs", "sobol", "morris")
 SUMMARY_OUTPUTS = (
     "sim_time_s", "max_speed_kmh", "mean_speed_kmh", "min_speed_kmh", "final_speed_kmh",
     "max_retarder_outlet_temp_degC", "max_torque_ds_Nm", "cutback_first_s", "braking_count",
-    "full_torque_first_s", "full_torque_second_s", "energy_retarder_J", "energy_into_coolant_J",
+    "full_torque_first_s", "full_torque_second_s", "energy_retarder_driveshaft_J", "energy_into_coolant_J",
     "energy_stored_hx_J", "energy_balance_rel_error", "speed_oscillation_pp_kmh",
     "speed_oscillation_period_s", "nan_detected", "max_engine_speed_rpm", "overspeed_detected",
-    "energy_engine_brake_J", "energy_engine_brake_balance_rel_error",
+    "energy_retarder_wheel_J", "energy_engine_brake_crank_J", "energy_engine_brake_wheel_J",
+    "energy_engine_drag_crank_J", "energy_engine_drag_wheel_J", "energy_service_brake_wheel_J",
+    "energy_engine_brake_balance_rel_error", "road_energy_balance_rel_error",
 )
 # derived metrics: name -> the spec section that configures them
 DERIVED_OUTPUTS = {"steepest_grade_held_pct": "steepest_grade"}
@@ -228,7 +231,7 @@ def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> 
         raise SweepError(f"outputs: expected a non-empty list of {list(OUTPUTS)}")
     for i, o in enumerate(outputs):
         if o not in OUTPUTS:
-            close = difflib.get_close_matches(str(o), OUTPUTS, 1)
+            close = [RENAMED_KEYS[o]] if o in RENAMED_KEYS else difflib.get_close_matches(str(o), OUTPUTS, 1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise SweepError(f"outputs[{i}] = {o!r}: unknown output{hint}; valid: {list(OUTPUTS)}")
     if len(set(outputs)) != len(outputs):

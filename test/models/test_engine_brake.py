@@ -31,8 +31,8 @@ def test_torque_follows_the_curve_and_the_request(ps):
     p = vector(ps.engine_brake)
     tab = ps.engine_brake
     for i, rpm in enumerate(tab.speed_table_rpm):
-        if rpm < tab.min_engine_rpm:
-            continue
+        if rpm < tab.min_engine_rpm + tab.cut_in_hysteresis_rpm:
+            continue  # the fade near the cut-off: test_cut_off_has_hysteresis_and_fades
         _, y = settle(p, 1.0, rpm)
         assert y[eb.Y_TORQUE] == pytest.approx(tab.exhaust_torque_Nm[i] + tab.compression_torque_Nm[i], rel=1e-6)
     # between table points: linear; half the request gives half the torque
@@ -59,6 +59,61 @@ def test_maximum_power_is_the_mx13_360_kw_at_the_maximum_braking_speed(ps):
 def test_no_torque_in_neutral_with_the_clutch_open_or_near_idle(ps, gear, clutch, rpm):
     _, y = settle(vector(ps.engine_brake), 1.0, rpm, gear=gear, clutch=clutch)
     assert y[eb.Y_TORQUE] == 0.0 and y[eb.Y_ACTIVE] == 0.0 and y[eb.Y_POWER] == 0.0
+
+
+def hold(x, p, request, rpm, seconds, dt=1e-3):
+    """Step an engine brake state at a fixed engine speed; the outputs and the active flag's history."""
+    y = np.zeros(eb.N_Y)
+    active = []
+    for _ in range(int(round(seconds / dt))):
+        eb.step(x, p, request, rpm / RPM, 6.0, 1.0, dt, y)
+        active.append(y[eb.Y_ACTIVE])
+    return y, np.array(active)
+
+
+def test_cut_off_has_hysteresis_and_fades(ps):
+    """Off below the cut-off, on again only above the cut-in; between them the torque fades
+    linearly to 0 at the cut-off, so an engine slowing into the cut-off meets no torque step."""
+    p = vector(ps.engine_brake)
+    off = ps.engine_brake.min_engine_rpm
+    on = off + ps.engine_brake.cut_in_hysteresis_rpm
+    mid = 0.5 * (off + on)
+    x = eb.make_state()
+    y, _ = hold(x, p, 1.0, on + 300.0, 3.0)
+    assert y[eb.Y_ACTIVE] == 1.0 and y[eb.Y_TORQUE] == pytest.approx(eb.full_torque(p, on + 300.0), rel=1e-3)
+    y, act = hold(x, p, 1.0, mid, 3.0)  # slowed into the band: still on, half the torque
+    assert act.min() == 1.0 and y[eb.Y_TORQUE] == pytest.approx(0.5 * eb.full_torque(p, mid), rel=1e-3)
+    y, _ = hold(x, p, 1.0, off - 1.0, 0.01)  # below the cut-off: off, no torque
+    assert y[eb.Y_ACTIVE] == 0.0 and y[eb.Y_TORQUE] == 0.0
+    y, act = hold(x, p, 1.0, mid, 3.0)  # back into the band from below: stays off (released)
+    assert act.max() == 0.0 and y[eb.Y_TORQUE] < 1e-6 * eb.full_torque(p, mid)
+    y, _ = hold(x, p, 1.0, on + 1.0, 0.5 * ps.engine_brake.valve_delay_s)  # above the cut-in: the valves' dead time
+    assert y[eb.Y_ACTIVE] == 1.0 and y[eb.Y_TORQUE] < 1e-6 * eb.full_torque(p, on + 1.0)
+    y, _ = hold(x, p, 1.0, on + 1.0, 3.0)
+    assert y[eb.Y_TORQUE] == pytest.approx(eb.full_torque(p, on + 1.0), rel=1e-3)
+
+
+def test_an_engine_speed_hovering_at_the_cut_off_does_not_chatter(ps):
+    p = vector(ps.engine_brake)
+    off = ps.engine_brake.min_engine_rpm
+    x, y = eb.make_state(), np.zeros(eb.N_Y)
+    flags = []
+    for k in range(10_000):  # 10 s, +/- 20 rpm at 5 Hz around the cut-off
+        eb.step(x, p, 1.0, (off + 20.0 * math.sin(2.0 * math.pi * 5.0 * k * 1e-3)) / RPM, 6.0, 1.0, 1e-3, y)
+        flags.append(y[eb.Y_ACTIVE])
+    assert np.count_nonzero(np.diff(flags)) == 1  # off once, never on again
+
+
+def test_valve_delay_applies_when_the_speed_window_closes(ps):
+    """Switching off at the cut-off waits for the valves as switching on does (here without the fade)."""
+    p = vector(replace(ps.engine_brake, cut_in_hysteresis_rpm=0.0, valve_delay_s=0.2))
+    x = eb.make_state()
+    hold(x, p, 1.0, 1500.0, 3.0)
+    low = ps.engine_brake.min_engine_rpm - 50.0
+    y, act = hold(x, p, 1.0, low, 0.19)
+    assert act.max() == 0.0 and y[eb.Y_TORQUE] == pytest.approx(eb.full_torque(p, low), rel=1e-3)
+    y, _ = hold(x, p, 1.0, low, 0.5)
+    assert y[eb.Y_TORQUE] < 0.01 * eb.full_torque(p, low)
 
 
 def test_valve_delay_then_first_order_build_up_and_release(ps):
@@ -109,38 +164,80 @@ def test_vehicle_takes_the_engine_brake_through_the_driveline_only_in_gear(ps):
     assert y[v.Y_F_EB] == 0.0 and y[v.Y_CLUTCH] == 0.0
 
 
-def test_brake_gear_is_the_lowest_gear_below_the_maximum_braking_speed(ps):
+def vehicle_outputs(kmh, gear, acc=0.0, t_ds=0.0, f_eb=0.0):
+    y = np.zeros(v.N_Y)
+    y[v.Y_V], y[v.Y_GEAR], y[v.Y_ACC], y[v.Y_T_DS], y[v.Y_F_EB] = kmh / 3.6, gear, acc, t_ds, f_eb
+    return y
+
+
+def test_speed_after_a_shift_adds_what_the_open_clutch_takes_away(ps):
+    pv, vp = vector(ps.vehicle), ps.vehicle
+    m_gap = vp.mass_kg + vp.wheel_inertia_kg_m2 / vp.wheel_radius_m ** 2
+    # held at 30 km/h by the engine brake: in the shift its 20 kN are gone
+    y = vehicle_outputs(30.0, 6, acc=0.0, f_eb=20000.0)
+    assert d.speed_after_shift(pv, y) == pytest.approx(30.0 / 3.6 + 20000.0 / m_gap * vp.shift_time_s, rel=1e-9)
+    # driving (positive drive torque) at a steady speed: the shift loses the drive, the truck slows
+    y = vehicle_outputs(30.0, 6, acc=0.0, t_ds=1000.0)
+    assert d.speed_after_shift(pv, y) < 30.0 / 3.6
+
+
+def test_brake_gear_is_one_band_no_shift_ends_above_the_maximum_and_none_is_undone(ps):
+    """The brake-gear rule (driver.py): hold inside the band, down to end at or below the maximum
+    braking speed less the hysteresis, up to end at or below it; at the speed a shift ends the
+    new gear is held (no hunting); never below the lowest braking gear unless below idle."""
+    pv, pd, dp, vp = vector(ps.vehicle), vector(ps.driver), ps.driver, ps.vehicle
+    up = vp.engine_max_rpm - dp.overspeed_margin_rpm
+    checked = {"down": 0, "up": 0, "hold": 0}
+    for kmh in np.arange(6.0, 100.0, 1.5):
+        for acc in (-0.5, 0.0, 0.5, 1.0):
+            v_now, v_end = kmh / 3.6, max(kmh / 3.6 + acc * vp.shift_time_s, 0.0)
+            for gear in range(1, v.N_GEARS + 1):
+                rpm_now = d.rpm_in_gear(pv, v_now, gear)
+                if rpm_now > vp.engine_max_rpm:
+                    continue
+                g = d.brake_gear_for(pd, pv, v_now, v_end, gear)
+                rpm_end = d.rpm_in_gear(pv, v_end, g)
+                if g < gear and rpm_now >= vp.engine_idle_rpm:
+                    checked["down"] += 1
+                    assert rpm_now < dp.brake_gear_low_rpm and g >= dp.lowest_brake_gear
+                    assert rpm_end <= dp.engine_brake_gear_rpm - dp.brake_gear_hysteresis_rpm
+                elif g > gear:
+                    checked["up"] += 1
+                    assert rpm_now > up and (rpm_end <= dp.engine_brake_gear_rpm or g == v.N_GEARS)
+                elif g == gear:  # inside the band, or above it but back inside by the end of a shift
+                    checked["hold"] += 1
+                    assert rpm_now <= up or d.rpm_in_gear(pv, v_end, gear) <= up or gear == v.N_GEARS
+                if g != gear and rpm_end >= vp.engine_idle_rpm:
+                    assert d.brake_gear_for(pd, pv, v_end, v_end, g) == g, (kmh, acc, gear, g)
+    assert min(checked.values()) > 20, checked
+
+
+def test_driver_requests_the_brake_gear_only_while_asked_to(ps):
     pv, pd = vector(ps.vehicle), vector(ps.driver)
-    limit = ps.driver.engine_brake_gear_rpm
-    for kmh in (25.0, 40.0, 60.0, 85.0):
-        w_ds = kmh / 3.6 / ps.vehicle.wheel_radius_m * ps.vehicle.axle_ratio
-        g = d.brake_gear_for(pd, pv, w_ds, limit, v.N_GEARS)
-        rpm = [w_ds * r * RPM for r in ps.vehicle.gear_ratios]
-        assert rpm[g - 1] <= limit
-        assert g == 1 or rpm[g - 2] > limit - ps.driver.brake_gear_hysteresis_rpm
-    # the driver requests that gear while the engine brake is on, and not without it
-    x = d.make_state(12)
     y = np.zeros(d.N_Y)
-    d.step(x, pd, pv, 40.0 / 3.6, 12.0, 40.0 / 3.6, 1.0, 0.0, 1e-3, y, 1.0)
-    w_ds = 40.0 / 3.6 / ps.vehicle.wheel_radius_m * ps.vehicle.axle_ratio
-    assert y[d.Y_GEAR_REQ] == d.brake_gear_for(pd, pv, w_ds, limit, 12) < 12
+    yv = vehicle_outputs(40.0, 12)
     x = d.make_state(12)
-    d.step(x, pd, pv, 40.0 / 3.6, 12.0, 40.0 / 3.6, 1.0, 0.0, 1e-3, y, 0.0)
+    d.step(x, pd, pv, yv, 40.0 / 3.6, 1.0, 0.0, 1e-3, y, 1.0)
+    assert y[d.Y_GEAR_REQ] == d.brake_gear_for(pd, pv, 40.0 / 3.6, d.speed_after_shift(pv, yv), 12) < 11
+    x = d.make_state(12)
+    d.step(x, pd, pv, yv, 40.0 / 3.6, 1.0, 0.0, 1e-3, y, 0.0)
     assert y[d.Y_GEAR_REQ] == 11  # the ordinary rule: one down below the downshift speed
 
 
 def test_driver_shifts_up_and_brakes_above_the_engine_speed_limit(ps):
     pv, pd = vector(ps.vehicle), vector(ps.driver)
     kmh = 60.0  # in 6th gear: far above 2,500 rpm
+    yv = vehicle_outputs(kmh, 6)
+    for brake_gear in (0.0, 1.0):
+        x = d.make_state(6)
+        y = np.zeros(d.N_Y)
+        d.step(x, pd, pv, yv, kmh / 3.6, 1.0, 1.0, 1e-3, y, brake_gear)
+        w_ds = kmh / 3.6 / ps.vehicle.wheel_radius_m * ps.vehicle.axle_ratio
+        assert y[d.Y_GEAR_REQ] > 6
+        assert w_ds * ps.vehicle.gear_ratios[int(y[d.Y_GEAR_REQ]) - 1] * RPM <= ps.vehicle.engine_max_rpm
+        assert y[d.Y_BRAKE] > 0.0  # service brake allowed: it brakes on the excess
     x = d.make_state(6)
-    y = np.zeros(d.N_Y)
-    d.step(x, pd, pv, kmh / 3.6, 6.0, kmh / 3.6, 1.0, 1.0, 1e-3, y)
-    w_ds = kmh / 3.6 / ps.vehicle.wheel_radius_m * ps.vehicle.axle_ratio
-    assert y[d.Y_GEAR_REQ] > 6
-    assert w_ds * ps.vehicle.gear_ratios[int(y[d.Y_GEAR_REQ]) - 1] * RPM <= ps.vehicle.engine_max_rpm
-    assert y[d.Y_BRAKE] > 0.0  # service brake allowed: it brakes on the excess
-    x = d.make_state(6)
-    d.step(x, pd, pv, kmh / 3.6, 6.0, kmh / 3.6, 1.0, 0.0, 1e-3, y)
+    d.step(x, pd, pv, yv, kmh / 3.6, 1.0, 0.0, 1e-3, y)
     assert y[d.Y_BRAKE] == 0.0  # not allowed: it does not
 
 
@@ -156,19 +253,41 @@ def test_lever_stages(ps, lever, mapping, ret, req):
 
 
 def test_bremsomatic_stage_ramps_only_when_the_retarder_is_saturated(ps):
-    p = vector(ps.blending)
-    ramp = ps.blending.bremso_eb_ramp_per_s
+    """... and the speed is still rising; the brake gear is pre-selected only then, and held."""
+    p, bp = vector(ps.blending), ps.blending
+    ramp = bp.bremso_eb_ramp_per_s
     x, y = bl.make_state(), np.zeros(bl.N_Y)
-    fast = 20.0 + 2.0 * ps.blending.bremso_eb_on_mps
-    for _ in range(1000):  # over the set speed, retarder below its limit: nothing
-        bl.step(x, p, 0.0, 0.0, 0.0, 1.0, 20.0, fast, 2000.0, 4000.0, 1e-3, y)
-    assert y[bl.Y_EB_REQ] == 0.0
-    for _ in range(1000):  # at its limit: ramps
-        bl.step(x, p, 0.0, 0.0, 0.0, 1.0, 20.0, fast, 4000.0, 4000.0, 1e-3, y)
-    assert y[bl.Y_EB_REQ] == pytest.approx(min(ramp * 1.0, 1.0), rel=1e-6)
-    for _ in range(100):  # below the set speed: ramps down
-        bl.step(x, p, 0.0, 0.0, 0.0, 1.0, 20.0, 19.0, 0.0, 4000.0, 1e-3, y)
+    fast = 20.0 + 2.0 * bp.bremso_eb_on_mps
+
+    def run(n, v0, dv, m_cmd, set_mps=20.0, armed=1.0):
+        gear = []
+        for k in range(n):
+            bl.step(x, p, 0.0, 0.0, 0.0, armed, set_mps, v0 + dv * k, m_cmd, 4000.0, 1e-3, y)
+            gear.append(y[bl.Y_BRAKE_GEAR])
+        return np.array(gear)
+
+    gear = run(1000, fast, 1e-6, 2000.0)  # over the set speed and rising, retarder below its limit: nothing
+    assert y[bl.Y_EB_REQ] == 0.0 and gear.max() == 0.0
+    gear = run(1000, fast, -1e-6, 4000.0)  # at its limit, but the speed falls: the retarder holds it
+    assert y[bl.Y_EB_REQ] == 0.0 and gear.max() == 0.0
+    gear = run(1000, fast, 1e-6, 4000.0)  # at its limit and rising: ramps, the brake gear comes with it
+    assert y[bl.Y_EB_REQ] == pytest.approx(min(ramp * 1.0, 1.0), rel=1e-6) and gear.min() == 1.0
+    run(100, 19.0, 0.0, 0.0)  # below the set speed: ramps down
     assert y[bl.Y_EB_REQ] == pytest.approx(max(min(ramp, 1.0) - 0.1 * ramp, 0.0), rel=1e-6)
-    for _ in range(10):  # the stage switched off: no request
-        bl.step(x, p, 0.0, 0.0, 0.0, 0.0, 20.0, fast, 4000.0, 4000.0, 1e-3, y)
-    assert y[bl.Y_EB_REQ] == 0.0
+    run(10, fast, 1e-6, 4000.0, armed=0.0)  # the stage switched off: no request, no brake gear
+    assert y[bl.Y_EB_REQ] == 0.0 and y[bl.Y_BRAKE_GEAR] == 0.0
+
+
+def test_the_brake_gear_is_pre_selected_just_before_the_stage_and_held(ps):
+    p, bp = vector(ps.blending), ps.blending
+    x, y = bl.make_state(), np.zeros(bl.N_Y)
+    v = 20.0 + 0.5 * bp.bremso_eb_on_mps  # above the set speed, not yet by the stage's margin
+    for k in range(100):
+        bl.step(x, p, 0.0, 0.0, 0.0, 1.0, 20.0, v + 1e-6 * k, 4000.0, 4000.0, 1e-3, y)
+    assert y[bl.Y_BRAKE_GEAR] == 1.0 and y[bl.Y_EB_REQ] == 0.0  # pre-selected, the stage not used
+    n_hold = int(round(bp.bremso_eb_preselect_hold_s / 1e-3))
+    held = []
+    for _ in range(n_hold + 10):  # the retarder no longer at its limit: held, then released
+        bl.step(x, p, 0.0, 0.0, 0.0, 1.0, 20.0, v, 2000.0, 4000.0, 1e-3, y)
+        held.append(y[bl.Y_BRAKE_GEAR])
+    assert min(held[:n_hold - 5]) == 1.0 and held[-1] == 0.0

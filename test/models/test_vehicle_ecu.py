@@ -62,7 +62,7 @@ def test_driver_holds_speed_on_flat_and_shifts(ps):
     y[v.Y_GEAR] = x[v.X_GEAR]
     gears = set()
     for _ in range(200_000):  # 200 s
-        d.step(xd, pd, pv, y[v.Y_V], y[v.Y_GEAR], 60 / 3.6, 0.0, 0.0, 1e-3, yd)
+        d.step(xd, pd, pv, y, 60 / 3.6, 0.0, 0.0, 1e-3, yd)
         v.step(x, pv, yd[d.Y_ACCEL], yd[d.Y_BRAKE], yd[d.Y_GEAR_REQ], 0.0, 0.0, 1e-3, y)
         gears.add(int(y[v.Y_GEAR]))
     assert y[v.Y_V] * 3.6 == pytest.approx(60.0, abs=1.0)
@@ -72,10 +72,11 @@ def test_driver_holds_speed_on_flat_and_shifts(ps):
 def test_driver_service_brake_only_when_enabled(ps):
     pv, pd = vector(ps.vehicle), vector(ps.driver)
     xd = d.make_state(10)
-    yd = np.zeros(d.N_Y)
-    d.step(xd, pd, pv, 25.0, 10, 15.0, 0.0, 0.0, 1e-3, yd)
+    yd, yv = np.zeros(d.N_Y), np.zeros(v.N_Y)
+    yv[v.Y_V], yv[v.Y_GEAR] = 25.0, 10
+    d.step(xd, pd, pv, yv, 15.0, 0.0, 0.0, 1e-3, yd)
     assert yd[d.Y_BRAKE] == 0.0
-    d.step(xd, pd, pv, 25.0, 10, 15.0, 0.0, 1.0, 1e-3, yd)
+    d.step(xd, pd, pv, yv, 15.0, 0.0, 1.0, 1e-3, yd)
     assert yd[d.Y_BRAKE] > 0.0 and yd[d.Y_ACCEL] == 0.0
 
 

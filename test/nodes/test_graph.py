@@ -49,7 +49,7 @@ def test_graph_agrees_with_engine(graph_runs):
     assert g["cutback_first_s"] is not None and abs(g["cutback_first_s"] - e["cutback_first_s"]) < 1.0
     # same model code, same Jacobi order: the energies agree to the float32 rounding of
     # the harness's Joy axes (grade, set speeds), far inside the tolerances
-    assert g["energy_retarder_J"] == pytest.approx(e["energy_retarder_J"], rel=1e-5)
+    assert g["energy_retarder_driveshaft_J"] == pytest.approx(e["energy_retarder_driveshaft_J"], rel=1e-5)
     sig, units = read_signals_csv(out / "signals.csv")
     assert units["torque_ds"] == "Nm" and sig["torque_ds"].max() > 3500.0
     assert (out / "overview.png").stat().st_size > 10_000
@@ -59,7 +59,7 @@ def test_sim_time_runs_are_reproducible(graph_runs):
     (c1, a), (c2, b) = graph_runs
     s1, s2 = _summary(a), _summary(b)
     for k in ("max_speed_kmh", "mean_speed_kmh", "max_retarder_outlet_temp_degC", "cutback_first_s",
-              "energy_retarder_J", "energy_into_coolant_J", "max_torque_ds_Nm"):
+              "energy_retarder_driveshaft_J", "energy_into_coolant_J", "max_torque_ds_Nm"):
         assert s1[k] == pytest.approx(s2[k], rel=1e-9, abs=0.0), k
 
 
@@ -235,7 +235,7 @@ def test_graph_engine_brake_follows_the_lever_stage_like_the_engine(tmp_path):
     assert alone["mean_speed_kmh"] - e["mean_speed_kmh"] > 2.0
     assert abs(g["mean_speed_kmh"] - e["mean_speed_kmh"]) < 0.2
     assert abs(g["final_speed_kmh"] - e["final_speed_kmh"]) < 0.5
-    assert g["energy_retarder_J"] == pytest.approx(e["energy_retarder_J"], rel=0.02)
+    assert g["energy_retarder_driveshaft_J"] == pytest.approx(e["energy_retarder_driveshaft_J"], rel=0.02)
 
 
 def test_graph_warns_when_the_run_leaves_the_envelope(tmp_path):

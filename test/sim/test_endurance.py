@@ -33,13 +33,13 @@ def test_lever_stage_c_brakes_more_than_b_and_a():
     e = {lever: braking_energy(run(descent(lever))[0]) for lever in (33, 66, 100)}
     assert e[100] > e[66] > e[33] > 0.0
     res_c = run(descent(100))[0]
-    assert res_c.summary["energy_engine_brake_J"] > 0.0  # C: the engine brake works too
-    assert run(descent(66))[0].summary["energy_engine_brake_J"] == 0.0  # B: the Intarder alone
+    assert res_c.summary["energy_engine_brake_crank_J"] > 0.0  # C: the engine brake works too
+    assert run(descent(66))[0].summary["energy_engine_brake_crank_J"] == 0.0  # B: the Intarder alone
 
 
 def test_thesis_lever_has_no_engine_brake_and_its_stages_are_33_66_100():
     res = run(descent(66, "thesis", duration=5.0))[0]
-    assert res.summary["energy_engine_brake_J"] == 0.0
+    assert res.summary["energy_engine_brake_crank_J"] == 0.0
     assert set(res.signals["retarder_lever"].tolist()) == {66.0}
     res = run(descent(66, "daf", duration=5.0))[0]
     assert set(res.signals["retarder_lever"].tolist()) == {80.0}
@@ -59,12 +59,12 @@ def test_runaway_reports_overspeed_and_warns_the_engine_brake_keeps_it_inside():
     assert held.summary["max_engine_speed_rpm"] <= 2500.0
     # energy balance closes with the engine brake's heat paths (exhaust + coolant)
     s = held.summary
-    assert s["energy_engine_brake_J"] > 1e7
+    assert s["energy_engine_brake_crank_J"] > 1e7
     assert s["energy_engine_brake_balance_rel_error"] < 0.02
     assert s["energy_balance_rel_error"] < 0.02
-    assert s["energy_engine_brake_coolant_J"] == pytest.approx(0.1 * s["energy_engine_brake_J"], rel=0.02)
+    assert s["energy_engine_brake_coolant_J"] == pytest.approx(0.1 * s["energy_engine_brake_crank_J"], rel=0.02)
     assert s["energy_engine_brake_exhaust_J"] + s["energy_engine_brake_coolant_J"] == pytest.approx(
-        s["energy_engine_brake_J"], rel=0.02)
+        s["energy_engine_brake_crank_J"], rel=0.02)
 
 
 def test_a_vehicle_speed_limit_is_configurable():
@@ -88,7 +88,7 @@ def test_bremsomatic_engine_brake_stage_holds_where_the_retarder_alone_falls_bac
     # with the engine brake as a further stage: held over the judged 6 km
     r = with_eb["r13"]
     assert abs(r["mean_speed_kmh"] - 60.0) < 2.0 and r["max_speed_kmh"] < 65.0
-    assert r["energy_engine_brake_J"] > 0.0 and r["energy_service_brake_J"] == 0.0
+    assert r["energy_engine_brake_wheel_J"] > 0.0 and r["energy_service_brake_wheel_J"] == 0.0
 
 
 def test_r13_type_2a_verdict_follows_from_the_physics():
@@ -100,12 +100,13 @@ def test_r13_type_2a_verdict_follows_from_the_physics():
     assert light["r13_passed"] is True and r["passed"] is True
     assert r["distance_covered_m"] == pytest.approx(6000.0)
     assert abs(r["mean_speed_kmh"] - 30.0) <= 5.0 and r["max_speed_kmh"] <= 35.0
-    assert r["energy_retarder_J"] > 0.0 and r["energy_engine_brake_J"] > 0.0
-    assert r["energy_service_brake_J"] == 0.0
+    assert r["energy_retarder_wheel_J"] > 0.0 and r["energy_engine_brake_wheel_J"] > 0.0
+    assert r["energy_service_brake_wheel_J"] == 0.0
     # the endurance brakes take most of the grade's work (40 t x g x sin 7 % x 6 km); rolling,
     # aero and the engine's own motoring friction the rest
     grade_work = 40000.0 * 9.80665 * 0.07 / (1.0 + 0.07 ** 2) ** 0.5 * 6000.0
-    assert 0.5 * grade_work < r["energy_retarder_J"] + r["energy_engine_brake_J"] < grade_work
+    assert 0.5 * grade_work < r["energy_retarder_wheel_J"] + r["energy_engine_brake_wheel_J"] < grade_work
+    assert r["road_energy"]["grade_J"] == pytest.approx(grade_work, rel=0.01)
     heavy = run(dataclasses.replace(sc, mass_kg=80000.0))[0].summary
     assert heavy["r13_passed"] is False
     assert heavy["r13"]["max_speed_kmh"] > 35.0 and "above" in heavy["r13"]["reason"]
@@ -128,7 +129,7 @@ def test_r13_criterion_itself():
     short = {**sig, "speed": np.full_like(t, 10.0), "distance": np.cumsum(np.full_like(t, 10.0) / 3.6 * 0.1)}
     assert r13_type_2a(short, scenario.R13Test(target_speed_kmh=10.0, distance_m=1000.0))["passed"] is False
     braked = {**sig, "speed": np.full_like(t, 30.0), "distance": np.cumsum(np.full_like(t, 30.0) / 3.6 * 0.1),
-              "energy_service_brake": np.linspace(0.0, 1.0, len(t))}
+              "energy_service_brake_wheel": np.linspace(0.0, 1.0, len(t))}
     out = r13_type_2a(braked, test)
     assert out["passed"] is False and "service brake" in out["reason"]
 

@@ -29,6 +29,8 @@ def doc():
      ["grade_pct[1]", "-30.0 .. 30.0"]),
     (lambda d: d.update(dyno={"driveshaft_speed_rpm": 0}), ["dyno.driveshaft_speed_rpm", "out of range"]),
     (lambda d: d.update(expect=[{"key": "bogus", "max": 1}]), ["expect[0].key", "valid keys"]),
+    (lambda d: d.update(expect=[{"key": "energy_retarder_J", "max": 1}]),
+     ["expect[0].key", "'energy_retarder_J' was renamed 'energy_retarder_driveshaft_J'"]),
     (lambda d: d["commands"][1].update(t_s=1e9), ["t_s", "out of range"]),
     (lambda d: d["commands"][0].update(service_brake="yes"), ["service_brake", "true, false"]),
 ])

@@ -8,7 +8,7 @@ from intarder_ros.sim import engine, scenario
 
 SUMMARY_KEYS = {
     "scenario", "sim_time_s", "wall_time_s", "realtime_factor", "max_speed_kmh", "mean_speed_kmh",
-    "max_retarder_outlet_temp_degC", "cutback_first_s", "energy_retarder_J", "energy_into_coolant_J",
+    "max_retarder_outlet_temp_degC", "cutback_first_s", "energy_retarder_driveshaft_J", "energy_into_coolant_J",
     "energy_balance_rel_error", "speed_oscillation_pp_kmh", "speed_oscillation_period_s",
     "nan_detected", "expect",
 }
@@ -55,9 +55,9 @@ def test_mountain_sine_shows_fig_6_1(mountain):
 
 def test_energy_balance_closes(mountain):
     s = mountain.summary
-    assert s["energy_retarder_J"] > 1e7
+    assert s["energy_retarder_driveshaft_J"] > 1e7
     assert s["energy_balance_rel_error"] < 0.02
-    assert s["energy_into_coolant_J"] == pytest.approx(s["energy_retarder_J"] - s["energy_stored_hx_J"], rel=1e-6)
+    assert s["energy_into_coolant_J"] == pytest.approx(s["energy_retarder_driveshaft_J"] - s["energy_stored_hx_J"], rel=1e-6)
 
 
 def test_power_stays_within_limit(mountain):
@@ -88,7 +88,7 @@ def test_runs_are_deterministic():
     sc = scenario.load("bremsomatic_descent")
     a = engine.run(sc, progress=False).summary
     b = engine.run(sc, progress=False).summary
-    for k in ("max_speed_kmh", "mean_speed_kmh", "max_retarder_outlet_temp_degC", "energy_retarder_J"):
+    for k in ("max_speed_kmh", "mean_speed_kmh", "max_retarder_outlet_temp_degC", "energy_retarder_driveshaft_J"):
         assert a[k] == b[k]
 
 

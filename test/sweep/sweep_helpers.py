@@ -9,7 +9,7 @@ SMALL = {
     "design": "grid",
     "overrides": {"duration_s": 40.0},
     "axes": {"vehicle.mass_kg": [30000, 45000, 60000], "ambient.temperature_degC": [0.0, 35.0]},
-    "outputs": ["max_speed_kmh", "max_retarder_outlet_temp_degC", "full_torque_first_s", "energy_retarder_J"],
+    "outputs": ["max_speed_kmh", "max_retarder_outlet_temp_degC", "full_torque_first_s", "energy_retarder_driveshaft_J"],
 }
 
 # long enough (24 x 300 s) that a worker can be killed, or the sweep interrupted, mid-run

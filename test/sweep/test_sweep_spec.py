@@ -43,6 +43,7 @@ def _axes(**axes):
     (_axes(**{"commands[9]__lever_pct": [100]}), ["commands[9]", "does not exist"]),
     (_axes(vehicle__mass_kg=[30000, 30000]), ["vehicle.mass_kg", "repeated"]),
     (_with(outputs=["max_speed", "cutback_first_s"]), ["outputs[0]", "max_speed", "max_speed_kmh"]),
+    (_with(outputs=["energy_engine_brake_J"]), ["outputs[0]", "did you mean 'energy_engine_brake_crank_J'"]),
     (_with(design="sobol", samples=10, axes={"vehicle.mass_kg": {"min": 2e4, "max": 6e4},
                                              "params.fan_on_degC": {"min": 85, "max": 95}}),
      ["samples", "power of 2"]),
