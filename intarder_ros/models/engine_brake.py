@@ -85,7 +85,12 @@ X_E = 4  # absorbed work at the crankshaft [J]
 X_E_EXH = 5  # heat to the exhaust [J]
 X_E_COOL = 6  # heat to the coolant [J]
 X_WINDOW = 7  # engine speed window open (hysteresis between cut-off and cut-in) [0/1]
-N_X = 8
+X_A_UP = 8  # the level lag's step factors 1 - exp(-dt/tau), rising ...
+X_A_DOWN = 9  # ... and falling, ...
+X_A_DT = 10  # ... for this step [s] ...
+X_A_TAU_UP = 11  # ... and these time constants [s] (recomputed when one changes)
+X_A_TAU_DOWN = 12
+N_X = 13
 
 Y_TORQUE = 0  # braking torque at the crankshaft [Nm] (positive = braking)
 Y_POWER = 1  # absorbed power [W]
@@ -164,6 +169,27 @@ def _valves(x, p, cmd, dt_s):
 
 
 @njit(cache=True)
+def _lag_factors(x, p, dt_s):
+    """1 - exp(-dt/tau) of the build-up and release lags, kept while dt and tau stay."""
+    if dt_s != x[X_A_DT] or p[P_TAU_UP] != x[X_A_TAU_UP] or p[P_TAU_DOWN] != x[X_A_TAU_DOWN]:
+        x[X_A_UP] = 1.0 - math.exp(-dt_s / p[P_TAU_UP])
+        x[X_A_DOWN] = 1.0 - math.exp(-dt_s / p[P_TAU_DOWN])
+        x[X_A_DT] = dt_s
+        x[X_A_TAU_UP] = p[P_TAU_UP]
+        x[X_A_TAU_DOWN] = p[P_TAU_DOWN]
+
+
+@njit(cache=True)
+def step_unrequested(x, p, w_eng_rad_s, gear, clutch_closed, dt_s, y):
+    """step() for a brake that is never requested (its level, torque, heat and energies stay 0):
+    only the speed window, the valve timer and the active flag move; `available_torque_Nm`
+    is not computed (left 0). For runs that cannot request the engine brake."""
+    window = speed_window(x, p, abs(w_eng_rad_s) * RPM_PER_RAD_S)
+    _valves(x, p, 0.0, dt_s)
+    y[Y_ACTIVE] = 1.0 if (gear >= 1.0 and clutch_closed > 0.5 and window) else 0.0
+
+
+@njit(cache=True)
 def step(x, p, request, w_eng_rad_s, gear, clutch_closed, dt_s, y):
     """Advance by dt_s. request [0..1]; gear 0 = neutral or shifting; clutch_closed 0/1."""
     req = min(max(request, 0.0), 1.0)
@@ -172,8 +198,8 @@ def step(x, p, request, w_eng_rad_s, gear, clutch_closed, dt_s, y):
     _valves(x, p, req if window else 0.0, dt_s)
     coupled = gear >= 1.0 and clutch_closed > 0.5
     target = x[X_CMD] if coupled else 0.0
-    tau = p[P_TAU_UP] if target > x[X_LEVEL] else p[P_TAU_DOWN]
-    x[X_LEVEL] += (target - x[X_LEVEL]) * (1.0 - math.exp(-dt_s / tau))
+    _lag_factors(x, p, dt_s)
+    x[X_LEVEL] += (target - x[X_LEVEL]) * (x[X_A_UP] if target > x[X_LEVEL] else x[X_A_DOWN])
     full = full_torque(p, rpm) * low_speed_fade(p, rpm) if coupled else 0.0
     active = coupled and window
     avail = full if active else 0.0

@@ -62,10 +62,32 @@ def section(name: str, folder: Path | None = None):
     return from_mapping(cls, params[key], f"{node}.{key}")
 
 
+_LOADED: dict = {}  # (folder, the files' stat) -> ModelSet
+
+
 def load(folder: Path | None = None) -> ModelSet:
-    """All model parameters from the parameter files in `folder` (default: package config)."""
-    parts = {name: section(name, folder) for name in SECTIONS}
-    air = node_params("retarder_plant", folder).get("air_pressure_bar", 8.0)
-    if not isinstance(air, (int, float)) or not 0.0 <= float(air) <= 20.0:
-        raise ParameterError(f"retarder_plant.air_pressure_bar = {air!r}: valid 0 .. 20 [bar]")
-    return ModelSet(air_pressure_bar=float(air), **parts)
+    """All model parameters from the parameter files in `folder` (default: package config).
+
+    The result is kept while the files stay as they are (same modification time and size):
+    a batch of runs in one process reads and checks them once (a ModelSet is immutable)."""
+    base = Path(folder or config_dir())
+    key = (str(base.resolve()), tuple(_stat(base / f"{node}.param.yaml") for node in _NODES))
+    if key not in _LOADED:
+        parts = {name: section(name, folder) for name in SECTIONS}
+        air = node_params("retarder_plant", folder).get("air_pressure_bar", 8.0)
+        if not isinstance(air, (int, float)) or not 0.0 <= float(air) <= 20.0:
+            raise ParameterError(f"retarder_plant.air_pressure_bar = {air!r}: valid 0 .. 20 [bar]")
+        _LOADED.clear()
+        _LOADED[key] = ModelSet(air_pressure_bar=float(air), **parts)
+    return _LOADED[key]
+
+
+_NODES = sorted({node for node, _, _ in SECTIONS.values()})
+
+
+def _stat(path: Path) -> tuple:
+    try:
+        st = path.stat()
+    except OSError:
+        return (str(path), None)  # reading it raises the error naming the file
+    return (str(path), st.st_mtime_ns, st.st_size)

@@ -112,11 +112,15 @@ X_PST = 0  # steering pressure [bar]
 X_VT = 1  # turbine circuit oil volume [m^3]
 X_VB = 2  # booster oil volume [m^3]
 X_ENERGY = 3  # cumulative retarder energy [J]
-X_PTR = 4  # ring-buffer write position
+X_PTR = 4  # write position in the switching buffer
 X_NSW = 5  # switching dead-time buffer length [steps]
 X_NB = 6  # booster dead-time buffer length [steps]
 X_MR = 7  # last rotor torque [Nm]
-N_X_HEAD = 8
+X_PTR_B = 8  # write position in the booster buffer
+X_A_PR = 9  # the valve lag's step factor 1 - exp(-dt/tau) ...
+X_A_DT = 10  # ... for this step [s] ...
+X_A_TAU = 11  # ... and this time constant [s] (recomputed when either changes)
+N_X_HEAD = 12
 
 # outputs
 Y_MR_DS = 0  # braking torque at driveshaft [Nm]
@@ -210,20 +214,29 @@ def _booster(x, p, ib, psys_bar, p_p, q_pump, q_v, dt_s):
 
 
 @njit(cache=True)
+def _next(ptr, n):
+    """The next write position of a ring buffer of n slots."""
+    return ptr + 1.0 if ptr + 1.0 < n else 0.0
+
+
+@njit(cache=True)
 def step(x, p, ip_A, ib, psys_bar, w_ds_rad_s, dt_s, y):
     """Advance the retarder by dt_s; write outputs into y (see Y_*)."""
     w_r = p[P_IR] * abs(w_ds_rad_s)
 
     # proportional valve (exact first-order discretisation)
     pst_ss = min(max(p[P_PST0] + p[P_KPR] * ip_A, 0.0), p[P_PST_MAX])
-    pst = x[X_PST] + (pst_ss - x[X_PST]) * (1.0 - math.exp(-dt_s / p[P_TAU_PR]))
+    if dt_s != x[X_A_DT] or p[P_TAU_PR] != x[X_A_TAU]:
+        x[X_A_PR] = 1.0 - math.exp(-dt_s / p[P_TAU_PR])
+        x[X_A_DT] = dt_s
+        x[X_A_TAU] = p[P_TAU_PR]
+    pst = x[X_PST] + (pst_ss - x[X_PST]) * x[X_A_PR]
     x[X_PST] = pst
 
     # ring buffers: switching flag (dead time) and booster flow (transport delay)
     n_sw = int(x[X_NSW])
     n_b = int(x[X_NB])
-    ptr = int(x[X_PTR])
-    i_sw = N_X_HEAD + ptr % n_sw
+    i_sw = N_X_HEAD + int(x[X_PTR])
     engaged = x[i_sw]  # written n_sw steps ago
     x[i_sw] = 1.0 if pst > p[P_PSW] else 0.0
 
@@ -239,10 +252,11 @@ def step(x, p, ip_A, ib, psys_bar, w_ds_rad_s, dt_s, y):
 
     q_v = _volume_valve(p, engaged, pst, p_ro, p_p, q_pump)
     vb, q_b_out = _booster(x, p, ib, psys_bar, p_p, q_pump, q_v, dt_s)
-    i_b = N_X_HEAD + n_sw + ptr % n_b
+    i_b = N_X_HEAD + n_sw + int(x[X_PTR_B])
     q_b_turbine = x[i_b]
     x[i_b] = q_b_out
-    x[X_PTR] = (ptr + 1) % (n_sw * n_b)
+    x[X_PTR] = _next(x[X_PTR], n_sw)
+    x[X_PTR_B] = _next(x[X_PTR_B], n_b)
 
     # turbine circuit volume (excess returns to the sump)
     vt = x[X_VT] + (q_v + q_b_turbine) * dt_s

@@ -87,7 +87,10 @@ X_E_BRAKE = 7  # work of the service brake at the wheels [J]
 X_E_DRAG = 8  # work of the engine's drag (motoring friction, fuel cut) at the wheels [J]
 X_E_DRIVE = 9  # work of the engine's drive at the wheels [J]
 X_E_DRAG_CRANK = 10  # motoring friction work at the crankshaft [J]
-N_X = 11
+X_GRADE = 11  # road slope of the last step [rad] ...
+X_SIN = 12  # ... its sine ...
+X_COS = 13  # ... and cosine (recomputed when the slope changes)
+N_X = 14
 
 Y_V = 0  # speed [m/s]
 Y_S = 1  # distance [m]
@@ -143,6 +146,7 @@ def choose_gear(p: np.ndarray, speed_mps: float, rpm_target: float = 1300.0) -> 
 
 def make_state(p: np.ndarray, speed_mps: float) -> np.ndarray:
     x = np.zeros(N_X)
+    x[X_COS] = 1.0  # the level road's (X_GRADE 0)
     x[X_V] = speed_mps
     x[X_GEAR] = choose_gear(p, speed_mps)
     x[X_W_ENG] = max(speed_mps / p[P_R] * p[P_IA] * gear_ratio(p, x[X_GEAR]), p[P_IDLE] / RPM_PER_RAD_S)
@@ -193,14 +197,31 @@ def _shift(x, p, gear_request, dt_s):
 
 
 @njit(cache=True)
-def _road_loads(p, m, v, grade_rad):
+def _road_loads(x, p, m, v, grade_rad):
     """Grade, rolling and aerodynamic resistance [N] (positive against forward
     motion) and the smooth direction of motion used for rolling resistance."""
-    direction = math.tanh(v / 0.05)
-    f_grade = m * G_MPS2 * math.sin(grade_rad)
-    f_roll = m * G_MPS2 * math.cos(grade_rad) * p[P_CRR] * direction
+    # tanh(v / 0.05) is 1.0 to the last bit from v = 1 m/s (v / 0.05 >= 20) on
+    direction = 1.0 if v >= 1.0 else math.tanh(v / 0.05)
+    if grade_rad != x[X_GRADE] or math.copysign(1.0, grade_rad) != math.copysign(1.0, x[X_GRADE]):  # -0.0 too
+        x[X_GRADE] = grade_rad
+        x[X_SIN] = math.sin(grade_rad)
+        x[X_COS] = math.cos(grade_rad)
+    f_grade = m * G_MPS2 * x[X_SIN]
+    f_roll = m * G_MPS2 * x[X_COS] * p[P_CRR] * direction
     f_aero = 0.5 * p[P_RHO_AIR] * p[P_CDA] * v * abs(v)
     return direction, f_grade, f_roll, f_aero
+
+
+@njit(cache=True)
+def _engine_torque(p, rpm, a):
+    """Engine torque [Nm] at accelerator a in [0, 1] (a T_full + (1 - a) T_motoring) and the
+    full-load torque (looked up only when a > 0: with a = 0 the torque is T_motoring to the
+    last bit and the full-load torque does not count)."""
+    t_mot = engine_table(p, P_ENG_MOTOR, rpm)
+    if a > 0.0:
+        t_full = engine_table(p, P_ENG_FULL, rpm)
+        return a * t_full + (1.0 - a) * t_mot, t_full
+    return t_mot, 0.0
 
 
 @njit(cache=True)
@@ -230,9 +251,8 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
     w_idle = p[P_IDLE] / RPM_PER_RAD_S
     w_eng = max(w_ds * ig, w_idle)
     rpm = w_eng * RPM_PER_RAD_S
-    t_full = engine_table(p, P_ENG_FULL, rpm)
-    t_mot = engine_table(p, P_ENG_MOTOR, rpm)
     a = min(max(accel, 0.0), 1.0)
+    t_full = 0.0  # looked up only where it counts: driving (a > 0), not while shifting
     t_eb = 0.0
     f_eb = 0.0
     if shifting:
@@ -240,7 +260,7 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
         f_eng = 0.0
         m_eff = m + p[P_JW] / (r * r)
     else:
-        t_eng = a * t_full + (1.0 - a) * t_mot
+        t_eng, t_full = _engine_torque(p, rpm, a)
         i_tot = ig * ia
         eta = p[P_ETA_G] * p[P_ETA_A]
         f_eng = t_eng * i_tot / r * (eta if t_eng > 0.0 else 1.0 / eta)
@@ -248,7 +268,7 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
         if t_eb_Nm > 0.0:
             t_eb = t_eb_Nm
             f_eb = t_eb * i_tot / r / eta
-    direction, f_grade, f_roll, f_aero = _road_loads(p, m, v, grade_rad)
+    direction, f_grade, f_roll, f_aero = _road_loads(x, p, m, v, grade_rad)
     f_ret = m_ret_ds_Nm * ia / r * direction
     f_brake = min(max(brake, 0.0), 1.0) * p[P_BRAKE_MAX] * direction
     f_eb = f_eb * direction

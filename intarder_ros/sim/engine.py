@@ -8,8 +8,10 @@ lockstep node graph does):
   mean retarder power of the period; then the road grade and the scenario
   commands for the next period are sampled (the harness's 10 Hz).
 
-The loop between two 100 ms boundaries runs compiled (numba); Python only
-applies commands, writes progress and collects the 100 Hz log.
+The whole loop runs compiled (numba, run_periods): the commands are laid out
+on the 100 ms grid beforehand (command_table), the grade is computed inside
+(road_grade_pct). Python only prepares, writes progress (the loop then runs
+in chunks of 5 s) and collects the 100 Hz log.
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ from ..models.parameter_set import load as load_params
 from ..models.params import replace
 from ..models.vehicle import VehicleParams
 from ..units import KMH_PER_MPS, RPM_PER_RAD_S
-from .scenario import SLOW_DT_S, Scenario, command_state_at
+from .scenario import DEFAULT_COMMAND_STATE, SLOW_DT_S, Scenario
 
 FAST_DT_S = 1e-3
 STEPS_PER_SLOW = 100
@@ -46,7 +48,22 @@ C_GRADE_RAD = 7
 C_EB_DEMAND = 8  # direct engine-brake request [%]
 C_MAPPING = 9  # lever mapping: 0 daf, 1 thesis
 C_BREMSO_EB = 10  # Bremsomatic engine-brake stage enabled [0/1]
-N_C = 11
+C_EB_USED = 11  # the run can request the engine brake [0/1]; if not, its step and the blending are skipped
+N_C = 12
+
+# road vector (compiled grade lookup, scenario.Road)
+ROAD_CONSTANT = 0.0
+ROAD_SINE = 1.0
+ROAD_TABLE_TIME = 2.0
+ROAD_TABLE_DISTANCE = 3.0
+ROAD_KINDS = {"constant": ROAD_CONSTANT, "sine": ROAD_SINE, "table_time": ROAD_TABLE_TIME,
+              "table_distance": ROAD_TABLE_DISTANCE}
+R_KIND = 0
+R_OFFSET = 1
+R_AMP = 2
+R_PERIOD = 3
+R_PHASE = 4  # [rad]
+N_R = 5
 COMMAND_INDEX = {
     "driver_speed_mps": C_DRIVER_MPS, "lever_pct": C_LEVER, "demand_pct": C_DEMAND,
     "bremsomatic_set_mps": C_SET_MPS, "controller_linear": C_LINEAR, "service_brake": C_BRAKE_EN,
@@ -97,51 +114,52 @@ def injection_at(inj, t):
 
 @njit(cache=True)
 def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
-    log[row, 0] = t
-    log[row, 1] = yv[vehicle.Y_V] * KMH_PER_MPS
-    log[row, 2] = math.tan(cmd[C_GRADE_RAD]) * 100.0
-    log[row, 3] = yv[vehicle.Y_S]
-    log[row, 4] = yv[vehicle.Y_GEAR]
-    log[row, 5] = yv[vehicle.Y_W_ENG] * RPM_PER_RAD_S
-    log[row, 6] = yd[driver.Y_ACCEL]
-    log[row, 7] = yd[driver.Y_BRAKE]
-    log[row, 8] = ye[ecu.Y_IP]
-    log[row, 9] = u
-    log[row, 10] = ye[ecu.Y_IB]
-    log[row, 11] = yr[retarder.Y_MR_DS]
-    log[row, 12] = ye[ecu.Y_M_CMD]
-    log[row, 13] = ye[ecu.Y_M_LIM]
-    log[row, 14] = ye[ecu.Y_DERATE]
-    log[row, 15] = ye[ecu.Y_MODE]
-    log[row, 16] = yr[retarder.Y_PST]
-    log[row, 17] = yr[retarder.Y_PRO]
-    log[row, 18] = yr[retarder.Y_FILL]
-    log[row, 19] = yr[retarder.Y_POWER] * 1e-3
-    log[row, 20] = yc[cooling.Y_T_RET_OUT]
-    log[row, 21] = yc[cooling.Y_T_RET_IN]
-    log[row, 22] = yc[cooling.Y_T_ENG_OUT]
-    log[row, 23] = yc[cooling.Y_T_RAD]
-    log[row, 24] = yc[cooling.Y_T_SENS_RET]
-    log[row, 25] = yc[cooling.Y_TH_POS]
-    log[row, 26] = yc[cooling.Y_FAN] * RPM_PER_RAD_S
-    log[row, 27] = yc[cooling.Y_P_RAD] * 1e-3
-    log[row, 28] = cmd[C_LEVER]
-    log[row, 29] = cmd[C_SET_MPS] * KMH_PER_MPS
-    log[row, 30] = cmd[C_DRIVER_MPS] * KMH_PER_MPS
-    log[row, 31] = yv[vehicle.Y_W_DS] * RPM_PER_RAD_S
-    log[row, 32] = yl[blending.Y_RET_PCT]
-    log[row, 33] = yl[blending.Y_EB_REQ]
-    log[row, 34] = yb[engine_brake.Y_LEVEL]
-    log[row, 35] = yv[vehicle.Y_T_EB]
-    log[row, 36] = yb[engine_brake.Y_POWER] * 1e-3
-    log[row, 37] = yb[engine_brake.Y_ACTIVE]
-    log[row, 38] = xv[vehicle.X_E_RET] * 1e-6
-    log[row, 39] = xv[vehicle.X_E_EB] * 1e-6
-    log[row, 40] = xv[vehicle.X_E_BRAKE] * 1e-6
-    log[row, 41] = xv[vehicle.X_E_DRAG] * 1e-6
-    log[row, 42] = xv[vehicle.X_E_DRIVE] * 1e-6
-    log[row, 43] = yb[engine_brake.Y_E] * 1e-6
-    log[row, 44] = xv[vehicle.X_E_DRAG_CRANK] * 1e-6
+    """Log row `row`: the log is column-major (one contiguous row per LOG_COLUMNS signal)."""
+    log[0, row] = t
+    log[1, row] = yv[vehicle.Y_V] * KMH_PER_MPS
+    log[2, row] = math.tan(cmd[C_GRADE_RAD]) * 100.0
+    log[3, row] = yv[vehicle.Y_S]
+    log[4, row] = yv[vehicle.Y_GEAR]
+    log[5, row] = yv[vehicle.Y_W_ENG] * RPM_PER_RAD_S
+    log[6, row] = yd[driver.Y_ACCEL]
+    log[7, row] = yd[driver.Y_BRAKE]
+    log[8, row] = ye[ecu.Y_IP]
+    log[9, row] = u
+    log[10, row] = ye[ecu.Y_IB]
+    log[11, row] = yr[retarder.Y_MR_DS]
+    log[12, row] = ye[ecu.Y_M_CMD]
+    log[13, row] = ye[ecu.Y_M_LIM]
+    log[14, row] = ye[ecu.Y_DERATE]
+    log[15, row] = ye[ecu.Y_MODE]
+    log[16, row] = yr[retarder.Y_PST]
+    log[17, row] = yr[retarder.Y_PRO]
+    log[18, row] = yr[retarder.Y_FILL]
+    log[19, row] = yr[retarder.Y_POWER] * 1e-3
+    log[20, row] = yc[cooling.Y_T_RET_OUT]
+    log[21, row] = yc[cooling.Y_T_RET_IN]
+    log[22, row] = yc[cooling.Y_T_ENG_OUT]
+    log[23, row] = yc[cooling.Y_T_RAD]
+    log[24, row] = yc[cooling.Y_T_SENS_RET]
+    log[25, row] = yc[cooling.Y_TH_POS]
+    log[26, row] = yc[cooling.Y_FAN] * RPM_PER_RAD_S
+    log[27, row] = yc[cooling.Y_P_RAD] * 1e-3
+    log[28, row] = cmd[C_LEVER]
+    log[29, row] = cmd[C_SET_MPS] * KMH_PER_MPS
+    log[30, row] = cmd[C_DRIVER_MPS] * KMH_PER_MPS
+    log[31, row] = yv[vehicle.Y_W_DS] * RPM_PER_RAD_S
+    log[32, row] = yl[blending.Y_RET_PCT]
+    log[33, row] = yl[blending.Y_EB_REQ]
+    log[34, row] = yb[engine_brake.Y_LEVEL]
+    log[35, row] = yv[vehicle.Y_T_EB]
+    log[36, row] = yb[engine_brake.Y_POWER] * 1e-3
+    log[37, row] = yb[engine_brake.Y_ACTIVE]
+    log[38, row] = xv[vehicle.X_E_RET] * 1e-6
+    log[39, row] = xv[vehicle.X_E_EB] * 1e-6
+    log[40, row] = xv[vehicle.X_E_BRAKE] * 1e-6
+    log[41, row] = xv[vehicle.X_E_DRAG] * 1e-6
+    log[42, row] = xv[vehicle.X_E_DRIVE] * 1e-6
+    log[43, row] = yb[engine_brake.Y_E] * 1e-6
+    log[44, row] = xv[vehicle.X_E_DRAG_CRANK] * 1e-6
 
 
 # what run_period works on, grouped (numba compiles named tuples of arrays):
@@ -155,27 +173,19 @@ Output = namedtuple("Output", "log log_every fast fast_on")
 
 @njit(cache=True)
 def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
-    """n fast steps from step k0 (Jacobi: each model sees the others' k-1 outputs) on
-    `m` (Models of Model(x, p, y)); returns the log rows written from row log_row0.
-
-    Controller side: blending (lever -> retarder demand + engine-brake request), then
-    the ECU. Vehicle side: engine brake on the previous request, driver, vehicle. If
-    out.fast_on, out.fast gets u, v and vehicle speed of every step from row k0 (FRF).
-    """
-    xr, pr, yr = m.retarder
-    xv, pv, yv = m.vehicle
-    xd, pd, yd = m.driver
-    xe, pe, ye = m.ecu
-    yc = m.cooling.y
-    xb, pb, yb = m.engine_brake
-    xl, pl, yl = m.blending
+    """n fast steps from step k0 (Jacobi: each model sees the others' k-1 outputs) on `m` (Models of
+    Model(x, p, y)); returns the log rows written from row log_row0. Controller side: blending, ECU;
+    vehicle side: engine brake on the previous request, driver, vehicle (without an engine brake
+    request possible, eb_used false: only the lever's retarder demand and the brake's active flag).
+    If out.fast_on, out.fast gets u, v and vehicle speed of every step from row k0 (FRF)."""
+    (xr, pr, yr), (xv, pv, yv), (xd, pd, yd), (xe, pe, ye) = m.retarder, m.vehicle, m.driver, m.ecu
+    (xb, pb, yb), (xl, pl, yl), yc = m.engine_brake, m.blending, m.cooling.y
     log, log_every, fast, fast_on = out
-    yr_prev = yr.copy()
-    yv_prev = yv.copy()
-    ye_prev = ye.copy()
-    yl_prev = yl.copy()
+    yr_prev, yv_prev, ye_prev, yl_prev = yr.copy(), yv.copy(), ye.copy(), yl.copy()
+    eb_used = cmd[C_EB_USED] > 0.5
     rows = 0
     u = 0.0
+    to_log = log_every - 1 - k0 % log_every  # steps until (k + 1) % log_every == 0
     for i in range(n):
         k = k0 + i
         t = (k + 1) * dt
@@ -184,21 +194,28 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
         ye_prev[:] = ye
         yl_prev[:] = yl
         # blending + ECU on the previous vehicle outputs and the latest sensor reading
-        blending.step(xl, pl, cmd[C_LEVER], cmd[C_MAPPING], cmd[C_EB_DEMAND], cmd[C_BREMSO_EB],
-                      cmd[C_SET_MPS], yv_prev[vehicle.Y_V], ye_prev[ecu.Y_M_CMD], ye_prev[ecu.Y_M_LIM], dt, yl)
+        if eb_used:
+            blending.step(xl, pl, cmd[C_LEVER], cmd[C_MAPPING], cmd[C_EB_DEMAND], cmd[C_BREMSO_EB],
+                          cmd[C_SET_MPS], yv_prev[vehicle.Y_V], ye_prev[ecu.Y_M_CMD], ye_prev[ecu.Y_M_LIM], dt, yl)
+        else:  # what blending.step gives when no engine brake can be requested: the lever's retarder demand
+            yl[blending.Y_RET_PCT] = blending.lever_retarder_pct(pl, cmd[C_LEVER], cmd[C_MAPPING])
         ecu.step(xe, pe, yv_prev[vehicle.Y_V], yv_prev[vehicle.Y_W_DS], yc[cooling.Y_NTC_OHM],
                  yl[blending.Y_RET_PCT], cmd[C_DEMAND], cmd[C_SET_MPS], cmd[C_LINEAR], dt, ye)
         # retarder on the previous ECU command and driveshaft speed (summing node u = v + w)
         u = max(ye_prev[ecu.Y_IP] + injection_at(inj, t - dt), 0.0)
         retarder.step(xr, pr, u, ye_prev[ecu.Y_IB], air_bar, yv_prev[vehicle.Y_W_DS], dt, yr)
-        # driver + vehicle on the previous retarder torque
+        # engine brake, driver + vehicle on the previous retarder torque
         if dyno_w > 0.0:
             vehicle.dyno_hold(yv, pv, dyno_w)
-            engine_brake.step(xb, pb, 0.0, yv[vehicle.Y_W_ENG], 0.0, 0.0, dt, yb)
+            engine_brake.step_unrequested(xb, pb, yv[vehicle.Y_W_ENG], 0.0, 0.0, dt, yb)
         else:
             eb_req = yl_prev[blending.Y_EB_REQ]
-            engine_brake.step(xb, pb, eb_req, yv_prev[vehicle.Y_W_ENG], yv_prev[vehicle.Y_GEAR],
-                              yv_prev[vehicle.Y_CLUTCH], dt, yb)
+            if eb_used:
+                engine_brake.step(xb, pb, eb_req, yv_prev[vehicle.Y_W_ENG], yv_prev[vehicle.Y_GEAR],
+                                  yv_prev[vehicle.Y_CLUTCH], dt, yb)
+            else:
+                engine_brake.step_unrequested(xb, pb, yv_prev[vehicle.Y_W_ENG], yv_prev[vehicle.Y_GEAR],
+                                              yv_prev[vehicle.Y_CLUTCH], dt, yb)
             applied = 1.0 if (cmd[C_LEVER] > 0.0 or cmd[C_DEMAND] > 0.0 or eb_req > 0.0) else 0.0
             driver.step(xd, pd, pv, yv_prev, cmd[C_DRIVER_MPS], applied, cmd[C_BRAKE_EN], dt, yd,
                         yl_prev[blending.Y_BRAKE_GEAR])
@@ -208,9 +225,57 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
             fast[k0 + i, 0] = u
             fast[k0 + i, 1] = ye_prev[ecu.Y_IP]
             fast[k0 + i, 2] = yv[vehicle.Y_V]
-        if (k + 1) % log_every == 0:
+        if to_log == 0:
             _log_row(log, log_row0 + rows, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv)
             rows += 1
+            to_log = log_every
+        to_log -= 1
+    return rows
+
+
+# everything a run is driven by: the command table (one row per 100 ms period), the road
+# (vector + table), the injection, the dyno's shaft speed [rad/s] (0: none), the air pressure
+Inputs = namedtuple("Inputs", "cmds road road_x road_g inj dyno_w air_bar")
+
+
+@njit(cache=True)
+def road_grade_pct(road, road_x, road_g, t_s, s_m):
+    """Road grade [%] at time t_s and distance s_m (the arithmetic of scenario.Road.grade_pct_at)."""
+    kind = road[R_KIND]
+    if kind == ROAD_CONSTANT:
+        return road[R_OFFSET]
+    if kind == ROAD_SINE:
+        return road[R_OFFSET] + road[R_AMP] * math.sin(2.0 * math.pi * t_s / road[R_PERIOD] + road[R_PHASE])
+    return np.interp(t_s if kind == ROAD_TABLE_TIME else s_m, road_x, road_g)
+
+
+@njit(cache=True)
+def run_periods(n0, n1, inp, m, out, acc):
+    """The 100 ms periods n0 .. n1-1: each samples its commands and the grade, runs its 100
+    fast steps (run_period), then steps the cooling on the period's mean retarder power
+    and engine-brake heat. acc holds [log rows written, retarder energy and engine-brake
+    heat to coolant at the end of the last period]; returns the log rows written."""
+    xr = m.retarder.x
+    yv = m.vehicle.y
+    xc, pc, yc = m.cooling
+    xb = m.engine_brake.x
+    cmd = np.empty(N_C)
+    rows = int(acc[0])
+    for n in range(n0, n1):
+        cmd[:] = inp.cmds[n]
+        grade = road_grade_pct(inp.road, inp.road_x, inp.road_g, n * SLOW_DT_S, yv[vehicle.Y_S])
+        cmd[C_GRADE_RAD] = math.atan(grade / 100.0)
+        rows += run_period(n * STEPS_PER_SLOW, STEPS_PER_SLOW, FAST_DT_S, cmd, inp.inj, inp.dyno_w, inp.air_bar,
+                           m, out, rows)
+        e_now = xr[retarder.X_ENERGY]
+        p_mean = (e_now - acc[1]) / SLOW_DT_S
+        acc[1] = e_now
+        eb_now = xb[engine_brake.X_E_COOL]
+        p_eb_cool = (eb_now - acc[2]) / SLOW_DT_S
+        acc[2] = eb_now
+        cooling.step(xc, pc, p_mean, yv[vehicle.Y_W_ENG], yv[vehicle.Y_P_ENG], yv[vehicle.Y_LOAD],
+                     yv[vehicle.Y_V], cmd[C_AMBIENT], SLOW_DT_S, yc, p_eb_cool)
+    acc[0] = rows
     return rows
 
 
@@ -314,13 +379,60 @@ def initial_models(scenario: Scenario, ps: ModelSet, vec: dict, dt: float) -> tu
     return models, dyno_w
 
 
-def initial_commands(scenario: Scenario) -> np.ndarray:
-    """The command vector's constant entries (ambient, lever mapping, Bremsomatic engine-brake stage)."""
+def initial_commands(scenario: Scenario, blending_params: np.ndarray) -> np.ndarray:
+    """The command vector's constant entries (ambient, lever mapping, Bremsomatic engine-brake stage,
+    whether the engine brake can be requested)."""
     cmd = np.zeros(N_C)
     cmd[C_AMBIENT] = scenario.ambient_degC
     cmd[C_MAPPING] = blending.MAPPING_THESIS if scenario.lever_mapping == "thesis" else blending.MAPPING_DAF
     cmd[C_BREMSO_EB] = 1.0 if scenario.bremsomatic_engine_brake else 0.0
+    cmd[C_EB_USED] = 1.0 if engine_brake_used(scenario, blending_params) else 0.0
     return cmd
+
+
+def engine_brake_used(scenario: Scenario, blending_params: np.ndarray) -> bool:
+    """Whether the run can ever request the engine brake: a lever stage that includes it (in
+    the scenario's mapping), a direct request, or an armed Bremsomatic stage with a set speed.
+    A run that cannot does not step the engine brake or the blending (run_period)."""
+    if scenario.dyno_rpm:
+        return False
+    mapping = blending.mapping_code(scenario.lever_mapping)
+    levers = {0.0} | {c.changes["lever_pct"] for c in scenario.commands if "lever_pct" in c.changes}
+    if any(blending.lever_engine_brake(blending_params, float(lv), mapping) > 0.0 for lv in levers):
+        return True
+    if any(c.changes.get("engine_brake_pct", 0.0) > 0.0 for c in scenario.commands):
+        return True
+    return scenario.bremsomatic_engine_brake and any(
+        c.changes.get("bremsomatic_set_mps", 0.0) > 0.0 for c in scenario.commands)
+
+
+def command_table(scenario: Scenario, blending_params: np.ndarray, n_periods: int) -> np.ndarray:
+    """One command vector per 100 ms period: what command_state_at gives at n * SLOW_DT_S
+    (each entry from the first period at or after its time, later entries of the list over
+    earlier ones), the constant entries in every row; the grade column is left to the loop."""
+    table = np.tile(initial_commands(scenario, blending_params), (n_periods, 1))
+    for key, idx in COMMAND_INDEX.items():
+        table[:, idx] = DEFAULT_COMMAND_STATE[key]
+    for c in scenario.commands:
+        first = max(int(math.floor(c.t_s / SLOW_DT_S)) - 1, 0)
+        while first < n_periods and not c.t_s <= first * SLOW_DT_S + 1e-9:
+            first += 1
+        for key, value in c.changes.items():
+            table[first:, COMMAND_INDEX[key]] = value
+    return table
+
+
+def road_inputs(road) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """scenario.Road as the compiled lookup's vector and table (x, grade [%])."""
+    vec = np.zeros(N_R)
+    vec[R_KIND] = ROAD_KINDS[road.kind]
+    vec[R_OFFSET] = road.offset_pct
+    vec[R_AMP] = road.amplitude_pct
+    vec[R_PERIOD] = road.period_s
+    vec[R_PHASE] = math.radians(road.phase_deg)
+    x = np.asarray(road.x, dtype=float) if road.x else np.zeros(1)
+    g = np.asarray(road.grade_pct, dtype=float) if road.grade_pct else np.zeros(1)
+    return vec, x, g
 
 
 def _result(scenario: Scenario, ps: ModelSet, log: np.ndarray, log_hz: float, wall: float, models: Models,
@@ -328,7 +440,7 @@ def _result(scenario: Scenario, ps: ModelSet, log: np.ndarray, log_hz: float, wa
     """A run's Result (no summary yet) from its log rows and the models' final states."""
     xr, xv, xb = models.retarder.x, models.vehicle.x, models.engine_brake.x
     xc, pc = models.cooling.x, models.cooling.p
-    signals = {name: log[:, i].copy() for i, (name, _) in enumerate(LOG_COLUMNS)}
+    signals = {name: log[i] for i, (name, _) in enumerate(LOG_COLUMNS)}  # contiguous rows of one array
     units = dict(LOG_COLUMNS)
     nan = bool(not np.all(np.isfinite(log)) or not np.all(np.isfinite(xr)) or not np.all(np.isfinite(xc)))
     return Result(
@@ -352,8 +464,13 @@ def _result(scenario: Scenario, ps: ModelSet, log: np.ndarray, log_hz: float, wa
 
 def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection | None = None,
         log_hz: float = 100.0, record_fast: bool = False, progress: bool | None = None,
-        summary: bool = True) -> Result:
-    """Run a scenario closed loop in this process and return its signals and summary."""
+        summary: bool = True, engine_brake_path: bool | None = None) -> Result:
+    """Run a scenario closed loop in this process and return its signals and summary.
+
+    engine_brake_path: None steps the engine brake and the blending only if the scenario can
+    request the engine brake (engine_brake_used); True always (the same results, at their
+    cost: `intarder bench sim` measures it).
+    """
     ps = effective_params(scenario, params)
     vec = ps.vectors()
     dt = FAST_DT_S
@@ -364,44 +481,28 @@ def run(scenario: Scenario, params: ModelSet | None = None, injection: Injection
     n_steps = n_periods * STEPS_PER_SLOW
 
     models, dyno_w = initial_models(scenario, ps, vec, dt)
-    xr, yv, xb = models.retarder.x, models.vehicle.y, models.engine_brake.x
-    xc, pc, yc = models.cooling
     inj = injection.vector() if injection else np.zeros(N_I)
-
-    log = np.zeros((n_steps // log_every + 1, N_LOG))
+    log = np.zeros((N_LOG, n_steps // log_every + 1))
     fast = np.zeros((n_steps, 3)) if record_fast else np.zeros((1, 3))
-    cmd = initial_commands(scenario)
     out = Output(log, log_every, fast, bool(record_fast))
-
-    def apply_slow(t_s: float):
-        state = command_state_at(scenario, t_s)
-        for key, idx in COMMAND_INDEX.items():
-            cmd[idx] = state[key]
-        cmd[C_GRADE_RAD] = math.atan(scenario.road.grade_pct_at(t_s, float(yv[vehicle.Y_S])) / 100.0)
+    cmds = command_table(scenario, vec["blending"], n_periods)
+    if engine_brake_path:
+        cmds[:, C_EB_USED] = 1.0
+    inp = Inputs(cmds, *road_inputs(scenario.road), inj, float(dyno_w), float(ps.air_pressure_bar))
+    acc = np.zeros(3)
 
     show = progress if progress is not None else (scenario.duration_s > 600.0 and sys.stderr.isatty())
     bar = Progress(scenario.duration_s, scenario.name, show)
+    chunk = 50 if show else max(n_periods, 1)  # periods per compiled call: 5 s when the bar shows
     t_wall = time.perf_counter()
-    rows = 0
-    e_last = 0.0
-    eb_last = 0.0
-    for n in range(n_periods):
-        apply_slow(n * SLOW_DT_S)
-        k0 = n * STEPS_PER_SLOW
-        rows += run_period(k0, STEPS_PER_SLOW, dt, cmd, inj, dyno_w, ps.air_pressure_bar, models, out, rows)
-        e_now = xr[retarder.X_ENERGY]
-        p_mean = (e_now - e_last) / SLOW_DT_S
-        e_last = e_now
-        eb_now = xb[engine_brake.X_E_COOL]
-        p_eb_cool = (eb_now - eb_last) / SLOW_DT_S
-        eb_last = eb_now
-        cooling.step(xc, pc, p_mean, yv[vehicle.Y_W_ENG], yv[vehicle.Y_P_ENG], yv[vehicle.Y_LOAD],
-                     yv[vehicle.Y_V], cmd[C_AMBIENT], SLOW_DT_S, yc, p_eb_cool)
-        if n % 50 == 0:
-            bar.update((n + 1) * SLOW_DT_S)
+    for n0 in range(0, n_periods, chunk):
+        n1 = min(n0 + chunk, n_periods)
+        run_periods(n0, n1, inp, models, out, acc)
+        bar.update(n1 * SLOW_DT_S)
     bar.done(scenario.duration_s)
     wall = time.perf_counter() - t_wall
-    res = _result(scenario, ps, log[:rows], log_hz, wall, models, fast if record_fast else None)
+    rows = int(acc[0])
+    res = _result(scenario, ps, log[:, :rows], log_hz, wall, models, fast if record_fast else None)
     if summary:
         from .summary import summarize, warn_overspeed
 
