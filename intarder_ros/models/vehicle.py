@@ -11,6 +11,9 @@ m_eff dv/dt = F_engine - F_grade - F_roll - F_aero - F_retarder - F_brake
 - F_eb     = T_eb i_g i_a / (r eta)  (engine brake torque at the crankshaft, engine_brake.py;
                                       0 while shifting)
 - F_brake  = b F_brake_max           (service brake command b in [0, 1])
+The state keeps the work of each force at the wheels (retarder, engine brake,
+service brake, the engine's drag and its drive) and the motoring friction's
+work at the crankshaft (summary: the road-terms energy balance).
 - m_eff    = m + J_wheels / r^2 + J_eng (i_g i_a / r)^2 (clutch closed)
 Engine torque = a T_full(n) + (1 - a) T_motoring(n) for accelerator a in
 [0, 1] (fuel cut at a = 0, so motoring friction brakes). A gear change takes
@@ -81,7 +84,13 @@ X_W_ENG = 4  # engine speed [rad/s]
 X_E_RET = 5  # work of the retarder force at the wheels [J]
 X_E_EB = 6  # work of the engine-brake force at the wheels [J]
 X_E_BRAKE = 7  # work of the service brake at the wheels [J]
-N_X = 8
+X_E_DRAG = 8  # work of the engine's drag (motoring friction, fuel cut) at the wheels [J]
+X_E_DRIVE = 9  # work of the engine's drive at the wheels [J]
+X_E_DRAG_CRANK = 10  # motoring friction work at the crankshaft [J]
+X_GRADE = 11  # road slope of the last step [rad] ...
+X_SIN = 12  # ... its sine ...
+X_COS = 13  # ... and cosine (recomputed when the slope changes)
+N_X = 14
 
 Y_V = 0  # speed [m/s]
 Y_S = 1  # distance [m]
@@ -137,6 +146,7 @@ def choose_gear(p: np.ndarray, speed_mps: float, rpm_target: float = 1300.0) -> 
 
 def make_state(p: np.ndarray, speed_mps: float) -> np.ndarray:
     x = np.zeros(N_X)
+    x[X_COS] = 1.0  # the level road's (X_GRADE 0)
     x[X_V] = speed_mps
     x[X_GEAR] = choose_gear(p, speed_mps)
     x[X_W_ENG] = max(speed_mps / p[P_R] * p[P_IA] * gear_ratio(p, x[X_GEAR]), p[P_IDLE] / RPM_PER_RAD_S)
@@ -187,14 +197,45 @@ def _shift(x, p, gear_request, dt_s):
 
 
 @njit(cache=True)
-def _road_loads(p, m, v, grade_rad):
+def _road_loads(x, p, m, v, grade_rad):
     """Grade, rolling and aerodynamic resistance [N] (positive against forward
     motion) and the smooth direction of motion used for rolling resistance."""
-    direction = math.tanh(v / 0.05)
-    f_grade = m * G_MPS2 * math.sin(grade_rad)
-    f_roll = m * G_MPS2 * math.cos(grade_rad) * p[P_CRR] * direction
+    # tanh(v / 0.05) is 1.0 to the last bit from v = 1 m/s (v / 0.05 >= 20) on
+    direction = 1.0 if v >= 1.0 else math.tanh(v / 0.05)
+    if grade_rad != x[X_GRADE] or math.copysign(1.0, grade_rad) != math.copysign(1.0, x[X_GRADE]):  # -0.0 too
+        x[X_GRADE] = grade_rad
+        x[X_SIN] = math.sin(grade_rad)
+        x[X_COS] = math.cos(grade_rad)
+    f_grade = m * G_MPS2 * x[X_SIN]
+    f_roll = m * G_MPS2 * x[X_COS] * p[P_CRR] * direction
     f_aero = 0.5 * p[P_RHO_AIR] * p[P_CDA] * v * abs(v)
     return direction, f_grade, f_roll, f_aero
+
+
+@njit(cache=True)
+def _engine_torque(p, rpm, a):
+    """Engine torque [Nm] at accelerator a in [0, 1] (a T_full + (1 - a) T_motoring) and the
+    full-load torque (looked up only when a > 0: with a = 0 the torque is T_motoring to the
+    last bit and the full-load torque does not count)."""
+    t_mot = engine_table(p, P_ENG_MOTOR, rpm)
+    if a > 0.0:
+        t_full = engine_table(p, P_ENG_FULL, rpm)
+        return a * t_full + (1.0 - a) * t_mot, t_full
+    return t_mot, 0.0
+
+
+@njit(cache=True)
+def _work(x, v, dt_s, f_ret, f_eb, f_brake, f_eng, p_eng):
+    """The work of each force at the wheels over the step (speed v at its start), and the
+    motoring friction's at the crankshaft (engine power p_eng < 0 when motoring)."""
+    x[X_E_RET] += f_ret * v * dt_s
+    x[X_E_EB] += f_eb * v * dt_s
+    x[X_E_BRAKE] += f_brake * v * dt_s
+    if f_eng < 0.0:
+        x[X_E_DRAG] -= f_eng * v * dt_s
+        x[X_E_DRAG_CRANK] -= p_eng * dt_s
+    else:
+        x[X_E_DRIVE] += f_eng * v * dt_s
 
 
 @njit(cache=True)
@@ -210,9 +251,8 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
     w_idle = p[P_IDLE] / RPM_PER_RAD_S
     w_eng = max(w_ds * ig, w_idle)
     rpm = w_eng * RPM_PER_RAD_S
-    t_full = engine_table(p, P_ENG_FULL, rpm)
-    t_mot = engine_table(p, P_ENG_MOTOR, rpm)
     a = min(max(accel, 0.0), 1.0)
+    t_full = 0.0  # looked up only where it counts: driving (a > 0), not while shifting
     t_eb = 0.0
     f_eb = 0.0
     if shifting:
@@ -220,7 +260,7 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
         f_eng = 0.0
         m_eff = m + p[P_JW] / (r * r)
     else:
-        t_eng = a * t_full + (1.0 - a) * t_mot
+        t_eng, t_full = _engine_torque(p, rpm, a)
         i_tot = ig * ia
         eta = p[P_ETA_G] * p[P_ETA_A]
         f_eng = t_eng * i_tot / r * (eta if t_eng > 0.0 else 1.0 / eta)
@@ -228,7 +268,7 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
         if t_eb_Nm > 0.0:
             t_eb = t_eb_Nm
             f_eb = t_eb * i_tot / r / eta
-    direction, f_grade, f_roll, f_aero = _road_loads(p, m, v, grade_rad)
+    direction, f_grade, f_roll, f_aero = _road_loads(x, p, m, v, grade_rad)
     f_ret = m_ret_ds_Nm * ia / r * direction
     f_brake = min(max(brake, 0.0), 1.0) * p[P_BRAKE_MAX] * direction
     f_eb = f_eb * direction
@@ -240,9 +280,7 @@ def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb
     x[X_V] = v_new
     x[X_S] += 0.5 * (v + v_new) * dt_s
     x[X_W_ENG] = w_eng
-    x[X_E_RET] += f_ret * v * dt_s
-    x[X_E_EB] += f_eb * v * dt_s
-    x[X_E_BRAKE] += f_brake * v * dt_s
+    _work(x, v, dt_s, f_ret, f_eb, f_brake, f_eng, t_eng * w_eng)
 
     y[Y_V] = v_new
     y[Y_S] = x[X_S]
