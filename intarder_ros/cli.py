@@ -44,6 +44,54 @@ def build_parser():
 
 
 INTERRUPTED = 130  # exit code after Ctrl-C (128 + SIGINT), as a shell reports it
+BAD_INPUT = 2  # a bad file, argument or value: one line naming it and the valid range
+STDOUT_CLOSED = 141  # stdout closed by the reader (`intarder params | head`): 128 + SIGPIPE, as a shell reports it
+
+# The package's own error types: each means bad input (a file, key, value or argument) and carries
+# a one-line message naming it. main() prints that line and exits 2. A class is looked up only in
+# a module already imported: an error type whose module never loaded cannot have been raised.
+INPUT_ERRORS = (
+    ("intarder_ros.sim.scenario", "ScenarioError"),
+    ("intarder_ros.models.params", "ParameterError"),
+    ("intarder_ros.sweep.spec", "SweepError"),
+    ("intarder_ros.bags.errors", "BagError"),
+    ("intarder_ros.bags.validate_spec", "ValidationError"),
+    ("intarder_ros.can.config", "ConfigError"),
+    ("intarder_ros.can.dbc", "CodecError"),
+)
+
+
+def input_error_types() -> tuple[type, ...]:
+    found = (getattr(sys.modules.get(mod), name, None) for mod, name in INPUT_ERRORS)
+    return tuple(cls for cls in found if isinstance(cls, type))
+
+
+def _bad_input(exc: Exception) -> int:
+    print(f"intarder: error: {' '.join(str(exc).split())}", file=sys.stderr)
+    return BAD_INPUT
+
+
+def _stdout_gone() -> bool:
+    """True when stdout is a pipe whose reader has closed it (or cannot be looked at)."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _fd, ev in poller.poll(0))
+    except (OSError, ValueError, AttributeError):  # no real file descriptor (a test's captured stdout)
+        return True
+
+
+def _stdout_closed() -> int:
+    """The reader of stdout went away: stop quietly, as the tools of a pipeline do."""
+    try:  # the interpreter flushes stdout at exit: let that go to /dev/null instead of failing again
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no real file descriptor (a test's captured stdout)
+        pass
+    return STDOUT_CLOSED
 
 
 _sigint = {"seen": False}
@@ -75,9 +123,11 @@ def _interrupted() -> int:
 def main(argv: list[str] | None = None) -> int:
     """Run one `intarder` command; returns its exit code.
 
-    Ctrl-C at any point (importing a command's modules, parsing, running) is one line,
-    "interrupted", and exit code 130, never a traceback; a second Ctrl-C while exiting is
-    ignored. A command may install its own SIGINT handling while it runs. As the program
+    Bad input that a command reports with one of the package's error types (INPUT_ERRORS)
+    is one line, `intarder: error: ...`, and exit code 2. A closed stdout (`| head`) ends
+    the command quietly with 141. Ctrl-C at any point (importing a command's modules,
+    parsing, running) is one line, "interrupted", and exit code 130, never a traceback;
+    a second Ctrl-C while exiting is ignored. A command may install its own SIGINT handling while it runs. As the program
     (`argv` None: the console script), a Ctrl-C after the command ended exits at once with
     130; called with `argv` (tests, other code), the caller's SIGINT handler is restored.
     """
@@ -91,7 +141,13 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return _interrupted()
-    except Exception:
+    except BrokenPipeError:
+        if not _stdout_gone():  # another pipe broke (a child process's): not ours to hide
+            raise
+        return _stdout_closed()
+    except Exception as exc:
+        if isinstance(exc, input_error_types()) and not _sigint["seen"]:
+            return _bad_input(exc)
         if not _sigint["seen"]:
             raise
         # the Ctrl-C broke something on its way: an extension module's import turns the

@@ -132,6 +132,8 @@ def build(folder: Path) -> str:
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: no such run folder")
+    if (folder / "sweep.json").exists():
+        raise ValueError(f"{folder}: a sweep folder; `intarder sweep report {folder}` draws its summary and plots")
     summary = _load(folder / "summary.json")
     rows = _load(folder / "margins.json")
     info = _load(folder / "frf.json")

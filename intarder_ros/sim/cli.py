@@ -48,7 +48,8 @@ def cmd_sim(args) -> int:
     print(f"{sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
           f"({s['realtime_factor']:.0f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "
           f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, "
-          f"cutback at {s['cutback_first_s']} s")
+          + (f"first cutback at {s['cutback_first_s']:.1f} s" if s.get("cutback_first_s") is not None
+             else "no temperature cutback"))
     for f in files:
         print(f"  wrote {f}")
     if s.get("overspeed"):
@@ -80,7 +81,6 @@ def cmd_scenarios(args) -> int:
 
 def cmd_params(args) -> int:
     from ..models import parameter_set
-    from ..models.params import describe
 
     ps = parameter_set.load()
     if args.write:
@@ -95,11 +95,31 @@ def cmd_params(args) -> int:
     if args.markdown:
         print(parameter_table_markdown(ps))
         return 0
+    print(parameter_lines(ps), end="")
+    return 0
+
+
+def _range(d: dict) -> str:
+    return f"valid {d['lo']:g} .. {d['hi']:g}"
+
+
+def parameter_lines(ps) -> str:
+    """`intarder params`: per model its file, then each parameter as a sweep names it, value, unit, range, source."""
+    from ..models import parameter_set
+    from ..models.params import describe
+
+    lines = ["# NAME (as a sweep axis takes it: params.MODEL.NAME, or params.NAME where unique) = value [unit], "
+             "valid range  (source)"]
     for name, (node, key, cls) in parameter_set.SECTIONS.items():
         obj = getattr(ps, name)
+        lines.append(f"# {name}: config/{node}.param.yaml, section {key}:")
         for d in describe(cls):
-            print(f"{node}.{key}.{d['name']} = {getattr(obj, d['name'])} [{d['unit']}]  ({d['source']})")
-    return 0
+            v = getattr(obj, d["name"])
+            table = isinstance(v, tuple)
+            val = "[" + ", ".join(f"{x:g}" for x in v) + "]" if table else f"{v:g}"
+            note = ", a table: not sweepable" if table else ""
+            lines.append(f"params.{name}.{d['name']} = {val} [{d['unit']}], {_range(d)}{note}  ({d['source']})")
+    return "\n".join(lines) + "\n"
 
 
 def parameter_table_markdown(ps) -> str:

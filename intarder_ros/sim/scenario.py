@@ -13,15 +13,14 @@ follows the same rule so both run the same experiment).
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ..paths import scenario_path
 from ..units import KMH_PER_MPS
+from ..yamlfile import locate, read
+from ..yamlfile import short as _short
 
 SLOW_DT_S = 0.1  # command/grade/thermal grid [s]
 
@@ -287,12 +286,6 @@ def _text_hint(value) -> str:
     return " (YAML reads it as text: write an exponent as 1.0e+5)" if "e" in value.lower() else " (quoted: text)"
 
 
-def _short(value, n: int = 60) -> str:
-    """repr() of a user value, cut to one short line."""
-    text = repr(value)
-    return text if len(text) <= n else text[: n - 3] + "..."
-
-
 TOP_KEYS = {"name", "description", "duration_s", "vehicle", "ambient", "initial", "road", "dyno",
             "commands", "expect", "brakes", "limits", "r13"}
 
@@ -383,96 +376,14 @@ def load(name_or_path: str | Path) -> Scenario:
     except (OSError, ValueError) as exc:  # a name too long for the file system, ...
         raise ScenarioError(f"scenario {_short(str(name_or_path))}: cannot open: "
                             f"{getattr(exc, 'strerror', None) or exc}") from None
-    doc = _read_yaml(path)
+    doc, text = read(path, ScenarioError, "scenario")
     if doc is None:
         raise ScenarioError(f"{path}: the file is empty (or only comments): a scenario is a mapping of "
                             f"{sorted(TOP_KEYS)}")
     try:
         return parse(doc, str(path))
     except ScenarioError as exc:
-        raise ScenarioError(f"{path.name}: {exc}") from None
-
-
-MAX_FILE_BYTES = 1_000_000  # a scenario is a few hundred bytes; anything this big is not one
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """yaml.SafeLoader that refuses a mapping key given twice (PyYAML keeps the last one silently)."""
-
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            seen: dict = {}
-            for key_node, _ in node.value:
-                if key_node.tag == "tag:yaml.org,2002:merge":
-                    continue
-                key = self.construct_object(key_node, deep=True)
-                try:
-                    first = seen.setdefault(key, key_node)
-                except TypeError:  # unhashable key: SafeLoader reports it below
-                    continue
-                if first is not key_node:
-                    raise yaml.constructor.ConstructorError(
-                        None, None, f"duplicate key {_short(key)} (first given on line {first.start_mark.line + 1})",
-                        key_node.start_mark)
-        return super().construct_mapping(node, deep)
-
-
-def _read_yaml(path: Path):
-    """The YAML document in `path`; ScenarioError (one line: file, line, key, problem) if it cannot be read."""
-    try:
-        if path.is_dir():
-            raise ScenarioError(f"{path}: is a folder, not a scenario file")
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ScenarioError(f"{path}: {size} bytes is too large for a scenario file (limit {MAX_FILE_BYTES})")
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start} cannot be decoded); "
-                            f"save the scenario as UTF-8 YAML") from None
-    try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = "" if mark is None else f" line {mark.line + 1}, column {mark.column + 1}"
-        key = "" if mark is None else _key_path(text, mark.line)
-        what = ", ".join(x for x in (exc.context, exc.problem) if x)
-        raise ScenarioError(f"{path}:{where}{f' (in {key})' if key else ''}: not valid YAML: "
-                            f"{' '.join(what.split())}") from None
-    except yaml.reader.ReaderError as exc:  # a control character (binary junk that happens to be UTF-8)
-        line = text.count("\n", 0, exc.position) + 1
-        raise ScenarioError(f"{path}: line {line}: not valid YAML: character #x{exc.character:04x} "
-                            f"is not allowed in YAML text") from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
-    except RecursionError:
-        raise ScenarioError(f"{path}: not valid YAML: nested too deeply") from None
-
-
-_KEY_RE = re.compile(r"^(\s*)(?:-\s+)*([^\s#:\[\]{},&*!|>'\"%@`-][^:#]*?)\s*:(?:\s|$)")
-
-
-def _key_path(text: str, line: int) -> str:
-    """The dotted key path at a 0-based line of a block-style YAML text (best effort, for messages)."""
-    lines = text.splitlines()
-    if not lines:
-        return ""
-    path: list[str] = []
-    indent = None
-    for i in range(min(line, len(lines) - 1), -1, -1):
-        m = _KEY_RE.match(lines[i])
-        if m is None:
-            continue
-        ind = len(m.group(1))
-        if indent is None or ind < indent:
-            path.insert(0, m.group(2).strip())
-            indent = ind
-            if ind == 0:
-                break
-    return ".".join(path)
+        raise ScenarioError(locate(path, text, str(exc))) from None
 
 
 def command_state_at(scenario: Scenario, t_s: float) -> dict:

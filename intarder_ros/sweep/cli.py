@@ -2,60 +2,66 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 from .spec import SweepError
 
 
-def _fail(msg: str) -> int:
-    print(f"intarder: error: {msg}", file=sys.stderr)
-    return 2
+def _check_arguments(args) -> None:
+    """SweepError (one line) for a bad argument, before the spec is read."""
+    if args.dir:
+        raise SweepError(f"sweep: unexpected argument {args.dir!r} (intarder sweep SPEC --out DIR)")
+    if not args.out:
+        raise SweepError("sweep: --out DIR is required")
+    if args.workers is not None and args.workers < 0:
+        raise SweepError(f"--workers = {args.workers}: valid 0 (this process) .. N")
+    if args.chunk is not None and args.chunk < 1:
+        raise SweepError(f"--chunk = {args.chunk}: valid 1 .. N cases per task")
+    if args.cluster is not None and args.workers is not None:
+        raise SweepError("--workers and --cluster exclude each other (the cluster's workers run the cases)")
+    if args.cluster is not None:
+        from .execute import check_cluster_address
+
+        check_cluster_address(args.cluster)
 
 
 def cmd_sweep(args) -> int:
+    """Errors are SweepError (or ScenarioError, ParameterError): the `intarder` entry prints the line, exit 2."""
     if args.spec == "report":
         if not args.dir:
-            return _fail("sweep report: give the sweep folder (intarder sweep report DIR)")
+            raise SweepError("sweep report: give the sweep folder (intarder sweep report DIR)")
         return cmd_report(args.dir)
-    if args.dir:
-        return _fail(f"sweep: unexpected argument {args.dir!r} (intarder sweep SPEC --out DIR)")
-    if not args.out:
-        return _fail("sweep: --out DIR is required")
-    if args.workers is not None and args.workers < 0:
-        return _fail(f"--workers = {args.workers}: valid 0 (this process) .. N")
-    if args.chunk is not None and args.chunk < 1:
-        return _fail(f"--chunk = {args.chunk}: valid 1 .. N cases per task")
-    if args.cluster and args.workers is not None:
-        return _fail("--workers and --cluster exclude each other (the cluster's workers run the cases)")
-    from . import execute, report, spec
+    _check_arguments(args)
+    from . import execute, spec
 
+    sp = spec.load(args.spec)
     try:
-        sp = spec.load(args.spec)
         figures = execute.run_sweep(sp, Path(args.out), workers=args.workers, cluster=args.cluster,
                                     resume=args.resume, progress=False if args.quiet else None,
                                     chunk=args.chunk)
-    except SweepError as exc:
-        return _fail(str(exc))
     except KeyboardInterrupt:
         return 130
-    files = report.write_report(Path(args.out), figures)
-    print(report.text_summary(Path(args.out)))
+    return _report(Path(args.out), figures)
+
+
+def _report(folder: Path, figures: dict | None = None) -> int:
+    from . import report
+
+    files = report.write_report(folder, figures)
+    print(report.text_summary(folder))
     for f in files:
         print(f"  wrote {f}")
-    return 1 if figures["failed"] else 0
+    return 1 if report.failed_count(folder) else 0
 
 
 def cmd_report(folder) -> int:
-    from . import report
+    from .report import load_spec
+    from .store import check_writable
 
-    try:
-        files = report.write_report(Path(folder))
-    except SweepError as exc:
-        return _fail(str(exc))
-    print(report.text_summary(Path(folder)))
-    for f in files:
-        print(f"  wrote {f}")
+    folder = Path(folder)
+    load_spec(folder)
+    check_writable(folder, "sweep report")
+    _report(folder)
     return 0
 
 

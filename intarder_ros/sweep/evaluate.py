@@ -13,9 +13,11 @@ import signal
 import socket
 import time
 import traceback
+import warnings
 
 from ..sim import engine
 from ..sim.scenario import Road
+from ..sim.summary import OverspeedWarning, overspeed_message
 from ..units import KMH_PER_MPS
 
 STATUS_OK = "ok"
@@ -69,21 +71,35 @@ def steepest_grade_held_pct(case) -> float:
     return lo
 
 
-def run_case(case) -> dict:
-    """The table row of one case."""
-    t0 = time.perf_counter()
-    row = {"case": case.key, "index": case.index, **case.inputs}
-    try:
-        outputs = {}
+def _outputs(case) -> tuple[dict, str | None]:
+    """The case's outputs and its warning (the run left the speed envelope), or None.
+
+    The engine's OverspeedWarning is not printed by the worker (a raw Python warning with its
+    source line); it goes into the row, and the sweep's summary lists the cases that had one.
+    """
+    outputs, warning = {}, None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OverspeedWarning)
         want_summary = [o for o in case.outputs if o != "steepest_grade_held_pct"]
         if want_summary:
             s = engine.run(case.scenario, params=case.params, progress=False).summary
             for o in want_summary:
                 outputs[o] = _number(s.get(o))
+            if s.get("overspeed"):
+                warning = overspeed_message(case.scenario.name, s["overspeed"])
         if "steepest_grade_held_pct" in case.outputs:
             outputs["steepest_grade_held_pct"] = steepest_grade_held_pct(case)
+    return outputs, warning
+
+
+def run_case(case) -> dict:
+    """The table row of one case."""
+    t0 = time.perf_counter()
+    row = {"case": case.key, "index": case.index, **case.inputs, "warning": None}
+    try:
+        outputs, warning = _outputs(case)
         row.update({o: outputs[o] for o in case.outputs})
-        row.update(status=STATUS_OK, error=None)
+        row.update(status=STATUS_OK, error=None, warning=warning)
     except Exception as exc:  # a failed case is a row, not a crash
         row.update({o: None for o in case.outputs})
         tb = traceback.extract_tb(exc.__traceback__)

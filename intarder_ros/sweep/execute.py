@@ -23,13 +23,15 @@ import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 
 from .. import __version__
+from ..sim.output import RUN_OUTPUTS, set_aside_previous
 from . import evaluate
 from .cases import build_cases
 from .evaluate import STATUS_FAILED, STATUS_OK
 from .spec import SweepError
-from .store import Store
+from .store import Store, check_out, holds_sweep
 
 
 def _eprint(msg: str) -> None:
@@ -47,7 +49,7 @@ def _chunks(cases: list, size: int) -> list[list]:
 
 def _failed_rows(cases: list, error: str) -> list[dict]:
     return [{"case": c.key, "index": c.index, **c.inputs, **{o: None for o in c.outputs},
-             "status": STATUS_FAILED, "error": error, "wall_s": None, "worker": None} for c in cases]
+             "status": STATUS_FAILED, "error": error, "warning": None, "wall_s": None, "worker": None} for c in cases]
 
 
 class _Sink:
@@ -153,44 +155,93 @@ def _local(todo, workers, size, sink, sim, max_retries):
             size = 1  # isolate a case that kills its worker
 
 
-def _dask(todo, address, size, sink, sim, max_retries, fixed_size=False):
-    from distributed import Client, as_completed
+CLUSTER_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+
+def check_cluster_address(address: str) -> tuple[str, int]:
+    """(host, port) of a Dask scheduler address `tcp://HOST:PORT` (or tls://, ws://, wss://, or HOST:PORT).
+
+    SweepError naming the address and what a valid one looks like otherwise. Contacts nothing.
+    """
+    from urllib.parse import urlsplit
+
+    hint = "give the scheduler's address, tcp://HOST:PORT (`dask scheduler` prints it; port 8786 by default)"
+    if not isinstance(address, str) or not address.strip():
+        raise SweepError(f"--cluster {address!r}: empty; {hint}")
+    try:
+        u = urlsplit(address if "://" in address else f"tcp://{address}")
+        port = u.port
+    except ValueError as exc:
+        raise SweepError(f"--cluster {address}: {exc}; {hint}") from None
+    if u.scheme in ("http", "https"):
+        raise SweepError(f"--cluster {address}: an HTTP address (the dashboard's?); {hint}")
+    if u.scheme not in CLUSTER_SCHEMES:
+        raise SweepError(f"--cluster {address}: unknown scheme {u.scheme!r} (valid: {', '.join(CLUSTER_SCHEMES)}); {hint}")
+    if not u.hostname:
+        raise SweepError(f"--cluster {address}: no host; {hint}")
+    if port is None or not 1 <= port <= 65535:
+        raise SweepError(f"--cluster {address}: no port (1 .. 65535); {hint}")
+    if u.path not in ("", "/") or u.query or u.fragment or u.username:
+        raise SweepError(f"--cluster {address}: a scheduler address has no path, query or user; {hint}")
+    return u.hostname, port
+
+
+def connect(address: str, timeout_s: float = 20.0):
+    """A distributed.Client on a scheduler that has workers running this package version; SweepError otherwise.
+
+    Writes nothing: the sweep folder is only touched once this has succeeded."""
+    import socket
+
+    host, port = check_cluster_address(address)
+    try:  # nothing listening: say so at once (Dask would retry for the whole timeout)
+        socket.create_connection((host, port), timeout=min(5.0, timeout_s)).close()
+    except OSError as exc:
+        raise SweepError(f"--cluster {address}: cannot connect: {exc.strerror or exc} "
+                         "(is `dask scheduler` running there, on that port?)") from None
+    from distributed import Client
 
     try:
-        client = Client(address, timeout="20s")
-    except (OSError, TimeoutError) as exc:
+        client = Client(address, timeout=f"{timeout_s:g}s")
+    except (OSError, TimeoutError, ValueError) as exc:
         raise SweepError(f"--cluster {address}: cannot connect: {exc}") from None
     try:
         versions = client.run(_package_version)
+        if not versions:
+            raise SweepError(f"--cluster {address}: the scheduler has no workers (start `dask worker {address}`)")
         wrong = {w: v for w, v in versions.items() if v != __version__}
         if wrong:
             raise SweepError(f"--cluster {address}: workers run intarder_ros {sorted(set(wrong.values()))}, "
                              f"this client {__version__}: install the same version on every worker")
-        if not versions:
-            raise SweepError(f"--cluster {address}: the scheduler has no workers (start `dask worker {address}`)")
-        if not fixed_size:
-            nthreads = sum(client.nthreads().values()) or 1
-            size = chunk_size(len(todo), nthreads)
-        sink.chunk = size
-        chunks = _chunks(todo, size)
-        futs = client.map(evaluate.dask_chunk, chunks, pure=False, retries=max_retries)
-        by_key = {f.key: ch for f, ch in zip(futs, chunks)}
-        try:
-            for fut in as_completed(futs):
-                ch = by_key[fut.key]
-                try:
-                    rows = fut.result()
-                except Exception as exc:  # KilledWorker, lost connection, ...
-                    if type(exc).__name__ == "KilledWorker":
-                        sink.worker_deaths += 1
-                    rows = _failed_rows(ch, f"{type(exc).__name__}: {exc}")
-                sink(rows, sim)
-                fut.release()
-        except KeyboardInterrupt:
-            client.cancel(futs)
-            raise
-    finally:
+    except BaseException:
         client.close(timeout=10)
+        raise
+    return client
+
+
+def _dask(todo, client, size, sink, sim, max_retries, fixed_size=False):
+    from distributed import as_completed
+
+    if not fixed_size:
+        nthreads = sum(client.nthreads().values()) or 1
+        size = chunk_size(len(todo), nthreads)
+    sink.chunk = size
+    chunks = _chunks(todo, size)
+    futs = client.map(evaluate.dask_chunk, chunks, pure=False, retries=max_retries)
+    by_key = {f.key: ch for f, ch in zip(futs, chunks)}
+    try:
+        for fut in as_completed(futs):
+            ch = by_key[fut.key]
+            try:
+                rows = fut.result()
+            except Exception as exc:  # KilledWorker, lost connection, ...
+                if type(exc).__name__ == "KilledWorker":
+                    sink.worker_deaths += 1
+                rows = _failed_rows(ch, f"{type(exc).__name__}: {exc}")
+            sink(rows, sim)
+            fut.release()
+    except KeyboardInterrupt:
+        client.cancel(futs)  # the chunks in flight are dropped (their cases run again on --resume)
+        raise
 
 
 def _package_version() -> str:
@@ -199,32 +250,87 @@ def _package_version() -> str:
     return v
 
 
+# what `intarder sim` and `intarder graph` leave in a folder, and what a sweep writes there: moved
+# aside (as `intarder sim` does) when a sweep starts in a folder that holds no sweep
+FOREIGN_OUTPUTS = RUN_OUTPUTS + ("logs", "checkpoints", "bag", "report.md", "results.csv", "results.parquet",
+                                 "sensitivity.json", "lines.png", "scatter.png")
+FOREIGN_GLOBS = ("map_*.png", "sensitivity_*.png")
+
+
+def _set_aside(out: Path) -> None:
+    if not out.is_dir():
+        return
+    names = list(FOREIGN_OUTPUTS) + sorted(p.name for g in FOREIGN_GLOBS for p in out.glob(g))
+    moved = set_aside_previous(out, names)
+    if moved is not None:
+        _eprint(f"intarder sweep: earlier outputs in {out} moved to {moved}")
+
+
+def _start_line(spec, cases, unique, todo, out, where) -> str:
+    repeats = len(cases) - len(unique)
+    line = f"intarder sweep {spec.name}: {len(cases)} case(s)"
+    if repeats:
+        line += f" ({repeats} repeat an earlier point of the {spec.design} design and run once)"
+    if not todo:
+        return line + f", all {len(unique)} already in {out}: nothing to run"
+    done = len(unique) - len(todo)
+    return line + f", {len(todo)} to run" + (f" ({done} already in {out})" if done else "") + f", on {where}"
+
+
 def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None, resume: bool = False,
-              progress: bool | None = None, chunk: int | None = None, max_retries: int = 3) -> dict:
-    """Run every case of `spec` not yet in DIR's table; returns the run's figures."""
+              progress: bool | None = None, chunk: int | None = None, max_retries: int = 3) -> dict | None:
+    """Run every case of `spec` not yet in DIR's table; returns the run's figures (None: nothing to run).
+
+    Checks first, writes after: the cases, the folder (check_out) and the cluster (connect)
+    are checked before anything is written; a SweepError from them leaves DIR as it was.
+    """
+    out = Path(out)
     cases = build_cases(spec)
-    store = Store(out, spec, resume=resume)
-    done = store.done_keys()
+    done = check_out(out, spec, resume)
     unique: dict = {}
     for c in cases:
         unique.setdefault(c.key, c)
     todo = [c for c in unique.values() if c.key not in done]
     workers = (os.cpu_count() or 1) if workers is None else workers
+    client = connect(cluster) if cluster and todo else None
+    try:
+        where = f"Dask at {cluster}" if cluster else ("this process" if workers == 0 else f"{workers} local worker(s)")
+        store = _open_store(out, spec)
+        _eprint(_start_line(spec, cases, unique, todo, out, where))
+        if not todo:
+            store.finalize()
+            return None
+        return _execute(spec, store, cases, unique, todo, workers, client, progress, chunk, max_retries)
+    finally:
+        if client is not None:
+            client.close(timeout=10)
+
+
+def _open_store(out: Path, spec) -> Store:
+    """The folder's table, opened for writing (earlier outputs of another kind moved aside first)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)  # the first write: if it fails, nothing has changed
+    except OSError as exc:
+        raise SweepError(f"--out {out}: cannot create the folder: {exc.strerror or exc}") from None
+    if not holds_sweep(out):
+        _set_aside(out)
+    try:
+        return Store(out, spec)
+    except OSError as exc:
+        raise SweepError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+
+
+def _execute(spec, store, cases, unique, todo, workers, client, progress, chunk, max_retries) -> dict:
     if progress is None:
         progress = sys.stderr.isatty()
     sim = {c.key: _sim_seconds(c) for c in todo}
     sink = _Sink(store, len(todo), progress)
     size = sink.chunk = chunk or chunk_size(len(todo), max(1, workers))
-    where = f"Dask at {cluster}" if cluster else ("this process" if workers == 0 else f"{workers} local worker(s)")
-    _eprint(f"intarder sweep {spec.name}: {len(cases)} case(s), {len(todo)} to run "
-            f"({len(unique) - len(todo)} already in {out}), on {where}")
     t0 = sink.t0 = time.perf_counter()
     interrupted = False
     try:
-        if not todo:
-            pass
-        elif cluster:
-            _dask(todo, cluster, size, sink, sim, max_retries, fixed_size=chunk is not None)
+        if client is not None:
+            _dask(todo, client, size, sink, sim, max_retries, fixed_size=chunk is not None)
         elif workers == 0:
             _serial(todo, sink, sim)
         else:
@@ -242,14 +348,14 @@ def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None,
         "skipped_done": len(unique) - len(todo), "worker_deaths": sink.worker_deaths,
         "interrupted": interrupted, "wall_s": wall, "simulated_s": sink.sim_s,
         "sim_s_per_wall_s": sink.sim_s / wall if wall > 0 else None,
-        "executor": "dask" if cluster else ("serial" if workers == 0 else "local"),
-        "workers": None if cluster else workers, "chunk": sink.chunk, "version": __version__,
+        "executor": "dask" if client is not None else ("serial" if workers == 0 else "local"),
+        "workers": None if client is not None else workers, "chunk": sink.chunk, "version": __version__,
         "first_rows_s": sink.first_rows[0] if sink.first_rows else None,
         "first_rows_n": sink.first_rows[1] if sink.first_rows else 0,
         "last_rows_s": sink.last_rows_s,
     }
     if interrupted:
-        _eprint(f"interrupted: {n_ok} of {len(unique)} case(s) done and kept in {out}; "
+        _eprint(f"interrupted: {n_ok} of {len(unique)} case(s) done and kept in {store.dir}; "
                 "run the same command with --resume to finish")
         raise KeyboardInterrupt
     return figures

@@ -48,13 +48,19 @@ def label(key: str) -> str:
 
 
 def load_spec(folder: Path):
+    """The spec kept in a sweep folder (SweepError, one line, if DIR is not one or cannot be read)."""
     from . import spec as spec_mod
 
     meta_path = Path(folder) / META
+    if not Path(folder).is_dir():
+        raise SweepError(f"{folder}: no such folder")
     if not meta_path.exists():
         raise SweepError(f"{folder}: not a sweep folder (no {META})")
-    meta = json.loads(meta_path.read_text())
-    raw = dict(meta["spec"])
+    try:
+        meta = json.loads(meta_path.read_text())
+        raw = dict(meta["spec"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SweepError(f"{meta_path}: cannot read the sweep's spec ({exc})") from None
     if meta.get("base") and Path(meta["base"]).exists():  # the base as resolved when the sweep ran
         raw["base"] = meta["base"]
     return spec_mod.parse(raw, meta.get("source", "<sweep>"))
@@ -135,65 +141,130 @@ def _plot_sensitivity(folder: Path, spec, sens: dict) -> list[Path]:
     return files
 
 
-def _plot_grid(folder: Path, spec, rows: list[dict]) -> list[Path]:
-    import matplotlib
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
-    matplotlib.use("Agg")
+
+def _levels(spec, key: str) -> list:
+    """An axis's values as the table holds them (numbers as floats, anything else as text), in spec order."""
+    from .store import cell_text
+
+    axis = next(a for a in spec.axes if a.key == key)
+    if all(_is_number(v) for v in axis.values):
+        return [float(v) for v in axis.values]
+    return [cell_text(v) for v in axis.values]
+
+
+def fmt(v) -> str:
+    """An axis or output value for a label or a line of text."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    return f"{v:.6g}" if _is_number(v) else str(v)
+
+
+def _column(rows: list[dict], key: str) -> np.ndarray:
+    return np.array([np.nan if r.get(key) is None else float(r[key]) for r in rows], dtype=float)
+
+
+def _positions(rows: list[dict], levels: list, key: str) -> np.ndarray:
+    """Each row's index among the axis's levels (a heat map's cells are evenly spaced, whatever the values)."""
+    where = {v: i for i, v in enumerate(levels)}
+    return np.array([where.get(r[key], -1) for r in rows])
+
+
+def _no_values(ax, o) -> None:
+    ax.text(0.5, 0.5, f"{label(o)}: no value in any case", ha="center", va="center", transform=ax.transAxes,
+            fontsize=8)
+
+
+def _plot_lines(folder: Path, spec, ok: list[dict], dim: str) -> Path:
     import matplotlib.pyplot as plt
-    import pandas as pd
 
-    ok = [r for r in rows if r["status"] == STATUS_OK]
-    if not ok:
-        return []
-    dims = [a.key for a in spec.axes if len(a.values) > 1]
-    if not dims or len(dims) > 3:
-        return []
-    df = pd.DataFrame(ok)
-    files = []
-    if len(dims) == 1:
-        fig, axs = plt.subplots(len(spec.outputs), 1, figsize=(6.5, 2.4 * len(spec.outputs)), squeeze=False)
-        d = df.sort_values(dims[0])
-        for ax, o in zip(axs[:, 0], spec.outputs):
-            ax.plot(d[dims[0]], d[o], "o-")
-            ax.set_ylabel(label(o), fontsize=8)
-            ax.grid(alpha=0.3)
-        axs[-1, 0].set_xlabel(label(dims[0]))
-        fig.suptitle(spec.name, fontsize=10)
-        fig.tight_layout()
-        path = folder / "lines.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        return [path]
-    sizes = {k: df[k].nunique() for k in dims}
-    facet = min(dims, key=lambda k: sizes[k]) if len(dims) == 3 else None
+    levels = _levels(spec, dim)
+    numeric = all(_is_number(v) for v in levels)
+    x = _column(ok, dim) if numeric else _positions(ok, levels, dim).astype(float)
+    order = np.argsort(x, kind="stable")
+    fig, axs = plt.subplots(len(spec.outputs), 1, figsize=(6.5, 2.4 * len(spec.outputs)), squeeze=False)
+    for ax, o in zip(axs[:, 0], spec.outputs):
+        y = _column(ok, o)
+        if np.isfinite(y).any():
+            ax.plot(x[order], y[order], "o-")
+        else:
+            _no_values(ax, o)
+        ax.set_ylabel(label(o), fontsize=8)
+        ax.grid(alpha=0.3)
+        if not numeric:
+            ax.set_xticks(range(len(levels)), [fmt(v) for v in levels])
+    axs[-1, 0].set_xlabel(label(dim))
+    fig.suptitle(spec.name, fontsize=10)
+    fig.tight_layout()
+    path = folder / "lines.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _heat_panel(ax, grid: np.ndarray, xl: list, yl: list, vmin: float, vmax: float):
+    mesh = ax.pcolormesh(np.arange(len(xl) + 1) - 0.5, np.arange(len(yl) + 1) - 0.5, np.ma.masked_invalid(grid),
+                         vmin=vmin, vmax=vmax, cmap="viridis")
+    for i in range(len(yl)):
+        for j in range(len(xl)):
+            v = grid[i, j]
+            if np.isfinite(v):
+                light = vmax > vmin and (v - vmin) / (vmax - vmin) > 0.6
+                ax.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize=7, color="k" if light else "w")
+    ax.set_xticks(range(len(xl)), [fmt(v) for v in xl], fontsize=7)
+    ax.set_yticks(range(len(yl)), [fmt(v) for v in yl], fontsize=7)
+    return mesh
+
+
+def _plot_maps(folder: Path, spec, ok: list[dict], dims: list[str]) -> list[Path]:
+    """A heat map per output over two axes (a third: side-by-side panels); a cell without a value is blank."""
+    import matplotlib.pyplot as plt
+
+    levels = {k: _levels(spec, k) for k in dims}
+    facet = min(dims, key=lambda k: len(levels[k])) if len(dims) == 3 else None
     x, y = [k for k in dims if k != facet][:2]
+    ix, iy = _positions(ok, levels[x], x), _positions(ok, levels[y], y)
+    ip = _positions(ok, levels[facet], facet) if facet else np.zeros(len(ok), dtype=int)
+    panels = levels[facet] if facet else [None]
+    files = []
     for o in spec.outputs:
-        da = df.set_index(dims)[o].groupby(level=dims).last().to_xarray()
-        da.name = label(o)
-        panels = list(da[facet].values) if facet else [None]
+        grid = np.full((len(panels), len(levels[y]), len(levels[x])), np.nan)
+        for p, i, j, v in zip(ip, iy, ix, _column(ok, o)):
+            if min(p, i, j) >= 0:
+                grid[p, i, j] = v
+        finite = grid[np.isfinite(grid)]
+        vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
         fig, axs = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.0), squeeze=False)
-        vmin, vmax = float(np.nanmin(da.values)), float(np.nanmax(da.values))
-        for ax, pv in zip(axs[0], panels):
-            sub = da.sel({facet: pv}) if facet else da
-            sub = sub.transpose(y, x)
-            sub.plot.pcolormesh(ax=ax, x=x, y=y, vmin=vmin, vmax=vmax, cmap="viridis",
-                                add_colorbar=ax is axs[0][-1], cbar_kwargs={"label": label(o)} if ax is axs[0][-1] else None)
-            for i, yv in enumerate(sub[y].values):
-                for j, xv in enumerate(sub[x].values):
-                    v = sub.values[i, j]
-                    if np.isfinite(v):
-                        light = vmax > vmin and (v - vmin) / (vmax - vmin) > 0.6
-                        ax.text(xv, yv, f"{v:.3g}", ha="center", va="center", fontsize=7,
-                                color="k" if light else "w")
+        for k, (ax, pv) in enumerate(zip(axs[0], panels)):
+            mesh = _heat_panel(ax, grid[k], levels[x], levels[y], vmin, vmax)
+            if not finite.size:
+                _no_values(ax, o)
             ax.set_xlabel(label(x))
             ax.set_ylabel(label(y))
-            ax.set_title(f"{label(facet)} = {pv:g}" if facet else spec.name, fontsize=9)
+            ax.set_title(f"{label(facet)} = {fmt(pv)}" if facet else spec.name, fontsize=9)
+        fig.colorbar(mesh, ax=axs[0][-1], label=label(o))
         fig.tight_layout()
         path = folder / f"map_{o}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
         files.append(path)
     return files
+
+
+def _plot_grid(folder: Path, spec, rows: list[dict]) -> list[Path]:
+    """One varying axis: lines.png; two or three: a heat map per output. Text and boolean axes too."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    ok = [r for r in rows if r["status"] == STATUS_OK]
+    dims = [a.key for a in spec.axes if len(a.values) > 1]
+    if not ok or not dims or len(dims) > 3:
+        return []
+    if len(dims) == 1:
+        return [_plot_lines(folder, spec, ok, dims[0])]
+    return _plot_maps(folder, spec, ok, dims)
 
 
 def _plot_scatter(folder: Path, spec, rows: list[dict]) -> list[Path]:
@@ -207,10 +278,19 @@ def _plot_scatter(folder: Path, spec, rows: list[dict]) -> list[Path]:
         return []
     fig, axs = plt.subplots(len(spec.outputs), len(spec.axes), squeeze=False,
                             figsize=(3.0 * len(spec.axes), 2.4 * len(spec.outputs)))
-    for i, o in enumerate(spec.outputs):
-        for j, a in enumerate(spec.axes):
+    for j, a in enumerate(spec.axes):
+        levels = _levels(spec, a.key) if spec.design == "zip" else []
+        numeric = all(_is_number(v) for v in levels)
+        x = _column(ok, a.key) if numeric else _positions(ok, list(dict.fromkeys(levels)), a.key).astype(float)
+        for i, o in enumerate(spec.outputs):
             ax = axs[i, j]
-            ax.plot([r[a.key] for r in ok], [np.nan if r[o] is None else r[o] for r in ok], ".", ms=4)
+            y = _column(ok, o)
+            if np.isfinite(y).any():
+                ax.plot(x, y, ".", ms=4)
+            else:
+                _no_values(ax, o)
+            if not numeric:
+                ax.set_xticks(range(len(dict.fromkeys(levels))), [fmt(v) for v in dict.fromkeys(levels)])
             if i == len(spec.outputs) - 1:
                 ax.set_xlabel(label(a.key), fontsize=7)
             if j == 0:
@@ -224,26 +304,44 @@ def _plot_scatter(folder: Path, spec, rows: list[dict]) -> list[Path]:
     return [path]
 
 
-def write_report(folder: Path, figures: dict | None = None) -> list[Path]:
-    """summary.json and the plots of a sweep folder, from its table."""
-    folder = Path(folder)
-    spec = load_spec(folder)
-    rows = read_rows(folder)
-    summary_path = folder / "summary.json"
-    old = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-    run = figures if figures is not None else old.get("run", {})
-    ok = [r for r in rows if r["status"] == STATUS_OK]
+def _stats(spec, ok: list[dict]) -> dict:
     stats = {}
     for o in spec.outputs:
         vals = [r[o] for r in ok if r[o] is not None and math.isfinite(r[o])]
         stats[o] = {"n": len(vals), "min": min(vals) if vals else None, "max": max(vals) if vals else None,
                     "mean": float(np.mean(vals)) if vals else None}
-    failures = [{"index": r["index"], "case": r["case"],
-                 "inputs": {a.key: r[a.key] for a in spec.axes}, "error": r["error"]}
+    return stats
+
+
+def _inputs(spec, r: dict) -> dict:
+    return {a.key: r.get(a.key) for a in spec.axes}
+
+
+def write_report(folder: Path, figures: dict | None = None) -> list[Path]:
+    """summary.json and the plots of a sweep folder, from its table.
+
+    `figures`: the run's own figures (execute.run_sweep); None keeps those of the last run."""
+    from .cases import build_cases
+
+    folder = Path(folder)
+    spec = load_spec(folder)
+    rows = read_rows(folder)
+    summary_path = folder / "summary.json"
+    try:
+        old = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    except (OSError, ValueError):
+        old = {}
+    run = figures if figures is not None else old.get("run", {})
+    cases = build_cases(spec)
+    ok = [r for r in rows if r["status"] == STATUS_OK]
+    failures = [{"index": r["index"], "case": r["case"], "inputs": _inputs(spec, r), "error": r["error"]}
                 for r in rows if r["status"] != STATUS_OK]
+    warned = [{"index": r["index"], "case": r["case"], "inputs": _inputs(spec, r), "warning": r["warning"]}
+              for r in ok if r.get("warning")]
     summary = {"sweep": spec.name, "description": spec.description, "design": spec.design,
-               "rows": len(rows), "ok": len(ok), "failed": len(failures), "outputs": stats,
-               "failures": failures[:50], "run": run}
+               "cases": len({c.key for c in cases}), "design_points": len(cases),
+               "rows": len(rows), "ok": len(ok), "failed": len(failures), "outputs": _stats(spec, ok),
+               "failures": failures[:50], "warned": len(warned), "warnings": warned[:50], "run": run}
     files: list[Path] = []
     if spec.design == "grid":
         files += _plot_grid(folder, spec, rows)
@@ -259,19 +357,20 @@ def write_report(folder: Path, figures: dict | None = None) -> list[Path]:
     return [summary_path, folder / "results.parquet", folder / "results.csv"] + files
 
 
-def text_summary(folder: Path) -> str:
-    s = json.loads((Path(folder) / "summary.json").read_text())
-    run = s.get("run") or {}
-    lines = [f"{s['sweep']}: {s['rows']} case(s) in the table, {s['ok']} ok, {s['failed']} failed"]
-    if run:
-        rate = run.get("sim_s_per_wall_s")
-        lines[0] += (f"; this run: {run.get('ran', 0)} ran, {run.get('skipped_done', 0)} already done, "
-                     f"{run.get('wall_s', 0):.1f} s wall" + (f", {rate:.0f} simulated s per wall s" if rate else ""))
-    for o, st in s["outputs"].items():
-        if st["n"]:
-            lines.append(f"  {o}: {st['min']:.4g} .. {st['max']:.4g} (mean {st['mean']:.4g}, n {st['n']})")
-    for f in s["failures"][:5]:
-        lines.append(f"  FAILED case {f['index']} {f['inputs']}: {f['error']}")
+def failed_count(folder: Path) -> int:
+    return int(json.loads((Path(folder) / "summary.json").read_text())["failed"])
+
+
+def _run_text(run: dict) -> str:
+    if not run:
+        return ""
+    rate = run.get("sim_s_per_wall_s")
+    return (f"; last run: {run.get('ran', 0)} ran, {run.get('skipped_done', 0)} already done, "
+            f"{run.get('wall_s', 0):.1f} s wall" + (f", {rate:.0f} simulated s per wall s" if rate else ""))
+
+
+def _sensitivity_lines(s: dict) -> list[str]:
+    lines = []
     for o, v in (s.get("sensitivity") or {}).items():
         if "ST" in v:
             top = sorted(zip(v["names"], v["ST"], v["ST_conf"]), key=lambda t: -t[1])[:3]
@@ -282,4 +381,27 @@ def text_summary(folder: Path) -> str:
             lines.append(f"  {o}: largest Morris mu* " + ", ".join(f"{n} {m:.3g}" for n, m in top))
         else:
             lines.append(f"  {o}: sensitivity skipped: {v.get('skipped')}")
-    return "\n".join(lines)
+    return lines
+
+
+def _inputs_text(inputs: dict) -> str:
+    return "{" + ", ".join(f"{k}: {fmt(v)}" for k, v in inputs.items()) + "}"
+
+
+def text_summary(folder: Path) -> str:
+    s = json.loads((Path(folder) / "summary.json").read_text())
+    total = s.get("cases", s["rows"])
+    lines = [f"{s['sweep']}: {s['rows']} of {total} case(s) in the table, {s['ok']} ok, {s['failed']} failed"
+             + _run_text(s.get("run") or {})]
+    for o, st in s["outputs"].items():
+        if st["n"]:
+            lines.append(f"  {o}: {st['min']:.4g} .. {st['max']:.4g} (mean {st['mean']:.4g}, n {st['n']})")
+        else:
+            lines.append(f"  {o}: no value in any of the {s['ok']} ok case(s)")
+    for f in s["failures"][:5]:
+        lines.append(f"  FAILED case {f['index']} {_inputs_text(f['inputs'])}: {f['error']}")
+    if s.get("warned"):
+        lines.append(f"  WARNING: {s['warned']} case(s) left the speed envelope (summary.json: warnings), e.g.")
+        for w in s["warnings"][:3]:
+            lines.append(f"    case {w['index']} {_inputs_text(w['inputs'])}: {w['warning']}")
+    return "\n".join(lines + _sensitivity_lines(s))

@@ -16,10 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ..paths import config_dir
 from ..sim.scenario import TOP_KEYS as SCENARIO_KEYS
+from ..yamlfile import locate, read
 
 
 class SweepError(ValueError):
@@ -106,7 +105,9 @@ def _int(value, key: str, lo: int, hi: int) -> int:
 
 
 def _base_doc(base, source_dir: Path | None) -> tuple[str, dict]:
+    """The base scenario's path and mapping, validated as `intarder sim` would (errors name its file and line)."""
     from ..paths import scenario_path
+    from ..sim import scenario as scenario_mod
 
     if not isinstance(base, str) or not base:
         raise SweepError(f"base: expected a scenario name or path, got {base!r}")
@@ -116,15 +117,12 @@ def _base_doc(base, source_dir: Path | None) -> tuple[str, dict]:
             cand = source_dir / cand
     try:
         path = scenario_path(cand if cand.suffix in (".yaml", ".yml") else base)
+        sc = scenario_mod.load(path)
     except FileNotFoundError as exc:
         raise SweepError(f"base: {exc}") from None
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise SweepError(f"base: {path.name}: not valid YAML: {exc}") from None
-    if not isinstance(doc, dict):
-        raise SweepError(f"base: {path.name}: not a scenario mapping")
-    return str(path), doc
+    except (OSError, ValueError) as exc:  # ScenarioError, a name the file system refuses
+        raise SweepError(f"base: {exc}") from None
+    return str(path), copy.deepcopy(sc.raw)
 
 
 def check_key(key: str, where: str) -> None:
@@ -170,41 +168,56 @@ def _axis(key: str, value, design: str) -> Axis:
             raise SweepError(f"{where}[{i}] = {v!r}: not a finite number")
         if not (v is None or isinstance(v, (bool, int, float, str))):
             raise SweepError(f"{where}[{i}]: expected a number, string, bool or null, got {v!r}")
-    if len(set(map(repr, value))) != len(value):
-        raise SweepError(f"{where}: repeated values {value!r}")
+    if design == "grid" and len(set(map(repr, value))) != len(value):  # zip: a point is a row, a column may repeat
+        raise SweepError(f"{where}: repeated values {value!r} (a grid would run each case twice)")
     return Axis(key, values=tuple(value))
 
 
-def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> Spec:
-    """Validate a sweep mapping (as loaded from YAML) and resolve every case once."""
+# keys that only some designs read: given to another design, they are refused (a silent no-op misleads)
+DESIGN_KEYS = {"samples": SAMPLED, "seed": SAMPLED, "levels": ("morris",), "second_order": ("sobol",),
+               "fill_missing": ("sobol", "morris")}
+
+
+def _top(doc: Any) -> str:
+    """Check the top-level keys; returns the design."""
     if not isinstance(doc, dict):
         raise SweepError(f"sweep: expected a mapping with keys {sorted(TOP_KEYS)}, got {type(doc).__name__}")
-    unknown = sorted(set(doc) - TOP_KEYS)
+    unknown = sorted(set(doc) - TOP_KEYS, key=str)
     if unknown:
-        close = {k: difflib.get_close_matches(k, TOP_KEYS, 1) for k in unknown}
+        close = {k: difflib.get_close_matches(str(k), TOP_KEYS, 1) for k in unknown}
         hint = "".join(f" ({k}: did you mean {c[0]!r}?)" for k, c in close.items() if c)
         raise SweepError(f"sweep: unknown key(s) {unknown}{hint}; valid keys: {sorted(TOP_KEYS)}")
     for k in ("base", "axes", "outputs"):
         if k not in doc:
             raise SweepError(f"sweep: missing key {k!r}")
-    base, base_doc = _base_doc(doc["base"], source_dir)
     design = doc.get("design", "grid")
     if design not in DESIGNS:
         raise SweepError(f"design = {design!r}: valid: {', '.join(DESIGNS)}")
-    samples = doc.get("samples")
+    for k, designs in DESIGN_KEYS.items():
+        if k in doc and design not in designs:
+            raise SweepError(f"{k}: only for design{'s' if len(designs) > 1 else ''} {', '.join(designs)}, "
+                             f"not {design} (remove it, or change the design)")
+    return design
+
+
+def _design_settings(doc: dict, design: str) -> tuple[int, int, int, bool]:
+    """samples, seed, levels, second_order."""
+    samples = 0
     if design in SAMPLED:
-        if samples is None:
+        if doc.get("samples") is None:
             raise SweepError(f"samples: design {design} needs samples (an integer >= 2)")
-        samples = _int(samples, "samples", 2, 1_000_000)
+        samples = _int(doc["samples"], "samples", 2, 1_000_000)
         if design == "sobol" and samples & (samples - 1):
             raise SweepError(f"samples = {samples}: design sobol needs a power of 2 (e.g. 64, 128, 256)")
-    elif samples is not None:
-        raise SweepError(f"samples: only for designs {', '.join(SAMPLED)}, not {design}")
     seed = _int(doc.get("seed", 1), "seed", 0, 2**32 - 1)
     levels = _int(doc.get("levels", 4), "levels", 2, 100)
     second_order = doc.get("second_order", False)
     if not isinstance(second_order, bool):
         raise SweepError(f"second_order = {second_order!r}: valid: true, false")
+    return samples, seed, levels, second_order
+
+
+def _axes(doc: dict, design: str) -> tuple:
     axes_doc = doc["axes"]
     if not isinstance(axes_doc, dict) or not axes_doc:
         raise SweepError("axes: expected a mapping of dotted key -> values")
@@ -223,36 +236,48 @@ def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> 
     dup = sorted(set(overrides) & set(axes_doc))
     if dup:
         raise SweepError(f"overrides: {dup} are also axes; give each key once")
+    return axes, dict(overrides)
+
+
+def _outputs(doc: dict) -> tuple:
     outputs = doc["outputs"]
     if not isinstance(outputs, list) or not outputs:
         raise SweepError(f"outputs: expected a non-empty list of {list(OUTPUTS)}")
     for i, o in enumerate(outputs):
-        if o not in OUTPUTS:
+        if not isinstance(o, str) or o not in OUTPUTS:
             close = difflib.get_close_matches(str(o), OUTPUTS, 1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise SweepError(f"outputs[{i}] = {o!r}: unknown output{hint}; valid: {list(OUTPUTS)}")
     if len(set(outputs)) != len(outputs):
         raise SweepError(f"outputs: repeated names {outputs}")
-    steep = None
-    if "steepest_grade_held_pct" in outputs or "steepest_grade" in doc:
-        sg = doc.get("steepest_grade") or {}
-        if not isinstance(sg, dict):
-            raise SweepError(f"steepest_grade: expected a mapping with keys {sorted(STEEPEST_KEYS)}")
-        unknown = sorted(set(sg) - STEEPEST_KEYS)
-        if unknown:
-            raise SweepError(f"steepest_grade: unknown key(s) {unknown}; valid keys: {sorted(STEEPEST_KEYS)}")
-        d = SteepestGrade()
-        steep = SteepestGrade(
-            tolerance_kmh=_num(sg.get("tolerance_kmh", d.tolerance_kmh), "steepest_grade.tolerance_kmh", 0.1, 50.0),
-            hold_s=_num(sg.get("hold_s", d.hold_s), "steepest_grade.hold_s", 1.0, 1e5),
-            settle_s=_num(sg.get("settle_s", d.settle_s), "steepest_grade.settle_s", 0.0, 1e5),
-            max_pct=_num(sg.get("max_pct", d.max_pct), "steepest_grade.max_pct", 0.1, 30.0),
-            iterations=_int(sg.get("iterations", d.iterations), "steepest_grade.iterations", 1, 20),
-        )
-        if steep.settle_s >= steep.hold_s:
-            raise SweepError(f"steepest_grade.settle_s = {steep.settle_s}: must be below hold_s ({steep.hold_s})")
-        if "steepest_grade_held_pct" not in outputs:
-            raise SweepError("steepest_grade: configured but steepest_grade_held_pct is not in outputs")
+    return tuple(outputs)
+
+
+def _steepest(doc: dict, outputs: tuple) -> SteepestGrade | None:
+    if "steepest_grade_held_pct" not in outputs and "steepest_grade" not in doc:
+        return None
+    sg = doc.get("steepest_grade") or {}
+    if not isinstance(sg, dict):
+        raise SweepError(f"steepest_grade: expected a mapping with keys {sorted(STEEPEST_KEYS)}")
+    unknown = sorted(set(sg) - STEEPEST_KEYS, key=str)
+    if unknown:
+        raise SweepError(f"steepest_grade: unknown key(s) {unknown}; valid keys: {sorted(STEEPEST_KEYS)}")
+    d = SteepestGrade()
+    steep = SteepestGrade(
+        tolerance_kmh=_num(sg.get("tolerance_kmh", d.tolerance_kmh), "steepest_grade.tolerance_kmh", 0.1, 50.0),
+        hold_s=_num(sg.get("hold_s", d.hold_s), "steepest_grade.hold_s", 1.0, 1e5),
+        settle_s=_num(sg.get("settle_s", d.settle_s), "steepest_grade.settle_s", 0.0, 1e5),
+        max_pct=_num(sg.get("max_pct", d.max_pct), "steepest_grade.max_pct", 0.1, 30.0),
+        iterations=_int(sg.get("iterations", d.iterations), "steepest_grade.iterations", 1, 20),
+    )
+    if steep.settle_s >= steep.hold_s:
+        raise SweepError(f"steepest_grade.settle_s = {steep.settle_s}: must be below hold_s ({steep.hold_s})")
+    if "steepest_grade_held_pct" not in outputs:
+        raise SweepError("steepest_grade: configured but steepest_grade_held_pct is not in outputs")
+    return steep
+
+
+def _fill_missing(doc: dict, outputs: tuple) -> dict:
     fill = doc.get("fill_missing") or {}
     if not isinstance(fill, dict):
         raise SweepError("fill_missing: expected a mapping of output -> number")
@@ -260,6 +285,18 @@ def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> 
         if k not in outputs:
             raise SweepError(f"fill_missing.{k}: not one of the outputs {list(outputs)}")
         _num(v, f"fill_missing.{k}")
+    return {k: float(v) for k, v in fill.items()}
+
+
+def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> Spec:
+    """Validate a sweep mapping (as loaded from YAML) and resolve every case once."""
+    design = _top(doc)
+    base, base_doc = _base_doc(doc["base"], source_dir)
+    samples, seed, levels, second_order = _design_settings(doc, design)
+    axes, overrides = _axes(doc, design)
+    outputs = _outputs(doc)
+    steep = _steepest(doc, outputs)
+    fill = _fill_missing(doc, outputs)
     name = doc.get("name", Path(source).stem if source != "<sweep>" else "sweep")
     if not isinstance(name, str) or not name:
         raise SweepError(f"name: expected a non-empty string, got {name!r}")
@@ -267,9 +304,9 @@ def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> 
     if not isinstance(desc, str):
         raise SweepError("description: expected a string")
     spec = Spec(name=name, description=desc, base=base, base_doc=base_doc, design=design,
-                samples=samples or 0, seed=seed, levels=levels, second_order=second_order, axes=axes,
-                overrides=dict(overrides), outputs=tuple(outputs), steepest_grade=steep,
-                fill_missing={k: float(v) for k, v in fill.items()}, source=source, raw=copy.deepcopy(doc))
+                samples=samples, seed=seed, levels=levels, second_order=second_order, axes=axes,
+                overrides=overrides, outputs=outputs, steepest_grade=steep,
+                fill_missing=fill, source=source, raw=copy.deepcopy(doc))
     from .cases import build_cases
 
     build_cases(spec)  # every case resolves (and every value is in range) before anything runs
@@ -289,9 +326,12 @@ def sweep_path(name_or_path: str | Path) -> Path:
 
 
 def load(name_or_path: str | Path) -> Spec:
+    """A sweep file, validated; every error is one SweepError line naming the file (and the line of the key)."""
     path = sweep_path(name_or_path)
+    doc, text = read(path, SweepError, "sweep")
+    if doc is None:
+        raise SweepError(f"{path}: the file is empty (or only comments): a sweep is a mapping of {sorted(TOP_KEYS)}")
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise SweepError(f"{path.name}: not valid YAML: {exc}") from None
-    return parse(doc, str(path), path.parent)
+        return parse(doc, str(path), path.parent)
+    except SweepError as exc:
+        raise SweepError(locate(path, text, str(exc), prefixes=("", "axes.", "overrides."))) from None

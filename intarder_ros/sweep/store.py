@@ -38,42 +38,94 @@ def schema(spec) -> pa.Schema:
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in a.values)
         fields.append(pa.field(a.key, pa.float64() if numeric else pa.string()))
     fields += [pa.field(o, pa.float64()) for o in spec.outputs]
-    fields += [pa.field("status", pa.string()), pa.field("error", pa.string()),
+    fields += [pa.field("status", pa.string()), pa.field("error", pa.string()), pa.field("warning", pa.string()),
                pa.field("wall_s", pa.float64()), pa.field("worker", pa.string())]
     return pa.schema(fields)
+
+
+def cell_text(v) -> str | None:
+    """How a text column holds a value: strings as they are, anything else (true, null, 1.5) as JSON."""
+    if v is None:
+        return None
+    return v if isinstance(v, str) else json.dumps(v)
 
 
 def _cell(v, typ):
     if v is None:
         return None
     if pa.types.is_string(typ):
-        return v if isinstance(v, str) else json.dumps(v)
+        return cell_text(v)
     if pa.types.is_int64(typ):
         return int(v)
     return float(v)
 
 
+def holds_sweep(folder: Path) -> bool:
+    folder = Path(folder)
+    parts = folder / PARTS
+    return (folder / META).exists() or (parts.is_dir() and any(parts.iterdir()))
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_writable(folder: Path, what: str) -> None:
+    """SweepError (one line) unless `folder` is, or can be made, a folder this process writes in. Writes nothing."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise SweepError(f"{what} {folder}: is a file, not a folder; give a folder for the sweep's table and plots")
+    anc = _nearest_existing(folder)
+    if not anc.is_dir():
+        raise SweepError(f"{what} {folder}: {anc} is a file, not a folder")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        try:
+            read_only = bool(os.statvfs(anc).f_flag & os.ST_RDONLY)
+        except OSError:
+            read_only = False
+        why = "a read-only file system" if read_only else "no write permission"
+        raise SweepError(f"{what} {folder}: cannot write in {anc} ({why})")
+
+
+def check_out(folder: Path, spec, resume: bool) -> set[str]:
+    """Before anything is written: is `folder` fit for this sweep? Returns the keys already done there.
+
+    Refused (SweepError): a file; a folder this process cannot write in; a folder holding a
+    sweep without --resume; with --resume, a folder holding another sweep.
+    """
+    folder = Path(folder)
+    check_writable(folder, "--out")
+    if not holds_sweep(folder):
+        return set()
+    if not resume:
+        raise SweepError(f"--out {folder}: already holds a sweep; add --resume to finish it, or give another folder")
+    meta = folder / META
+    try:
+        old = json.loads(meta.read_text()) if meta.exists() else {}
+    except (OSError, ValueError) as exc:
+        raise SweepError(f"--resume: {meta}: cannot read it ({exc}); give another --out") from None
+    if not isinstance(old, dict) or old.get("spec") != spec.raw:
+        name = old.get("name") if isinstance(old, dict) else None
+        raise SweepError(f"--resume: {folder} holds a different sweep ({name!r}, its spec differs); give another --out")
+    return {r["case"] for r in read_rows(folder) if r["status"] == STATUS_OK}
+
+
 class Store:
-    def __init__(self, folder: Path, spec, resume: bool = False):
+    """The table of one sweep folder (checked first with check_out)."""
+
+    def __init__(self, folder: Path, spec):
         self.dir = Path(folder)
         self.spec = spec
         self.schema = schema(spec)
         self.names = self.schema.names
-        meta = self.dir / META
-        parts = self.dir / PARTS
-        if meta.exists() or (parts.is_dir() and any(parts.iterdir())):
-            if not resume:
-                raise SweepError(f"--out {self.dir}: already holds a sweep; add --resume to finish it, "
-                                 "or give another folder")
-            old = json.loads(meta.read_text()) if meta.exists() else {}
-            if old.get("spec") != spec.raw:
-                raise SweepError(f"--resume: {self.dir} holds a different sweep ({old.get('name')!r}, "
-                                 "its spec differs); give another --out")
         self.dir.mkdir(parents=True, exist_ok=True)
-        parts.mkdir(exist_ok=True)
-        meta.write_text(json.dumps({"name": spec.name, "source": Path(spec.source).name, "base": spec.base,
-                                    "spec": spec.raw},
-                                   indent=2, default=str) + "\n")
+        (self.dir / PARTS).mkdir(exist_ok=True)
+        (self.dir / META).write_text(json.dumps({"name": spec.name, "source": Path(spec.source).name,
+                                                 "base": spec.base, "spec": spec.raw},
+                                                indent=2, default=str) + "\n")
         self._seq = 0
         self._rewrite_csv(self.rows())  # a crash may have left a half line
         pq.write_table(pa.table({n: [] for n in self.names}, schema=self.schema), pa.BufferOutputStream())

@@ -44,15 +44,18 @@ def test_dask_equals_serial(tmp_path, reference, dask_cluster):
     assert json.loads((out / "summary.json").read_text())["run"]["executor"] == "dask"
 
 
-def test_resume_skips_what_is_done(tmp_path, reference):
+def test_resume_skips_what_is_done(tmp_path, capsys, reference):
     sp, ref = reference["small"]
     path = write_spec(tmp_path, SMALL)
     out = tmp_path / "r"
     assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--quiet"]) == 0
+    first = json.loads((out / "summary.json").read_text())["run"]
     assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--quiet"]) == 2  # no silent overwrite
     assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--resume", "--quiet"]) == 0
     run = json.loads((out / "summary.json").read_text())["run"]
-    assert run["ran"] == 0 and run["skipped_done"] == 6
+    assert run == first  # issue 23 item 8: nothing left to run keeps the figures of the run that ran
+    assert run["ran"] == 6 and run["wall_s"] > 0 and run["sim_s_per_wall_s"] > 0
+    assert "nothing to run" in capsys.readouterr().err
     assert outputs_by_case(out, sp) == ref
     other = copy.deepcopy(SMALL)
     other["axes"]["vehicle.mass_kg"] = [31000]
