@@ -26,7 +26,6 @@
   <!-- intarder sweep: tables, designs, plots, Dask -->
   <exec_depend>python3-pandas</exec_depend>
   <exec_depend>python3-pyarrow-pip</exec_depend>
-  <exec_depend>python3-xarray</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
   <exec_depend>python3-salib-pip</exec_depend>

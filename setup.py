@@ -47,7 +47,6 @@ setup(
         "pyarrow>=14",
         "distributed>=2024.1",
         "SALib>=1.4.8",
-        "xarray>=2023.1",
         "tqdm>=4.60",
         "pandas",
     ],

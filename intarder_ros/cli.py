@@ -138,7 +138,15 @@ def main(argv: list[str] | None = None) -> int:
             previous = signal.signal(signal.SIGINT, _interrupt_once)
         parser = build_parser()
         args = parser.parse_args(argv)
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed stdout shows here at the latest (BrokenPipeError), not at exit
+        return code
+    except SystemExit:  # argparse: --help, or a usage error (exit 2, its own message on stderr)
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            return _stdout_closed()
+        raise
     except KeyboardInterrupt:
         return _interrupted()
     except BrokenPipeError:

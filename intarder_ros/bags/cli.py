@@ -1,31 +1,15 @@
 """`intarder bag info|export|plot|play|record`, `intarder validate` and `intarder bench bag`.
 
-Every subcommand returns 0 on success and 2 with a one-line `error:` message
-(naming the file or type) when a bag cannot be read or written.
+Every subcommand returns 0 on success; a bag that cannot be read or written raises
+BagError, which the `intarder` entry prints as one line naming the file or type (exit 2).
 """
 from __future__ import annotations
 
 import json
 import sys
 import time
-from functools import wraps
-
-from intarder_ros.bags.errors import BagError
 
 
-def _clear_errors(func):
-    @wraps(func)
-    def wrapper(args) -> int:
-        try:
-            return func(args)
-        except BagError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-
-    return wrapper
-
-
-@_clear_errors
 def cmd_info(args) -> int:
     from intarder_ros.bags.info import bag_info, format_info
 
@@ -34,7 +18,6 @@ def cmd_info(args) -> int:
     return 0
 
 
-@_clear_errors
 def cmd_export(args) -> int:
     from intarder_ros.bags.export import export_csv
 
@@ -43,7 +26,6 @@ def cmd_export(args) -> int:
     return 0
 
 
-@_clear_errors
 def cmd_plot(args) -> int:
     from intarder_ros.bags.plots import plot_bag
 
@@ -52,7 +34,6 @@ def cmd_plot(args) -> int:
     return 0
 
 
-@_clear_errors
 def cmd_play(args) -> int:
     import rclpy
 
@@ -83,7 +64,6 @@ def cmd_play(args) -> int:
     return 0
 
 
-@_clear_errors
 def cmd_record(args) -> int:
     from rclpy.parameter import Parameter
 

@@ -40,8 +40,6 @@ import json
 import time
 from pathlib import Path
 
-from intarder_ros.bags.errors import BagError
-
 from .validate_compute import (  # noqa: F401 (re-exported: the old import path)
     COOLING_EPS_S,
     REPLAYS,
@@ -159,17 +157,14 @@ def format_result(res: dict) -> str:
 
 
 def cmd_validate(args) -> int:
-    """`intarder validate`: 0 on success, 2 with a one-line error."""
+    """`intarder validate`: 0 on success; BagError, ValidationError, ... are one line and exit 2 (intarder.cli)."""
     import sys
-
-    from intarder_ros.models.params import ParameterError
-    from intarder_ros.sim.scenario import ScenarioError
 
     try:
         res = validate(args.bag, args.model, args.out, sets=parse_sets(args.set), config=args.config,
                        scenario=args.scenario, plots=not args.no_plots)
-    except (BagError, ValidationError, ParameterError, ScenarioError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
+    except FileNotFoundError as err:
+        print(f"intarder: error: {err}", file=sys.stderr)
         return 2
     print(format_result(res))
     return 0

@@ -6,7 +6,6 @@ import math
 import sys
 from pathlib import Path
 
-from ..models.params import ParameterError
 from .scenario import ScenarioError
 
 
@@ -22,7 +21,7 @@ def cmd_sim(args) -> int:
     try:
         sc = scenario.load(args.scenario)
         params = engine.load_params(Path(args.config)) if args.config else None
-    except (ScenarioError, ParameterError, FileNotFoundError) as exc:
+    except FileNotFoundError as exc:  # no such scenario (ScenarioError, ParameterError: intarder.cli, exit 2)
         return _fail(str(exc))
     hz = args.log_hz
     if not (math.isfinite(hz) and 0.0 < hz <= 1000.0 and (1000.0 / hz).is_integer()):

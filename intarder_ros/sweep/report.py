@@ -4,7 +4,7 @@ Everything here is drawn from the table alone (store.read_rows) and the spec
 kept in the folder, so `intarder sweep report DIR` redraws it at any time,
 also of an unfinished sweep.
 - grid, one axis with several values: lines (one panel per output);
-- grid, two axes: a heat map per output (xarray + matplotlib), the values
+- grid, two axes: a heat map per output (matplotlib; text and boolean axes too), the values
   written in the cells; a third axis becomes the columns of a facet grid;
 - zip / lhs: each output against each axis (scatter);
 - sobol / morris: SALib indices with their confidence intervals

@@ -84,7 +84,7 @@ def test_bad_metadata_yaml_is_one_line_with_file_and_line(sample_bag, tmp_path, 
     code, err = run_cli(capsys, "bag", "info", str(bag))
     err = err.strip()
     assert code == 2 and len(err.splitlines()) == 1, err
-    assert err.startswith(f"error: {bag / 'metadata.yaml'}: "), err
+    assert err.startswith(f"intarder: error: {bag / 'metadata.yaml'}: "), err
     for w in words:
         assert w in err, err
 

@@ -216,7 +216,7 @@ def cli(capsys, *argv):
 def test_missing_topics(sample_bag, tmp_path, capsys):
     bag = sample_bag  # conftest: vehicle joints, harness, cooling state, Temperature, clock
     code, err = cli(capsys, bag, "--model", "retarder", "--out", tmp_path / "o")
-    assert code == 2 and err.startswith("error: ")
+    assert code == 2 and err.startswith("intarder: error: ")
     assert "/retarder/command (input ip_A, ib)" in err and "/retarder/joint_states (output torque_ds_Nm" in err
     assert "needs /retarder/command, /vehicle/joint_states, /retarder/joint_states" in err
     assert "the bag has /clock" in err
