@@ -191,6 +191,6 @@ def locate(path: Path, text: str, message: str, prefixes: tuple = ("",)) -> str:
         for prefix in prefixes:
             line, whole = _walk(text, prefix + key)
             if whole and line is not None:
-                return f"{Path(path).name}: line {line}: {message}"
+                return f"{path}: line {line}: {message}"
             partial = partial or line
-    return f"{Path(path).name}: {f'line {partial}: ' if partial else ''}{message}"
+    return f"{path}: {f'line {partial}: ' if partial else ''}{message}"

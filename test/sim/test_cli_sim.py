@@ -137,3 +137,47 @@ def test_sim_warns_on_overspeed_and_prints_the_r13_verdict(tmp_path, capsys):
     assert main(["sim", "r13_type_2a_60kmh", "--out", str(tmp_path / "p"), "--quiet"]) == 0
     out, err = capsys.readouterr()
     assert "R13 Type II-A: PASS" in out and "left the envelope" not in err
+
+
+def test_12_a_value_out_of_range_names_file_line_and_key(tmp_path, capsys):
+    """Issue 23 item 12: not only YAML syntax errors, every bad key gives its line."""
+    text = scenario_path("mountain_sine").read_text()
+    path = tmp_path / "heavy.yaml"
+    path.write_text(text.replace("vehicle: {mass_kg: 40000.0}", "vehicle: {mass_kg: 500000.0}")
+                    .replace("  - {t_s: 210.0, lever_pct: 100}", "  - {t_s: 210.0, lever_pct: 50}"))
+    line = next(i for i, ln in enumerate(path.read_text().splitlines(), 1) if "500000" in ln)
+    assert main(["sim", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"intarder: error: {path}: line {line}: vehicle.mass_kg = 500000.0 is out of range: " \
+                  "valid 1000.0 .. 80000.0 [kg]", err
+    path.write_text(path.read_text().replace("500000.0", "40000.0"))
+    line = next(i for i, ln in enumerate(path.read_text().splitlines(), 1) if "lever_pct: 50" in ln)
+    assert main(["sim", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert f"{path}: line {line}: commands[3].lever_pct = 50" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_13_params_lists_ranges_under_the_names_a_sweep_takes(capsys):
+    """Issue 23 item 13: each line of `intarder params` has the valid range, and its name is a sweep axis key."""
+    from intarder_ros.models import parameter_set
+    from intarder_ros.models.params import describe
+    from intarder_ros.sweep.cases import resolve_param
+
+    assert main(["params"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if not ln.startswith("#")]
+    n = sum(len(describe(cls)) for _node, _key, cls in parameter_set.SECTIONS.values())
+    assert len(lines) == n
+    for ln in lines:
+        name, rest = ln.split(" = ", 1)
+        section, param = name.split(".")[1:]
+        d = next(x for x in describe(parameter_set.SECTIONS[section][2]) if x["name"] == param)
+        assert f"[{d['unit']}], valid {d['lo']:g} .. {d['hi']:g}" in rest, ln
+        if "a table: not sweepable" not in rest:
+            assert resolve_param(name, name) == (section, param)  # copy it into a sweep as it stands
+
+
+def test_17_a_run_without_cutback_says_so(tmp_path, capsys):
+    """Issue 23 item 17: no `cutback at None s`."""
+    assert main(["sim", "retarder_step_1500rpm_100pct", "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "None" not in out and "no temperature cutback" in out
