@@ -13,6 +13,10 @@ loses no finished case. Workers compile the models once (evaluate.warm).
   `retries`; the scheduler itself reschedules the tasks of a worker that
   died, and a task that killed workers too often (`KilledWorker`) becomes
   failed rows naming the error.
+
+Ctrl-C: locally the workers ignore SIGINT and the running chunks finish and
+are written; on Dask the chunks in flight are cancelled. Either way what
+finished is in the table, and `--resume` runs the rest.
 """
 from __future__ import annotations
 
