@@ -18,6 +18,7 @@ from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from intarder_ros.bags.errors import BagError
+from intarder_ros.yamlfile import UniqueKeyLoader
 
 
 @dataclass(frozen=True)
@@ -154,24 +155,6 @@ class Bag:
         self.close()
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader refusing a key given twice (rosbags' ruamel loader refuses it too, in 8 lines)."""
-
-    def construct_mapping(self, node, deep=False):
-        seen: dict = {}
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=True)
-            try:
-                first = seen.setdefault(key, key_node)
-            except TypeError:
-                continue
-            if first is not key_node:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {key!r} (first given on line {first.start_mark.line + 1})",
-                    key_node.start_mark)
-        return super().construct_mapping(node, deep)
-
-
 def _check_metadata(meta: Path) -> None:
     """BagError in one line (file, line, problem) for a metadata.yaml that is not rosbag2 metadata YAML.
 
@@ -185,7 +168,7 @@ def _check_metadata(meta: Path) -> None:
     except UnicodeDecodeError as err:
         raise BagError(f"{meta}: not UTF-8 text (byte {err.start} cannot be decoded)") from None
     try:
-        doc = yaml.load(text, Loader=_UniqueKeyLoader)
+        doc = yaml.load(text, Loader=UniqueKeyLoader)
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         where = "" if mark is None else f" line {mark.line + 1}, column {mark.column + 1}:"

@@ -1,4 +1,11 @@
-"""Small sweep specs and table helpers shared by the sweep tests."""
+"""Small sweep specs, table helpers and a sweep subprocess, shared by the sweep tests."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pyarrow.parquet as pq
 import yaml
 
 from intarder_ros.sweep.store import read_rows
@@ -35,3 +42,47 @@ def outputs_by_case(folder, sp):
     rows = read_rows(folder)
     assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows if r["status"] != "ok"]
     return {r["case"]: tuple(r[a.key] for a in sp.axes) + tuple(r[o] for o in sp.outputs) for r in rows}
+
+
+def start_sweep(path, out, *extra):
+    """`intarder sweep PATH --out OUT --quiet EXTRA` in its own process, logging to OUT.log."""
+    log = open(out.parent / f"{out.name}.log", "w")  # noqa: SIM115 (closed by the caller)
+    proc = subprocess.Popen([sys.executable, "-m", "intarder_ros.cli", "sweep", str(path), "--out", str(out),
+                             "--quiet", *extra], stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    return proc, log
+
+
+def wait_rows(out, n, proc, timeout_s=180.0):
+    """Rows of the finished parts once at least n cases are written (the sweep still running)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        parts = sorted((out / "parts").glob("part-*.parquet")) if (out / "parts").is_dir() else []
+        if len(parts) >= n:
+            return [r for p in parts for r in pq.read_table(p).to_pylist()]
+        assert proc.poll() is None, "the sweep ended before it could be interrupted"
+        time.sleep(0.02)
+    raise AssertionError(f"no {n} finished case(s) within {timeout_s} s")
+
+
+def act_after_rows(path, out, n, act, *extra, timeout_s=300):
+    """Start the sweep; once n cases are written call act(proc, rows) (a signal to it or a worker);
+    wait for its end: (exit code, what it printed). The process never outlives this call."""
+    proc, log = start_sweep(path, out, *extra)
+    try:
+        act(proc, wait_rows(out, n, proc))
+        rc = proc.wait(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+        log.close()
+    return rc, (out.parent / f"{out.name}.log").read_text()
+
+
+def interrupt_after_rows(path, out, n, *extra):
+    """Ctrl-C (SIGINT) to the sweep once n cases are written."""
+    return act_after_rows(path, out, n, lambda proc, rows: os.kill(proc.pid, signal.SIGINT), *extra, timeout_s=120)
+
+
+def worker_pid(row) -> int:
+    return int(row["worker"].rsplit(":", 1)[1])

@@ -6,14 +6,11 @@ import hashlib
 import json
 import os
 import re
-import signal
 import socket
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from sweep_helpers import LONG, outputs_by_case, write_spec
+from sweep_helpers import LONG, interrupt_after_rows, outputs_by_case, write_spec
 
 from intarder_ros.cli import main
 from intarder_ros.sweep.store import read_rows
@@ -266,22 +263,7 @@ def test_11_ctrl_c_on_dask_keeps_what_finished_and_resume_completes(tmp_path, re
     sp, ref = reference["long"]
     path = write_spec(tmp_path, LONG)
     out = tmp_path / "int"
-    log = open(tmp_path / "int.log", "w")  # noqa: SIM115
-    proc = subprocess.Popen([sys.executable, "-m", "intarder_ros.cli", "sweep", str(path), "--out", str(out),
-                             "--quiet", "--cluster", dask_cluster.address, "--chunk", "1"],
-                            stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-    try:
-        from test_sweep_faults import _wait_rows
-
-        _wait_rows(out, 2, proc)
-        os.kill(proc.pid, signal.SIGINT)
-        rc = proc.wait(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=30)
-        log.close()
-    said = (tmp_path / "int.log").read_text()
+    rc, said = interrupt_after_rows(path, out, 2, "--cluster", dask_cluster.address, "--chunk", "1")
     assert rc == 130 and "--resume" in said and "Traceback" not in said, said
     done = read_rows(out)
     assert 2 <= len(done) < 24 and all(r["status"] == "ok" for r in done)
