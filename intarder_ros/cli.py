@@ -22,6 +22,25 @@ COMMAND_MODULES = [
 ]
 
 
+def _run_recorder(**kwargs) -> int:
+    """`intarder bag record`: the bag_recorder node (nodes/ sits above bags/, so it is wired here)."""
+    from .nodes.bag_recorder import run
+
+    return run(**kwargs)
+
+
+def _rewrite_params_doc(path=None):
+    """`intarder params --write`: the docs generator (readme.py, the top layer, so it is wired here)."""
+    from .readme import update_parameter_table
+
+    return update_parameter_table(path)
+
+
+# The only arrows up: work that sits in a layer above a command's own area (test_layers). The
+# area's CLI module finds it on its parsed arguments (args.run_recorder, ...), handed in here.
+UPWARD = {"run_recorder": _run_recorder, "rewrite_params_doc": _rewrite_params_doc}
+
+
 def build_parser():
     import argparse
     import importlib
@@ -40,6 +59,7 @@ def build_parser():
                 bench = bench_parser.add_subparsers(dest="bench", required=True, metavar="WHAT")
             mod.register_bench(bench)
         mod.register(sub)
+    parser.set_defaults(**UPWARD)
     return parser
 
 
@@ -53,7 +73,7 @@ STDOUT_CLOSED = 141  # stdout closed by the reader (`intarder params | head`): 1
 INPUT_ERRORS = (
     ("intarder_ros.sim.scenario", "ScenarioError"),
     ("intarder_ros.models.params", "ParameterError"),
-    ("intarder_ros.sweep.spec", "SweepError"),
+    ("intarder_ros.sweep.errors", "SweepError"),
     ("intarder_ros.bags.errors", "BagError"),
     ("intarder_ros.bags.validate_spec", "ValidationError"),
     ("intarder_ros.can.config", "ConfigError"),

@@ -16,7 +16,7 @@ PARAMETERS_DOC = ROOT / "doc" / "parameters.md"
 def sections(bench_dir: Path | None = None) -> dict[str, str]:
     from . import topics
     from .models import parameter_set
-    from .sim.cli import parameter_table_markdown
+    from .param_table import parameter_table_markdown
 
     out = {
         "topics": topics.markdown_table(),
@@ -43,6 +43,16 @@ def update(path: Path, only=None) -> Path:
     """Rewrite the generated sections of one Markdown file in place."""
     path.write_text(render(path.read_text(), only=only))
     return path
+
+
+def update_parameter_table(path: Path | None = None) -> Path:
+    """Rewrite the parameter table of `path` (default: doc/parameters.md of this checkout).
+
+    FileNotFoundError when there is no such file (an installed package has no doc/)."""
+    path = Path(path) if path is not None else PARAMETERS_DOC
+    if not path.is_file():
+        raise FileNotFoundError(f"no file {path} (a source checkout's doc/parameters.md)")
+    return update(path, only=("params",))
 
 
 def main() -> int:

@@ -1,9 +1,13 @@
-"""The package's module-level import arrows (issue 14): no import cycles, nothing outside
-nodes/ reaches up into nodes/ at import time, models/ stays free of sim/, nodes/ and ROS
-(it may use units and paths, which finds the parameter files).
+"""The package's import arrows (issues 14 and 20): no import cycles, no arrow back up,
+models/ free of sim/, nodes/ and ROS (it may use units and paths, which finds the
+parameter files).
 
-Imports inside functions (lazy, e.g. the one CLI entry that starts the recorder node)
-are not arrows here: they run only when that command runs."""
+Two graphs: the module-level one (what runs at import time), and the whole one, which
+also counts imports inside functions (lazy ones: they still tie the two modules
+together). In the whole graph there is no cycle either, and every arrow points to the
+same or a lower layer (LAYERS); only the top-level `cli.py` (and the docs generator
+`readme.py`) reach up, as the `intarder` entry wires a command to work that sits above
+its area (`bag record` runs a node, `params --write` rewrites the docs)."""
 import ast
 from pathlib import Path
 
@@ -29,14 +33,19 @@ def _top_level_imports(tree: ast.Module):
             todo += node.body + node.orelse + node.finalbody + [s for h in node.handlers for s in h.body]
 
 
-def import_graph(modules: dict[str, str]) -> dict[str, set[str]]:
-    """module name -> package modules it imports at import time (modules: name -> source)."""
+def _all_imports(tree: ast.Module):
+    """Every import statement, at module level or inside a function or class."""
+    return (n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)))
+
+
+def import_graph(modules: dict[str, str], lazy: bool = False) -> dict[str, set[str]]:
+    """module name -> package modules it imports (modules: name -> source); lazy: also inside functions."""
     graph = {}
     for name, src in modules.items():
         is_pkg = src.startswith("#pkg\n")
         base = name.split(".") if is_pkg else name.split(".")[:-1]
         deps = set()
-        for node in _top_level_imports(ast.parse(src)):
+        for node in (_all_imports if lazy else _top_level_imports)(ast.parse(src)):
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
             else:
@@ -70,16 +79,51 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
-def package_graph() -> dict[str, set[str]]:
+def package_graph(lazy: bool = False) -> dict[str, set[str]]:
     modules = {}
     for path in PKG.rglob("*.py"):
         src = path.read_text()
         modules[_module_name(path)] = ("#pkg\n" + src) if path.name == "__init__.py" else src
-    return import_graph(modules)
+    return import_graph(modules, lazy)
+
+
+# the layers, low to high, by the first name under intarder_ros (anything not named: 0, the base:
+# units, paths, bounds, yamlfile, the package itself); an arrow may point level or down
+LAYERS = {
+    "models": 1,  # the physics
+    "sim": 2, "topics": 2, "param_table": 2,  # the engine; the models described for the outside
+    "sweep": 3, "analysis": 3, "bags": 3, "can": 3,  # what runs the engine or reads its results
+    "nodes": 4,  # the rclpy graph
+    "cli": 5, "readme": 5,  # the `intarder` entry and the docs generator
+}
+
+
+def layer(module: str) -> int:
+    parts = module.split(".")
+    return LAYERS.get(parts[1], 0) if len(parts) > 1 else 0
+
+
+def upward_arrows(graph: dict[str, set[str]]) -> list[str]:
+    return sorted(f"{m} -> {d}" for m, deps in graph.items() for d in deps if layer(d) > layer(m))
 
 
 def test_no_import_cycles():
     assert cycles(package_graph()) == []
+
+
+def test_no_import_cycles_through_lazy_imports_either():
+    """readme <-> sim.cli and sweep.cases <-> sweep.spec were such circles (issue 20)."""
+    assert cycles(package_graph(lazy=True)) == []
+
+
+def test_no_arrow_back_up():
+    """bags.cli -> nodes.bag_recorder and sim.cli -> readme were such arrows (issue 20)."""
+    assert upward_arrows(package_graph(lazy=True)) == []
+
+
+def test_every_package_folder_has_a_layer():
+    folders = {p.name for p in PKG.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
+    assert folders <= set(LAYERS), folders - set(LAYERS)
 
 
 def test_nothing_outside_nodes_imports_nodes_at_import_time():
@@ -102,6 +146,12 @@ def test_the_checks_see_a_cycle_and_an_upward_arrow():
     g = import_graph({"intarder_ros.bags.cli": "from intarder_ros.nodes.bag_recorder import run\n",
                       "intarder_ros.nodes.bag_recorder": ""})
     assert g["intarder_ros.bags.cli"] == {"intarder_ros.nodes.bag_recorder"}
+    assert upward_arrows(g) == ["intarder_ros.bags.cli -> intarder_ros.nodes.bag_recorder"]
+    lazy = {"p.a": "def f():\n    from . import b\n", "p.b": "def g():\n    from .a import x\n"}
+    assert cycles(import_graph(lazy)) == [] and cycles(import_graph(lazy, lazy=True)) == [["p.a", "p.b", "p.a"]]
+    up = import_graph({"intarder_ros.sim.cli": "def f():\n    from .. import readme\n", "intarder_ros.readme": ""},
+                      lazy=True)
+    assert upward_arrows(up) == ["intarder_ros.sim.cli -> intarder_ros.readme"]
 
 
 def test_models_never_import_ros():

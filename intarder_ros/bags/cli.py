@@ -65,9 +65,9 @@ def cmd_play(args) -> int:
 
 
 def cmd_record(args) -> int:
+    """Runs the bag_recorder node: a node is a layer above bags/, so the top-level `intarder` entry
+    hands its runner in as args.run_recorder."""
     from rclpy.parameter import Parameter
-
-    from intarder_ros.nodes.bag_recorder import run
 
     overrides = [
         Parameter("output", value=str(args.output)),
@@ -78,7 +78,7 @@ def cmd_record(args) -> int:
     ]
     if args.topics:
         overrides.append(Parameter("topics", value=list(args.topics)))
-    return run(parameter_overrides=overrides)
+    return args.run_recorder(parameter_overrides=overrides)
 
 
 def register(subparsers) -> None:

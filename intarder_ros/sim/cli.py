@@ -79,64 +79,24 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_params(args) -> int:
+    """`intarder params`; with --write, the table of a Markdown file is rewritten by the docs generator,
+    which the top-level `intarder` entry hands in as args.rewrite_params_doc (readme.py is above sim/)."""
     from ..models import parameter_set
+    from ..param_table import parameter_lines, parameter_table_markdown
 
     ps = parameter_set.load()
     if args.write:
-        from .. import readme
-
-        path = Path(args.write) if isinstance(args.write, str) else readme.PARAMETERS_DOC
-        if not path.is_file():
-            print(f"intarder params: no file {path} (a source checkout's doc/parameters.md)", file=sys.stderr)
-            return 2
-        print(f"updated {readme.update(path, only=('params',))}")
+        try:
+            path = args.rewrite_params_doc(args.write if isinstance(args.write, str) else None)
+        except FileNotFoundError as exc:
+            return _fail(f"params --write: {exc}")
+        print(f"updated {path}")
         return 0
     if args.markdown:
         print(parameter_table_markdown(ps))
         return 0
     print(parameter_lines(ps), end="")
     return 0
-
-
-def _range(d: dict) -> str:
-    return f"valid {d['lo']:g} .. {d['hi']:g}"
-
-
-def parameter_lines(ps) -> str:
-    """`intarder params`: per model its file, then each parameter as a sweep names it, value, unit, range, source."""
-    from ..models import parameter_set
-    from ..models.params import describe
-
-    lines = ["# NAME (as a sweep axis takes it: params.MODEL.NAME, or params.NAME where unique) = value [unit], "
-             "valid range  (source)"]
-    for name, (node, key, cls) in parameter_set.SECTIONS.items():
-        obj = getattr(ps, name)
-        lines.append(f"# {name}: config/{node}.param.yaml, section {key}:")
-        for d in describe(cls):
-            v = getattr(obj, d["name"])
-            table = isinstance(v, tuple)
-            val = "[" + ", ".join(f"{x:g}" for x in v) + "]" if table else f"{v:g}"
-            note = ", a table: not sweepable" if table else ""
-            lines.append(f"params.{name}.{d['name']} = {val} [{d['unit']}], {_range(d)}{note}  ({d['source']})")
-    return "\n".join(lines) + "\n"
-
-
-def parameter_table_markdown(ps) -> str:
-    """The README's parameter table: value, unit, range, source for every model parameter."""
-    from ..models import parameter_set
-    from ..models.params import describe
-
-    lines = []
-    for name, (node, key, cls) in parameter_set.SECTIONS.items():
-        obj = getattr(ps, name)
-        lines.append(f"\n**{name}** (`config/{node}.param.yaml`, `{key}:`)\n")
-        lines.append("| parameter | value | unit | valid range | source |")
-        lines.append("|---|---|---|---|---|")
-        for d in describe(cls):
-            v = getattr(obj, d["name"])
-            val = ", ".join(f"{x:g}" for x in v) if isinstance(v, tuple) else f"{v:g}"
-            lines.append(f"| `{d['name']}` | {val} | {d['unit']} | {d['lo']:g} .. {d['hi']:g} | {d['source']} |")
-    return "\n".join(lines)
 
 
 def cmd_bench_sim(args) -> int:

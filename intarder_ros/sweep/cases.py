@@ -26,7 +26,7 @@ from ..models.params import ParameterError, replace
 from ..sim import scenario as scenario_mod
 from ..sim.scenario import Scenario, ScenarioError
 from ..units import KMH_PER_MPS
-from .spec import SweepError
+from .errors import SweepError
 
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+|\*)\])?$")
 

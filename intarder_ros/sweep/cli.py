@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .spec import SweepError
+from .errors import SweepError
 
 
 def _check_arguments(args) -> None:

@@ -33,8 +33,8 @@ from .. import __version__
 from ..sim.output import RUN_OUTPUTS, set_aside_previous
 from . import evaluate
 from .cases import build_cases
+from .errors import SweepError
 from .evaluate import STATUS_FAILED, STATUS_OK
-from .spec import SweepError
 from .store import Store, check_out, holds_sweep
 
 

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import SweepError
 from .evaluate import STATUS_OK
-from .spec import SweepError
 from .store import META, read_rows
 
 LABELS = {

@@ -19,11 +19,8 @@ from typing import Any
 from ..paths import config_dir
 from ..sim.scenario import TOP_KEYS as SCENARIO_KEYS
 from ..yamlfile import locate, read
-
-
-class SweepError(ValueError):
-    """A sweep file is wrong; the message names the key and the valid range."""
-
+from .cases import build_cases, resolve_param
+from .errors import SweepError
 
 DESIGNS = ("grid", "zip", "lhs", "sobol", "morris")
 SAMPLED = ("lhs", "sobol", "morris")
@@ -130,8 +127,6 @@ def check_key(key: str, where: str) -> None:
     if not isinstance(key, str) or not key:
         raise SweepError(f"{where}: expected a dotted key, got {key!r}")
     if key.startswith("params."):
-        from .cases import resolve_param
-
         resolve_param(key, where)
         return
     head = key.split(".")[0].split("[")[0]
@@ -307,8 +302,6 @@ def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> 
                 samples=samples, seed=seed, levels=levels, second_order=second_order, axes=axes,
                 overrides=overrides, outputs=outputs, steepest_grade=steep,
                 fill_missing=fill, source=source, raw=copy.deepcopy(doc))
-    from .cases import build_cases
-
     build_cases(spec)  # every case resolves (and every value is in range) before anything runs
     return spec
 

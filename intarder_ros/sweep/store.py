@@ -24,8 +24,8 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from .errors import SweepError
 from .evaluate import STATUS_OK
-from .spec import SweepError
 
 META = "sweep.json"
 PARTS = "parts"
