@@ -12,9 +12,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 from intarder_ros.analysis.bench import run_bench
+from intarder_ros.benchjson import write_bench_json
 
 __all__ = ["run", "main"]
 
@@ -23,8 +23,7 @@ def run(out_path, workers: int = 2, duration_s: float = 4000.0, with_linear: boo
     """Run the benchmark, write its figures to out_path (JSON) and return them."""
     figures = run_bench(workers=workers, duration_s=duration_s, with_linear=with_linear)
     if out_path is not None:
-        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(out_path).write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
+        write_bench_json(figures, out_path)
     return figures
 
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
+from intarder_ros.benchjson import write_bench_json
 from intarder_ros.sweep.bench import run_bench
 
 __all__ = ["run", "main"]
@@ -22,8 +22,7 @@ def run(out_path, cases: int = 64, case_s: float = 60.0, quick: bool = False) ->
     """Run the benchmark, write its figures to out_path (JSON) and return them."""
     figures = run_bench(quick=quick, cases=cases, case_s=case_s)
     if out_path is not None:
-        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(out_path).write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
+        write_bench_json(figures, out_path)
     return figures
 
 

@@ -46,15 +46,18 @@ def config_dir() -> Path:
     return share_dir() / "config"
 
 
-def scenario_path(name_or_path: str | os.PathLike) -> Path:
-    """Resolve a scenario given by file path or by name (`mountain_sine`)."""
+def config_file(name_or_path: str | os.PathLike, folder: str, what: str) -> Path:
+    """A YAML file given by path, or by name from config/<folder>/ (FileNotFoundError listing the names)."""
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") and p.exists():
         return p
-    cand = config_dir() / "scenarios" / f"{p.name}.yaml"
+    cand = config_dir() / folder / f"{p.name}.yaml"
     if cand.exists():
         return cand
-    known = sorted(x.stem for x in (config_dir() / "scenarios").glob("*.yaml"))
-    raise FileNotFoundError(
-        f"scenario {str(name_or_path)!r} not found: give a YAML path or one of {known}"
-    )
+    known = sorted(x.stem for x in (config_dir() / folder).glob("*.yaml"))
+    raise FileNotFoundError(f"{what} {str(name_or_path)!r} not found: give a YAML path or one of {known}")
+
+
+def scenario_path(name_or_path: str | os.PathLike) -> Path:
+    """Resolve a scenario given by file path or by name (`mountain_sine`)."""
+    return config_file(name_or_path, "scenarios", "scenario")

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -89,13 +88,11 @@ def cmd_report(args) -> int:
 
 
 def cmd_bench_frf(args) -> int:
+    from ..benchjson import write_bench_json
     from .bench import run_bench
 
     result = run_bench(workers=args.workers, duration_s=args.duration, with_linear=not args.no_linear)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    print(json.dumps(result, indent=2))
-    print(f"wrote {args.out}")
+    write_bench_json(result, args.out, echo=True)
     return 0 if result["target_met"] else 1
 
 

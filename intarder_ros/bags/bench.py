@@ -9,7 +9,6 @@ LOCALHOST and ROS_DOMAIN_ID to one derived from the process id.
 """
 from __future__ import annotations
 
-import json
 import os
 import re
 import signal
@@ -19,6 +18,7 @@ import time
 from pathlib import Path
 
 from intarder_ros.bags.recording import recorder_command
+from intarder_ros.benchjson import write_bench_json
 
 BENCH_TOPICS = {  # topic -> joint names, as in intarder_ros.topics
     "/vehicle/joint_states": ("vehicle", "driveshaft", "engine"),
@@ -119,8 +119,7 @@ def run(out_path: str | os.PathLike | None, duration_s: float = 60.0, bag_dir: s
         "bag_bytes_per_message": round(size / max(1, sum(recorded.values())), 1),
     }
     if out_path:
-        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(out_path).write_text(json.dumps(figures, indent=2) + "\n")
+        write_bench_json(figures, out_path)
     if tmp is not None:
         tmp.cleanup()
     return figures

@@ -181,18 +181,27 @@ def write_csv(table: Table, path: Path) -> None:
                 out.writerow([cell(x) for x in row])
 
 
-def export_csv(bag_path: str | Path, out_dir: str | Path, topics: Sequence[str] | None = None) -> list[Path]:
-    """Write one CSV per topic into out_dir; returns the files written."""
+def write_per_topic(bag_path: str | Path, out_dir: str | Path, topics: Sequence[str] | None, write, what: str
+                    ) -> list[Path]:
+    """Read the bag's tables, then write(table, out_dir) -> [files] for each topic; returns the files.
+
+    BagError (one line, naming out_dir) when out_dir cannot be made or written to."""
     out_dir = Path(out_dir)
     with open_bag(bag_path) as bag:
         tables = read_tables(bag, topics)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        written = []
-        for topic, table in tables.items():
-            path = out_dir / topic_filename(topic, ".csv")
-            write_csv(table, path)
-            written.append(path)
+        return [path for table in tables.values() for path in write(table, out_dir)]
     except OSError as err:
-        raise BagError(f"cannot write CSV files to {out_dir}: {err.strerror or err}") from None
-    return written
+        raise BagError(f"cannot write {what} to {out_dir}: {err.strerror or err}") from None
+
+
+def _csv_file(table: Table, out_dir: Path) -> list[Path]:
+    path = out_dir / topic_filename(table.topic, ".csv")
+    write_csv(table, path)
+    return [path]
+
+
+def export_csv(bag_path: str | Path, out_dir: str | Path, topics: Sequence[str] | None = None) -> list[Path]:
+    """Write one CSV per topic into out_dir; returns the files written."""
+    return write_per_topic(bag_path, out_dir, topics, _csv_file, "CSV files")

@@ -6,9 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from intarder_ros.bags.errors import BagError
-from intarder_ros.bags.export import Table, read_tables, topic_filename
-from intarder_ros.bags.reader import open_bag
+from intarder_ros.bags.export import Table, topic_filename, write_per_topic
 
 MAX_PANELS = 12  # per figure; a topic with more signals gets several PNGs
 MAX_POINTS = 20_000  # per line; longer signals are decimated (every k-th sample)
@@ -59,14 +57,4 @@ def plot_table(table: Table, out_dir: Path) -> list[Path]:
 
 def plot_bag(bag_path: str | Path, out_dir: str | Path, topics: Sequence[str] | None = None) -> list[Path]:
     """Write the PNGs into out_dir; returns the files written."""
-    out_dir = Path(out_dir)
-    with open_bag(bag_path) as bag:
-        tables = read_tables(bag, topics)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        written = []
-        for table in tables.values():
-            written += plot_table(table, out_dir)
-    except OSError as err:
-        raise BagError(f"cannot write plots to {out_dir}: {err.strerror or err}") from None
-    return written
+    return write_per_topic(bag_path, out_dir, topics, plot_table, "plots")

@@ -23,7 +23,6 @@ BCM does the timing instead.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -37,6 +36,7 @@ from pathlib import Path
 import can
 import cantools
 
+from ..benchjson import write_bench_json
 from . import EcuSide, PlantSide, load_codec
 from .j1939 import pgn_of
 
@@ -205,7 +205,7 @@ def run(out_path: str | Path | None = None, duration_s: float = 10.0) -> dict:
     }
     result["cycle"] = cycle_run(duration_s)
     if out_path is not None:
-        Path(out_path).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+        write_bench_json(result, out_path)
     return result
 
 

@@ -1,7 +1,6 @@
 """`intarder sim`, `intarder scenarios`, `intarder params`, `intarder bench sim`."""
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -100,13 +99,10 @@ def cmd_params(args) -> int:
 
 
 def cmd_bench_sim(args) -> int:
+    from ..benchjson import write_bench_json
     from .bench import run_bench
 
-    result = run_bench(workers=args.workers, batch=args.batch, repeats=args.repeats)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
-    print(f"wrote {args.out}")
+    write_bench_json(run_bench(workers=args.workers, batch=args.batch, repeats=args.repeats), args.out, echo=True)
     return 0
 
 

@@ -1,7 +1,6 @@
 """`intarder sweep SPEC --out DIR`, `intarder sweep report DIR`, `intarder sweeps`, `intarder bench sweep`."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from .errors import SweepError
@@ -82,13 +81,10 @@ def cmd_sweeps(args) -> int:
 
 
 def cmd_bench_sweep(args) -> int:
+    from ..benchjson import write_bench_json
     from .bench import run_bench
 
-    result = run_bench(quick=args.quick, cases=args.cases, case_s=args.case_s)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
-    print(f"wrote {args.out}")
+    write_bench_json(run_bench(quick=args.quick, cases=args.cases, case_s=args.case_s), args.out, echo=True)
     return 0
 
 

@@ -133,12 +133,17 @@ def _plot_sensitivity(folder: Path, spec, sens: dict) -> list[Path]:
         ax.set_xticks(x, names, rotation=25, ha="right", fontsize=8)
         ax.set_title(f"{spec.name}: sensitivity of {label(o)} ({s['n_cases']} runs)", fontsize=10)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        path = folder / f"sensitivity_{o}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path)
+        files.append(_save(fig, folder / f"sensitivity_{o}.png"))
     return files
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _is_number(v) -> bool:
@@ -197,11 +202,7 @@ def _plot_lines(folder: Path, spec, ok: list[dict], dim: str) -> Path:
             ax.set_xticks(range(len(levels)), [fmt(v) for v in levels])
     axs[-1, 0].set_xlabel(label(dim))
     fig.suptitle(spec.name, fontsize=10)
-    fig.tight_layout()
-    path = folder / "lines.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, folder / "lines.png")
 
 
 def _heat_panel(ax, grid: np.ndarray, xl: list, yl: list, vmin: float, vmax: float):
@@ -245,11 +246,7 @@ def _plot_maps(folder: Path, spec, ok: list[dict], dims: list[str]) -> list[Path
             ax.set_ylabel(label(y))
             ax.set_title(f"{label(facet)} = {fmt(pv)}" if facet else spec.name, fontsize=9)
         fig.colorbar(mesh, ax=axs[0][-1], label=label(o))
-        fig.tight_layout()
-        path = folder / f"map_{o}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path)
+        files.append(_save(fig, folder / f"map_{o}.png"))
     return files
 
 
@@ -297,11 +294,7 @@ def _plot_scatter(folder: Path, spec, rows: list[dict]) -> list[Path]:
                 ax.set_ylabel(label(o), fontsize=7)
             ax.tick_params(labelsize=6)
     fig.suptitle(spec.name, fontsize=10)
-    fig.tight_layout()
-    path = folder / "scatter.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [_save(fig, folder / "scatter.png")]
 
 
 def _stats(spec, ok: list[dict]) -> dict:

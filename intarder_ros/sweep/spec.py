@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..paths import config_dir
+from ..paths import config_file
 from ..sim.scenario import TOP_KEYS as SCENARIO_KEYS
 from ..yamlfile import locate, read
 from .cases import build_cases, resolve_param
@@ -308,14 +308,10 @@ def parse(doc: Any, source: str = "<sweep>", source_dir: Path | None = None) -> 
 
 def sweep_path(name_or_path: str | Path) -> Path:
     """A sweep file by path or by name (config/sweeps/NAME.yaml)."""
-    p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") and p.exists():
-        return p
-    cand = config_dir() / "sweeps" / f"{p.name}.yaml"
-    if cand.exists():
-        return cand
-    known = sorted(x.stem for x in (config_dir() / "sweeps").glob("*.yaml"))
-    raise SweepError(f"sweep {str(name_or_path)!r} not found: give a YAML path or one of {known}")
+    try:
+        return config_file(name_or_path, "sweeps", "sweep")
+    except (OSError, ValueError) as exc:  # not found; a name the file system refuses
+        raise SweepError(str(exc)) from None
 
 
 def load(name_or_path: str | Path) -> Spec:
