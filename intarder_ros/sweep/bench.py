@@ -1,25 +1,35 @@
 """`intarder bench sweep`: sweep throughput on 1 and 2 local workers and on Dask (2 loopback workers).
 
-Each measurement runs the same sweep (mountain_sine cut to `case_s`, one case
-per vehicle mass) into a fresh folder. Figures:
-- `sim_s_per_wall_s`: simulated seconds per wall second, start-up included
-  (pool spawn, model cache load);
-- `steady_sim_s_per_wall_s`: the same from the moment every worker has
-  written its first chunk to the last chunk written (the rate a long sweep
-  runs at: no pool start or model-cache load, no final table);
-- `per_case_overhead_1_worker`: on one worker, (steady wall per case -
-  engine wall per case) / engine wall per case, where the engine figure is
-  `engine.run` of the same cases in this process; it holds the task round
-  trip, pickling, the row and the table writes. With 64 cases (8 chunks of 8
-  on one worker) the first chunk's timing error is a few per cent of it.
-Targets (issue 12): 2 local workers >= 1.8x one, Dask within 10 % of local
-on the same cores, per-case overhead <= 10 % for 60 s cases.
+Long enough to measure (issue 20): the case count is chosen from the engine's own speed so
+that every configuration runs at least `min_wall_s` of wall time (the 2-worker ones too),
+and the whole set is repeated `repeats` times, interleaved (engine, 1 worker, 2 workers,
+Dask; again), so a slow spell of a shared machine hits every configuration. Each figure
+is given as the median and the range (min, max) over the repeats; the ratios are taken
+within each repeat, then their median and range.
+
+Each measurement runs the same sweep (mountain_sine cut to `case_s`, one case per vehicle
+mass) into a fresh folder. Figures:
+- `steady_sim_s_per_wall_s`: simulated seconds per wall second from the moment every
+  worker has written its first chunk to the last chunk written (the rate a long sweep runs
+  at: no pool start or model-cache load, no final table); `sim_s_per_wall_s` with them;
+- `engine_in_process`: `engine.run` of the same cases in this process, for at least
+  `min_wall_s`: the engine's own wall time per case;
+- `per_case_overhead_1_worker`: (one worker's steady wall per case - the engine's wall per
+  case) / the engine's: the task round trip, pickling, the row and the table writes;
+- `coordinator_cpu_share`: CPU time of this (the coordinating) process over the run's wall
+  time: what it takes from the cores the workers share;
+- `machine.load_avg_*`: the host's load before and after (a shared machine: other work
+  skews every figure; the repeats' range shows by how much).
+Targets (issues 12, 20): 2 local workers >= 1.8x one, Dask >= 0.9x local on the same
+cores, per-case overhead <= 10 % for 60 s cases.
 """
 from __future__ import annotations
 
+import math
 import os
 import platform
 import shutil
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -29,6 +39,9 @@ from . import execute, spec
 from .cases import build_cases
 from .cluster import LoopbackCluster
 from .evaluate import warm
+
+TARGETS = {"speedup_2_local_vs_1": 1.8, "dask_2_vs_local_2": 0.9, "per_case_overhead_1_worker": 0.10}
+CONFIGS = (("local_1_worker", {"workers": 1}), ("local_2_workers", {"workers": 2}), ("dask_2_workers", {}))
 
 
 def bench_spec(cases: int, case_s: float):
@@ -65,58 +78,113 @@ def _steady(folder: Path, case_s: float) -> float | None:
     return after * case_s / ((t2 - t1) * 1e-9)
 
 
-def run_bench(quick: bool = False, cases: int = 64, case_s: float = 60.0) -> dict:
-    if quick:
-        cases, case_s = 8, 10.0
-    sp = bench_spec(cases, case_s)
-    sim_total = cases * case_s
-    warm()
-    t0 = time.perf_counter()
-    for c in build_cases(sp):
-        engine.run(c.scenario, params=c.params, progress=False)
-    engine_wall = time.perf_counter() - t0
-    engine_per_case = engine_wall / cases
-    tmp = Path(tempfile.mkdtemp(prefix="intarder-bench-sweep-"))
-    results = {}
-    try:
-        for name, kw in (("local_1_worker", {"workers": 1}), ("local_2_workers", {"workers": 2})):
-            fig = execute.run_sweep(sp, tmp / name, progress=False, **kw)
-            fig["steady_sim_s_per_wall_s"] = _steady(tmp / name, case_s)
-            results[name] = fig
+def spread(values) -> dict:
+    """median, min, max (and n) of the figures that exist."""
+    v = [x for x in values if x is not None]
+    if not v:
+        return {"median": None, "min": None, "max": None, "n": 0}
+    return {"median": statistics.median(v), "min": min(v), "max": max(v), "n": len(v)}
 
+
+def _engine_per_case(cases: list, min_wall_s: float) -> dict:
+    """engine.run of the cases in this process, in turn, until min_wall_s has passed (all of them at most)."""
+    t0 = time.perf_counter()
+    n = 0
+    for c in cases:
+        engine.run(c.scenario, params=c.params, progress=False)
+        n += 1
+        if time.perf_counter() - t0 >= min_wall_s:
+            break
+    wall = time.perf_counter() - t0
+    return {"wall_s": wall, "cases": n, "wall_per_case_s": wall / n}
+
+
+def case_count(case_s: float, min_wall_s: float, workers: int = 2, margin: float = 1.3) -> int:
+    """Cases enough for `workers` workers to take min_wall_s (with a margin), from a short engine probe."""
+    per_case = _engine_per_case(build_cases(bench_spec(16, case_s)), 2.0)["wall_per_case_s"]
+    return max(8, math.ceil(margin * min_wall_s * workers / per_case))
+
+
+def _measure(sp, name: str, kw: dict, folder: Path, case_s: float) -> dict:
+    cpu0 = time.process_time()
+    fig = execute.run_sweep(sp, folder / name, progress=False, **kw)
+    # what the coordinating process takes from the cores the workers share (rows, table, pool or client)
+    fig["coordinator_cpu_share"] = (time.process_time() - cpu0) / fig["wall_s"]
+    fig["steady_sim_s_per_wall_s"] = _steady(folder / name, case_s)
+    keep = ("wall_s", "sim_s_per_wall_s", "steady_sim_s_per_wall_s", "coordinator_cpu_share", "chunk",
+            "first_rows_s", "first_rows_n", "last_rows_s", "ok", "failed")
+    shutil.rmtree(folder / name, ignore_errors=True)
+    return {k: fig[k] for k in keep}
+
+
+def _repeat(sp, cluster, tmp: Path, case_s: float, min_wall_s: float, r: int) -> dict:
+    """One round: the engine alone, then each configuration once."""
+    out = {"engine_in_process": _engine_per_case(build_cases(sp), min_wall_s)}
+    for name, kw in CONFIGS:
+        kw = kw or {"cluster": cluster.address}
+        out[name] = _measure(sp, name, kw, tmp / f"r{r}", case_s)
+    return out
+
+
+def _ratio(a, b):
+    return a / b if a and b else None
+
+
+def summarize(rounds: list[dict], case_s: float, min_wall_s: float) -> dict:
+    """Median and range of every figure over the rounds; the ratios per round, then their spread."""
+    out = {"engine_in_process": {"runs": [r["engine_in_process"] for r in rounds],
+                                 "wall_per_case_s": spread(r["engine_in_process"]["wall_per_case_s"] for r in rounds)}}
+    for name, _kw in CONFIGS:
+        runs = [r[name] for r in rounds]
+        out[name] = {"runs": runs, **{k: spread(x[k] for x in runs)
+                                      for k in ("steady_sim_s_per_wall_s", "sim_s_per_wall_s", "wall_s",
+                                                "coordinator_cpu_share")}}
+    rate = [{n: r[n]["steady_sim_s_per_wall_s"] for n, _ in CONFIGS} for r in rounds]
+    overhead = []
+    for r, x in zip(rounds, rate):
+        steady_per_case = case_s / x["local_1_worker"] if x["local_1_worker"] else None
+        engine_per_case = r["engine_in_process"]["wall_per_case_s"]
+        overhead.append((steady_per_case - engine_per_case) / engine_per_case if steady_per_case else None)
+    out["speedup_2_local_vs_1"] = spread(_ratio(x["local_2_workers"], x["local_1_worker"]) for x in rate)
+    out["dask_2_vs_local_2"] = spread(_ratio(x["dask_2_workers"], x["local_2_workers"]) for x in rate)
+    out["per_case_overhead_1_worker"] = spread(overhead)
+    walls = [r["engine_in_process"]["wall_s"] for r in rounds] + [r[n]["wall_s"] for r in rounds for n, _ in CONFIGS]
+    out["shortest_run_wall_s"] = min(walls)
+    out["every_run_at_least_min_wall_s"] = min(walls) >= min_wall_s
+    med = {k: out[k]["median"] for k in TARGETS}
+    out["targets_met"] = {k: (None if v is None else (v <= TARGETS[k] if k.startswith("per_case") else v >= TARGETS[k]))
+                          for k, v in med.items()}
+    return out
+
+
+def run_bench(quick: bool = False, cases: int | None = None, case_s: float = 60.0, repeats: int = 3,
+              min_wall_s: float = 20.0) -> dict:
+    if quick:
+        cases, case_s, repeats, min_wall_s = 8, 10.0, 1, 0.0
+    warm()
+    load_before = os.getloadavg()
+    cases = cases or case_count(case_s, min_wall_s)
+    sp = bench_spec(cases, case_s)
+    tmp = Path(tempfile.mkdtemp(prefix="intarder-bench-sweep-"))
+    t0 = time.perf_counter()
+    try:
         with LoopbackCluster(n_workers=2) as cluster:
             execute.run_sweep(bench_spec(2, 1.0), tmp / "dask_warm", cluster=cluster.address, progress=False)
-            fig = execute.run_sweep(sp, tmp / "dask_2_workers", cluster=cluster.address, progress=False)
-            fig["steady_sim_s_per_wall_s"] = _steady(tmp / "dask_2_workers", case_s)
-            results["dask_2_workers"] = fig
+            rounds = [_repeat(sp, cluster, tmp, case_s, min_wall_s, r) for r in range(repeats)]
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-
-    def rate(name, key="steady_sim_s_per_wall_s"):
-        return results[name][key]
-
-    steady_wall_per_case = case_s / rate("local_1_worker") if rate("local_1_worker") else None
-    out = {
+    return {
         "benchmark": "intarder bench sweep",
+        "date": time.strftime("%Y-%m-%d"),
         "quick": quick,
         "note": ("quick: a check that it runs; start-up dominates, the figures mean nothing" if quick else
-                 "steady figures: from every worker's first chunk to the last chunk written"),
-        "cases": cases,
-        "case_sim_s": case_s,
-        "engine_in_process": {"wall_s": engine_wall, "wall_per_case_s": engine_per_case,
-                              "sim_s_per_wall_s": sim_total / engine_wall},
-        **{k: {kk: v[kk] for kk in ("wall_s", "sim_s_per_wall_s", "steady_sim_s_per_wall_s", "chunk",
-                                    "first_rows_s", "first_rows_n", "last_rows_s", "ok", "failed")}
-           for k, v in results.items()},
-        "speedup_2_local_vs_1": (rate("local_2_workers") / rate("local_1_worker")
-                                 if rate("local_2_workers") and rate("local_1_worker") else None),
-        "dask_2_vs_local_2": (rate("dask_2_workers") / rate("local_2_workers")
-                              if rate("dask_2_workers") and rate("local_2_workers") else None),
-        "steady_wall_per_case_1_worker_s": steady_wall_per_case,
-        "per_case_overhead_1_worker": (steady_wall_per_case - engine_per_case) / engine_per_case
-        if steady_wall_per_case else None,
+                 "steady figures: from every worker's first chunk to the last chunk written; "
+                 "median and range over the repeats"),
+        "cases": cases, "case_sim_s": case_s, "repeats": repeats, "min_wall_s": min_wall_s,
+        **summarize(rounds, case_s, min_wall_s),
         "targets": {"speedup_2_local_vs_1": ">= 1.8", "dask_2_vs_local_2": ">= 0.9",
                     "per_case_overhead_1_worker": "<= 0.10 (60 s cases)"},
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+        "bench_wall_s": time.perf_counter() - t0,
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
+                    "load_avg_1_5_15_before": load_before, "load_avg_1_5_15_after": os.getloadavg()},
     }
-    return out

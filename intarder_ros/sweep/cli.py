@@ -84,7 +84,12 @@ def cmd_bench_sweep(args) -> int:
     from ..benchjson import write_bench_json
     from .bench import run_bench
 
-    write_bench_json(run_bench(quick=args.quick, cases=args.cases, case_s=args.case_s), args.out, echo=True)
+    if args.repeats < 1 or args.min_wall < 0 or (args.cases is not None and args.cases < 1) or not args.case_s > 0:
+        raise SweepError(f"bench sweep: --repeats {args.repeats} (valid 1 .. N), --min-wall {args.min_wall} "
+                         f"(0 .. N s), --cases {args.cases} (1 .. N), --case-s {args.case_s} (> 0 s)")
+    result = run_bench(quick=args.quick, cases=args.cases, case_s=args.case_s, repeats=args.repeats,
+                       min_wall_s=args.min_wall)
+    write_bench_json(result, args.out, echo=True)
     return 0
 
 
@@ -105,9 +110,13 @@ def register(sub) -> None:
 
 
 def register_bench(bench) -> None:
-    p = bench.add_parser("sweep", help="sweep throughput: 1 and 2 local workers, Dask with 2 loopback workers")
+    p = bench.add_parser("sweep", help="sweep throughput: 1 and 2 local workers, Dask with 2 loopback workers "
+                         "(about 10 minutes)")
     p.add_argument("--out", default="out/bench_sweep.json", help="JSON file for the figures")
-    p.add_argument("--cases", type=int, default=64, help="cases per measurement (default 64)")
+    p.add_argument("--cases", type=int, default=None,
+                   help="cases per measurement (default: enough for 2 workers to take --min-wall)")
     p.add_argument("--case-s", type=float, default=60.0, help="simulated seconds per case (default 60)")
-    p.add_argument("--quick", action="store_true", help="a tiny run (8 cases of 10 s) to check it works")
+    p.add_argument("--repeats", type=int, default=3, help="rounds of every configuration (default 3)")
+    p.add_argument("--min-wall", type=float, default=20.0, help="wall time of every run at least [s] (default 20)")
+    p.add_argument("--quick", action="store_true", help="a tiny run (8 cases of 10 s, once) to check it works")
     p.set_defaults(func=cmd_bench_sweep)
