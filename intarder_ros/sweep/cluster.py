@@ -2,8 +2,9 @@
 
 Starts the real command-line processes a user starts by hand
 (`dask scheduler`, `dask worker`), every listening socket bound to 127.0.0.1
-(the comms and the HTTP endpoints; no dashboard), and
-stops exactly those processes (by their process group) within a bounded time.
+(the comms and the HTTP endpoints; no dashboard), with the settings of
+QUIET_DASK, and stops exactly those processes (by their process group)
+within a bounded time.
 """
 from __future__ import annotations
 
@@ -16,6 +17,19 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+# Dask's own background work, for CPU-bound tasks on few cores (doc/sweeps.md). Measured on the
+# 2-core host (issue 20): an idle scheduler, 2 nannies and 2 workers took 13-17 % of one core with
+# Dask's defaults (a 10 ms stack profiler and a 20 ms event-loop tick in every worker, a 100 ms memory
+# poll in every nanny, a 500 ms system monitor, work stealing), 2-3 % with these: the difference is
+# the engine's, which holds the GIL and shares the two cores with them.
+QUIET_DASK = {
+    "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",
+    "DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL": "200ms",
+    "DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL": "2s",
+    "DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL": "1s",
+    "DASK_DISTRIBUTED__SCHEDULER__WORK_STEALING": "False",  # the chunks are alike: nothing to balance
+}
 
 
 def _dask_command() -> list[str]:
@@ -31,8 +45,9 @@ def _dask_command() -> list[str]:
 class LoopbackCluster:
     """`with LoopbackCluster(2) as c: ... c.address ...` (tcp://127.0.0.1:PORT)."""
 
-    def __init__(self, n_workers: int = 2, start_timeout_s: float = 90.0):
+    def __init__(self, n_workers: int = 2, start_timeout_s: float = 90.0, settings: dict | None = None):
         self.n_workers = n_workers
+        self.env = dict(os.environ, **(QUIET_DASK if settings is None else settings))
         self.start_timeout_s = start_timeout_s
         self.tmp = Path(tempfile.mkdtemp(prefix="intarder-dask-"))
         self.scheduler_file = self.tmp / "scheduler.json"
@@ -42,7 +57,7 @@ class LoopbackCluster:
     def _spawn(self, args: list[str], log: str) -> subprocess.Popen:
         fh = open(self.tmp / log, "wb")  # noqa: SIM115 (closed with the process)
         p = subprocess.Popen(_dask_command() + args, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                             cwd=self.tmp, start_new_session=True)
+                             cwd=self.tmp, start_new_session=True, env=self.env)
         p._log = fh  # type: ignore[attr-defined]
         self.procs.append(p)
         return p

@@ -2,12 +2,15 @@
 import copy
 import json
 import os
+import re
+from pathlib import Path
 
 from sweep_helpers import SMALL, outputs_by_case, write_spec
 
 from intarder_ros.cli import main
 from intarder_ros.sim import engine
 from intarder_ros.sweep import cases, evaluate, execute, spec
+from intarder_ros.sweep.cluster import QUIET_DASK
 from intarder_ros.sweep.store import read_rows
 
 
@@ -118,3 +121,20 @@ def test_the_dask_cluster_stays_on_loopback(dask_cluster):
     for c in socks:
         assert c.laddr.ip == "127.0.0.1", c
         assert not c.raddr or c.raddr.ip == "127.0.0.1", c
+
+
+def test_the_docs_dask_settings_are_the_clusters():
+    """doc/sweeps.md's export line sets exactly what LoopbackCluster gives its scheduler and workers."""
+    doc = (Path(__file__).resolve().parents[2] / "doc" / "sweeps.md").read_text()
+    block = re.search(r"```bash\nexport (DASK_.*?)```", doc, re.S).group(1).replace("\\\n", " ")
+    assert dict(kv.split("=", 1) for kv in block.split()) == QUIET_DASK
+
+
+def test_the_cluster_workers_run_with_the_quiet_settings(dask_cluster):
+    import dask
+    from distributed import Client
+
+    with Client(dask_cluster.address, timeout="30s") as client:
+        profile = client.run(dask.config.get, "distributed.worker.profile.enabled")
+        tick = client.run(dask.config.get, "distributed.admin.tick.interval")
+    assert len(profile) == 2 and set(profile.values()) == {False} and set(tick.values()) == {"200ms"}, (profile, tick)
