@@ -18,6 +18,8 @@ mass) into a fresh folder. Figures:
   case) / the engine's: the task round trip, pickling, the row and the table writes;
 - `coordinator_cpu_share`: CPU time of this (the coordinating) process over the run's wall
   time: what it takes from the cores the workers share;
+- `dask_background_cpu_share_idle`: CPU share of one core that an idle cluster's scheduler,
+  nannies and workers take, with cluster.QUIET_DASK and with Dask's defaults;
 - `machine.load_avg_*`: the host's load before and after (a shared machine: other work
   skews every figure; the repeats' range shows by how much).
 Targets (issues 12, 20): 2 local workers >= 1.8x one, Dask >= 0.9x local on the same
@@ -126,6 +128,27 @@ def _repeat(sp, cluster, tmp: Path, case_s: float, min_wall_s: float, r: int) ->
     return out
 
 
+def background_cpu(settings: dict | None, seconds: float = 10.0) -> dict:
+    """CPU share of one core that an idle 2-worker loopback cluster's processes take, by role.
+
+    CPU time, not wall time: a loaded machine slows it little, so it shows what Dask's own
+    background work costs the engine beside it (settings None: cluster.QUIET_DASK; {}: Dask's defaults)."""
+    import psutil
+
+    def cpu(procs):
+        return sum(p.cpu_times().user + p.cpu_times().system for p in procs)
+
+    with LoopbackCluster(n_workers=2, settings=settings) as cluster:
+        time.sleep(3.0)  # start-up done
+        nannies = [psutil.Process(p.pid) for p in cluster.procs[1:]]
+        roles = {"scheduler": [psutil.Process(cluster.procs[0].pid)], "nannies": nannies,
+                 "workers": [c for n in nannies for c in n.children(recursive=True)]}
+        before = {k: cpu(v) for k, v in roles.items()}
+        time.sleep(seconds)
+        share = {k: (cpu(v) - before[k]) / seconds for k, v in roles.items()}
+    return {**share, "total": sum(share.values())}
+
+
 def _ratio(a, b):
     return a / b if a and b else None
 
@@ -171,6 +194,7 @@ def run_bench(quick: bool = False, cases: int | None = None, case_s: float = 60.
         with LoopbackCluster(n_workers=2) as cluster:
             execute.run_sweep(bench_spec(2, 1.0), tmp / "dask_warm", cluster=cluster.address, progress=False)
             rounds = [_repeat(sp, cluster, tmp, case_s, min_wall_s, r) for r in range(repeats)]
+        background = {"quiet_settings": background_cpu(None), "dask_defaults": background_cpu({})}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return {
@@ -182,6 +206,7 @@ def run_bench(quick: bool = False, cases: int | None = None, case_s: float = 60.
                  "median and range over the repeats"),
         "cases": cases, "case_sim_s": case_s, "repeats": repeats, "min_wall_s": min_wall_s,
         **summarize(rounds, case_s, min_wall_s),
+        "dask_background_cpu_share_idle": background,
         "targets": {"speedup_2_local_vs_1": ">= 1.8", "dask_2_vs_local_2": ">= 0.9",
                     "per_case_overhead_1_worker": "<= 0.10 (60 s cases)"},
         "bench_wall_s": time.perf_counter() - t0,
