@@ -149,6 +149,24 @@ def background_cpu(settings: dict | None, seconds: float = 10.0) -> dict:
     return {**share, "total": sum(share.values())}
 
 
+def _rounds(cases: int, cluster, tmp: Path, case_s: float, min_wall_s: float, repeats: int, max_resizes: int = 2):
+    """`repeats` rounds of `cases` cases; a round with a run shorter than min_wall_s (the machine got
+    faster than the first probe said) starts over with more cases, at most max_resizes times."""
+    resized = 0
+    rounds: list[dict] = []
+    sp = bench_spec(cases, case_s)
+    while len(rounds) < repeats:
+        r = _repeat(sp, cluster, tmp, case_s, min_wall_s, len(rounds))
+        shortest = min([r["engine_in_process"]["wall_s"] if r["engine_in_process"]["cases"] < cases else math.inf]
+                       + [r[n]["wall_s"] for n, _ in CONFIGS])
+        if shortest < min_wall_s and resized < max_resizes:
+            cases = math.ceil(cases * 1.3 * min_wall_s / shortest)
+            sp, rounds, resized = bench_spec(cases, case_s), [], resized + 1
+            continue
+        rounds.append(r)
+    return rounds, cases, resized
+
+
 def _ratio(a, b):
     return a / b if a and b else None
 
@@ -187,13 +205,12 @@ def run_bench(quick: bool = False, cases: int | None = None, case_s: float = 60.
     warm()
     load_before = os.getloadavg()
     cases = cases or case_count(case_s, min_wall_s)
-    sp = bench_spec(cases, case_s)
     tmp = Path(tempfile.mkdtemp(prefix="intarder-bench-sweep-"))
     t0 = time.perf_counter()
     try:
         with LoopbackCluster(n_workers=2) as cluster:
             execute.run_sweep(bench_spec(2, 1.0), tmp / "dask_warm", cluster=cluster.address, progress=False)
-            rounds = [_repeat(sp, cluster, tmp, case_s, min_wall_s, r) for r in range(repeats)]
+            rounds, cases, resized = _rounds(cases, cluster, tmp, case_s, min_wall_s, repeats)
         background = {"quiet_settings": background_cpu(None), "dask_defaults": background_cpu({})}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -205,6 +222,7 @@ def run_bench(quick: bool = False, cases: int | None = None, case_s: float = 60.
                  "steady figures: from every worker's first chunk to the last chunk written; "
                  "median and range over the repeats"),
         "cases": cases, "case_sim_s": case_s, "repeats": repeats, "min_wall_s": min_wall_s,
+        "resized": resized,  # rounds started over with more cases: runs came out shorter than min_wall_s
         **summarize(rounds, case_s, min_wall_s),
         "dask_background_cpu_share_idle": background,
         "targets": {"speedup_2_local_vs_1": ">= 1.8", "dask_2_vs_local_2": ">= 0.9",

@@ -30,3 +30,22 @@ def test_ratios_are_per_round_and_targets_read_the_medians():
     assert s["every_run_at_least_min_wall_s"] and s["shortest_run_wall_s"] == 25.0
     short = summarize([_round(0.03, (1800.0, 3400.0, 3100.0), wall_s=12.0)], 60.0, 20.0)
     assert not short["every_run_at_least_min_wall_s"]
+
+
+def test_a_round_with_a_short_run_starts_over_with_more_cases(monkeypatch):
+    """The machine got faster than the probe said: the runs of the first round were too short."""
+    from intarder_ros.sweep import bench
+
+    seen = []
+
+    def fake_repeat(sp, cluster, tmp, case_s, min_wall_s, r):
+        n = len(sp.axes[0].values)
+        seen.append(n)
+        wall = 0.1 * n  # 0.1 s a case in every configuration
+        return {"engine_in_process": {"wall_s": wall, "cases": n, "wall_per_case_s": 0.1},
+                **{name: {"wall_s": wall} for name, _kw in CONFIGS}}
+
+    monkeypatch.setattr(bench, "_repeat", fake_repeat)
+    rounds, cases, resized = bench._rounds(100, None, None, 60.0, 20.0, 3)  # 10 s runs: too short
+    assert resized == 1 and cases == 260 and seen == [100, 260, 260, 260] and len(rounds) == 3
+    assert min(r["local_2_workers"]["wall_s"] for r in rounds) >= 20.0
