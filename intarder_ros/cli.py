@@ -147,9 +147,10 @@ def main(argv: list[str] | None = None) -> int:
     is one line, `intarder: error: ...`, and exit code 2. A closed stdout (`| head`) ends
     the command quietly with 141. Ctrl-C at any point (importing a command's modules,
     parsing, running) is one line, "interrupted", and exit code 130, never a traceback;
-    a second Ctrl-C while exiting is ignored. A command may install its own SIGINT handling while it runs. As the program
-    (`argv` None: the console script), a Ctrl-C after the command ended exits at once with
-    130; called with `argv` (tests, other code), the caller's SIGINT handler is restored.
+    a second Ctrl-C while exiting is ignored. A command may install its own SIGINT
+    handling while it runs. As the program (`argv` None: the console script), a Ctrl-C
+    after the command ended exits at once with 130; called with `argv` (tests, other
+    code), the caller's SIGINT handler is restored.
     """
     previous = None
     _sigint["seen"] = False
