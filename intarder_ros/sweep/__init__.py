@@ -6,6 +6,7 @@
 - evaluate.py: one case (or a chunk of cases) on a worker, the derived metrics;
 - execute.py: serial, a local process pool, or a Dask cluster; writes as it goes;
 - store.py: the tidy results table (Parquet parts + CSV), resume by case key;
-- report.py: summary, plots, sensitivity indices; cluster.py: a loopback Dask
-  cluster for tests and the benchmark; bench.py: `intarder bench sweep`.
+- report.py: summary, plots, sensitivity indices; cluster.py: `--cluster` checked
+  and connected, a loopback Dask cluster for tests and the benchmark; errors.py:
+  SweepError; bench.py: `intarder bench sweep`.
 """

@@ -19,7 +19,7 @@ def _check_arguments(args) -> None:
     if args.cluster is not None and args.workers is not None:
         raise SweepError("--workers and --cluster exclude each other (the cluster's workers run the cases)")
     if args.cluster is not None:
-        from .execute import check_cluster_address
+        from .cluster import check_cluster_address
 
         check_cluster_address(args.cluster)
 

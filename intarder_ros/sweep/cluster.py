@@ -1,10 +1,13 @@
-"""A Dask cluster on loopback for the tests and `intarder bench sweep`.
+"""Dask clusters: the address of `--cluster` checked and connected (connect), and a cluster on
+loopback for the tests and `intarder bench sweep` (LoopbackCluster).
 
-Starts the real command-line processes a user starts by hand
-(`dask scheduler`, `dask worker`), every listening socket bound to 127.0.0.1
-(the comms and the HTTP endpoints; no dashboard), with the settings of
-QUIET_DASK, and stops exactly those processes (by their process group)
-within a bounded time.
+`connect` checks the address, that something listens there, that the scheduler has workers
+and that they run this package version, before the sweep writes anything.
+
+LoopbackCluster starts the real command-line processes a user starts by hand
+(`dask scheduler`, `dask worker`), every listening socket bound to 127.0.0.1 (the
+comms and the HTTP endpoints; no dashboard), with the settings of QUIET_DASK, and
+stops exactly those processes (by their process group) within a bounded time.
 """
 from __future__ import annotations
 
@@ -17,6 +20,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from .. import __version__
+from .errors import SweepError
 
 # Dask's own background work, for CPU-bound tasks on few cores (doc/sweeps.md). Measured on the
 # 2-core host (issue 20): an idle scheduler, 2 nannies and 2 workers took 13-17 % of one core with
@@ -134,3 +140,72 @@ class LoopbackCluster:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+CLUSTER_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+
+def check_cluster_address(address: str) -> tuple[str, int]:
+    """(host, port) of a Dask scheduler address `tcp://HOST:PORT` (or tls://, ws://, wss://, or HOST:PORT).
+
+    SweepError naming the address and what a valid one looks like otherwise. Contacts nothing.
+    """
+    from urllib.parse import urlsplit
+
+    hint = "give the scheduler's address, tcp://HOST:PORT (`dask scheduler` prints it; port 8786 by default)"
+    if not isinstance(address, str) or not address.strip():
+        raise SweepError(f"--cluster {address!r}: empty; {hint}")
+    try:
+        u = urlsplit(address if "://" in address else f"tcp://{address}")
+        port = u.port
+    except ValueError as exc:
+        raise SweepError(f"--cluster {address}: {exc}; {hint}") from None
+    if u.scheme in ("http", "https"):
+        raise SweepError(f"--cluster {address}: an HTTP address (the dashboard's?); {hint}")
+    if u.scheme not in CLUSTER_SCHEMES:
+        raise SweepError(f"--cluster {address}: unknown scheme {u.scheme!r} (valid: {', '.join(CLUSTER_SCHEMES)}); {hint}")
+    if not u.hostname:
+        raise SweepError(f"--cluster {address}: no host; {hint}")
+    if port is None or not 1 <= port <= 65535:
+        raise SweepError(f"--cluster {address}: no port (1 .. 65535); {hint}")
+    if u.path not in ("", "/") or u.query or u.fragment or u.username:
+        raise SweepError(f"--cluster {address}: a scheduler address has no path, query or user; {hint}")
+    return u.hostname, port
+
+
+def connect(address: str, timeout_s: float = 20.0):
+    """A distributed.Client on a scheduler that has workers running this package version; SweepError otherwise.
+
+    Writes nothing: the sweep folder is only touched once this has succeeded."""
+    import socket
+
+    host, port = check_cluster_address(address)
+    try:  # nothing listening: say so at once (Dask would retry for the whole timeout)
+        socket.create_connection((host, port), timeout=min(5.0, timeout_s)).close()
+    except OSError as exc:
+        raise SweepError(f"--cluster {address}: cannot connect: {exc.strerror or exc} "
+                         "(is `dask scheduler` running there, on that port?)") from None
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout=f"{timeout_s:g}s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SweepError(f"--cluster {address}: cannot connect: {exc}") from None
+    try:
+        versions = client.run(_package_version)
+        if not versions:
+            raise SweepError(f"--cluster {address}: the scheduler has no workers (start `dask worker {address}`)")
+        wrong = {w: v for w, v in versions.items() if v != __version__}
+        if wrong:
+            raise SweepError(f"--cluster {address}: workers run intarder_ros {sorted(set(wrong.values()))}, "
+                             f"this client {__version__}: install the same version on every worker")
+    except BaseException:
+        client.close(timeout=10)
+        raise
+    return client
+
+
+def _package_version() -> str:
+    from intarder_ros import __version__ as v
+
+    return v

@@ -33,6 +33,7 @@ from .. import __version__
 from ..sim.output import RUN_OUTPUTS, set_aside_previous
 from . import evaluate
 from .cases import build_cases
+from .cluster import connect
 from .errors import SweepError
 from .evaluate import STATUS_FAILED, STATUS_OK
 from .store import Store, check_out, holds_sweep
@@ -159,69 +160,6 @@ def _local(todo, workers, size, sink, sim, max_retries):
             size = 1  # isolate a case that kills its worker
 
 
-CLUSTER_SCHEMES = ("tcp", "tls", "ws", "wss")
-
-
-def check_cluster_address(address: str) -> tuple[str, int]:
-    """(host, port) of a Dask scheduler address `tcp://HOST:PORT` (or tls://, ws://, wss://, or HOST:PORT).
-
-    SweepError naming the address and what a valid one looks like otherwise. Contacts nothing.
-    """
-    from urllib.parse import urlsplit
-
-    hint = "give the scheduler's address, tcp://HOST:PORT (`dask scheduler` prints it; port 8786 by default)"
-    if not isinstance(address, str) or not address.strip():
-        raise SweepError(f"--cluster {address!r}: empty; {hint}")
-    try:
-        u = urlsplit(address if "://" in address else f"tcp://{address}")
-        port = u.port
-    except ValueError as exc:
-        raise SweepError(f"--cluster {address}: {exc}; {hint}") from None
-    if u.scheme in ("http", "https"):
-        raise SweepError(f"--cluster {address}: an HTTP address (the dashboard's?); {hint}")
-    if u.scheme not in CLUSTER_SCHEMES:
-        raise SweepError(f"--cluster {address}: unknown scheme {u.scheme!r} (valid: {', '.join(CLUSTER_SCHEMES)}); {hint}")
-    if not u.hostname:
-        raise SweepError(f"--cluster {address}: no host; {hint}")
-    if port is None or not 1 <= port <= 65535:
-        raise SweepError(f"--cluster {address}: no port (1 .. 65535); {hint}")
-    if u.path not in ("", "/") or u.query or u.fragment or u.username:
-        raise SweepError(f"--cluster {address}: a scheduler address has no path, query or user; {hint}")
-    return u.hostname, port
-
-
-def connect(address: str, timeout_s: float = 20.0):
-    """A distributed.Client on a scheduler that has workers running this package version; SweepError otherwise.
-
-    Writes nothing: the sweep folder is only touched once this has succeeded."""
-    import socket
-
-    host, port = check_cluster_address(address)
-    try:  # nothing listening: say so at once (Dask would retry for the whole timeout)
-        socket.create_connection((host, port), timeout=min(5.0, timeout_s)).close()
-    except OSError as exc:
-        raise SweepError(f"--cluster {address}: cannot connect: {exc.strerror or exc} "
-                         "(is `dask scheduler` running there, on that port?)") from None
-    from distributed import Client
-
-    try:
-        client = Client(address, timeout=f"{timeout_s:g}s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise SweepError(f"--cluster {address}: cannot connect: {exc}") from None
-    try:
-        versions = client.run(_package_version)
-        if not versions:
-            raise SweepError(f"--cluster {address}: the scheduler has no workers (start `dask worker {address}`)")
-        wrong = {w: v for w, v in versions.items() if v != __version__}
-        if wrong:
-            raise SweepError(f"--cluster {address}: workers run intarder_ros {sorted(set(wrong.values()))}, "
-                             f"this client {__version__}: install the same version on every worker")
-    except BaseException:
-        client.close(timeout=10)
-        raise
-    return client
-
-
 def _dask(todo, client, size, sink, sim, max_retries, fixed_size=False):
     from distributed import as_completed
 
@@ -246,12 +184,6 @@ def _dask(todo, client, size, sink, sim, max_retries, fixed_size=False):
     except KeyboardInterrupt:
         client.cancel(futs)  # the chunks in flight are dropped (their cases run again on --resume)
         raise
-
-
-def _package_version() -> str:
-    from intarder_ros import __version__ as v
-
-    return v
 
 
 # what `intarder sim` and `intarder graph` leave in a folder, and what a sweep writes there: moved
