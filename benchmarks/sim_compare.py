@@ -25,6 +25,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from intarder_ros.benchjson import write_bench_json
+
 # runs inside each checkout's venv: one line in (a command), one line out (seconds)
 WORKER = r"""
 import sys, time, warnings
@@ -117,7 +119,7 @@ def main(argv=None) -> int:
                "results": compare(checkouts, args.rounds, args.batch_rounds),
                "machine": {"python": platform.python_version(), "platform": platform.platform()}}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
+    write_bench_json(figures, args.out)
     print(json.dumps(figures["results"], indent=2))
     return 0
 

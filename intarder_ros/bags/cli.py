@@ -1,31 +1,15 @@
 """`intarder bag info|export|plot|play|record`, `intarder validate` and `intarder bench bag`.
 
-Every subcommand returns 0 on success and 2 with a one-line `error:` message
-(naming the file or type) when a bag cannot be read or written.
+Every subcommand returns 0 on success; a bag that cannot be read or written raises
+BagError, which the `intarder` entry prints as one line naming the file or type (exit 2).
 """
 from __future__ import annotations
 
 import json
 import sys
 import time
-from functools import wraps
-
-from intarder_ros.bags.errors import BagError
 
 
-def _clear_errors(func):
-    @wraps(func)
-    def wrapper(args) -> int:
-        try:
-            return func(args)
-        except BagError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-
-    return wrapper
-
-
-@_clear_errors
 def cmd_info(args) -> int:
     from intarder_ros.bags.info import bag_info, format_info
 
@@ -34,7 +18,6 @@ def cmd_info(args) -> int:
     return 0
 
 
-@_clear_errors
 def cmd_export(args) -> int:
     from intarder_ros.bags.export import export_csv
 
@@ -43,7 +26,6 @@ def cmd_export(args) -> int:
     return 0
 
 
-@_clear_errors
 def cmd_plot(args) -> int:
     from intarder_ros.bags.plots import plot_bag
 
@@ -75,7 +57,6 @@ def _play_live(args) -> int:
     return 0
 
 
-@_clear_errors
 def cmd_play(args) -> int:
     if args.live or args.live_port is not None:
         return _play_live(args)
@@ -108,7 +89,6 @@ def cmd_play(args) -> int:
     return 0
 
 
-@_clear_errors
 def cmd_preview(args) -> int:
     from intarder_ros.live.layout import draw
 
@@ -116,11 +96,10 @@ def cmd_preview(args) -> int:
     return 0
 
 
-@_clear_errors
 def cmd_record(args) -> int:
+    """Runs the bag_recorder node: a node is a layer above bags/, so the top-level `intarder` entry
+    hands its runner in as args.run_recorder."""
     from rclpy.parameter import Parameter
-
-    from intarder_ros.nodes.bag_recorder import run
 
     overrides = [
         Parameter("output", value=str(args.output)),
@@ -131,7 +110,7 @@ def cmd_record(args) -> int:
     ]
     if args.topics:
         overrides.append(Parameter("topics", value=list(args.topics)))
-    return run(parameter_overrides=overrides)
+    return args.run_recorder(parameter_overrides=overrides)
 
 
 def register(subparsers) -> None:

@@ -70,9 +70,9 @@ def cmd_serve(args) -> int:
 
 
 def cmd_bench_processes(args) -> int:
-    from .bench_processes import run
-
-    res = run(args.out, args.scenario, args.duration or 60.0, virtual=not args.no_virtual)
+    """The graph (a layer above can/) runs in this benchmark: the `intarder` entry hands its runner
+    in as args.run_can_processes_bench (nodes/can_bench.py)."""
+    res = args.run_can_processes_bench(args.out, args.scenario, args.duration or 60.0, virtual=not args.no_virtual)
     for t in res["targets"]:
         verdict = {True: "met", False: "MISSED", None: "not measured"}[t["met"]]
         print(f"{t['figure']}: {t['value']} (target {t['target']}): {verdict}")

@@ -12,6 +12,7 @@ import json
 import sys
 import time
 
+from ..benchjson import write_bench_json
 from . import timing
 from .model_node import ModelNode
 from .realtime import granted
@@ -51,12 +52,10 @@ class FloorProbe(ModelNode):
                "cpu_cores": (time.process_time() - self.cpu0) / wall, "duration_s": wall,
                "rt_granted": granted()}
         path = self.get_parameter("output").value
-        text = json.dumps(out, indent=2)
         if path:
-            with open(path, "w") as f:
-                f.write(text + "\n")
+            write_bench_json(out, path)
         else:
-            print(text, flush=True)
+            print(json.dumps(out, indent=2), flush=True)
 
 
 def main(args=None):

@@ -27,9 +27,10 @@ import threading
 import time
 from pathlib import Path
 
+from ..benchjson import write_bench_json
 from ..live import layout
 from . import live_view
-from .bench import BENCH_SCENARIO, realtime_run
+from .bench_runs import BENCH_SCENARIO, realtime_run
 from .graph import ros_env
 
 TARGETS = {"live_view_cpu_cores_one_client_max": 0.1, "live_view_cpu_cores_no_client_max": 0.02,
@@ -151,8 +152,7 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=float, default=60.0, help="each run's real-time span [s]")
     args = p.parse_args(argv)
     result = live_cost(args.duration)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    write_bench_json(result, args.out)
     print(f"wrote {args.out}")
     return 0
 

@@ -1,12 +1,10 @@
 """`intarder sim`, `intarder scenarios`, `intarder params`, `intarder bench sim`."""
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
 
-from ..models.params import ParameterError
 from .scenario import ScenarioError
 
 
@@ -22,7 +20,7 @@ def cmd_sim(args) -> int:
     try:
         sc = scenario.load(args.scenario)
         params = engine.load_params(Path(args.config)) if args.config else None
-    except (ScenarioError, ParameterError, FileNotFoundError) as exc:
+    except FileNotFoundError as exc:  # no such scenario (ScenarioError, ParameterError: intarder.cli, exit 2)
         return _fail(str(exc))
     hz = args.log_hz
     if not (math.isfinite(hz) and 0.0 < hz <= 1000.0 and (1000.0 / hz).is_integer()):
@@ -48,7 +46,8 @@ def cmd_sim(args) -> int:
     print(f"{sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
           f"({s['realtime_factor']:.0f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "
           f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, "
-          f"cutback at {s['cutback_first_s']} s")
+          + (f"first cutback at {s['cutback_first_s']:.1f} s" if s.get("cutback_first_s") is not None
+             else "no temperature cutback"))
     for f in files:
         print(f"  wrote {f}")
     if s.get("overspeed"):
@@ -79,55 +78,31 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_params(args) -> int:
+    """`intarder params`; with --write, the table of a Markdown file is rewritten by the docs generator,
+    which the top-level `intarder` entry hands in as args.rewrite_params_doc (readme.py is above sim/)."""
     from ..models import parameter_set
-    from ..models.params import describe
+    from ..param_table import parameter_lines, parameter_table_markdown
 
     ps = parameter_set.load()
     if args.write:
-        from .. import readme
-
-        path = Path(args.write) if isinstance(args.write, str) else readme.PARAMETERS_DOC
-        if not path.is_file():
-            print(f"intarder params: no file {path} (a source checkout's doc/parameters.md)", file=sys.stderr)
-            return 2
-        print(f"updated {readme.update(path, only=('params',))}")
+        try:
+            path = args.rewrite_params_doc(args.write if isinstance(args.write, str) else None)
+        except FileNotFoundError as exc:
+            return _fail(f"params --write: {exc}")
+        print(f"updated {path}")
         return 0
     if args.markdown:
         print(parameter_table_markdown(ps))
         return 0
-    for name, (node, key, cls) in parameter_set.SECTIONS.items():
-        obj = getattr(ps, name)
-        for d in describe(cls):
-            print(f"{node}.{key}.{d['name']} = {getattr(obj, d['name'])} [{d['unit']}]  ({d['source']})")
+    print(parameter_lines(ps), end="")
     return 0
 
 
-def parameter_table_markdown(ps) -> str:
-    """The README's parameter table: value, unit, range, source for every model parameter."""
-    from ..models import parameter_set
-    from ..models.params import describe
-
-    lines = []
-    for name, (node, key, cls) in parameter_set.SECTIONS.items():
-        obj = getattr(ps, name)
-        lines.append(f"\n**{name}** (`config/{node}.param.yaml`, `{key}:`)\n")
-        lines.append("| parameter | value | unit | valid range | source |")
-        lines.append("|---|---|---|---|---|")
-        for d in describe(cls):
-            v = getattr(obj, d["name"])
-            val = ", ".join(f"{x:g}" for x in v) if isinstance(v, tuple) else f"{v:g}"
-            lines.append(f"| `{d['name']}` | {val} | {d['unit']} | {d['lo']:g} .. {d['hi']:g} | {d['source']} |")
-    return "\n".join(lines)
-
-
 def cmd_bench_sim(args) -> int:
+    from ..benchjson import write_bench_json
     from .bench import run_bench
 
-    result = run_bench(workers=args.workers, batch=args.batch, repeats=args.repeats)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
-    print(f"wrote {args.out}")
+    write_bench_json(run_bench(workers=args.workers, batch=args.batch, repeats=args.repeats), args.out, echo=True)
     return 0
 
 

@@ -2,12 +2,15 @@
 import copy
 import json
 import os
+import re
+from pathlib import Path
 
 from sweep_helpers import SMALL, outputs_by_case, write_spec
 
 from intarder_ros.cli import main
 from intarder_ros.sim import engine
 from intarder_ros.sweep import cases, evaluate, execute, spec
+from intarder_ros.sweep.cluster import QUIET_DASK
 from intarder_ros.sweep.store import read_rows
 
 
@@ -44,15 +47,18 @@ def test_dask_equals_serial(tmp_path, reference, dask_cluster):
     assert json.loads((out / "summary.json").read_text())["run"]["executor"] == "dask"
 
 
-def test_resume_skips_what_is_done(tmp_path, reference):
+def test_resume_skips_what_is_done(tmp_path, capsys, reference):
     sp, ref = reference["small"]
     path = write_spec(tmp_path, SMALL)
     out = tmp_path / "r"
     assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--quiet"]) == 0
+    first = json.loads((out / "summary.json").read_text())["run"]
     assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--quiet"]) == 2  # no silent overwrite
     assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--resume", "--quiet"]) == 0
     run = json.loads((out / "summary.json").read_text())["run"]
-    assert run["ran"] == 0 and run["skipped_done"] == 6
+    assert run == first  # issue 23 item 8: nothing left to run keeps the figures of the run that ran
+    assert run["ran"] == 6 and run["wall_s"] > 0 and run["sim_s_per_wall_s"] > 0
+    assert "nothing to run" in capsys.readouterr().err
     assert outputs_by_case(out, sp) == ref
     other = copy.deepcopy(SMALL)
     other["axes"]["vehicle.mass_kg"] = [31000]
@@ -115,3 +121,20 @@ def test_the_dask_cluster_stays_on_loopback(dask_cluster):
     for c in socks:
         assert c.laddr.ip == "127.0.0.1", c
         assert not c.raddr or c.raddr.ip == "127.0.0.1", c
+
+
+def test_the_docs_dask_settings_are_the_clusters():
+    """doc/sweeps.md's export line sets exactly what LoopbackCluster gives its scheduler and workers."""
+    doc = (Path(__file__).resolve().parents[2] / "doc" / "sweeps.md").read_text()
+    block = re.search(r"```bash\nexport (DASK_.*?)```", doc, re.S).group(1).replace("\\\n", " ")
+    assert dict(kv.split("=", 1) for kv in block.split()) == QUIET_DASK
+
+
+def test_the_cluster_workers_run_with_the_quiet_settings(dask_cluster):
+    import dask
+    from distributed import Client
+
+    with Client(dask_cluster.address, timeout="30s") as client:
+        profile = client.run(dask.config.get, "distributed.worker.profile.enabled")
+        tick = client.run(dask.config.get, "distributed.admin.tick.interval")
+    assert len(profile) == 2 and set(profile.values()) == {False} and set(tick.values()) == {"200ms"}, (profile, tick)

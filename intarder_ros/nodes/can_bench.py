@@ -41,7 +41,8 @@ from pathlib import Path
 import can
 import numpy as np
 
-from . import listener
+from ..benchjson import write_bench_json
+from ..can import listener
 
 BAG_TOPICS = ("/retarder/command", "/retarder/joint_states", "/controller/state")
 MATCH_WINDOW_S = 1.0  # an Ip step not in the plant's command within this long counts as not found
@@ -224,7 +225,7 @@ def two_processes(work: Path, scenario: str, duration_s: float, url: str, domain
     """Listener, ECU program and plant graph on the bus at `url`; the plant's summary, the listener's
     verdict and the latency, the CPU of the ECU program."""
     from ..bags.recording import recorder_command
-    from ..nodes.graph import run_graph
+    from .graph import run_graph
 
     spec = f"remote:{url}"
     lst = _start([sys.executable, "-m", "intarder_ros.can.listener", "--can", spec, "--log", str(work / "bus.blf")],
@@ -266,7 +267,7 @@ def _first_message_s(bag_path: Path, topic: str) -> float | None:
 
 
 def virtual_run(work: Path, scenario: str, duration_s: float, domain: int) -> dict:
-    from ..nodes.graph import run_graph
+    from .graph import run_graph
 
     out = work / "virtual"
     code = run_graph(scenario, out, sim_time=False, can="virtual", duration_s=duration_s, domain_id=domain,
@@ -307,7 +308,7 @@ def run(out_path: str | Path, scenario: str = "mountain_sine", duration_s: float
     """The whole benchmark; writes the JSON to out_path and returns it."""
     from importlib.metadata import version
 
-    from ..nodes.graph import free_domain
+    from .graph import free_domain
 
     say = say or (lambda *a: print(*a, file=sys.stderr, flush=True))
     work = Path(tempfile.mkdtemp(prefix="intarder_bench_can_processes_"))
@@ -333,5 +334,5 @@ def run(out_path: str | Path, scenario: str = "mountain_sine", duration_s: float
         r["virtual"] = virtual_run(work, scenario, duration_s, free_domain())
     r["machine"]["loadavg_1min_at_end"] = round(os.getloadavg()[0], 2)
     r["targets"] = judge(r)
-    Path(out_path).write_text(json.dumps(r, indent=2) + "\n", encoding="utf-8")
+    write_bench_json(r, out_path)
     return r
