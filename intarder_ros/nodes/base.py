@@ -34,6 +34,11 @@ Time modes
   same numbers. The harness publishes /clock at every 10 Hz slot. Topics are
   reliable and transient-local (depth 200), so a node that starts late (or
   restarts) still gets what it missed and resumes at the step its peers wait for.
+  No wall-clock read decides a value: a stamp whose message was rejected is
+  filled only on evidence from the messages (inputs.py; doc/faults.md).
+- composed (intarder_container): the same nodes and rules, but a message
+  between two composed nodes is handed over in the process (intra.py), in
+  publish order, and goes out on DDS only for subscribers outside it.
 """
 from __future__ import annotations
 

@@ -259,7 +259,9 @@ def test_real_time_hung_node_is_named_and_ends_the_run(tmp_path):
     s = summary(tmp_path)
     assert s["complete"] is False and s["hung_nodes"] == ["retarder_plant"]
     assert s["sim_time_s"] < 30.0  # ended within seconds of the hang, not at the end of the 40 s
-    assert s["real_time"]["vehicle_dynamics"]["stale_input_s"] > 0.5  # its torque input went stale
+    vd = s["real_time"]["vehicle_dynamics"]
+    print("vehicle_dynamics", vd)
+    assert vd["stale_input_s"] > 0.5, vd  # its torque input went stale
 
 
 def test_real_time_hung_gateway_zeroes_the_command_and_is_named(tmp_path):

@@ -125,18 +125,24 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
         t0 = time.monotonic()
         while not all(p.get_subscription_count() > 0 for p in pubs.values()) and time.monotonic() - t0 < 20:
             spin(0.1)
+        # stamped with the wall clock, as the node runs in real time: an input stamped far from it is
+        # refused for its stamp before it is parsed, and these must reach the NaN, range and layout checks
         for t, p in pubs.items():
-            p.publish(good(t))
+            m = good(t)
+            set_stamp(m, time.time_ns())
+            p.publish(m)
         spin(0.5)
         sent = {t: 0 for t in inputs}
         t_bad = time.monotonic()
         for i in range(25):  # 2.5 s of bad input at 40 Hz per topic
             for t, p in pubs.items():
                 # a good message 0.1 s on each round: a following node (pacing: input) steps on it
+                now = time.time_ns()
                 m = good(t)
-                set_stamp(m, (i + 1) * 100_000_000)
+                set_stamp(m, now)
                 p.publish(m)
                 for m in bad_variants(t):
+                    set_stamp(m, now)
                     p.publish(m)
                     sent[t] += 1
             spin(0.1)
