@@ -134,7 +134,7 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
         spin(0.5)
         sent = {t: 0 for t in inputs}
         t_bad = time.monotonic()
-        for i in range(25):  # 2.5 s of bad input at 40 Hz per topic
+        for _ in range(25):  # 2.5 s of bad input at 40 Hz per topic
             for t, p in pubs.items():
                 # a good message 0.1 s on each round: a following node (pacing: input) steps on it
                 now = time.time_ns()
