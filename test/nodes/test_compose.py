@@ -75,10 +75,11 @@ LISTENER = textwrap.dedent('''
     node = rclpy.create_node("outside_listener")
     stamps = {"/vehicle/joint_states": [], "/retarder/joint_states": []}
     for t in stamps:
-        # reliable, volatile (the default QoS) with 0.1 s of history: a listener starved for
-        # longer than its history would lose messages whatever the publisher does
+        # reliable, volatile (the default QoS) with 2 s of history: this judges the publisher, and a
+        # listener starved for longer than its history (a loaded CI host: 3.5 % lost with 0.1 s)
+        # would lose messages whatever the publisher does
         node.create_subscription(JointState, t, lambda m, t=t: stamps[t].append(header_stamp_ns(m)),
-                                 QoSProfile(depth=100), raw=True)
+                                 QoSProfile(depth=2000), raw=True)
     from rclpy.experimental import EventsExecutor
     ex = EventsExecutor()
     ex.add_node(node)
