@@ -1,26 +1,83 @@
-"""No function over 60 lines in models/, sim/ and nodes/ (issue 14): long kernels are split
-into named sub-steps. EXCEPTIONS lists any that must stay long, with the reason."""
+"""Function size across the whole package (issues 14 and 20): no function over 60 lines, none
+with more than 8 positional parameters. Each allow-list entry says why it stays."""
 import ast
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "intarder_ros"
 MAX_LINES = 60
-EXCEPTIONS: dict[str, str] = {}  # "sim/engine.py:run": "why it must stay long"
+MAX_POSITIONAL = 8
+# "area/file.py:function": why it must stay long
+LONG_ALLOWED: dict[str, str] = {
+    "analysis/cli.py:register": "one argparse sub-command per block: flat declarations, nothing to split out",
+    "bags/bench.py:run": "a benchmark script: its steps are the figures it writes, in the order of the JSON",
+    "can/bench.py:cycle_run": "a benchmark script: one measured run, set-up, timed loop and figures in sequence",
+    "analysis/fit.py:fit_model": "left for a later clean-up (issue 20 named nodes/, sim/ and the CLI): restarts, "
+                                 "bounds and the result in one optimiser loop",
+    "analysis/frf_signal.py:margins": "left for a later clean-up: the gain and phase margins' search in one pass",
+    "bags/player.py:play": "left for a later clean-up: the replay loop with pacing, acks and the live path",
+    "bags/validate_io.py:read_bag": "left for a later clean-up: one pass over the bag that fills every series",
+}
+# numba-compiled kernels (@njit): numba has no keyword-only parameters, and their parameters are
+# the state, parameter and output arrays each step reads and writes in place, one per array
+NUMBA = "numba kernel (@njit): no keyword-only parameters; one parameter per state/parameter/output array"
+POSITIONAL_ALLOWED: dict[str, str] = {
+    f"{name}": NUMBA for name in (
+        "models/blending.py:step", "models/cooling.py:_heat_exchanger", "models/cooling.py:_radiator",
+        "models/cooling.py:_engine", "models/cooling.py:step", "models/driver.py:step", "models/ecu.py:step",
+        "models/vehicle.py:step", "sim/engine.py:run_period", "sim/openloop.py:_retarder_loop",
+        "sim/openloop.py:_cooling_loop", "sim/openloop.py:_vehicle_loop")}
 
 
-def long_functions(src: str, name: str) -> list[str]:
-    return [f"{name}:{n.name} ({n.end_lineno - n.lineno + 1} lines)" for n in ast.walk(ast.parse(src))
-            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.end_lineno - n.lineno + 1 > MAX_LINES
-            and f"{name}:{n.name}" not in EXCEPTIONS]
+def _functions(src: str):
+    return [n for n in ast.walk(ast.parse(src)) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
 
 
-def test_no_long_functions_in_models_sim_and_nodes():
-    found = [f for folder in ("models", "sim", "nodes") for path in sorted((PKG / folder).rglob("*.py"))
-             for f in long_functions(path.read_text(), path.relative_to(PKG).as_posix())]
+def long_functions(src: str, name: str, allowed=LONG_ALLOWED) -> list[str]:
+    return [f"{name}:{n.name} ({n.end_lineno - n.lineno + 1} lines)" for n in _functions(src)
+            if n.end_lineno - n.lineno + 1 > MAX_LINES and f"{name}:{n.name}" not in allowed]
+
+
+def positional(n) -> int:
+    return len([a for a in n.args.posonlyargs + n.args.args if a.arg not in ("self", "cls")])
+
+
+def many_positional(src: str, name: str, allowed=POSITIONAL_ALLOWED) -> list[str]:
+    return [f"{name}:{n.name} ({positional(n)} positional)" for n in _functions(src)
+            if positional(n) > MAX_POSITIONAL and f"{name}:{n.name}" not in allowed]
+
+
+def _package():
+    return [(path.read_text(), path.relative_to(PKG).as_posix()) for path in sorted(PKG.rglob("*.py"))]
+
+
+def test_no_long_functions_in_the_package():
+    found = [f for src, name in _package() for f in long_functions(src, name)]
     assert not found, found
 
 
-def test_the_check_sees_a_long_function():
+def test_no_function_takes_more_than_8_positional_parameters():
+    found = [f for src, name in _package() for f in many_positional(src, name)]
+    assert not found, found
+
+
+def test_every_allowed_entry_still_exists_and_still_needs_it():
+    """An entry whose function was split, renamed or slimmed must leave the list."""
+    funcs = {f"{name}:{n.name}": n for src, name in _package() for n in _functions(src)}
+    stale = [k for k in LONG_ALLOWED if k not in funcs or funcs[k].end_lineno - funcs[k].lineno + 1 <= MAX_LINES]
+    stale += [k for k in POSITIONAL_ALLOWED if k not in funcs or positional(funcs[k]) <= MAX_POSITIONAL]
+    assert not stale, stale
+    assert all(why.strip() for why in {**LONG_ALLOWED, **POSITIONAL_ALLOWED}.values())
+
+
+def test_the_checks_see_a_long_function_and_a_long_parameter_list():
     body = "def f():\n" + "    x = 1\n" * MAX_LINES
     assert long_functions(body, "m.py") == ["m.py:f (61 lines)"]
     assert long_functions("def g():\n    return 1\n", "m.py") == []
+    assert many_positional("def h(a, b, c, d, e, f, g, h, i):\n    pass\n", "m.py") == ["m.py:h (9 positional)"]
+    assert many_positional("def h(self, a, b, c, d, e, f, g, h, *, i):\n    pass\n", "m.py") == []
+
+
+def test_no_file_under_nodes_is_over_450_lines():
+    """Issue 20: the 1 kHz machinery in rooms of its own; a newcomer reads one job a file."""
+    long = {p.name: n for p in sorted((PKG / "nodes").glob("*.py")) if (n := len(p.read_text().splitlines())) > 450}
+    assert not long, long

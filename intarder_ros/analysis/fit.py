@@ -94,7 +94,7 @@ class FitResult:
 
 
 def fit_model(model: str, inputs: Mapping, measured: np.ndarray, start_params, names: Sequence[str] | None = None,
-              max_iter: int = 400, xatol: float = 1e-4, fatol_rel: float = 1e-7, restarts: int = 3) -> FitResult:
+              *, max_iter: int = 400, xatol: float = 1e-4, fatol_rel: float = 1e-7, restarts: int = 3) -> FitResult:
     """Fit `names` of `start_params` so the replayed model matches `measured`.
 
     Parameters
@@ -313,7 +313,7 @@ def _window(sig: dict, t_range) -> dict:
     return {k: np.asarray(v)[m] for k, v in sig.items()}
 
 
-def fit_file(data: Path, model: str, params: Sequence[str] | None, out_dir: Path, max_iter: int = 400,
+def fit_file(data: Path, model: str, params: Sequence[str] | None, out_dir: Path, *, max_iter: int = 400,
              t_range=None, config: str | None = None, air_pressure_bar: float | None = None,
              ambient_degC: float = 20.0, engine_log: bool | None = None) -> dict:
     """`intarder fit`: read DATA, fit, write fit.json and fit.png; returns the fit.json content."""

@@ -76,7 +76,7 @@ class FrfEstimate:
 
 def estimate_loop_frf(u: np.ndarray, v: np.ndarray, fs_hz: float, nperseg: int,
                       f_range: tuple[float, float], coherence_min: float = 0.6,
-                      estimator: str = "direct", w: np.ndarray | None = None,
+                      estimator: str = "direct", *, w: np.ndarray | None = None,
                       noverlap: int | None = None) -> FrfEstimate:
     """Summing-node loop FRF L = -V/U from u (retarder input) and v (ECU output).
 

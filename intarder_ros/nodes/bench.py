@@ -155,7 +155,7 @@ def verdict(runs: list, floor: dict) -> dict:
     return judged
 
 
-def run_bench(out_path: Path, duration_s: float = 60.0, sim_duration_s: float = 60.0, rt: dict | None = None,
+def run_bench(out_path: Path, *, duration_s: float = 60.0, sim_duration_s: float = 60.0, rt: dict | None = None,
               say=print, modes: tuple = ("separate", "composed"), hog: bool = True, bag: bool = True,
               dds_only: bool = True, live: bool = True) -> dict:
     """The floor, then every run of plan(); one JSON with the per-run figures, ratios and targets."""

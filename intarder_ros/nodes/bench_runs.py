@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from . import realtime
-from .graph import ros_env, run_graph
+from .graph import GraphOptions, ros_env, run_graph
 from .loop_node import CATCHUP_KEY, LATENCY_KEY, SKIPPED_KEY
 
 CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
@@ -200,9 +200,9 @@ def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = Fa
     cpu = _CpuSampler()
     load = _Hog(hog_cpu(rt)) if hog else None
     try:
-        code = run_graph(scenario, out_dir, sim_time=False, duration_s=duration_s, on_started=cpu.started,
-                         quiet=True, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "42")), compose=compose, rt=rt,
-                         bag=str(out_dir / "bag") if bag else None, in_process=in_process)
+        code = run_graph(scenario, out_dir, GraphOptions(sim_time=False, duration_s=duration_s,
+            on_started=cpu.started, quiet=True, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "42")), compose=compose,
+            rt=rt, bag=str(out_dir / "bag") if bag else None, in_process=in_process))
     finally:
         if load is not None:
             load.stop()
@@ -248,7 +248,8 @@ def _summary(out_dir: Path) -> dict:
 
 
 def simtime_run(duration_s: float, out_dir: Path, compose: bool, scenario: str = BENCH_SCENARIO) -> dict:
-    code = run_graph(scenario, out_dir, sim_time=True, duration_s=duration_s, quiet=True, compose=compose)
+    code = run_graph(scenario, out_dir, GraphOptions(sim_time=True, duration_s=duration_s, quiet=True,
+        compose=compose))
     s = _summary(out_dir)
     return {"mode": "composed" if compose else "separate", "time": "sim", "exit_code": code,
             "sim_time_s": s.get("sim_time_s"), "wall_time_s": s.get("wall_time_s"),

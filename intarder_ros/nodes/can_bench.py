@@ -225,7 +225,7 @@ def two_processes(work: Path, scenario: str, duration_s: float, url: str, domain
     """Listener, ECU program and plant graph on the bus at `url`; the plant's summary, the listener's
     verdict and the latency, the CPU of the ECU program."""
     from ..bags.recording import recorder_command
-    from .graph import run_graph
+    from .graph import GraphOptions, run_graph
 
     spec = f"remote:{url}"
     lst = _start([sys.executable, "-m", "intarder_ros.can.listener", "--can", spec, "--log", str(work / "bus.blf")],
@@ -240,9 +240,8 @@ def two_processes(work: Path, scenario: str, duration_s: float, url: str, domain
     rec = ("bag_recorder", recorder_command(work / "bag", topics=BAG_TOPICS))
     ecu_cpu0, t0 = cpu_s(ecu.pid), time.monotonic()
     try:
-        code = run_graph(scenario, plant, sim_time=False, without=("bremsomatic_controller",), can=spec,
-                         extra_nodes=[rec], duration_s=duration_s, domain_id=domains[1], compose=True,
-                         quiet=True)
+        code = run_graph(scenario, plant, GraphOptions(sim_time=False, without=("bremsomatic_controller",), can=spec,
+            extra_nodes=[rec], duration_s=duration_s, domain_id=domains[1], compose=True, quiet=True))
         ecu_cpu = (cpu_s(ecu.pid) - ecu_cpu0) / (time.monotonic() - t0)
     finally:
         _stop(lst)
@@ -267,11 +266,11 @@ def _first_message_s(bag_path: Path, topic: str) -> float | None:
 
 
 def virtual_run(work: Path, scenario: str, duration_s: float, domain: int) -> dict:
-    from .graph import run_graph
+    from .graph import GraphOptions, run_graph
 
     out = work / "virtual"
-    code = run_graph(scenario, out, sim_time=False, can="virtual", duration_s=duration_s, domain_id=domain,
-                     compose=True, quiet=True)
+    code = run_graph(scenario, out, GraphOptions(sim_time=False, can="virtual", duration_s=duration_s,
+        domain_id=domain, compose=True, quiet=True))
     s = json.loads((out / "summary.json").read_text())
     return {"exit_code": code, "cutback_s": s.get("cutback_first_s"), "model_time_skipped_s": _skipped(s)}
 

@@ -32,7 +32,6 @@ the node's own input checks, with every role counter as `plant.<key>` /
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 from pathlib import Path
@@ -51,127 +50,25 @@ from .base import (
     WARN,
     InputError,
     ModelNode,
-    joint_values,
     loop_qos,
     make_named_vector,
-    named_vector,
     run,
-    set_stamp,
+)
+from .can_ecu_side import EcuSide
+from .can_parse import (
+    mode_of,
+    parse_cooling_state,
+    parse_engine_brake_state,
+    parse_raw,
+    parse_vehicle_joints,
+    parse_vehicle_state,
 )
 
 ROLES = ("plant", "ecu", "both")
 # interfaces on which a second bus object on the same channel sees every frame (the log recorder's own bus)
 SHARED_CHANNEL_INTERFACES = ("virtual", "socketcan", "remote")
 
-V = {n: topics.VEHICLE_STATE.index(n) for n in
-     ("speed_mps", "driveshaft_rad_s", "engine_rad_s", "engine_load", "gear", "service_brake")}
-C = {n: topics.COOLING_STATE.index(n) for n in ("ntc_ohm", "engine_outlet_degC", "retarder_sensor_degC")}
-R_TORQUE = topics.RETARDER_STATE.index("torque_ds_Nm")
-E = {n: topics.CONTROLLER_STATE.index(n) for n in ("torque_cmd_Nm", "torque_limit_Nm", "derate", "mode")}
-AX = topics.AX
-
-# input ranges accepted from the topics (outside: the message is rejected and counted)
-SPEED_MAX = 100.0  # |vehicle speed| [m/s]
-W_MAX = 1000.0  # |driveshaft / engine speed| [rad/s]
-IP_MAX = 5.0  # proportional valve current [A] (HILIO range)
-TORQUE_MAX = 5000.0  # |retarder torque| [Nm] (125 % of the 4,000 Nm reference)
-DERATE_CUT = 0.999  # as intarder_ros.sim.summary: derate below this = temperature cutback acting
-
-# ERC1 SPN 900 (torque mode) <-> the controller's mode (0 off, 1 lever/demand, 2 Bremsomatic): our choice,
-# J1939-71's codes 0 "no request", 1 "operator selection", 2 "cruise control"
-MODE_TO_SPN900 = {0: 0, 1: 1, 2: 2}
-
-
-def _finite(name: str, v: float, lo: float, hi: float) -> float:
-    v = float(v)
-    if not math.isfinite(v) or v < lo or v > hi:
-        raise InputError(f"{name} = {v!r} outside {lo} .. {hi}")
-    return v
-
-
-def parse_vehicle_state(msg: JointState) -> dict:
-    """/vehicle/state -> PlantSide.update() keywords (SI)."""
-    v = named_vector(msg, topics.VEHICLE_STATE)
-    return dict(
-        speed_mps=abs(_finite("speed_mps", v[V["speed_mps"]], -SPEED_MAX, SPEED_MAX)),
-        driveshaft_rad_s=abs(_finite("driveshaft_rad_s", v[V["driveshaft_rad_s"]], -W_MAX, W_MAX)),
-        engine_rad_s=abs(_finite("engine_rad_s", v[V["engine_rad_s"]], -W_MAX, W_MAX)),
-        # EEC1 SPN 513 is % of the reference engine torque; the model's load is a fraction of full-load torque
-        engine_torque_pct=min(100.0 * _finite("engine_load", v[V["engine_load"]], 0.0, 1.5), 125.0),
-        gear=_finite("gear", v[V["gear"]], -20.0, 30.0),
-        brake_pedal=_finite("service_brake", v[V["service_brake"]], 0.0, 1.0),
-    )
-
-
-def parse_vehicle_joints(msg: JointState) -> dict:
-    """/vehicle/joint_states (1 kHz) -> the speeds only."""
-    s, w, e = joint_values(msg, topics.VEHICLE_JOINTS, "velocity", -W_MAX, W_MAX)
-    return dict(speed_mps=abs(_finite("vehicle.velocity", s, -SPEED_MAX, SPEED_MAX)),
-                driveshaft_rad_s=abs(float(w)), engine_rad_s=abs(float(e)))
-
-
-def parse_cooling_state(msg: JointState) -> dict:
-    """/cooling/state -> ntc_ohm [Ohm], coolant_degC (engine outlet, ET1), retarder sensor [degC]."""
-    v = named_vector(msg, topics.COOLING_STATE)
-    return dict(ntc_ohm=_finite("ntc_ohm", v[C["ntc_ohm"]], 1.0, 1e6),
-                coolant_degC=_finite("engine_outlet_degC", v[C["engine_outlet_degC"]], -40.0, 210.0),
-                sensor_degC=_finite("retarder_sensor_degC", v[C["retarder_sensor_degC"]], -40.0, 250.0))
-
-
-def parse_engine_brake_state(msg: JointState) -> dict:
-    """/engine_brake/state -> PlantSide.update_engine_brake() keywords (positive braking torques, Nm)."""
-    v = named_vector(msg, topics.ENGINE_BRAKE_STATE)
-    i = topics.ENGINE_BRAKE_STATE.index
-    actual = _finite("torque_Nm", v[i("torque_Nm")], 0.0, TORQUE_MAX)
-    avail = _finite("available_torque_Nm", v[i("available_torque_Nm")], 0.0, TORQUE_MAX)
-    request = _finite("request", v[i("request")], 0.0, 1.0)
-    return dict(actual_torque_Nm=actual, intended_torque_Nm=request * avail, max_available_Nm=avail,
-                torque_mode=0 if request <= 0.0 else 1)
-
-
-def parse_command(msg: JointState) -> tuple[float, float]:
-    """ecu/retarder/command: (Ip [A], Ib 0/1), as retarder_plant checks it."""
-    ip, ib = joint_values(msg, topics.COMMAND_JOINTS, "effort", 0.0, IP_MAX)
-    if ib not in (0.0, 1.0):
-        raise InputError(f"booster_valve.effort = {ib!r}: valid 0 or 1")
-    return float(ip), float(ib)
-
-
-def parse_controller_state(msg: JointState) -> dict:
-    """/controller/state -> EcuSide.update() keywords for ERC1 and RF."""
-    v = named_vector(msg, topics.CONTROLLER_STATE)
-    mode = int(round(_finite("mode", v[E["mode"]], 0.0, 2.0)))
-    derate = _finite("derate", v[E["derate"]], 0.0, 1.0)
-    return dict(intended_torque_Nm=_finite("torque_cmd_Nm", v[E["torque_cmd_Nm"]], 0.0, TORQUE_MAX),
-                max_available_Nm=_finite("torque_limit_Nm", v[E["torque_limit_Nm"]], 0.0, TORQUE_MAX),
-                torque_mode=MODE_TO_SPN900[mode], overheat=derate < DERATE_CUT)
-
-
-def parse_retarder_torque(msg: JointState) -> float:
-    return _finite("torque_ds_Nm", named_vector(msg, topics.RETARDER_STATE)[R_TORQUE], -TORQUE_MAX, TORQUE_MAX)
-
-
-def parse_raw(msg: UInt8MultiArray) -> tuple[int, bytes]:
-    """~/raw_tx: 4 bytes 29-bit CAN ID (big-endian), then 0..8 data bytes."""
-    data = bytes(msg.data)
-    if not 4 <= len(data) <= 12:
-        raise InputError(f"raw frame of {len(data)} bytes: need a 4-byte ID and 0..8 data bytes")
-    can_id = int.from_bytes(data[:4], "big")
-    if can_id >= 1 << 29:
-        raise InputError(f"raw frame ID {can_id:#x} is not a 29-bit ID")
-    return can_id, data[4:]
-
-
-def mode_of(torque_mode, intended_pct) -> float:
-    """ERC1 torque mode (SPN 900) -> the controller-state mode (0 off, 1 lever/demand, 2 Bremsomatic)."""
-    if torque_mode == 2:
-        return 2.0
-    if torque_mode == 1 or (intended_pct or 0.0) > 0.0:
-        return 1.0
-    return 0.0
-
-
-class CanGateway(ModelNode):
+class CanGateway(EcuSide, ModelNode):
     """See the module docstring."""
 
     def __init__(self, **node_kwargs):
@@ -419,74 +316,6 @@ class CanGateway(ModelNode):
         }
         self.pub_ctrl.publish(make_named_vector(topics.CONTROLLER_STATE, [y[n] for n in topics.CONTROLLER_STATE],
                                                 self.ros_now_ns()))
-
-    # --- ecu role: controller topics -> bus, bus -> ecu/ topics ------------------------
-    def _setup_ecu(self, rate_hz: float) -> None:
-        e = self.ecu
-        self.sub(JointState, "ecu/retarder/command", parse_command, self._on_ecu_command,
-                 raw_layout=cdr.layout("/retarder/command"))
-        self.sub(JointState, "controller/state", parse_controller_state, lambda kw: e.update(**kw))
-        self.sub(JointState, "retarder/state", parse_retarder_torque, lambda m: e.update(actual_torque_Nm=m))
-        self.pub_vjs = self.create_publisher(JointState, "ecu/vehicle/joint_states", loop_qos(False))
-        self.pub_cool = self.create_publisher(JointState, "ecu/cooling/state", loop_qos(False))
-        self.vjs = JointState()
-        self.vjs.name = list(topics.VEHICLE_JOINTS)
-        self.create_timer(1.0 / rate_hz, self._guard(self._publish_vehicle), clock=self._wall)
-        self.create_timer(0.1, self._guard(self._publish_cooling), clock=self._wall)
-        if self.role_name == "ecu":  # an ECU program without a harness: the driver's settings come over the bus
-            self.pub_harness = self.create_publisher(Joy, "ecu/harness/inputs", loop_qos(False))
-            self.create_timer(0.1, self._guard(self._publish_harness), clock=self._wall)
-
-    def _on_harness(self, h) -> None:
-        """The driver's settings: to the bus as a HIL host would set them (plant), into ERC1's driver
-        demand (ecu)."""
-        if self.plant is not None:
-            self.plant.update(lever_pct=h[AX["lever_pct"]], set_speed_mps=h[AX["bremsomatic_set_mps"]])
-        if self.ecu is not None:
-            self.ecu.update(driver_demand_pct=max(h[AX["lever_pct"]], h[AX["demand_pct"]]))
-
-    def _publish_harness(self) -> None:
-        """ecu/harness/inputs (10 Hz): the lever and the Bremsomatic set speed from the bus; nothing
-        while HILIO (host) or CCVS1 is stale (the controller then goes to its safe state)."""
-        h = can_link.harness_from_bus(self.ecu.inputs())
-        if h is None:
-            return
-        self.ecu.update(driver_demand_pct=h[AX["lever_pct"]])
-        self.pub_harness.publish(harness_io.build(dict(zip(topics.HARNESS_AXES, h)),
-                                                  self.get_clock().now().nanoseconds))
-
-    def _on_ecu_command(self, v: tuple[float, float]) -> None:
-        # 1 kHz from the controller; the I/O box frame only needs a changed value
-        if v != self._ecu_cmd:
-            self._ecu_cmd = v
-            self.ecu.update(ip_A=v[0], ib=v[1])
-
-    def _publish_vehicle(self) -> None:
-        i = self.ecu.inputs()
-        if self.plant is None:
-            self.count_step()
-        if i.all_fresh != self._fresh:
-            if self._fresh is not None:
-                self._report_transition(i.all_fresh, "ecu: vehicle frames back",
-                                        f"ecu: vehicle frames silent: {', '.join(i.stale)}")
-            self._fresh = i.all_fresh
-        if i.speed_mps is None or i.driveshaft_rad_s is None:
-            return  # stale: the controller holds its last input; /diagnostics says why
-        msg = self.vjs
-        set_stamp(msg, self.ros_now_ns())
-        msg.velocity = [float(i.speed_mps), float(i.driveshaft_rad_s), float(i.engine_rad_s or 0.0)]
-        self.pub_vjs.publish(msg)
-
-    def _publish_cooling(self) -> None:
-        i = self.ecu.inputs()
-        if i.ntc_ohm is None:
-            return
-        # the bus carries the NTC resistance (HILIO) and the engine coolant (ET1); the other entries are 0
-        values = [0.0] * len(topics.COOLING_STATE)
-        values[C["ntc_ohm"]] = float(i.ntc_ohm)
-        if i.coolant_degC is not None:
-            values[C["engine_outlet_degC"]] = float(i.coolant_degC)
-        self.pub_cool.publish(make_named_vector(topics.COOLING_STATE, values, self.ros_now_ns()))
 
     # --- raw frames (allow_raw only) ------------------------------------------------
     def _on_raw(self, msg: UInt8MultiArray) -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 def cmd_graph(args) -> int:
     from ..models.params import ParameterError
     from ..sim.scenario import ScenarioError
-    from .graph import run_graph
+    from .graph import GraphOptions, run_graph
 
     try:
         if args.can and getattr(args, "sim_time_asked", False):
@@ -28,9 +28,9 @@ def cmd_graph(args) -> int:
             live_port = 8765 if args.live_port is None else args.live_port
             if not 1 <= live_port <= 65535:
                 raise ValueError(f"--live-port {live_port}: valid 1 .. 65535")
-        code = run_graph(args.scenario, Path(args.out), sim_time=not args.realtime, without=tuple(args.without or ()),
-                         can=args.can, can_log=args.can_log, bag=args.bag, duration_s=args.duration,
-                         compose=not args.separate, rt=rt, live_port=live_port)
+        code = run_graph(args.scenario, Path(args.out), GraphOptions(sim_time=not args.realtime,
+            without=tuple(args.without or ()), can=args.can, can_log=args.can_log, bag=args.bag,
+            duration_s=args.duration, compose=not args.separate, rt=rt, live_port=live_port))
     except (ScenarioError, ParameterError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"intarder: error: {exc}", file=sys.stderr)
         return 2

@@ -28,104 +28,34 @@ from __future__ import annotations
 
 import math
 import os
-import random
-import shlex
 import signal
 import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
-from ..paths import config_dir
 from ..sim.output import RUN_OUTPUTS, set_aside_previous
 from . import realtime
 from .can_link import EXIT_CAN
+from .processes import (  # noqa: F401  (the graph's process helpers, imported from here too)
+    GraphRun,
+    Interrupted,
+    Proc,
+    _raise_interrupted,
+    container_command,
+    domains_in_use,
+    free_domain,
+    node_command,
+    ros_args,
+    ros_env,
+    tail,
+)
 
 MODEL_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller", "cooling_system")
 ALL_NODES = MODEL_NODES + ("can_gateway", "test_harness")
-
-
-def domains_in_use() -> set[int]:
-    """The ROS_DOMAIN_IDs of the processes on this host that we may read (Linux /proc): another graph,
-    a ros2 CLI, a bench. A process whose environment we may not read is not seen."""
-    used = set()
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit() or int(d.name) == os.getpid():
-            continue
-        try:
-            env = (d / "environ").read_bytes()
-        except OSError:
-            continue
-        for item in env.split(b"\0"):
-            if item.startswith(b"ROS_DOMAIN_ID="):
-                try:
-                    used.add(int(item[len(b"ROS_DOMAIN_ID="):]))
-                except ValueError:
-                    pass
-    return used
-
-
-def free_domain(lo: int = 10, hi: int = 99) -> int:
-    """A ROS_DOMAIN_ID in lo..hi that no other process on the host uses, or ValueError saying so."""
-    free = sorted(set(range(lo, hi + 1)) - domains_in_use())
-    if not free:
-        raise ValueError(f"every ROS_DOMAIN_ID in {lo}..{hi} is in use on this host: set ROS_DOMAIN_ID yourself")
-    return random.choice(free)
-
-
-def ros_env(domain_id: int | None = None) -> dict:
-    """Environment for ROS processes: loopback-only discovery, a per-run domain (one that no other
-    process on the host uses, when ROS_DOMAIN_ID is not set)."""
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    if domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(domain_id)
-    elif "ROS_DOMAIN_ID" not in env:
-        env["ROS_DOMAIN_ID"] = str(free_domain())
-    env.setdefault("MPLBACKEND", "Agg")
-    env.setdefault("PYTHONUNBUFFERED", "1")
-    return env
-
-
-def ros_args(name: str, params: dict, params_file: bool = True) -> list[str]:
-    """A node's ROS arguments (after --ros-args): its package parameter file, then `params`."""
-    args = []
-    f = config_dir() / f"{name}.param.yaml"
-    if params_file and f.exists():
-        args += ["--params-file", str(f)]
-    for k, v in params.items():
-        if isinstance(v, bool):
-            v = "true" if v else "false"
-        elif isinstance(v, (list, tuple)):
-            v = "[" + ",".join(str(x) for x in v) + "]"
-        args += ["-p", f"{k}:={v}"]
-    return args
-
-
-def node_command(name: str, params: dict, params_file: bool = True) -> list[str]:
-    return [sys.executable, "-m", f"intarder_ros.nodes.{name}", "--ros-args", *ros_args(name, params, params_file)]
-
-
-def container_command(node_args: dict[str, list[str]], settings: dict | None = None,
-                      in_process: bool = True) -> list[str]:
-    """The container process (intarder_ros.nodes.container) hosting the nodes of `node_args`
-    (name -> that node's own ROS arguments), in that order; in_process False: `--dds-only`."""
-    cmd = [sys.executable, "-m", "intarder_ros.nodes.container", "--nodes", *node_args]
-    if not in_process:
-        cmd.append("--dds-only")
-    for name, args in node_args.items():
-        if args:
-            cmd += ["--node-args", name, shlex.join(args)]
-    s = settings or {}
-    if s.get("rt_priority"):
-        cmd += ["--rt-priority", str(int(s["rt_priority"]))]
-    if s.get("cpus"):
-        cmd += ["--cpus", str(s["cpus"])]
-    if s.get("lock_memory"):
-        cmd += ["--lock-memory"]
-    return cmd
 
 
 # bremsomatic_controller behind the CAN bus (`--can`, both roles): its command
@@ -174,80 +104,25 @@ def can_gateway_plan(can: str | None, can_log: str | None, without=(), params: d
     }
 
 
-class Interrupted(Exception):
-    """SIGTERM or SIGHUP reached the supervisor."""
-
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-def _raise_interrupted(signum, frame):
-    raise Interrupted(signum)
-
-
-def _die_with_parent() -> None:
-    """In the child before exec (Linux): SIGTERM when the supervisor dies, however it dies."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # not Linux: the signal handlers still stop the graph
-        pass
-
-
 @dataclass
-class Proc:
-    name: str
-    popen: subprocess.Popen
-    log: Path
-    nodes: tuple = ()  # the nodes a container process hosts (empty: the process is the node `name`)
-    optional: bool = False  # a viewer (live_view): its end does not stop the run
-
-    def describe(self) -> str:
-        return f"composed process {self.name} ({', '.join(self.nodes)})" if self.nodes else f"node {self.name}"
-
-
-@dataclass
-class GraphRun:
-    out_dir: Path
-    procs: list = field(default_factory=list)
-    env: dict = field(default_factory=dict)
-
-    def start(self, name: str, cmd: list[str], nodes: tuple = (), env: dict | None = None) -> Proc:
-        log = self.out_dir / "logs" / f"{name}.log"
-        log.parent.mkdir(parents=True, exist_ok=True)
-        fh = open(log, "w")
-        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env={**self.env, **(env or {})},
-                             start_new_session=True,
-                             preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
-        fh.close()
-        proc = Proc(name, p, log, tuple(nodes))
-        self.procs.append(proc)
-        return proc
-
-    def stop_all(self, grace_s: float = 5.0, keep=()) -> None:
-        """SIGINT, then SIGTERM, then SIGKILL: nothing survives (but `keep`)."""
-        for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-            alive = [p for p in self.procs if p.popen.poll() is None and p not in keep]
-            if not alive:
-                return
-            for p in alive:
-                try:
-                    os.killpg(p.popen.pid, sig)
-                except ProcessLookupError:
-                    pass
-            end = time.monotonic() + wait
-            while time.monotonic() < end and any(p.popen.poll() is None for p in alive):
-                time.sleep(0.05)
-
-
-def tail(path: Path, n: int = 15) -> str:
-    try:
-        lines = [ln for ln in path.read_text(errors="replace").splitlines() if "RTPS_TRANSPORT_SHM" not in ln]
-    except OSError:
-        return ""
-    return "\n".join(lines[-n:])
+class GraphOptions:
+    """How a scenario runs on the node graph (run_graph): the CLI, the benchmarks and the tests build one."""
+    sim_time: bool = True  # the lockstep on /clock (False: real time on the wall clock)
+    compose: bool = False  # the model nodes (and the CAN gateway) in one container process, else one each
+    duration_s: float | None = None  # [s] of model time; None: the scenario's own
+    without: tuple = ()  # nodes left out (a real ECU replaces bremsomatic_controller)
+    extra_nodes: tuple = ()  # (name, command) of other processes started first
+    node_params: dict | None = None  # node name -> {parameter: value}, over its parameter file
+    budget_s: float | None = None  # [s wall] before the run counts as stalled (4); None: 120 s + the run
+    quiet: bool = False  # no progress lines on stderr
+    domain_id: int | None = None  # ROS_DOMAIN_ID; None: the environment's, else a free one
+    on_started: Callable | None = None  # called with the GraphRun once every process is started
+    can: str | None = None  # CAN bus spec (can/bus.py): the gateway runs, in real time
+    can_log: str | None = None  # file the gateway logs its frames to (.blf, .asc, ...)
+    bag: str | None = None  # a new bag folder: the recorder runs first and stops last
+    rt: dict | None = None  # real-time process settings (realtime.apply: rt_priority, cpus, lock_memory)
+    in_process: bool = True  # composed: in-process delivery (False: every message through DDS, --dds-only)
+    live_port: int | None = None  # also serve the graph on a Foxglove WebSocket there (live_view.py)
 
 
 @dataclass
@@ -268,12 +143,12 @@ class Plan:
     in_process: bool = True  # composed: in-process delivery (False: --dds-only, every message through DDS)
 
 
-def plan_run(scenario_name: str, out_dir: Path, sim_time: bool, without, node_params: dict | None,
-             budget_s: float | None, duration_s: float | None, can: str | None, can_log: str | None,
-             bag: str | None, compose: bool, rt: dict | None) -> Plan:
+def plan_run(scenario_name: str, out_dir: Path, o: GraphOptions) -> Plan:
     """Check every input (scenario, folders, nodes, CAN spec) and decide the processes: a ValueError
     (or ScenarioError) names the bad one before anything runs or moves."""
     from ..sim import scenario as scenario_mod
+
+    sim_time, without, duration_s, budget_s = o.sim_time, tuple(o.without), o.duration_s, o.budget_s
 
     sc = scenario_mod.load(scenario_name)
     out_dir = Path(out_dir).resolve()
@@ -286,15 +161,15 @@ def plan_run(scenario_name: str, out_dir: Path, sim_time: bool, without, node_pa
         raise ValueError(f"--without: unknown node(s) {sorted(unknown)}; valid: {list(MODEL_NODES)}")
     if "test_harness" in without:
         raise ValueError("--without test_harness: the harness is the run; it cannot be left out")
-    gateway = can_gateway_plan(can, can_log, without, (node_params or {}).get("can_gateway"))
+    gateway = can_gateway_plan(o.can, o.can_log, without, (o.node_params or {}).get("can_gateway"))
     if gateway is not None:
         sim_time = False  # the bus has its own timing: CAN runs are real time
     duration = duration_s or sc.duration_s
     if budget_s is None:
         budget_s = 120.0 + duration * (1.5 if sim_time else 1.0)
     return Plan(sc, str(scenario_mod.scenario_path(scenario_name)), out_dir, sim_time,
-                [n for n in MODEL_NODES if n not in without], gateway, compose, rt, bag, duration_s, budget_s,
-                node_params or {})
+                [n for n in MODEL_NODES if n not in without], gateway, o.compose, o.rt, o.bag, duration_s, budget_s,
+                o.node_params or {}, o.in_process)
 
 
 def start_processes(plan: Plan, g: GraphRun, extra_nodes) -> Proc:
@@ -368,29 +243,18 @@ def collect(g: GraphRun, recorder: Proc | None, bag: str | None, code: int, say)
     return code
 
 
-def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=(), extra_nodes=(),
-              node_params: dict | None = None, budget_s: float | None = None, quiet: bool = False,
-              domain_id: int | None = None, duration_s: float | None = None, on_started=None,
-              can: str | None = None, can_log: str | None = None, bag: str | None = None,
-              compose: bool = False, rt: dict | None = None, in_process: bool = True,
-              live_port: int | None = None) -> int:
-    """Run a scenario on the node graph; returns the exit code (see module doc): plan, start, supervise, collect.
-
-    compose: the model nodes (and the CAN gateway) in one container process on one executor,
-    else one process per node. rt: real-time process settings (realtime.apply's keywords:
-    rt_priority, cpus, lock_memory) for the model nodes. in_process: composed nodes hand their
-    messages over in the process (False: every message through DDS, for comparison). live_port: also
-    serve the graph on a Foxglove WebSocket at that port (nodes/live_view.py, its own process; its end
-    does not stop the run)."""
-    plan = plan_run(scenario_name, out_dir, sim_time, without, node_params, budget_s, duration_s, can, can_log, bag,
-                    compose, rt)
-    plan.in_process = in_process
+def run_graph(scenario_name: str, out_dir: Path, options: GraphOptions | None = None) -> int:
+    """Run a scenario on the node graph as `options` say (GraphOptions; None: its defaults); returns
+    the exit code (see module doc): plan, start, supervise, collect."""
+    o = GraphOptions() if options is None else options
+    plan = plan_run(scenario_name, out_dir, o)
+    bag, quiet, compose, can = o.bag, o.quiet, o.compose, o.can
     plan.out_dir.mkdir(parents=True, exist_ok=True)
     # a rerun into the same folder: what this run will write is moved aside first, so a failed run
     # never leaves the previous run's summary and plots looking like its own
     set_aside_previous(plan.out_dir, RUN_OUTPUTS + ("logs", "checkpoints")
                        + (("bag",) if bag and Path(bag).resolve().parent == plan.out_dir else ()))
-    g = GraphRun(out_dir=plan.out_dir, env=ros_env(domain_id))
+    g = GraphRun(out_dir=plan.out_dir, env=ros_env(o.domain_id))
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     code = 0
     handlers = {}
@@ -400,13 +264,13 @@ def run_graph(scenario_name: str, out_dir: Path, sim_time: bool = True, without=
     try:
         if bag:
             recorder = _start_recorder(g, Path(bag), plan.sim_time, say)
-        if live_port is not None:
+        if o.live_port is not None:
             from .live_view import start_in_graph
 
-            start_in_graph(g, live_port, say)
-        harness = start_processes(plan, g, extra_nodes)
-        if on_started is not None:
-            on_started(g)
+            start_in_graph(g, o.live_port, say)
+        harness = start_processes(plan, g, o.extra_nodes)
+        if o.on_started is not None:
+            o.on_started(g)
         say(f"[graph] {plan.sc.name}: {len(g.procs)} processes ({'composed' if compose else 'one per node'}), "
             f"{'sim time (lockstep)' if plan.sim_time else 'real time'}, "
             f"ROS_DOMAIN_ID={g.env['ROS_DOMAIN_ID']}, logs in {plan.out_dir / 'logs'}")

@@ -123,12 +123,13 @@ class Inputs:
     def _sim_callback(self, topic, parse, raw_layout, window):
         acc = costs.ACCOUNT
         buf, seen, rejected = self.by_stamp[topic], self.raw_seen[topic], self.rejected[topic]
-        keep = KEEP_STAMPS[window == FAST_WINDOW_NS]
+        # the topic's checks and buffers, one tuple (_check_sim)
+        spec = (topic, parse, raw_layout, window, buf, seen, rejected, KEEP_STAMPS[window == FAST_WINDOW_NS])
 
         def cb(msg):
             acc.enter(costs.INPUTS)
             try:
-                accepted = self._check_sim(topic, msg, parse, raw_layout, window, buf, seen, rejected, keep)
+                accepted = self._check_sim(msg, spec)
             finally:
                 acc.leave()
             if accepted:
@@ -137,8 +138,10 @@ class Inputs:
 
         return cb
 
-    def _check_sim(self, topic, msg, parse, raw_layout, window, buf, seen, rejected, keep) -> bool:
-        """Sim time: check one message, cheapest test first; True if it was accepted."""
+    def _check_sim(self, msg, spec: tuple) -> bool:
+        """Sim time: check one message of the topic of `spec` (_sim_callback), cheapest test first;
+        True if it was accepted."""
+        topic, parse, raw_layout, window, buf, seen, rejected, keep = spec
         node = self.node
         raw = msg if raw_layout is not None else None
         try:

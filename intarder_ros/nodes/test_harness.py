@@ -37,47 +37,32 @@ from sensor_msgs.msg import JointState, Joy
 
 from .. import bounds, topics
 from ..sim import scenario as scenario_mod
-from ..sim.engine import LOG_COLUMNS
-from ..sim.output import write_run
-from ..sim.summary import check_expect, figures
 from ..units import KMH_PER_MPS
 from ..units import RPM_PER_RAD_S as RPM
 from . import can_link, harness_io
 from .base import (
-    CATCHUP_KEY,
     DIAG_PREFIX,
-    ERROR,
     OK,
-    SKIPPED_KEY,
     SLOW_NS,
-    STALE_KEY,
     WARN,
     ModelNode,
     named_vector,
     run,
 )
-
-STATE_TOPICS = {
-    "/vehicle/state": ("vehicle_dynamics", topics.VEHICLE_STATE),
-    "/retarder/state": ("retarder_plant", topics.RETARDER_STATE),
-    "/cooling/state": ("cooling_system", topics.COOLING_STATE),
-    "/controller/state": ("bremsomatic_controller", topics.CONTROLLER_STATE),
-}
-ALL_NODES = ("vehicle_dynamics", "retarder_plant", "cooling_system", "bremsomatic_controller")
-# /diagnostics values of a LoopNode (base.LoopNode.timing_values) -> summary keys (cumulative counters)
-TIMING = {SKIPPED_KEY: ("model_time_skipped_s", float), CATCHUP_KEY: ("catchup_ticks", int)}
-OPTIONAL_TIMING = {STALE_KEY: ("stale_input_s", float)}  # real time only, and only loop nodes
-# exit codes the harness gives (README table): 0 pass, 1 an expect check failed, 4 the graph stalled
-# or a node hung (named); interrupted by a signal: 128 + the signal, with a summary marked incomplete
-EXIT_STALLED = 4
-# slot n waits for the recorder to hold the 1 kHz topics up to n*0.1 s minus this: the lockstep then
-# runs at most 150 ms (slot n lets the nodes step to (n+1)*0.1 s) ahead of it, inside the 200 ms
-# (200 messages at 1 kHz) of history the publishers keep (base.LOOP_QOS)
-RECORDER_LEAD_NS = 50_000_000
-RECORDER_TOPIC = "/bag_recorder/recorded_until"
+from .harness_report import RunReport
+from .harness_watch import (  # noqa: F401  (the harness's names, imported from here too)
+    ALL_NODES,
+    EXIT_STALLED,
+    OPTIONAL_TIMING,
+    RECORDER_LEAD_NS,
+    RECORDER_TOPIC,
+    STATE_TOPICS,
+    TIMING,
+    Watchdog,
+)
 
 
-class TestHarness(ModelNode):
+class TestHarness(RunReport, Watchdog, ModelNode):
     def __init__(self, **node_kwargs):
         super().__init__("test_harness", **node_kwargs)
         self._declare_own_parameters()
@@ -376,119 +361,6 @@ class TestHarness(ModelNode):
                 entry = self.out_of_range.setdefault(topic, {"first_t_s": row["t"], "first": bad[0], "rows": 0})
                 entry["rows"] += 1
 
-    def _finish(self, complete: bool = True, reason: str = "") -> None:
-        """Write summary.json, signals.csv and plots. An incomplete run (interrupted, a hung or stalled
-        graph) writes what it has, marked `complete: false` with the reason and how far it got."""
-        if self.done:
-            return
-        self.done = True
-        if not self.rows:
-            self._write_incomplete_without_rows(reason)
-            return
-        wall = time.monotonic() - (self.t_start or self.t_created)
-        names = [n for n, _ in LOG_COLUMNS]
-        sig = {n: np.array([r.get(n, math.nan) for r in self.rows], dtype=float) for n in names}
-        units = dict(LOG_COLUMNS)
-        e_ret, e_cool, e_stored = self.rows[-1]["_energy"]
-        nan = bool(np.isnan(sig["speed"]).any() or np.isnan(sig["retarder_outlet_temp"]).any())
-        for k in ("mode", "derate"):
-            sig[k] = np.nan_to_num(sig[k], nan=0.0 if k == "mode" else 1.0)
-        summary = {
-            "scenario": self.sc.name,
-            "engine": "node graph, " + ("sim time (lockstep)" if self.sim_time else "real time"),
-            "complete": complete,
-            "sim_time_s": float(sig["t"][-1]),
-            "wall_time_s": wall,
-            "realtime_factor": float(sig["t"][-1]) / wall if wall > 0 else None,
-        }
-        summary.update(figures(sig, e_ret if math.isfinite(e_ret) else 0.0, e_cool if math.isfinite(e_cool) else 0.0,
-                               e_stored if math.isfinite(e_stored) else 0.0, nan))
-        self._add_endurance(summary, sig)
-        summary["expect"] = check_expect(self.sc.expect, summary)
-        if not complete:
-            summary["incomplete"] = {"reason": reason, "reached_s": float(sig["t"][-1]),
-                                     "scenario_duration_s": self.sc.duration_s}
-        self._add_integrity(summary)
-        out = self.get_parameter("output_dir").value
-        files = write_run(out, summary, sig, units, f"{self.sc.name} (node graph)")
-        failed = [e for e in summary["expect"] if not e["passed"]]
-        if complete:
-            self.get_logger().info(
-                f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
-                f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
-            self.exit_code = 1 if failed else 0
-            can = summary.get("can") or {}
-            silent = can.get("ecu_silent_spans") if can.get("role") == "plant" else None
-            if silent:  # an ECU in another process or on hardware was not there all the time: the verdict is void
-                self.get_logger().warning(f"the ECU on the bus was silent during the run (retarder command zero) "
-                                          f"at {silent} s: exit {can_link.EXIT_CAN}")
-                self.exit_code = can_link.EXIT_CAN
-        else:
-            self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
-                                    f"{self.sc.duration_s:.1f} s; wrote {[str(f) for f in files]} marked complete: false")
-        self._stop()
-
-    def _add_endurance(self, summary: dict, sig: dict) -> None:
-        """The envelope (`overspeed`, with a warning) and the R13 Type II-A verdict, as `intarder sim` gives
-        them (sim.summary). The engine's limit is the package's vehicle parameter (engine_max_rpm); the
-        graph's signals carry no per-brake energies (the R13 entry has None for them), so it judges speed,
-        distance and engine speed."""
-        from ..models import parameter_set
-        from ..sim.summary import overspeed, overspeed_message, r13_type_2a
-
-        engine_max_rpm = float(parameter_set.section("vehicle").engine_max_rpm)
-        ov = None if self.sc.dyno_rpm else overspeed(sig, engine_max_rpm, self.sc.max_speed_kmh)
-        summary["overspeed"] = ov
-        summary["overspeed_detected"] = ov is not None
-        if ov:
-            self.get_logger().warning(overspeed_message(self.sc.name, ov))
-        if self.sc.r13 is not None:
-            summary["r13"] = r = r13_type_2a(sig, self.sc.r13, engine_max_rpm)
-            summary["r13_passed"] = r["passed"]
-
-    def _add_integrity(self, summary: dict) -> None:
-        """What the summary must say about the run's integrity: real time kept, stale inputs, publishers, ranges."""
-        if not self.sim_time:
-            summary["real_time"] = kept = self.real_time_kept()
-            lost = {n: v["model_time_skipped_s"] for n, v in kept.items() if v.get("model_time_skipped_s", 0) > 0}
-            if lost:
-                self.get_logger().warning(
-                    "real time not kept: " + ", ".join(f"{n} skipped {s:.3f} s of model time" for n, s in lost.items())
-                    + " (stalls longer than the catch-up; the run's physics lost that time)")
-            stale = {n: v["stale_input_s"] for n, v in kept.items() if v.get("stale_input_s", 0) > 0}
-            if stale:
-                self.get_logger().warning(
-                    "stale inputs: " + ", ".join(f"{n} stepped {s:.3f} s with a stale input" for n, s in stale.items())
-                    + " (a producer stopped or fell behind; the node was in its safe state)")
-        summary["extra_publishers"] = dict(self.extra_publishers)
-        if self.extra_publishers:
-            self.get_logger().warning("more than one publisher on " + "; ".join(
-                f"{t}: {', '.join(n)}" for t, n in self.extra_publishers.items()) + ": the results may mix them")
-        summary["out_of_range"] = dict(self.out_of_range)
-        if self.out_of_range:
-            self.get_logger().warning("states outside their physical range: " + "; ".join(
-                f"{t}: {e['first']} at {e['first_t_s']:.1f} s ({e['rows']} rows)" for t, e in self.out_of_range.items()))
-        if self.hung:
-            summary["hung_nodes"] = list(self.hung)
-        can = self.can_record()
-        if can is not None:
-            summary["can"] = can
-
-    def _write_incomplete_without_rows(self, reason: str) -> None:
-        import json
-        from pathlib import Path
-
-        summary = {"scenario": self.sc.name,
-                   "engine": "node graph, " + ("sim time (lockstep)" if self.sim_time else "real time"),
-                   "complete": False, "sim_time_s": 0.0,
-                   "incomplete": {"reason": reason, "reached_s": 0.0, "scenario_duration_s": self.sc.duration_s}}
-        self._add_integrity(summary)
-        out = Path(self.get_parameter("output_dir").value)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) before the first row; wrote {out / 'summary.json'}")
-        self._stop()
-
     def on_interrupted(self, signum: int) -> None:
         """SIGINT/SIGTERM before the end: never a pass. A partial summary, exit 128 + signal."""
         import signal as _signal
@@ -500,73 +372,6 @@ class TestHarness(ModelNode):
 
     def _stop(self) -> None:
         self.stop_requested = True
-
-    def _watchdog(self) -> None:
-        if self.done:
-            return
-        self._check_publishers()
-        if not self.sim_time and self.t_start is not None and self._check_hung():
-            return
-        idle = time.monotonic() - self.last_progress
-        if self.sim_time and idle > 5.0:
-            t = self.next_row * SLOW_NS
-            missing = [tp for tp in self.state_topics if t not in self.buffers[tp]]
-            nodes = [STATE_TOPICS[tp][0] for tp in missing]
-            if self._recorder_behind(self.next_slot):
-                missing.append(f"{RECORDER_TOPIC} (recorded until {self.recorded_until_ns * 1e-9:.3f} s)")
-                nodes.append("bag_recorder")
-            self.health.level = WARN
-            self.health.message = (f"waiting {idle:.0f} s for {', '.join(nodes)} ({', '.join(missing)}) "
-                                   f"at t = {t * 1e-9:.1f} s")
-        if idle > float(self.get_parameter("stall_timeout_s").value) and (self.sim_time or self.t_start):
-            self.health.level = ERROR
-            self.get_logger().error(f"graph stalled: {self.health.message}")
-            self._finish(complete=False, reason=f"stalled: {self.health.message}")
-            self.exit_code = EXIT_STALLED
-
-    def _check_hung(self) -> bool:
-        """Real time: a node whose /diagnostics stop, or whose state stops advancing, is hung (not dead:
-        the supervisor sees a dead one). Warn from 2 s; past hung_timeout_s end the run (exit 4, named)."""
-        now = time.monotonic()
-        limit = float(self.get_parameter("hung_timeout_s").value)
-        silent = {n: now - t for n, t in self.diag_seen.items()}
-        for topic, (_, seen) in self.state_seen.items():
-            node = STATE_TOPICS[topic][0]
-            silent[node] = max(silent.get(node, 0.0), now - seen)
-        late = {n: s for n, s in silent.items() if s > 2.0}
-        if not late:
-            if self.health.message.startswith("hung?"):
-                self.health.level, self.health.message = OK, "running"
-            return False
-        text = ", ".join(f"{n} silent for {s:.1f} s" for n, s in sorted(late.items()))
-        self.health.level, self.health.message = WARN, f"hung? {text}"
-        hung = sorted(n for n, s in late.items() if s > limit)
-        if not hung:
-            return False
-        self.hung = hung
-        self.health.level = ERROR
-        self.get_logger().error(f"node(s) hung: {', '.join(hung)} (no /diagnostics or output for more than "
-                                f"{limit:.0f} s); ending the run")
-        self._finish(complete=False, reason=f"hung: {', '.join(hung)}")
-        self.exit_code = EXIT_STALLED
-        return True
-
-    def _check_publishers(self) -> None:
-        """Every graph topic should have one publisher: a second one (another graph on this domain, a stray
-        node) would mix its values into ours. Noted in the summary (`extra_publishers`) with a warning."""
-        for t in topics.TOPICS:
-            if t.name in ("/diagnostics", "/clock"):
-                continue
-            try:
-                pubs = self.get_publishers_info_by_topic(t.name)
-            except Exception:  # a context shutting down
-                return
-            if len(pubs) > 1:
-                names = sorted(f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs)
-                if self.extra_publishers.get(t.name) != names:
-                    self.get_logger().warning(f"{len(pubs)} publishers on {t.name}: {', '.join(names)}")
-                self.extra_publishers[t.name] = names
-
 
 def main(args=None):
     return run(TestHarness, args)

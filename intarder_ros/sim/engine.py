@@ -113,8 +113,11 @@ def injection_at(inj, t):
 
 
 @njit(cache=True)
-def _log_row(log, row, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv):
-    """Log row `row`: the log is column-major (one contiguous row per LOG_COLUMNS signal)."""
+def _log_row(log, row, t, cmd, y, u, xv):
+    """Log row `row`: the log is column-major (one contiguous row per LOG_COLUMNS signal). y: the
+    models' outputs (vehicle, driver, ECU, retarder, cooling, blending, engine brake); u the valve
+    current command, xv the vehicle's state."""
+    yv, yd, ye, yr, yc, yb, yl = y
     log[0, row] = t
     log[1, row] = yv[vehicle.Y_V] * KMH_PER_MPS
     log[2, row] = math.tan(cmd[C_GRADE_RAD]) * 100.0
@@ -226,7 +229,7 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
             fast[k0 + i, 1] = ye_prev[ecu.Y_IP]
             fast[k0 + i, 2] = yv[vehicle.Y_V]
         if to_log == 0:
-            _log_row(log, log_row0 + rows, t, cmd, yv, yd, ye, yr, yc, u, yb, yl, xv)
+            _log_row(log, log_row0 + rows, t, cmd, (yv, yd, ye, yr, yc, yb, yl), u, xv)
             rows += 1
             to_log = log_every
         to_log -= 1

@@ -133,7 +133,7 @@ def _retarder_loop(x, p, ip, ib, psys, w_ds, dt_s, y, ys):
         ys[k, :] = y
 
 
-def replay_retarder(t_s, ip_A, ib, psys_bar, w_ds_rad_s, params=None, dt_s: float = RETARDER_DT_S,
+def replay_retarder(t_s, ip_A, ib, psys_bar, w_ds_rad_s, *, params=None, dt_s: float = RETARDER_DT_S,
                     interp: str = "hold", full_booster: bool = True) -> dict:
     """Retarder outputs from recorded valve currents, air pressure and shaft speed.
 
@@ -194,7 +194,7 @@ def mean_over_steps(t: np.ndarray, x: np.ndarray, t_end: np.ndarray, dt_s: float
 
 
 def replay_cooling(t_s, retarder_power_W, engine_speed_rad_s, engine_power_W, engine_load,
-                   vehicle_speed_mps, ambient_degC, initial_temp_degC: float, params=None,
+                   vehicle_speed_mps, ambient_degC, initial_temp_degC: float, *, params=None,
                    dt_s: float = COOLING_DT_S, interp: str = "linear",
                    outputs_after_step_end: bool = False) -> dict:
     """Cooling-circuit temperatures from recorded heat sources and speeds.
@@ -269,7 +269,7 @@ def held_gear(gear) -> np.ndarray:
 
 
 def replay_vehicle(t_s, accel, brake, gear, grade_rad, retarder_torque_ds_Nm, initial_speed_mps: float,
-                   params=None, dt_s: float = VEHICLE_DT_S, interp: str = "hold") -> dict:
+                   *, params=None, dt_s: float = VEHICLE_DT_S, interp: str = "hold") -> dict:
     """Vehicle speed and engine operating point from recorded driver inputs and retarder torque.
 
     Parameters

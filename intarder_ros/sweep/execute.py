@@ -236,7 +236,8 @@ def run_sweep(spec, out, workers: int | None = None, cluster: str | None = None,
         if not todo:
             store.finalize()
             return None
-        return _execute(spec, store, cases, unique, todo, workers, client, progress, chunk, max_retries)
+        return _execute(spec, store, cases=cases, unique=unique, todo=todo, workers=workers, client=client,
+                        progress=progress, chunk=chunk, max_retries=max_retries)
     finally:
         if client is not None:
             client.close(timeout=10)
@@ -256,7 +257,7 @@ def _open_store(out: Path, spec) -> Store:
         raise SweepError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
 
 
-def _execute(spec, store, cases, unique, todo, workers, client, progress, chunk, max_retries) -> dict:
+def _execute(spec, store, *, cases, unique, todo, workers, client, progress, chunk, max_retries) -> dict:
     if progress is None:
         progress = sys.stderr.isatty()
     sim = {c.key: _sim_seconds(c) for c in todo}

@@ -37,7 +37,7 @@ JS = "sensor_msgs/msg/JointState"
 @pytest.fixture(scope="module")
 def graph_bags(tmp_path_factory):
     """Bags of two sim-time graph runs, recorded in parallel (different ROS domains)."""
-    from intarder_ros.nodes.graph import run_graph
+    from intarder_ros.nodes.graph import GraphOptions, run_graph
 
     root = tmp_path_factory.mktemp("validate_runs")
     runs = {"step": ("retarder_step_1500rpm_100pct", 10.0), "mountain": ("mountain_sine", 30.0)}
@@ -46,8 +46,8 @@ def graph_bags(tmp_path_factory):
 
     def record(key, domain):
         scenario, duration = runs[key]
-        codes[key] = run_graph(scenario, root / key, sim_time=True, bag=str(root / key / "bag"),
-                               duration_s=duration, domain_id=domain, quiet=True)
+        codes[key] = run_graph(scenario, root / key, GraphOptions(sim_time=True, bag=str(root / key / "bag"),
+            duration_s=duration, domain_id=domain, quiet=True))
 
     threads = [threading.Thread(target=record, args=(k, d)) for k, d in zip(runs, domains)]
     for t in threads:

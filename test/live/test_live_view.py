@@ -25,7 +25,7 @@ from intarder_ros.bags.writer import header_stamp_ns
 from intarder_ros.live import layout
 from intarder_ros.live.server import LiveServer, ecu_cutback_degC
 from intarder_ros.nodes import live_view
-from intarder_ros.nodes.graph import ros_env, run_graph
+from intarder_ros.nodes.graph import GraphOptions, ros_env, run_graph
 
 from .fgclient import Background, connect_and_listen
 
@@ -55,8 +55,8 @@ def live_run(tmp_path_factory):
         clients["dropper"] = threading.Thread(target=_drop_mid_run, args=(url, clients), daemon=True)
         clients["dropper"].start()
 
-    code = run_graph("mountain_sine", out, sim_time=False, duration_s=RUN_S, quiet=True, domain_id=domain(),
-                     compose=True, bag=str(out / "bag"), live_port=port, on_started=started)
+    code = run_graph("mountain_sine", out, GraphOptions(sim_time=False, duration_s=RUN_S, quiet=True,
+        domain_id=domain(), compose=True, bag=str(out / "bag"), live_port=port, on_started=started))
     session = clients["main"].stop()
     clients["dropper"].join(timeout=5.0)
     import json

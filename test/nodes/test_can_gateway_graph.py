@@ -30,7 +30,7 @@ import pytest
 import yaml
 
 from intarder_ros.can import load_codec
-from intarder_ros.nodes.graph import CONTROLLER_CAN_REMAP, can_gateway_plan, run_graph
+from intarder_ros.nodes.graph import CONTROLLER_CAN_REMAP, GraphOptions, can_gateway_plan, run_graph
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 
@@ -78,11 +78,11 @@ def closed_loop(tmp_path_factory):
     t0 = time.monotonic()
     direct = base / "direct"
     # composed, as `intarder graph` runs them by default (the gateway in the container with --can)
-    code_d = run_graph(str(sc), direct, sim_time=False, quiet=True, domain_id=_domain(), compose=True)
+    code_d = run_graph(str(sc), direct, GraphOptions(sim_time=False, quiet=True, domain_id=_domain(), compose=True))
     t1 = time.monotonic()
     via_can = base / "can"
-    code_c = run_graph(str(sc), via_can, can="virtual", can_log=str(via_can / "frames.blf"), quiet=True,
-                       domain_id=_domain(), compose=True)
+    code_c = run_graph(str(sc), via_can, GraphOptions(can="virtual", can_log=str(via_can / "frames.blf"), quiet=True,
+        domain_id=_domain(), compose=True))
     t2 = time.monotonic()
     print(f"\nwall time: direct {t1 - t0:.0f} s, --can virtual {t2 - t1:.0f} s")
     return {"direct": (code_d, direct), "can": (code_c, via_can)}

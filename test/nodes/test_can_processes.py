@@ -29,7 +29,7 @@ import yaml
 
 from intarder_ros.bags.reader import open_bag
 from intarder_ros.can.listener import analyse
-from intarder_ros.nodes.graph import free_domain, run_graph
+from intarder_ros.nodes.graph import GraphOptions, free_domain, run_graph
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 
@@ -109,9 +109,9 @@ class Bench:
         domain = next(d for d in (free_domain() for _ in range(50)) if d != self.domain_ecu)
 
         def go():
-            self.code = run_graph(str(self.sc), self.out, sim_time=False, without=("bremsomatic_controller",),
-                                  can=self.spec, bag=str(self.out / "bag"), domain_id=domain, compose=True,
-                                  quiet=True)
+            self.code = run_graph(str(self.sc), self.out, GraphOptions(sim_time=False,
+                without=("bremsomatic_controller",), can=self.spec, bag=str(self.out / "bag"), domain_id=domain,
+                compose=True, quiet=True))
         t = threading.Thread(target=go)
         t.start()
         return t

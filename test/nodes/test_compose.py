@@ -24,7 +24,7 @@ import time
 import pytest
 
 from intarder_ros.nodes import container
-from intarder_ros.nodes.graph import container_command, node_command, ros_env, run_graph
+from intarder_ros.nodes.graph import GraphOptions, container_command, node_command, ros_env, run_graph
 
 from .rosutil import WALL_KEYS, domain, node_pids, numbers, summary
 
@@ -40,8 +40,8 @@ def sim_runs(tmp_path_factory):
     runs = {}
     for label, compose in (("separate", False), ("composed_1", True), ("composed_2", True)):
         out = tmp_path_factory.mktemp(label)
-        code = run_graph("mountain_sine", out, sim_time=True, duration_s=SHORT_S, quiet=True, domain_id=domain(),
-                         compose=compose)
+        code = run_graph("mountain_sine", out, GraphOptions(sim_time=True, duration_s=SHORT_S, quiet=True,
+            domain_id=domain(), compose=compose))
         runs[label] = (code, out)
     return runs
 
@@ -107,9 +107,9 @@ def test_outside_subscribers_get_every_model_millisecond_of_a_composed_real_time
     late = None
     try:
         assert early.stdout.readline().strip() == "listening"
-        th = threading.Thread(target=lambda: result.update(code=run_graph(
-            "bench_descent_60s", tmp_path / "run", sim_time=False, duration_s=20.0, quiet=True, domain_id=dom,
-            compose=True, on_started=lambda g: procs.update({p.name: p for p in g.procs}))))
+        th = threading.Thread(target=lambda: result.update(code=run_graph("bench_descent_60s", tmp_path / "run", GraphOptions(sim_time=False,
+            duration_s=20.0, quiet=True, domain_id=dom, compose=True,
+            on_started=lambda g: procs.update({p.name: p for p in g.procs})))))
         th.start()
         t0 = time.monotonic()
         while "container" not in procs and time.monotonic() - t0 < 30:
@@ -205,8 +205,8 @@ def test_composed_graph_with_an_outside_controller(tmp_path):
     dom = domain()
     sc = "retarder_step_500rpm_20pct"
     cmd = node_command("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})
-    code = run_graph(sc, tmp_path, sim_time=True, quiet=True, domain_id=dom, compose=True,
-                     without=("bremsomatic_controller",), extra_nodes=[("outside_controller", cmd)])
+    code = run_graph(sc, tmp_path, GraphOptions(sim_time=True, quiet=True, domain_id=dom, compose=True,
+        without=("bremsomatic_controller",), extra_nodes=[("outside_controller", cmd)]))
     assert code == 0, (tmp_path / "logs" / "test_harness.log").read_text()[-2000:]
     s = summary(tmp_path)
     assert s["max_torque_ds_Nm"] > 500.0  # the outside controller's command reached the composed retarder
@@ -218,9 +218,8 @@ def test_killed_container_is_named_and_sigint_leaves_nothing(tmp_path, capsys):
     result = {}
 
     def go():
-        result["code"] = run_graph("mountain_sine", tmp_path / "kill", sim_time=True, duration_s=200.0,
-                                   domain_id=domain(), compose=True,
-                                   on_started=lambda g: procs.update({p.name: p for p in g.procs}))
+        result["code"] = run_graph("mountain_sine", tmp_path / "kill", GraphOptions(sim_time=True, duration_s=200.0,
+            domain_id=domain(), compose=True, on_started=lambda g: procs.update({p.name: p for p in g.procs})))
 
     th = threading.Thread(target=go)
     th.start()
@@ -266,8 +265,8 @@ def test_real_time_bag_of_a_composed_run_has_every_model_millisecond(tmp_path):
     from intarder_ros.bags.writer import header_stamp_ns
 
     bag = tmp_path / "bag"
-    code = run_graph("bench_descent_60s", tmp_path / "out", sim_time=False, duration_s=10.0, bag=str(bag),
-                     quiet=True, domain_id=domain(), compose=True)
+    code = run_graph("bench_descent_60s", tmp_path / "out", GraphOptions(sim_time=False, duration_s=10.0,
+        bag=str(bag), quiet=True, domain_id=domain(), compose=True))
     assert code in (0, 1), code  # a 10 s cut of a 60 s scenario's checks
     skipped = summary(tmp_path / "out")["real_time"]["vehicle_dynamics"]["model_time_skipped_s"]
     stamps = {"/vehicle/joint_states": set(), "/retarder/joint_states": set(), "/retarder/command": set()}

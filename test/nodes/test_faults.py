@@ -20,7 +20,7 @@ import pytest
 
 from intarder_ros import topics
 from intarder_ros.nodes import graph
-from intarder_ros.nodes.graph import node_command, ros_env, run_graph
+from intarder_ros.nodes.graph import GraphOptions, node_command, ros_env, run_graph
 
 from .rosutil import domain, physics, summary
 
@@ -33,12 +33,13 @@ STEP = "retarder_step_500rpm_20pct"  # 12 s, the fastest scenario with a retarde
 
 
 
-def _in_thread(**kwargs):
-    """run_graph in a thread; returns (thread, result dict, procs dict)."""
+def _in_thread(scenario_name, out_dir, **options):
+    """run_graph in a thread (options: GraphOptions's fields); returns (thread, result dict, procs dict)."""
     result, procs = {}, {}
 
     def go():
-        result["code"] = run_graph(on_started=lambda g: procs.update({p.name: p for p in g.procs}), **kwargs)
+        result["code"] = run_graph(scenario_name, out_dir, GraphOptions(
+            on_started=lambda g: procs.update({p.name: p for p in g.procs}), **options))
 
     th = threading.Thread(target=go)
     th.start()
@@ -71,8 +72,8 @@ LONG_S = 30.0  # a sim-time run long enough (5-10 s wall) for an intruder to be 
 @pytest.fixture(scope="module")
 def clean_long(tmp_path_factory):
     out = tmp_path_factory.mktemp("clean_long")
-    code = run_graph("mountain_sine", out, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=domain(),
-                     compose=True)
+    code = run_graph("mountain_sine", out, GraphOptions(sim_time=True, duration_s=LONG_S, quiet=True,
+        domain_id=domain(), compose=True))
     assert code in (0, 1)  # 1: the 400 s scenario's checks, cut at 30 s
     return summary(out)
 
@@ -80,7 +81,7 @@ def clean_long(tmp_path_factory):
 @pytest.fixture(scope="module")
 def clean_step(tmp_path_factory):
     out = tmp_path_factory.mktemp("clean_step")
-    code = run_graph(STEP, out, sim_time=True, quiet=True, domain_id=domain(), compose=True)
+    code = run_graph(STEP, out, GraphOptions(sim_time=True, quiet=True, domain_id=domain(), compose=True))
     assert code == 0
     return summary(out)
 
@@ -157,8 +158,8 @@ def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert flood.stdout.readline().strip() == "ready"
-        code = run_graph("mountain_sine", folder, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=dom,
-                         compose=compose)
+        code = run_graph("mountain_sine", folder, GraphOptions(sim_time=True, duration_s=LONG_S, quiet=True,
+            domain_id=dom, compose=compose))
         flood.wait(timeout=30)
         sent = int(flood.stdout.read().split("sent ")[-1])
     finally:
@@ -208,8 +209,8 @@ def _garbage_peer_run(folder: Path) -> tuple[int, list[str]]:
     sc = STEP
     cmd = [sys.executable, "-c", GARBAGE_CONTROLLER, ",".join(map(str, GARBAGE_STEPS)), "--ros-args",
            *graph.ros_args("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})]
-    code = run_graph(sc, folder, sim_time=True, quiet=True, domain_id=domain(), compose=True,
-                     without=("bremsomatic_controller",), extra_nodes=[("garbage_controller", cmd)])
+    code = run_graph(sc, folder, GraphOptions(sim_time=True, quiet=True, domain_id=domain(), compose=True,
+        without=("bremsomatic_controller",), extra_nodes=[("garbage_controller", cmd)]))
     held = [ln.split("stamp ")[1].split(" s")[0] for ln in (folder / "logs" / "container.log").read_text().splitlines()
             if "was rejected and its writer has moved on" in ln]
     return code, held
@@ -328,8 +329,8 @@ def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
-        code = run_graph("mountain_sine", tmp_path, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=dom,
-                         compose=True)
+        code = run_graph("mountain_sine", tmp_path, GraphOptions(sim_time=True, duration_s=LONG_S, quiet=True,
+            domain_id=dom, compose=True))
     finally:
         ahead.kill()
         out = ahead.communicate()[0]
@@ -346,8 +347,8 @@ def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_
 def test_a_second_vehicle_dynamics_is_in_the_summary(tmp_path):
     cmd = node_command("vehicle_dynamics", {"use_sim_time": False, "scenario": "bench_descent_60s"}) \
         + ["-r", "__node:=vehicle_dynamics_2"]
-    code = run_graph("bench_descent_60s", tmp_path, sim_time=False, duration_s=8.0, quiet=True, domain_id=domain(),
-                     compose=True, extra_nodes=[("second_vehicle", cmd)])
+    code = run_graph("bench_descent_60s", tmp_path, GraphOptions(sim_time=False, duration_s=8.0, quiet=True,
+        domain_id=domain(), compose=True, extra_nodes=[("second_vehicle", cmd)]))
     assert code in (0, 1)
     s = summary(tmp_path)
     assert s["extra_publishers"]["/vehicle/joint_states"] == ["/vehicle_dynamics", "/vehicle_dynamics_2"]
@@ -413,8 +414,8 @@ def test_an_absurd_energy_is_refused(tmp_path, clean_long, energy):
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
-        code = run_graph("mountain_sine", tmp_path, sim_time=True, duration_s=LONG_S, quiet=True, domain_id=dom,
-                         compose=True)
+        code = run_graph("mountain_sine", tmp_path, GraphOptions(sim_time=True, duration_s=LONG_S, quiet=True,
+            domain_id=dom, compose=True))
     finally:
         inj.kill()
         out = inj.communicate()[0]
@@ -469,8 +470,8 @@ def test_bad_node_parameter_is_one_line_exit_2(tmp_path):
 
 def test_integer_for_a_double_parameter_is_accepted(tmp_path):
     """-p model.mass_kg:=30000 (an integer) for a double: the node takes 30000.0."""
-    code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=domain(), compose=True,
-                     node_params={"vehicle_dynamics": {"model.mass_kg": 30000}, "retarder_plant": {"rate_hz": 1000}})
+    code = run_graph(STEP, tmp_path, GraphOptions(sim_time=True, quiet=True, domain_id=domain(), compose=True,
+        node_params={"vehicle_dynamics": {"model.mass_kg": 30000}, "retarder_plant": {"rate_hz": 1000}}))
     assert code == 0, (tmp_path / "logs" / "container.log").read_text()[-2000:]
 
 
@@ -479,9 +480,9 @@ def test_graph_rerun_moves_the_previous_run_aside(tmp_path):
     (tmp_path / "summary.json").write_text('{"scenario": "an earlier run"}')
     (tmp_path / "overview.png").write_bytes(b"old")
     with pytest.raises(ValueError, match="--duration"):
-        run_graph(STEP, tmp_path, duration_s=float("nan"))  # refused before anything moves
+        run_graph(STEP, tmp_path, GraphOptions(duration_s=float("nan")))  # refused before anything moves
     assert (tmp_path / "summary.json").exists()
-    code = run_graph(STEP, tmp_path, sim_time=True, quiet=True, domain_id=domain(), compose=True)
+    code = run_graph(STEP, tmp_path, GraphOptions(sim_time=True, quiet=True, domain_id=domain(), compose=True))
     assert code == 0
     assert json.loads((tmp_path / "previous_run" / "summary.json").read_text()) == {"scenario": "an earlier run"}
     assert summary(tmp_path)["scenario"] == STEP and summary(tmp_path)["complete"] is True

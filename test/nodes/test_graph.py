@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from intarder_ros.nodes.graph import MODEL_NODES, run_graph
+from intarder_ros.nodes.graph import MODEL_NODES, GraphOptions, run_graph
 from intarder_ros.sim import engine, scenario
 from intarder_ros.sim.output import read_signals_csv
 
@@ -31,7 +31,8 @@ def graph_runs(tmp_path_factory):
     runs = []
     for i in range(2):
         out = tmp_path_factory.mktemp(f"graph{i}")
-        code = run_graph("mountain_sine", out, sim_time=True, duration_s=SHORT_S, quiet=True, domain_id=domain())
+        code = run_graph("mountain_sine", out, GraphOptions(sim_time=True, duration_s=SHORT_S, quiet=True,
+            domain_id=domain()))
         runs.append((code, out))
     return runs
 
@@ -68,8 +69,8 @@ def test_killed_node_is_named_and_graph_stops(tmp_path, capsys):
     result = {}
 
     def go():
-        result["code"] = run_graph("mountain_sine", tmp_path, sim_time=True, duration_s=200.0,
-                                   domain_id=domain(), on_started=lambda g: procs.update({p.name: p for p in g.procs}))
+        result["code"] = run_graph("mountain_sine", tmp_path, GraphOptions(sim_time=True, duration_s=200.0,
+            domain_id=domain(), on_started=lambda g: procs.update({p.name: p for p in g.procs})))
 
     th = threading.Thread(target=go)
     t0 = time.monotonic()
@@ -123,7 +124,7 @@ def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
 
 def test_without_unknown_node_is_an_error(tmp_path):
     with pytest.raises(ValueError, match="unknown node"):
-        run_graph("mountain_sine", tmp_path, without=("no_such_node",))
+        run_graph("mountain_sine", tmp_path, GraphOptions(without=("no_such_node",)))
 
 
 def test_graph_bag_has_every_message(tmp_path):
@@ -131,8 +132,8 @@ def test_graph_bag_has_every_message(tmp_path):
     from intarder_ros.bags.reader import open_bag
 
     bag = tmp_path / "bag"
-    code = run_graph("retarder_step_500rpm_20pct", tmp_path / "out", sim_time=True, bag=str(bag), quiet=True,
-                     domain_id=domain())
+    code = run_graph("retarder_step_500rpm_20pct", tmp_path / "out", GraphOptions(sim_time=True, bag=str(bag),
+        quiet=True, domain_id=domain()))
     assert code == 0
     counts = {}
     b = open_bag(bag)
@@ -171,8 +172,8 @@ def test_sim_time_graph_waits_for_a_stopped_bag_recorder(tmp_path):
             os.kill(rec.popen.pid, signal.SIGCONT)
         threading.Thread(target=run, daemon=True).start()
 
-    code = run_graph("retarder_step_500rpm_20pct", out, sim_time=True, bag=str(bag), quiet=True,
-                     domain_id=domain(), on_started=freeze_recorder)
+    code = run_graph("retarder_step_500rpm_20pct", out, GraphOptions(sim_time=True, bag=str(bag), quiet=True,
+        domain_id=domain(), on_started=freeze_recorder))
     assert code == 0 and "at" in paused
     assert paused["during"] <= 1, paused  # the lockstep waited (one progress line is 0.6 s of model time)
     counts = {}
@@ -225,7 +226,7 @@ def test_graph_engine_brake_follows_the_lever_stage_like_the_engine(tmp_path):
     doc.update(duration_s=30.0, expect=[])
     path = tmp_path / "lever_c.yaml"
     path.write_text(yaml.safe_dump(doc))
-    code = run_graph(str(path), tmp_path / "out", sim_time=True, quiet=True, domain_id=domain())
+    code = run_graph(str(path), tmp_path / "out", GraphOptions(sim_time=True, quiet=True, domain_id=domain()))
     assert code == 0
     g = _summary(tmp_path / "out")
     sc = scenario.load(path)
@@ -247,7 +248,7 @@ def test_graph_warns_when_the_run_leaves_the_envelope(tmp_path):
            "commands": [{"t_s": 0.0, "driver_speed_kmh": 90.0}]}
     path = tmp_path / "over.yaml"
     path.write_text(yaml.safe_dump(doc))
-    assert run_graph(str(path), tmp_path / "out", sim_time=True, quiet=True, domain_id=domain()) == 0
+    assert run_graph(str(path), tmp_path / "out", GraphOptions(sim_time=True, quiet=True, domain_id=domain())) == 0
     e = engine.run(scenario.load(path), progress=False).summary
     first = e["overspeed"]["vehicle"]["first_s"]
     log = (tmp_path / "out" / "logs" / "vehicle_dynamics.log").read_text()
