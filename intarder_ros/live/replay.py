@@ -36,6 +36,19 @@ def wait_for_client(server: LiveServer, timeout_s: float, poll_s: float = 0.05) 
     return time.monotonic() - t0
 
 
+def settle(server: LiveServer, quiet_s: float, most_s: float = 10.0, poll_s: float = 0.05) -> None:
+    """Until no new channel subscription came for quiet_s (at most most_s): a client subscribes to its
+    channels one by one, and a message fed before a channel's subscription is lost to it (seen on a
+    loaded host: the signals channel of the first 10 Hz message)."""
+    end = time.monotonic() + most_s
+    n, since = server.subscribed_channels(), time.monotonic()
+    while time.monotonic() < end and time.monotonic() - since < quiet_s:
+        time.sleep(poll_s)
+        m = server.subscribed_channels()
+        if m != n:
+            n, since = m, time.monotonic()
+
+
 def serve_bag(bag_path: str | Path, server: LiveServer, *, rate: float = 1.0, topics: Sequence[str] | None = None,
               loop: bool = False, delay_s: float = 0.5, wait_for_client_s: float = 0.0,
               ok=lambda: True) -> ServeResult:
@@ -50,7 +63,7 @@ def serve_bag(bag_path: str | Path, server: LiveServer, *, rate: float = 1.0, to
         server.add_topics(((c.topic, c.msgtype) for c in conns), typestore=bag.typestore)
         result = ServeResult(topics=selected)
         result.waited_s = wait_for_client(server, wait_for_client_s)
-        time.sleep(delay_s)
+        settle(server, delay_s)
 
         def feed(msg) -> None:
             result.fed += 1

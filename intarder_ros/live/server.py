@@ -109,6 +109,11 @@ class LiveServer:
             out.add("/cooling/state")
         return out
 
+    def subscribed_channels(self) -> int:
+        """How many of the advertised channels a client subscribed to (raw, signals, the cutback band)."""
+        chans = [c.mirror for c in self.topics.values()] + [c.signals for c in self.topics.values() if c.signals]
+        return sum(1 for c in chans + ([self.cutback] if self.cutback is not None else []) if c.has_sinks())
+
     def feed(self, topic: str, data: bytes, receive_ns: int) -> bool:
         """One message of `topic` (CDR); returns whether it was served (not decimated away)."""
         t = self.topics.get(topic)

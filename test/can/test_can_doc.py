@@ -1,6 +1,8 @@
 """doc/can.md carries the DBC table as generated from the DBC, and the config installs."""
 from pathlib import Path
 
+import pytest
+
 from intarder_ros.can import load_codec, load_role_config
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -20,6 +22,7 @@ def test_default_config_valid_for_both_roles():
         assert cfg.timeout_s == 0.3
 
 
+@pytest.mark.wallclock
 def test_bench_runs_and_writes_json(tmp_path):
     import json
 

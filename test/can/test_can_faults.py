@@ -9,6 +9,8 @@ from conftest import start, wait_for
 
 from intarder_ros.can import EcuSide, Level, PlantSide, load_codec
 
+pytestmark = pytest.mark.wallclock  # silence and bus-off timing
+
 
 @pytest.fixture
 def pair(buses, roles):

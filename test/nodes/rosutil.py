@@ -89,3 +89,5 @@ WALL_KEYS = {"wall_time_s", "realtime_factor"}
 def physics(s: dict) -> dict:
     """The summary's numbers that must not depend on scheduling."""
     return {k: v for k, v in numbers(s).items() if k not in WALL_KEYS}
+
+MOUNTAIN_S = 25.0  # the shared sim-time runs (conftest.mountain_runs): mountain_sine cut past its first cutback (about 19 s)

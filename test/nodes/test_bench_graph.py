@@ -6,6 +6,8 @@ target is judged on the right run.
 """
 from __future__ import annotations
 
+import pytest
+
 from intarder_ros.nodes import bench
 
 
@@ -64,6 +66,7 @@ def test_the_hog_runs_where_the_loop_does_not():
         assert bench.hog_cpu({"cpus": str(cpus[-1])}) == cpus[-2]
 
 
+@pytest.mark.wallclock
 def test_the_floor_probe_ticks_and_reports(tmp_path):
     r = bench.floor_run(2.0, tmp_path)
     assert r["exit_code"] == 0, r

@@ -34,6 +34,8 @@ from intarder_ros.nodes.graph import CONTROLLER_CAN_REMAP, GraphOptions, can_gat
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 
+pytestmark = pytest.mark.wallclock  # real-time graph runs
+
 SHORT_S = 40.0
 BRAKE_ON_S = 12.0  # lever at 10 s; the retarder is full about 1 s later (1.4 s in a run at 0.7 of real time)
 FULL_END_S = 18.0  # before the first cutback in every run seen (19.2-20.6 s)

@@ -33,7 +33,7 @@ from intarder_ros.nodes.graph import GraphOptions, free_domain, run_graph
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.wallclock]  # real-time graph runs across processes
 RUN_S = 30.0
 FULL = (12.0, 18.0)  # lever at 10 s: full braking before the first cutback (about 19 s)
 TOL_FULL_REL = 0.02  # mean driveshaft torque at full demand against the in-process engine

@@ -26,9 +26,9 @@ import pytest
 from intarder_ros.nodes import container
 from intarder_ros.nodes.graph import GraphOptions, container_command, node_command, ros_env, run_graph
 
-from .rosutil import WALL_KEYS, domain, node_pids, numbers, summary
+from .rosutil import MOUNTAIN_S, WALL_KEYS, domain, node_pids, numbers, summary
 
-SHORT_S = 25.0  # past mountain_sine's first cutback (about 19 s)
+SHORT_S = MOUNTAIN_S  # past mountain_sine's first cutback (about 19 s)
 
 
 
@@ -36,14 +36,10 @@ SHORT_S = 25.0  # past mountain_sine's first cutback (about 19 s)
 
 
 @pytest.fixture(scope="module")
-def sim_runs(tmp_path_factory):
-    runs = {}
-    for label, compose in (("separate", False), ("composed_1", True), ("composed_2", True)):
-        out = tmp_path_factory.mktemp(label)
-        code = run_graph("mountain_sine", out, GraphOptions(sim_time=True, duration_s=SHORT_S, quiet=True,
-            domain_id=domain(), compose=compose))
-        runs[label] = (code, out)
-    return runs
+def sim_runs(mountain_runs):
+    """One separate and two composed sim-time runs of the shortened mountain_sine (shared)."""
+    return {"separate": mountain_runs.get("separate_1"), "composed_1": mountain_runs.get("composed_1"),
+            "composed_2": mountain_runs.get("composed_2")}
 
 
 def test_composed_sim_time_equals_separate_exactly(sim_runs):
@@ -98,6 +94,7 @@ def _listen(tmp_path, name: str, dom: int):
                              str(tmp_path / "stop")], env=ros_env(dom), stdout=subprocess.PIPE, text=True)
 
 
+@pytest.mark.wallclock
 def test_outside_subscribers_get_every_model_millisecond_of_a_composed_real_time_run(tmp_path):
     """One listener from the start, one that subscribes 5 s after the graph started: each gets every
     model millisecond from the moment it matched (the container starts publishing on DDS for it)."""
@@ -213,6 +210,7 @@ def test_composed_graph_with_an_outside_controller(tmp_path):
     assert "bremsomatic_controller" not in (tmp_path / "logs" / "container.log").read_text()
 
 
+@pytest.mark.wallclock
 def test_killed_container_is_named_and_sigint_leaves_nothing(tmp_path, capsys):
     procs = {}
     result = {}
@@ -258,6 +256,7 @@ def test_killed_container_is_named_and_sigint_leaves_nothing(tmp_path, capsys):
     assert node_pids(dom) == []
 
 
+@pytest.mark.wallclock
 def test_real_time_bag_of_a_composed_run_has_every_model_millisecond(tmp_path):
     """The bag recorder (volatile subscriptions in real time) gets the 1 kHz topics of a composed
     real-time run, catch-up steps included: one message per model millisecond."""

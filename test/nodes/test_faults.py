@@ -22,7 +22,7 @@ from intarder_ros import topics
 from intarder_ros.nodes import graph
 from intarder_ros.nodes.graph import GraphOptions, node_command, ros_env, run_graph
 
-from .rosutil import domain, physics, summary
+from .rosutil import MOUNTAIN_S, domain, physics, summary
 
 STEP = "retarder_step_500rpm_20pct"  # 12 s, the fastest scenario with a retarder torque to compare
 
@@ -66,15 +66,13 @@ def _wait_for_progress(folder: Path, word: str = "progress:", timeout: float = 6
     raise AssertionError(f"no '{word}' in {log}")
 
 
-LONG_S = 30.0  # a sim-time run long enough (5-10 s wall) for an intruder to be matched and heard
+LONG_S = MOUNTAIN_S  # a sim-time run long enough (5-10 s wall) for an intruder to be matched and heard
 
 
 @pytest.fixture(scope="module")
-def clean_long(tmp_path_factory):
-    out = tmp_path_factory.mktemp("clean_long")
-    code = run_graph("mountain_sine", out, GraphOptions(sim_time=True, duration_s=LONG_S, quiet=True,
-        domain_id=domain(), compose=True))
-    assert code in (0, 1)  # 1: the 400 s scenario's checks, cut at 30 s
+def clean_long(mountain_runs):
+    code, out = mountain_runs.get("composed_1")  # shared with test_compose
+    assert code in (0, 1)  # 1: the 400 s scenario's checks, cut at 25 s
     return summary(out)
 
 
@@ -246,6 +244,7 @@ def test_sim_time_stall_exits_4_naming_the_node(tmp_path, capsys):
     assert not all(n in reason for n in ("vehicle_dynamics", "retarder_plant")), reason  # not every state topic
 
 
+@pytest.mark.wallclock
 def test_real_time_hung_node_is_named_and_ends_the_run(tmp_path):
     th, result, procs = _in_thread(scenario_name="bench_descent_60s", out_dir=tmp_path, sim_time=False,
                                    duration_s=40.0, domain_id=domain(), compose=False,
@@ -265,6 +264,7 @@ def test_real_time_hung_node_is_named_and_ends_the_run(tmp_path):
     assert vd["stale_input_s"] > 0.5, vd  # its torque input went stale
 
 
+@pytest.mark.wallclock
 def test_real_time_hung_gateway_zeroes_the_command_and_is_named(tmp_path):
     th, result, procs = _in_thread(scenario_name="bench_descent_60s", out_dir=tmp_path, sim_time=False,
                                    duration_s=40.0, domain_id=domain(), compose=False, can="virtual",
@@ -344,6 +344,7 @@ def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_
     assert "ms ahead of this node's time" in log
 
 
+@pytest.mark.wallclock
 def test_a_second_vehicle_dynamics_is_in_the_summary(tmp_path):
     cmd = node_command("vehicle_dynamics", {"use_sim_time": False, "scenario": "bench_descent_60s"}) \
         + ["-r", "__node:=vehicle_dynamics_2"]

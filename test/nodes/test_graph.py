@@ -16,9 +16,9 @@ from intarder_ros.nodes.graph import MODEL_NODES, GraphOptions, run_graph
 from intarder_ros.sim import engine, scenario
 from intarder_ros.sim.output import read_signals_csv
 
-from .rosutil import domain, node_pids, spawn, stop
+from .rosutil import MOUNTAIN_S, domain, node_pids, spawn, stop
 
-SHORT_S = 30.0  # mountain_sine's first cutback comes at about 19 s
+SHORT_S = MOUNTAIN_S  # mountain_sine's first cutback comes at about 19 s
 
 
 def _summary(folder: Path) -> dict:
@@ -26,15 +26,9 @@ def _summary(folder: Path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def graph_runs(tmp_path_factory):
-    """Two sim-time runs of the shortened mountain_sine on the node graph."""
-    runs = []
-    for i in range(2):
-        out = tmp_path_factory.mktemp(f"graph{i}")
-        code = run_graph("mountain_sine", out, GraphOptions(sim_time=True, duration_s=SHORT_S, quiet=True,
-            domain_id=domain()))
-        runs.append((code, out))
-    return runs
+def graph_runs(mountain_runs):
+    """Two sim-time runs of the shortened mountain_sine on the node graph, one process per node (shared)."""
+    return [mountain_runs.get("separate_1"), mountain_runs.get("separate_2")]
 
 
 def test_graph_agrees_with_engine(graph_runs):
@@ -64,6 +58,7 @@ def test_sim_time_runs_are_reproducible(graph_runs):
         assert s1[k] == pytest.approx(s2[k], rel=1e-9, abs=0.0), k
 
 
+@pytest.mark.wallclock
 def test_killed_node_is_named_and_graph_stops(tmp_path, capsys):
     procs = {}
     result = {}
@@ -183,6 +178,7 @@ def test_sim_time_graph_waits_for_a_stopped_bag_recorder(tmp_path):
     assert counts["/retarder/joint_states"] >= 12_001 and counts["/clock"] == 120
 
 
+@pytest.mark.wallclock
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGKILL])
 def test_a_signal_to_the_supervisor_leaves_no_node_running(tmp_path, sig):
     """`timeout`, a closed terminal or a CI job's kill: the nodes go with the supervisor."""

@@ -141,6 +141,7 @@ PUBLISHER = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.wallclock
 def test_a_subscriber_outside_the_process_gets_what_is_published_after_it_matched():
     env = ros_env(domain())
     listener = subprocess.Popen([sys.executable, "-c", OUTSIDE, "15"], env=env, stdout=subprocess.PIPE, text=True)
@@ -251,6 +252,7 @@ def _time_to_exit(cmd, env, sig, wait_s):
             p.kill()
 
 
+@pytest.mark.wallclock
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_an_idle_node_and_a_container_stop_within_a_second_of_a_signal(sig):
     env = ros_env(domain())
@@ -265,6 +267,7 @@ def test_an_idle_node_and_a_container_stop_within_a_second_of_a_signal(sig):
     assert p.returncode == 0
 
 
+@pytest.mark.wallclock
 def test_stop_requested_ends_the_spin_at_once():
     r = subprocess.run([sys.executable, "-c", STOPPER], env=ros_env(domain()), capture_output=True, text=True,
                        timeout=60)
@@ -337,6 +340,7 @@ FLAT = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.wallclock
 def test_a_composed_step_allocates_nothing_that_stays():
     """Sim time, the four model nodes and a feeder in one process with in-process delivery: after
     warm-up the number of live allocated blocks stays flat while the steps go on (no per-step growth:
@@ -391,6 +395,7 @@ FOREIGN = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.wallclock
 def test_real_time_refuses_stamps_far_behind_the_clock():
     """Another graph in sim time on the same ROS domain (stamps of seconds since 0) neither steps a
     follower nor counts as skipped model time."""

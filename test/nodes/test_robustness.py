@@ -20,6 +20,8 @@ from intarder_ros.nodes.base import LOOP_QOS, loop_qos, set_stamp
 
 from .rosutil import domain, log_lines, spawn, stop
 
+pytestmark = pytest.mark.wallclock  # real-time nodes
+
 
 def js(names, position=None, velocity=None, effort=None):
     m = JointState()

@@ -1,0 +1,30 @@
+"""Graph runs that several test files read: each runs once per session (issue 20: one graph run shared
+among the assertions that can read the same run)."""
+import pytest
+
+from intarder_ros.nodes.graph import GraphOptions, run_graph
+
+from .rosutil import MOUNTAIN_S, domain
+
+
+class MountainRuns:
+    """mountain_sine cut to MOUNTAIN_S in sim time, by label: 'separate_1', 'separate_2' (one process per
+    node), 'composed_1', 'composed_2'; run on first use, then (exit code, output folder) for the session."""
+
+    def __init__(self, factory):
+        self.factory, self.runs = factory, {}
+
+    def get(self, label: str):
+        if label not in self.runs:
+            mode, _, n = label.partition("_")
+            assert mode in ("separate", "composed") and n in ("1", "2"), label
+            out = self.factory.mktemp(f"mountain_{label}")
+            code = run_graph("mountain_sine", out, GraphOptions(sim_time=True, duration_s=MOUNTAIN_S, quiet=True,
+                                                                domain_id=domain(), compose=mode == "composed"))
+            self.runs[label] = (code, out)
+        return self.runs[label]
+
+
+@pytest.fixture(scope="session")
+def mountain_runs(tmp_path_factory):
+    return MountainRuns(tmp_path_factory)
