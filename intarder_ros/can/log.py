@@ -72,7 +72,7 @@ class CanLogRecorder:
     def stop(self) -> None:
         """Flush and close the file (and the bus if the recorder opened it)."""
         if self._notifier is not None:
-            self._notifier.stop(timeout=2.0)  # also stops the writer
+            self._notifier.stop(timeout=10.0)  # also stops (flushes) the writer; its reader thread ends first
             self._notifier = None
             if self._own_bus:
                 self.bus.shutdown()

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from intarder_ros import topics
-from intarder_ros.nodes import graph
+from intarder_ros.nodes import graph, processes
 from intarder_ros.nodes.graph import GraphOptions, node_command, ros_env, run_graph
 
 from .rosutil import MOUNTAIN_S, domain, physics, summary
@@ -323,9 +323,13 @@ AHEAD = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.wallclock  # the intruder stamps ahead of the graph's time as it hears it: a starved one lags
 def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_long):
     dom = domain()
-    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.2", "60"], env=ros_env(dom),
+    # 1 s ahead of the newest vehicle state it heard: the nodes run at most about 0.1 s ahead of that
+    # state, so its stamps stay beyond their 20 ms window unless it lags by most of a second (with
+    # 0.2 s, a loaded host's 80 ms lag put them inside: a second publisher, whose values may mix in)
+    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "1.0", "60"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
@@ -358,9 +362,9 @@ def test_a_second_vehicle_dynamics_is_in_the_summary(tmp_path):
 
 def test_the_supervisor_picks_a_domain_nobody_uses(monkeypatch):
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
-    monkeypatch.setattr(graph, "domains_in_use", lambda: set(range(10, 99)))
+    monkeypatch.setattr(processes, "domains_in_use", lambda: set(range(10, 99)))
     assert graph.ros_env()["ROS_DOMAIN_ID"] == "99"
-    monkeypatch.setattr(graph, "domains_in_use", lambda: set(range(0, 100)))
+    monkeypatch.setattr(processes, "domains_in_use", lambda: set(range(0, 100)))
     with pytest.raises(ValueError, match="every ROS_DOMAIN_ID in 10..99 is in use"):
         graph.ros_env()
     # the real scan sees this test process's own environment when it has one

@@ -136,9 +136,9 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
         spin(0.5)
         sent = {t: 0 for t in inputs}
         t_bad = time.monotonic()
-        for _ in range(25):  # 2.5 s of bad input at 40 Hz per topic
+        for _ in range(25):  # 5 s of bad input at 20 Hz per topic
             for t, p in pubs.items():
-                # a good message 0.1 s on each round: a following node (pacing: input) steps on it
+                # a good message each round: a following node (pacing: input) steps on it
                 now = time.time_ns()
                 m = good(t)
                 set_stamp(m, now)
@@ -147,7 +147,9 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
                     set_stamp(m, now)
                     p.publish(m)
                     sent[t] += 1
-            spin(0.1)
+            # 0.2 s a round: the node (INPUT_DEPTH 10 a topic, newest wins) takes a round's 5 messages
+            # a topic before the next come, even after a catch-up burst on a loaded host (0.1 s lost 12 of 100)
+            spin(0.2)
         bad_s = time.monotonic() - t_bad
         spin(2.5)  # let a diagnostics message come
         assert proc.poll() is None, f"{node_name} died:\n{log.read_text()[-2000:]}"
