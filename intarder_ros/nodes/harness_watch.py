@@ -30,6 +30,11 @@ EXIT_STALLED = 4
 # (200 messages at 1 kHz) of history the publishers keep (base.LOOP_QOS)
 RECORDER_LEAD_NS = 50_000_000
 RECORDER_TOPIC = "/bag_recorder/recorded_until"
+# sim time, before the first row: how long the lockstep may wait for a node to start before the run is
+# ended as stalled [s wall]. Liveness only (no value depends on it). A fresh machine compiles the numba
+# kernels on the first start (each node process at once); on a loaded 2-core host that outlasted the
+# 30 s stall limit (a graph test's nodes had not logged a line when the harness gave up).
+STARTUP_STALL_S = 120.0
 
 
 class Watchdog:
@@ -52,7 +57,10 @@ class Watchdog:
             self.health.level = WARN
             self.health.message = (f"waiting {idle:.0f} s for {', '.join(nodes)} ({', '.join(missing)}) "
                                    f"at t = {t * 1e-9:.1f} s")
-        if idle > float(self.get_parameter("stall_timeout_s").value) and (self.sim_time or self.t_start):
+        limit = float(self.get_parameter("stall_timeout_s").value)
+        if self.sim_time and not self.rows:  # start-up: the nodes may still be importing and compiling
+            limit = max(limit, STARTUP_STALL_S)
+        if idle > limit and (self.sim_time or self.t_start):
             self.health.level = ERROR
             self.get_logger().error(f"graph stalled: {self.health.message}")
             self._finish(complete=False, reason=f"stalled: {self.health.message}")

@@ -18,7 +18,6 @@ Bounds on the replays with the recorded parameters, and why:
   by a few mm/s (measured: max 2.7 mm/s); bound 0.01 m/s (0.036 km/h).
 """
 import json
-import random
 import threading
 
 import numpy as np
@@ -41,7 +40,12 @@ def graph_bags(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("validate_runs")
     runs = {"step": ("retarder_step_1500rpm_100pct", 10.0), "mountain": ("mountain_sine", 30.0)}
-    domains = random.sample(range(10, 100), len(runs))
+    from intarder_ros.nodes.graph import free_domain
+
+    domains = [free_domain()]  # free: not used by another process on this host (another test's graph)
+    while len(domains) < len(runs):
+        if (d := free_domain()) not in domains:
+            domains.append(d)
     codes = {}
 
     def record(key, domain):
