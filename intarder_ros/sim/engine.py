@@ -184,7 +184,9 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
     (xr, pr, yr), (xv, pv, yv), (xd, pd, yd), (xe, pe, ye) = m.retarder, m.vehicle, m.driver, m.ecu
     (xb, pb, yb), (xl, pl, yl), yc = m.engine_brake, m.blending, m.cooling.y
     log, log_every, fast, fast_on = out
-    yr_prev, yv_prev, ye_prev, yl_prev = yr.copy(), yv.copy(), ye.copy(), yl.copy()
+    # The k-1 outputs each model reads: the vehicle steps last, so yv still holds step k-1 for
+    # everything before it; of the others only the few values read after their own model has
+    # stepped are kept (copying whole output vectors every step cost about a tenth of the run).
     eb_used = cmd[C_EB_USED] > 0.5
     rows = 0
     u = 0.0
@@ -192,41 +194,38 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
     for i in range(n):
         k = k0 + i
         t = (k + 1) * dt
-        yr_prev[:] = yr
-        yv_prev[:] = yv
-        ye_prev[:] = ye
-        yl_prev[:] = yl
+        ip_prev, ib_prev = ye[ecu.Y_IP], ye[ecu.Y_IB]
+        mr_ds_prev = yr[retarder.Y_MR_DS]
+        eb_req, brake_gear = yl[blending.Y_EB_REQ], yl[blending.Y_BRAKE_GEAR]
         # blending + ECU on the previous vehicle outputs and the latest sensor reading
         if eb_used:
             blending.step(xl, pl, cmd[C_LEVER], cmd[C_MAPPING], cmd[C_EB_DEMAND], cmd[C_BREMSO_EB],
-                          cmd[C_SET_MPS], yv_prev[vehicle.Y_V], ye_prev[ecu.Y_M_CMD], ye_prev[ecu.Y_M_LIM], dt, yl)
+                          cmd[C_SET_MPS], yv[vehicle.Y_V], ye[ecu.Y_M_CMD], ye[ecu.Y_M_LIM], dt, yl)
         else:  # what blending.step gives when no engine brake can be requested: the lever's retarder demand
             yl[blending.Y_RET_PCT] = blending.lever_retarder_pct(pl, cmd[C_LEVER], cmd[C_MAPPING])
-        ecu.step(xe, pe, yv_prev[vehicle.Y_V], yv_prev[vehicle.Y_W_DS], yc[cooling.Y_NTC_OHM],
+        ecu.step(xe, pe, yv[vehicle.Y_V], yv[vehicle.Y_W_DS], yc[cooling.Y_NTC_OHM],
                  yl[blending.Y_RET_PCT], cmd[C_DEMAND], cmd[C_SET_MPS], cmd[C_LINEAR], dt, ye)
         # retarder on the previous ECU command and driveshaft speed (summing node u = v + w)
-        u = max(ye_prev[ecu.Y_IP] + injection_at(inj, t - dt), 0.0)
-        retarder.step(xr, pr, u, ye_prev[ecu.Y_IB], air_bar, yv_prev[vehicle.Y_W_DS], dt, yr)
+        u = max(ip_prev + injection_at(inj, t - dt), 0.0)
+        retarder.step(xr, pr, u, ib_prev, air_bar, yv[vehicle.Y_W_DS], dt, yr)
         # engine brake, driver + vehicle on the previous retarder torque
         if dyno_w > 0.0:
             vehicle.dyno_hold(yv, pv, dyno_w)
             engine_brake.step_unrequested(xb, pb, yv[vehicle.Y_W_ENG], 0.0, 0.0, dt, yb)
         else:
-            eb_req = yl_prev[blending.Y_EB_REQ]
             if eb_used:
-                engine_brake.step(xb, pb, eb_req, yv_prev[vehicle.Y_W_ENG], yv_prev[vehicle.Y_GEAR],
-                                  yv_prev[vehicle.Y_CLUTCH], dt, yb)
+                engine_brake.step(xb, pb, eb_req, yv[vehicle.Y_W_ENG], yv[vehicle.Y_GEAR],
+                                  yv[vehicle.Y_CLUTCH], dt, yb)
             else:
-                engine_brake.step_unrequested(xb, pb, yv_prev[vehicle.Y_W_ENG], yv_prev[vehicle.Y_GEAR],
-                                              yv_prev[vehicle.Y_CLUTCH], dt, yb)
+                engine_brake.step_unrequested(xb, pb, yv[vehicle.Y_W_ENG], yv[vehicle.Y_GEAR],
+                                              yv[vehicle.Y_CLUTCH], dt, yb)
             applied = 1.0 if (cmd[C_LEVER] > 0.0 or cmd[C_DEMAND] > 0.0 or eb_req > 0.0) else 0.0
-            driver.step(xd, pd, pv, yv_prev, cmd[C_DRIVER_MPS], applied, cmd[C_BRAKE_EN], dt, yd,
-                        yl_prev[blending.Y_BRAKE_GEAR])
+            driver.step(xd, pd, pv, yv, cmd[C_DRIVER_MPS], applied, cmd[C_BRAKE_EN], dt, yd, brake_gear)
             vehicle.step(xv, pv, yd[driver.Y_ACCEL], yd[driver.Y_BRAKE], yd[driver.Y_GEAR_REQ],
-                         cmd[C_GRADE_RAD], yr_prev[retarder.Y_MR_DS], dt, yv, yb[engine_brake.Y_TORQUE])
+                         cmd[C_GRADE_RAD], mr_ds_prev, dt, yv, yb[engine_brake.Y_TORQUE])
         if fast_on:
             fast[k0 + i, 0] = u
-            fast[k0 + i, 1] = ye_prev[ecu.Y_IP]
+            fast[k0 + i, 1] = ip_prev
             fast[k0 + i, 2] = yv[vehicle.Y_V]
         if to_log == 0:
             _log_row(log, log_row0 + rows, t, cmd, (yv, yd, ye, yr, yc, yb, yl), u, xv)
