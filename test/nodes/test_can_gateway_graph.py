@@ -1,9 +1,11 @@
 """`intarder graph --can`: the closed loop through the CAN gateway, and the command line's checks.
 
-The closed-loop tests are real time: two runs of a 40 s copy of mountain_sine
+The closed-loop tests are real time: two runs of a 26 s copy of mountain_sine
 (lever at 10 s, first cutback at about 19 s), one on direct topics and one
-through `--can virtual`, about 90 s of wall time together (marked `slow`;
-they run by default and in CI). What is asserted always: both runs complete,
+through `--can virtual`, side by side on their own ROS domains (each composed
+graph takes about half a core, so two keep real time on the 2-core build
+machine: the comparison below fails if either skipped model time), about
+35 s of wall time (marked `slow`; they run by default and in CI). What is asserted always: both runs complete,
 the full-torque driveshaft torque agrees, the CAN log holds the frames, and
 the ECU cuts back at its threshold in every run that got hot enough. The
 run-to-run comparison of the cutback time and of the mean torque needs both
@@ -21,6 +23,7 @@ import json
 import random
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -30,13 +33,11 @@ import pytest
 import yaml
 
 from intarder_ros.can import load_codec
-from intarder_ros.nodes.graph import CONTROLLER_CAN_REMAP, GraphOptions, can_gateway_plan, run_graph
+from intarder_ros.nodes.graph import CONTROLLER_CAN_REMAP, GraphOptions, can_gateway_plan, free_domain, run_graph
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 
-pytestmark = pytest.mark.wallclock  # real-time graph runs
-
-SHORT_S = 40.0
+SHORT_S = 26.0  # the latest first cutback seen is 20.6 s; the tests look up to 3 s past it
 BRAKE_ON_S = 12.0  # lever at 10 s; the retarder is full about 1 s later (1.4 s in a run at 0.7 of real time)
 FULL_END_S = 18.0  # before the first cutback in every run seen (19.2-20.6 s)
 # Measured on the 2-core build machine, direct vs --can virtual, three pairs with the real-time loop's
@@ -44,7 +45,8 @@ FULL_END_S = 18.0  # before the first cutback in every run seen (19.2-20.6 s)
 # -0.03 .. -0.04 %, over the braking window (12-40 s) -0.07 .. +0.07 %, first cutback 0.0 .. 0.2 s
 # later through CAN. On a host about 3x slower (day 2, `intarder bench sim` 1,013x against 3,250x)
 # the bus's lag moves the cutback 0.4-1.0 s later and the braking-window mean +0.44, +0.75, +1.22 %
-# (the ECU sees the NTC later, so it derates later). Limits with margin for a loaded machine:
+# (the ECU sees the NTC later, so it derates later). The two runs side by side (26 s each, quiet host):
+# -0.03 % at full demand, -0.07 % over 12-26 s, the same cutback. Limits with margin for a loaded machine:
 TOL_FULL_REL = 0.005
 TOL_MEAN_REL = 0.02
 TOL_CUTBACK_S = 1.0
@@ -77,17 +79,27 @@ def closed_loop(tmp_path_factory):
     """(direct, can) output folders: two real-time runs of the short mountain_sine."""
     base = tmp_path_factory.mktemp("can_graph")
     sc = short_mountain_sine(base)
-    t0 = time.monotonic()
-    direct = base / "direct"
+    direct, via_can = base / "direct", base / "can"
+    dom_d = free_domain()
+    dom_c = next(d for d in (free_domain() for _ in range(50)) if d != dom_d)
     # composed, as `intarder graph` runs them by default (the gateway in the container with --can)
-    code_d = run_graph(str(sc), direct, GraphOptions(sim_time=False, quiet=True, domain_id=_domain(), compose=True))
-    t1 = time.monotonic()
-    via_can = base / "can"
-    code_c = run_graph(str(sc), via_can, GraphOptions(can="virtual", can_log=str(via_can / "frames.blf"), quiet=True,
-        domain_id=_domain(), compose=True))
-    t2 = time.monotonic()
-    print(f"\nwall time: direct {t1 - t0:.0f} s, --can virtual {t2 - t1:.0f} s")
-    return {"direct": (code_d, direct), "can": (code_c, via_can)}
+    runs = {"direct": (direct, GraphOptions(sim_time=False, quiet=True, domain_id=dom_d, compose=True)),
+            "can": (via_can, GraphOptions(can="virtual", can_log=str(via_can / "frames.blf"), quiet=True,
+                                          domain_id=dom_c, compose=True))}
+    codes, walls = {}, {}
+
+    def go(name):
+        t0 = time.monotonic()
+        codes[name] = run_graph(str(sc), runs[name][0], runs[name][1])
+        walls[name] = time.monotonic() - t0
+
+    threads = [threading.Thread(target=go, args=(name,)) for name in runs]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(SHORT_S + 240.0)
+    print(f"\nwall time, side by side: direct {walls.get('direct', 0):.0f} s, --can virtual {walls.get('can', 0):.0f} s")
+    return {name: (codes.get(name), folder) for name, (folder, _) in runs.items()}
 
 
 def _run(folder: Path):
@@ -108,6 +120,7 @@ def skipped_s(summary) -> float:
 
 
 @pytest.mark.slow
+@pytest.mark.wallclock  # real-time graph runs
 def test_can_virtual_closed_loop_runs_and_torque_matches(closed_loop):
     for name, (code, folder) in closed_loop.items():
         assert code in (0, 1), f"{name} run: exit code {code}; logs in {folder / 'logs'}"
@@ -131,6 +144,7 @@ def _ecu_cutback_start_degC() -> float:
 
 
 @pytest.mark.slow
+@pytest.mark.wallclock  # real-time graph runs
 def test_cutback_follows_the_ecu_temperature_through_can(closed_loop):
     """Whatever the machine's load: once the retarder sensor is hot, the ECU (behind the bus in the
     CAN run) cuts back, at its threshold. The NTC resistance crosses the bus twice (HILIO host ->
@@ -147,12 +161,13 @@ def test_cutback_follows_the_ecu_temperature_through_can(closed_loop):
         at = float(sig["retarder_sensor_temp"][np.argmin(np.abs(sig["t"] - cut))])
         assert start - 0.5 <= at <= start + 1.0, f"{name}: cutback at {at:.2f} degC, threshold {start}"
         full = _mean_torque(sig, BRAKE_ON_S, FULL_END_S)
-        after = sig["torque_ds"][(sig["t"] >= cut) & (sig["t"] <= cut + 5.0)]
+        after = sig["torque_ds"][(sig["t"] >= cut) & (sig["t"] <= cut + 3.0)]
         assert after.min() < full - 50.0, f"{name}: no torque drop after the cutback ({full:.0f} -> {after.min():.0f})"
     assert checked == 2, "a run's sensor never got hot enough for the cutback: it fell behind real time"
 
 
 @pytest.mark.slow
+@pytest.mark.wallclock  # real-time graph runs
 def test_cutback_and_torque_match_the_direct_run(closed_loop):
     (s_d, sig_d), (s_c, sig_c) = _run(closed_loop["direct"][1]), _run(closed_loop["can"][1])
     lost = {"direct": skipped_s(s_d), "can": skipped_s(s_c)}
@@ -173,6 +188,7 @@ def test_cutback_and_torque_match_the_direct_run(closed_loop):
 
 
 @pytest.mark.slow
+@pytest.mark.wallclock  # real-time graph runs
 def test_can_log_of_the_closed_loop(closed_loop):
     code, folder = closed_loop["can"]
     log = folder / "frames.blf"

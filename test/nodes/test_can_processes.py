@@ -1,10 +1,11 @@
 """The ECU on its own side of the bus: `intarder ecu` and the plant graph in separate processes on
 one bus served by python-can-remote, a listener process beside them (real time, marked slow).
 
-- the two-process run (30 s of mountain_sine): the retarder's torque at full demand and the first
-  cutback as the in-process engine has them, 0 frames outside the TX plan seen by the listener;
-- ECU SIGKILLed mid-run: the plant's command goes to zero and /diagnostics says why; the ECU
-  restarted: the plant follows it again and the summary records the silent span (exit 6);
+- the two-process run (36 s of mountain_sine): the retarder's torque at full demand and the first
+  cutback (about 19 s) as the in-process engine has them, 0 frames outside the TX plan seen by the
+  listener; then, in the same run, the ECU SIGKILLed (at 21.6 s): the plant's command goes to zero and
+  /diagnostics says why; the ECU restarted (at 23.4 s): the plant follows it again and the summary
+  records the silent span (exit 6);
 - the bus server killed: both sides name the lost bus, no traceback, the plant's command is zero,
   the ECU program ends with 3 and the plant run with 6, its summary naming the reason;
 - `intarder ecu` with a bad spec, a bad scenario or a port where no bus server answers: exit 2, one line.
@@ -33,12 +34,16 @@ from intarder_ros.nodes.graph import GraphOptions, free_domain, run_graph
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 
-pytestmark = [pytest.mark.slow, pytest.mark.wallclock]  # real-time graph runs across processes
-RUN_S = 30.0
+pytestmark = pytest.mark.slow  # real-time graph runs across processes (each marked wallclock)
+RUN_S = 36.0
 FULL = (12.0, 18.0)  # lever at 10 s: full braking before the first cutback (about 19 s)
 TOL_FULL_REL = 0.02  # mean driveshaft torque at full demand against the in-process engine
 TOL_CUTBACK_S = 1.5  # the issue's target for two processes; compared only when no time was lost
-KILL_AT_S, RESTART_AT_S = 13.0, 17.0  # run time of the ECU fault test
+# run time of the ECU's SIGKILL and restart, on the harness's progress lines (every RUN_S / 20 = 1.8 s,
+# which the test waits for): after the first cutback, while the ECU still brakes (its derated Ip is
+# 0.77-0.80 A at 21 s in the engine), with 12.6 s left for the new ECU to start (about 6 s) and brake
+KILL_AT_S, RESTART_AT_S = 21.6, 23.4
+SERVER_KILL_AT_S = 13.0  # run time of the bus server's SIGKILL: braking at full demand
 
 
 def short_scenario(folder: Path) -> Path:
@@ -161,42 +166,9 @@ def engine_reference(sc: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def two_processes(tmp_path_factory):
+    """One run for the tests below: the ECU program braking through the bus until KILL_AT_S of run
+    time, SIGKILLed then, and started again at RESTART_AT_S."""
     b = Bench(tmp_path_factory.mktemp("can_processes"))
-    try:
-        b.run_plant().join(RUN_S + 240.0)
-    finally:
-        b.close()
-    return b
-
-
-def test_two_processes_brake_as_the_engine_and_keep_the_plan(two_processes):
-    b = two_processes
-    s = b.summary()
-    assert b.code in (0, 6), (b.code, s.get("incomplete"))  # 6 only when the ECU fell silent (machine stalls)
-    assert s["complete"] and s["can"]["ecu_heard"] and s["can"]["bus_lost"] is None
-    assert (b.code == 6) == bool(s["can"]["ecu_silent_spans"])
-    ref = engine_reference(b.sc)
-    sig, _ = read_signals_csv(b.out / "signals.csv")
-    full = (sig["t"] >= FULL[0]) & (sig["t"] <= FULL[1])
-    torque = float(np.mean(sig["torque_ds"][full]))
-    print(f"full-demand torque {torque:.0f} Nm (engine {ref['full_torque']:.0f}), cutback {s['cutback_first_s']} s "
-          f"(engine {ref['cutback_s']}), skipped {s['real_time']}, ECU silent {s['can']['ecu_silent_spans']}")
-    assert torque == pytest.approx(ref["full_torque"], rel=TOL_FULL_REL)  # the torque rise through the bus
-    assert s["cutback_first_s"] is not None  # the ECU cut back, as in the engine (at ~19 s)
-    lost = sum(v.get("model_time_skipped_s", 0.0) for v in s["real_time"].values())
-    if lost == 0.0 and not s["can"]["ecu_silent_spans"]:
-        assert abs(s["cutback_first_s"] - ref["cutback_s"]) <= TOL_CUTBACK_S
-    bus = analyse(b.dir / "bus.blf")  # the listener's log, read back
-    assert bus["frames_outside_plan"] == 0, bus["outside_plan_ids"]
-    assert all(v["frames"] > 0 for v in bus["per_id"].values()), {k: v["frames"] for k, v in bus["per_id"].items()}
-    assert b.ecus[0].returncode == 0  # stopped by SIGINT: a clean end
-    assert "Traceback" not in (b.dir / "ecu0.log").read_text()
-
-
-@pytest.fixture(scope="module")
-def ecu_fault(tmp_path_factory):
-    """The ECU SIGKILLed at KILL_AT_S of run time and started again at RESTART_AT_S."""
-    b = Bench(tmp_path_factory.mktemp("can_ecu_fault"))
     try:
         t = b.run_plant()
         b.wait_run_time(t, KILL_AT_S)
@@ -211,8 +183,34 @@ def ecu_fault(tmp_path_factory):
     return b
 
 
-def test_ecu_killed_plant_zeroes_the_command_and_says_so(ecu_fault):
-    b = ecu_fault
+@pytest.mark.wallclock
+def test_two_processes_brake_as_the_engine_and_keep_the_plan(two_processes):
+    b = two_processes
+    s = b.summary()
+    spans = s["can"]["ecu_silent_spans"]
+    assert b.code == 6 and spans, (b.code, s.get("incomplete"))  # 6: the ECU fell silent (its SIGKILL)
+    assert s["complete"] and s["can"]["ecu_heard"] and s["can"]["bus_lost"] is None
+    ref = engine_reference(b.sc)
+    sig, _ = read_signals_csv(b.out / "signals.csv")
+    full = (sig["t"] >= FULL[0]) & (sig["t"] <= FULL[1])
+    torque = float(np.mean(sig["torque_ds"][full]))
+    print(f"full-demand torque {torque:.0f} Nm (engine {ref['full_torque']:.0f}), cutback {s['cutback_first_s']} s "
+          f"(engine {ref['cutback_s']}), skipped {s['real_time']}, ECU silent {s['can']['ecu_silent_spans']}")
+    assert torque == pytest.approx(ref["full_torque"], rel=TOL_FULL_REL)  # the torque rise through the bus
+    assert s["cutback_first_s"] is not None  # the ECU cut back, as in the engine (at ~19 s)
+    lost = sum(v.get("model_time_skipped_s", 0.0) for v in s["real_time"].values())
+    if lost == 0.0 and spans[0][0] > KILL_AT_S - 1.5:  # no time lost, the ECU silent only after its SIGKILL
+        assert abs(s["cutback_first_s"] - ref["cutback_s"]) <= TOL_CUTBACK_S
+    bus = analyse(b.dir / "bus.blf")  # the listener's log, read back
+    assert bus["frames_outside_plan"] == 0, bus["outside_plan_ids"]
+    assert all(v["frames"] > 0 for v in bus["per_id"].values()), {k: v["frames"] for k, v in bus["per_id"].items()}
+    assert b.ecus[1].returncode == 0  # the restarted ECU, stopped by SIGINT: a clean end
+    assert "Traceback" not in (b.dir / "ecu1.log").read_text()
+
+
+@pytest.mark.wallclock
+def test_ecu_killed_plant_zeroes_the_command_and_says_so(two_processes):
+    b = two_processes
     t, ip, diags = commands(b.out / "bag")
     before = ip[(t > b.killed_at - 1.0) & (t < b.killed_at)]
     assert before.size and before.min() > 0.5  # braking on the ECU's command when it died
@@ -227,8 +225,9 @@ def test_ecu_killed_plant_zeroes_the_command_and_says_so(ecu_fault):
     assert bus["frames_outside_plan"] == 0
 
 
-def test_ecu_restarted_plant_resumes_and_summary_has_the_silent_span(ecu_fault):
-    b = ecu_fault
+@pytest.mark.wallclock
+def test_ecu_restarted_plant_resumes_and_summary_has_the_silent_span(two_processes):
+    b = two_processes
     s = b.summary()
     assert b.code == 6 and s["complete"]  # README: 6 = the ECU on the bus fell silent during the run
     spans = s["can"]["ecu_silent_spans"]
@@ -244,7 +243,7 @@ def server_killed(tmp_path_factory):
     b = Bench(tmp_path_factory.mktemp("can_server_killed"))
     try:
         t = b.run_plant()
-        b.wait_run_time(t, KILL_AT_S)
+        b.wait_run_time(t, SERVER_KILL_AT_S)
         b.killed_at = time.time()
         os.killpg(b.server.pid, signal.SIGKILL)
         b.ecu_code = b.ecus[0].wait(60)  # the ECU program ends by itself
@@ -254,6 +253,7 @@ def server_killed(tmp_path_factory):
     return b
 
 
+@pytest.mark.wallclock
 def test_bus_server_killed_both_sides_name_it(server_killed):
     b = server_killed
     ecu_log = (b.dir / "ecu0.log").read_text()
