@@ -4,7 +4,7 @@
   and composed sim time is reproducible;
 - an outside process sees one message per model millisecond on the 1 kHz
   topics of a composed real-time run (the pacer publishes catch-up steps too,
-  the followers step on each of its messages);
+  the followers step on each of its messages), and so does the bag of the same run;
 - the container builds just the nodes it is asked for; `--without` leaves a
   place for an outside node;
 - a killed container is named (with its nodes) and the graph exits 3; SIGINT
@@ -94,10 +94,11 @@ def _listen(tmp_path, name: str, dom: int):
                              str(tmp_path / "stop")], env=ros_env(dom), stdout=subprocess.PIPE, text=True)
 
 
-@pytest.mark.wallclock
-def test_outside_subscribers_get_every_model_millisecond_of_a_composed_real_time_run(tmp_path):
-    """One listener from the start, one that subscribes 5 s after the graph started: each gets every
-    model millisecond from the moment it matched (the container starts publishing on DDS for it)."""
+@pytest.fixture(scope="module")
+def composed_real_time(tmp_path_factory):
+    """One composed real-time run of bench_descent_60s (20 s) with a bag of it, one outside listener
+    from the start and one that subscribes 5 s after the graph started: (exit code, folder)."""
+    tmp_path = tmp_path_factory.mktemp("composed_real_time")
     dom = domain()
     early = _listen(tmp_path, "early", dom)
     procs, result = {}, {}
@@ -105,7 +106,7 @@ def test_outside_subscribers_get_every_model_millisecond_of_a_composed_real_time
     try:
         assert early.stdout.readline().strip() == "listening"
         th = threading.Thread(target=lambda: result.update(code=run_graph("bench_descent_60s", tmp_path / "run", GraphOptions(sim_time=False,
-            duration_s=20.0, quiet=True, domain_id=dom, compose=True,
+            duration_s=20.0, bag=str(tmp_path / "bag"), quiet=True, domain_id=dom, compose=True,
             on_started=lambda g: procs.update({p.name: p for p in g.procs})))))
         th.start()
         t0 = time.monotonic()
@@ -121,7 +122,15 @@ def test_outside_subscribers_get_every_model_millisecond_of_a_composed_real_time
         for p in (early, late):
             if p is not None and p.poll() is None:
                 p.kill()
-    assert result.get("code") in (0, 1), result  # bench_descent_60s's checks for 60 s: a 20 s run may miss some
+    return result.get("code"), tmp_path
+
+
+@pytest.mark.wallclock
+def test_outside_subscribers_get_every_model_millisecond_of_a_composed_real_time_run(composed_real_time):
+    """Each outside listener gets every model millisecond from the moment it matched (the container
+    starts publishing on DDS for it)."""
+    code, tmp_path = composed_real_time
+    assert code in (0, 1), code  # bench_descent_60s's checks for 60 s: a 20 s run may miss some
     s = summary(tmp_path / "run")
     assert s["sim_time_s"] == pytest.approx(20.0)
     # model time a node skipped (a stall past its 0.25 s catch-up on a loaded machine) is no model
@@ -257,17 +266,16 @@ def test_killed_container_is_named_and_sigint_leaves_nothing(tmp_path, capsys):
 
 
 @pytest.mark.wallclock
-def test_real_time_bag_of_a_composed_run_has_every_model_millisecond(tmp_path):
+def test_real_time_bag_of_a_composed_run_has_every_model_millisecond(composed_real_time):
     """The bag recorder (volatile subscriptions in real time) gets the 1 kHz topics of a composed
     real-time run, catch-up steps included: one message per model millisecond."""
     from intarder_ros.bags.reader import open_bag
     from intarder_ros.bags.writer import header_stamp_ns
 
+    code, tmp_path = composed_real_time  # the run the outside listeners heard
     bag = tmp_path / "bag"
-    code = run_graph("bench_descent_60s", tmp_path / "out", GraphOptions(sim_time=False, duration_s=10.0,
-        bag=str(bag), quiet=True, domain_id=domain(), compose=True))
-    assert code in (0, 1), code  # a 10 s cut of a 60 s scenario's checks
-    skipped = summary(tmp_path / "out")["real_time"]["vehicle_dynamics"]["model_time_skipped_s"]
+    assert code in (0, 1), code  # a 20 s cut of a 60 s scenario's checks
+    skipped = summary(tmp_path / "run")["real_time"]["vehicle_dynamics"]["model_time_skipped_s"]
     stamps = {"/vehicle/joint_states": set(), "/retarder/joint_states": set(), "/retarder/command": set()}
     for m in open_bag(bag).messages(list(stamps)):
         stamps[m.topic].add(header_stamp_ns(m.data))
@@ -276,5 +284,5 @@ def test_real_time_bag_of_a_composed_run_has_every_model_millisecond(tmp_path):
         ts = [t for t in ts if ts[0] + 1_000_000_000 <= t <= ts[-1] - 500_000_000]  # as the listener test
         span_ms = round((ts[-1] - ts[0]) / 1e6) + 1
         distinct = len({round((t - ts[0]) / 1e6) for t in ts})
-        assert span_ms > 7_000, (topic, span_ms)
+        assert span_ms > 15_000, (topic, span_ms)
         assert distinct / (span_ms - round(skipped * 1000.0)) >= 0.999, (topic, distinct, span_ms)
