@@ -136,22 +136,9 @@ FLOOD = textwrap.dedent('''
 ''')
 
 
-class _BusyCores:
-    """One busy process per core for the duration of a test (a loaded CI machine, made on purpose)."""
-
-    def __enter__(self):
-        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 2)]
-        return self
-
-    def __exit__(self, *exc):
-        for p in self.procs:
-            p.kill()
-            p.wait(timeout=5)
-
-
-def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
-    """A sim-time run of LONG_S with a 10 kHz NaN flood on /retarder/command while it steps; (exit, sent)."""
-    dom = domain()
+def _flooded_run(folder: Path, compose: bool, dom: int) -> tuple[int, int]:
+    """A sim-time run of LONG_S on ROS domain `dom` with a 10 kHz NaN flood on /retarder/command while
+    it steps; (exit, sent)."""
     flood = subprocess.Popen([sys.executable, "-c", FLOOD, "/retarder/command", "3.0", "10000"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -168,19 +155,35 @@ def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
 
 @pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
 def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path, clean_long, compose):
-    """Three flooded runs in a row with every core busy: each equals the clean run to the last digit
-    (no sim-time decision about a value reads the wall clock: doc/faults.md)."""
+    """Three flooded runs at once, each on its own ROS domain: their floods (busy loops) and their
+    lockstep graphs (which step as fast as the CPU lets them) keep every core busy, so each run's
+    messages arrive in an order of its own. Each equals the clean run to the last digit (no sim-time
+    decision about a value reads the wall clock: doc/faults.md)."""
     log = "container.log" if compose else "retarder_plant.log"
-    with _BusyCores():
-        for i in range(3):
-            folder = tmp_path / f"run{i}"
-            code, sent = _flooded_run(folder, compose)
-            assert code in (0, 1)
-            assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
-            s = summary(folder)
-            assert physics(s) == physics(clean_long), i
-            assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
-            assert "rejected input on /retarder/command" in (folder / "logs" / log).read_text()
+    doms = []
+    while len(doms) < 3:
+        d = domain()
+        doms += [] if d in doms else [d]
+    results = {}
+
+    def go(i):
+        results[i] = _flooded_run(tmp_path / f"run{i}", compose, doms[i])
+
+    threads = [threading.Thread(target=go, args=(i,)) for i in range(3)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(timeout=600)
+    assert sorted(results) == [0, 1, 2], results  # a run that raised says so in the output above
+    for i in range(3):
+        folder = tmp_path / f"run{i}"
+        code, sent = results[i]
+        assert code in (0, 1), (i, code)
+        assert sent > 5_000, (i, sent)  # a flood of thousands of messages reached the graph during the run
+        s = summary(folder)
+        assert physics(s) == physics(clean_long), i
+        assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
+        assert "rejected input on /retarder/command" in (folder / "logs" / log).read_text()
 
 
 # an outside controller (the package's own, as an outside ECU emulator would be) whose command is
