@@ -62,7 +62,7 @@ setup(
         # pip-only installs take ROS 2 Jazzy's Python packages from PyPI;
         # on a real ROS install rclpy and the messages come from the system.
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "pytest-xdist", "colcon-core", "colcon-ros"],
+        "test": ["pytest", "pytest-xdist>=3.2", "colcon-core", "colcon-ros"],
     },
     zip_safe=True,
     maintainer="intarder_ros maintainers",
