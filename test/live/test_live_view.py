@@ -98,6 +98,7 @@ def _bag_by_stamp(bag_dir: Path, topic: str) -> dict[int, object]:
         return {header_stamp_ns(m.data): bag.decode(m) for m in bag.messages([topic])}
 
 
+@pytest.mark.wallclock  # the real-time run's live view
 def test_run_completes_with_a_client_dropping_out(live_run):
     assert live_run["code"] in (0, 1), live_run["code"]  # 1: mountain_sine's checks do not hold for 15 s
     assert live_run["dropped"] is not None, "the second client never dropped its connection"
@@ -112,6 +113,7 @@ def test_run_completes_with_a_client_dropping_out(live_run):
     assert summary["complete"] is True
 
 
+@pytest.mark.wallclock  # the real-time run's live view
 def test_advertised_channels_match_the_graph(live_run):
     s = live_run["session"]
     assert s.subprotocol == "foxglove.sdk.v1"
@@ -125,6 +127,7 @@ def test_advertised_channels_match_the_graph(live_run):
     assert s.channels["/retarder/command"]["metadata"]["decimated_to_hz"] == "100"
 
 
+@pytest.mark.wallclock  # the real-time run's live view
 def test_messages_decode_and_stamps_rise(live_run):
     s = live_run["session"]
     for topic in SUBSCRIBED:
@@ -139,6 +142,7 @@ def test_messages_decode_and_stamps_rise(live_run):
     assert {"intarder_ros: vehicle_dynamics", "intarder_ros: retarder_plant"} <= names
 
 
+@pytest.mark.wallclock  # the real-time run's live view
 def test_fast_topic_at_the_decimated_rate(live_run):
     s = live_run["session"]
     period = round(1e9 / DECIMATE_HZ)
@@ -162,6 +166,7 @@ def test_fast_topic_at_the_decimated_rate(live_run):
     assert len(in_bag) > RUN_S * 8 and len(set(in_bag) & set(served)) >= 0.95 * len(in_bag)
 
 
+@pytest.mark.wallclock  # the real-time run's live view
 def test_values_equal_the_bag_at_the_same_stamps(live_run):
     s, bag = live_run["session"], live_run["out"] / "bag"
     cmd = _bag_by_stamp(bag, "/retarder/command")
@@ -292,6 +297,7 @@ def test_port_in_use_exits_2_with_one_line(tmp_path):
             assert r.returncode == 2 and len(err) == 1 and f"port {port}" in err[0], (cmd, r.stderr)
 
 
+@pytest.mark.wallclock  # the real-time run's live view
 def test_bag_play_live_serves_every_topic(live_run, tmp_path):
     bag = live_run["out"] / "bag"
     with open_bag(bag) as b:

@@ -89,6 +89,9 @@ NODES = {
 }
 
 
+BAD_ROUNDS = 12  # rounds of bad input, 0.2 s each: over two seconds, so "logged at most once a second" is judged
+
+
 @pytest.mark.parametrize("node_name", list(NODES))
 def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
     inputs, output = NODES[node_name]
@@ -136,7 +139,7 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
         spin(0.5)
         sent = {t: 0 for t in inputs}
         t_bad = time.monotonic()
-        for _ in range(25):  # 5 s of bad input at 20 Hz per topic
+        for _ in range(BAD_ROUNDS):  # 2.4 s of bad input at 20 Hz per topic
             for t, p in pubs.items():
                 # a good message each round: a following node (pacing: input) steps on it
                 now = time.time_ns()
@@ -151,7 +154,10 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
             # a topic before the next come, even after a catch-up burst on a loaded host (0.1 s lost 12 of 100)
             spin(0.2)
         bad_s = time.monotonic() - t_bad
-        spin(2.5)  # let a diagnostics message come
+        end = time.monotonic() + 10.0  # until /diagnostics (1 Hz) has counted every rejected message
+        while time.monotonic() < end and any(int(diag.get(f"rejected {t}", 0)) < sent[t] for t in inputs):
+            spin(0.1)
+        spin(0.2)  # nothing more is counted than was sent
         assert proc.poll() is None, f"{node_name} died:\n{log.read_text()[-2000:]}"
     finally:
         node.destroy_node()
