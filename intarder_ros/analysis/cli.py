@@ -25,7 +25,7 @@ def cmd_frf(args) -> int:
     from . import frf
 
     cfg = frf.FrfConfig(
-        scenario=args.scenario, amplitudes_A=tuple(args.amplitudes), f0_hz=args.f_range[0],
+        scenario=args.scenario, amplitudes_A=tuple(args.amplitudes or frf.THESIS_AMPLITUDES_A), f0_hz=args.f_range[0],
         f1_hz=args.f_range[1], duration_s=args.duration, settle_s=args.settle, sweep_s=args.sweep,
         segment_s=args.segment, controller=args.controller, coherence_min=args.coherence_min,
         estimator=args.estimator, smooth_decades=args.smooth, param_folder=args.config)
@@ -97,8 +97,7 @@ def cmd_bench_frf(args) -> int:
 
 
 def register(sub) -> None:
-    from .frf import THESIS_AMPLITUDES_A
-
+    # nothing heavy here: `intarder <any command>` builds every parser (frf's scipy loads on use)
     p = sub.add_parser(
         "frf", help="summing-node open-loop FRF of the Bremsomatic loop: Nyquist, Bode, margins.json",
         description="Inject a repeating sweep w at Ip (u = v + w, thesis Fig. 6.6), one engine run per "
@@ -106,7 +105,7 @@ def register(sub) -> None:
                     "drop low-coherence points, read phase/gain margins; also the plain scenario's limit "
                     "cycle and speed phase plane (Fig. 6.9).")
     p.add_argument("scenario", help="scenario name (config/scenarios) or YAML path, e.g. bremsomatic_descent")
-    p.add_argument("--amplitudes", type=float, nargs="+", default=list(THESIS_AMPLITUDES_A),
+    p.add_argument("--amplitudes", type=float, nargs="+", default=None,
                    metavar="A", help="excitation amplitudes [A] (default: thesis 0.1 0.05 0.025 0.0125)")
     p.add_argument("--f-range", type=float, nargs=2, default=[0.02, 1.0], metavar=("F0", "F1"),
                    help="sweep range [Hz] (default 0.02 1.0)")
