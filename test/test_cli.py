@@ -146,3 +146,30 @@ def test_other_errors_are_not_hidden(monkeypatch):
     monkeypatch.setattr(sys.modules["intarder_ros.sim.cli"], "cmd_scenarios", boom)
     with pytest.raises(ZeroDivisionError):
         main(["scenarios"])
+
+
+@pytest.mark.parametrize("flag, plots", [((), True), (("--no-plots",), False)])
+def test_graph_no_plots_reaches_the_harness(monkeypatch, tmp_path, flag, plots):
+    """`intarder graph --no-plots`: the run's options say so, and the harness gets plots:=false."""
+    from intarder_ros.nodes import graph
+
+    seen = {}
+
+    def fake_run_graph(scenario, out, options):
+        seen["options"] = options
+        plan = graph.plan_run(scenario, out, options)
+        plan.out_dir.mkdir(parents=True, exist_ok=True)  # as run_graph does before it starts anything
+        started = []
+
+        class G:  # stands in for GraphRun: records what would be started
+            def start(self, name, cmd, **kw):
+                started.append((name, cmd))
+
+        graph.start_processes(plan, G(), ())
+        seen["harness"] = next(cmd for name, cmd in started if name == "test_harness")
+        return 0
+
+    monkeypatch.setattr(graph, "run_graph", fake_run_graph)
+    assert main(["graph", "mountain_sine", "--out", str(tmp_path / "o"), "--duration", "1", *flag]) == 0
+    assert seen["options"].plots is plots
+    assert f"plots:={'true' if plots else 'false'}" in seen["harness"]

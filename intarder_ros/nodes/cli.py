@@ -30,7 +30,7 @@ def cmd_graph(args) -> int:
                 raise ValueError(f"--live-port {live_port}: valid 1 .. 65535")
         code = run_graph(args.scenario, Path(args.out), GraphOptions(sim_time=not args.realtime,
             without=tuple(args.without or ()), can=args.can, can_log=args.can_log, bag=args.bag,
-            duration_s=args.duration, compose=not args.separate, rt=rt, live_port=live_port))
+            duration_s=args.duration, compose=not args.separate, rt=rt, live_port=live_port, plots=not args.no_plots))
     except (ScenarioError, ParameterError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"intarder: error: {exc}", file=sys.stderr)
         return 2
@@ -74,6 +74,7 @@ def register(sub) -> None:
                    "(.log candump, .asc, .blf by suffix)")
     p.add_argument("--bag", metavar="PATH", help="record every graph topic into a rosbag2 (MCAP) bag at PATH")
     p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario")
+    p.add_argument("--no-plots", action="store_true", help="no overview.png and retarder.png (batch runs)")
     p.add_argument("--live", action="store_true", help="serve the graph's topics to the Foxglove app on "
                    "ws://127.0.0.1:8765 (the live_view node, its own process; doc/live.md)")
     p.add_argument("--live-port", type=int, metavar="N", help="--live on port N (default 8765)")

@@ -123,6 +123,7 @@ class GraphOptions:
     rt: dict | None = None  # real-time process settings (realtime.apply: rt_priority, cpus, lock_memory)
     in_process: bool = True  # composed: in-process delivery (False: every message through DDS, --dds-only)
     live_port: int | None = None  # also serve the graph on a Foxglove WebSocket there (live_view.py)
+    plots: bool = True  # the harness writes overview.png and retarder.png (False: summary and signals only)
 
 
 @dataclass
@@ -141,6 +142,7 @@ class Plan:
     budget_s: float
     node_params: dict
     in_process: bool = True  # composed: in-process delivery (False: --dds-only, every message through DDS)
+    plots: bool = True  # the harness writes the run's plots
 
 
 def plan_run(scenario_name: str, out_dir: Path, o: GraphOptions) -> Plan:
@@ -169,7 +171,7 @@ def plan_run(scenario_name: str, out_dir: Path, o: GraphOptions) -> Plan:
         budget_s = 120.0 + duration * (1.5 if sim_time else 1.0)
     return Plan(sc, str(scenario_mod.scenario_path(scenario_name)), out_dir, sim_time,
                 [n for n in MODEL_NODES if n not in without], gateway, o.compose, o.rt, o.bag, duration_s, budget_s,
-                o.node_params or {}, o.in_process)
+                o.node_params or {}, o.in_process, o.plots)
 
 
 def start_processes(plan: Plan, g: GraphRun, extra_nodes) -> Proc:
@@ -201,7 +203,8 @@ def start_processes(plan: Plan, g: GraphRun, extra_nodes) -> Proc:
     return g.start("test_harness", node_command("test_harness", {
         **common, "output_dir": str(plan.out_dir), "expected_nodes": expected,
         "duration_s": float(plan.duration_s or 0.0), "start_delay_s": 3.0 if plan.bag else 0.0,
-        "wait_for_recorder": bool(plan.bag) and plan.sim_time, **plan.node_params.get("test_harness", {})}))
+        "wait_for_recorder": bool(plan.bag) and plan.sim_time, "plots": plan.plots,
+        **plan.node_params.get("test_harness", {})}))
 
 
 def supervise(plan: Plan, g: GraphRun, harness: Proc, say, quiet: bool) -> int:

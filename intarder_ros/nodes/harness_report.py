@@ -53,7 +53,8 @@ class RunReport:
                                      "scenario_duration_s": self.sc.duration_s}
         self._add_integrity(summary)
         out = self.get_parameter("output_dir").value
-        files = write_run(out, summary, sig, units, f"{self.sc.name} (node graph)")
+        files = write_run(out, summary, sig, units, f"{self.sc.name} (node graph)",
+                          plots=bool(self.get_parameter("plots").value))
         failed = [e for e in summary["expect"] if not e["passed"]]
         if complete:
             self.get_logger().info(

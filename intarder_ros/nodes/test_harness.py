@@ -71,6 +71,9 @@ class TestHarness(RunReport, Watchdog, ModelNode):
     def _declare_own_parameters(self) -> None:
         self.declare_parameter("output_dir", "out/harness", ParameterDescriptor(
             description="folder for summary.json, signals.csv and plots", read_only=True))
+        self.declare_parameter("plots", True, ParameterDescriptor(
+            description="write overview.png and retarder.png at the end (false: summary and signals only)",
+            read_only=True))
         self.declare_parameter("expected_nodes", list(ALL_NODES), ParameterDescriptor(
             description="nodes whose 10 Hz state the harness waits for and records", read_only=True))
         self.declare_parameter("stall_timeout_s", 30.0, ParameterDescriptor(

@@ -39,14 +39,16 @@ def read_signals_csv(path: Path) -> tuple[dict, dict]:
     return sig, units
 
 
-def write_run(out_dir: Path, summary: dict, sig, units, title: str) -> list[Path]:
-    """signals.csv, the plots, then summary.json last: a summary.json means the run's outputs are complete."""
-    from .plots import plot_run
-
+def write_run(out_dir: Path, summary: dict, sig, units, title: str, *, plots: bool = True) -> list[Path]:
+    """signals.csv, the plots (unless not `plots`), then summary.json last: a summary.json means the
+    run's outputs are complete."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [write_signals_csv(sig, units, out_dir)]
-    files += plot_run(sig, out_dir, title)
+    if plots:
+        from .plots import plot_run
+
+        files += plot_run(sig, out_dir, title)
     return [write_summary(summary, out_dir)] + files
 
 

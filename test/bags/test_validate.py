@@ -50,7 +50,7 @@ def graph_bags(tmp_path_factory):
 
     def record(key, domain):
         scenario, duration = runs[key]
-        codes[key] = run_graph(scenario, root / key, GraphOptions(sim_time=True, bag=str(root / key / "bag"),
+        codes[key] = run_graph(scenario, root / key, GraphOptions(plots=False, sim_time=True, bag=str(root / key / "bag"),
             duration_s=duration, domain_id=domain, quiet=True))
 
     threads = [threading.Thread(target=record, args=(k, d)) for k, d in zip(runs, domains)]

@@ -55,7 +55,7 @@ def live_run(tmp_path_factory):
         clients["dropper"] = threading.Thread(target=_drop_mid_run, args=(url, clients), daemon=True)
         clients["dropper"].start()
 
-    code = run_graph("mountain_sine", out, GraphOptions(sim_time=False, duration_s=RUN_S, quiet=True,
+    code = run_graph("mountain_sine", out, GraphOptions(plots=False, sim_time=False, duration_s=RUN_S, quiet=True,
         domain_id=domain(), compose=True, bag=str(out / "bag"), live_port=port, on_started=started))
     session = clients["main"].stop()
     clients["dropper"].join(timeout=5.0)

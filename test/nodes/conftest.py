@@ -9,7 +9,8 @@ from .rosutil import MOUNTAIN_S, domain
 
 class MountainRuns:
     """mountain_sine cut to MOUNTAIN_S in sim time, by label: 'separate_1', 'separate_2' (one process per
-    node), 'composed_1', 'composed_2'; run on first use, then (exit code, output folder) for the session."""
+    node), 'composed_1', 'composed_2'; run on first use, then (exit code, output folder) for the session.
+    Only separate_1 writes the plots (test_graph looks at them; `--no-plots` for the others)."""
 
     def __init__(self, factory):
         self.factory, self.runs = factory, {}
@@ -20,7 +21,8 @@ class MountainRuns:
             assert mode in ("separate", "composed") and n in ("1", "2"), label
             out = self.factory.mktemp(f"mountain_{label}")
             code = run_graph("mountain_sine", out, GraphOptions(sim_time=True, duration_s=MOUNTAIN_S, quiet=True,
-                                                                domain_id=domain(), compose=mode == "composed"))
+                                                                domain_id=domain(), compose=mode == "composed",
+                                                                plots=label == "separate_1"))
             self.runs[label] = (code, out)
         return self.runs[label]
 

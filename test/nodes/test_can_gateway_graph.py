@@ -83,8 +83,8 @@ def closed_loop(tmp_path_factory):
     dom_d = free_domain()
     dom_c = next(d for d in (free_domain() for _ in range(50)) if d != dom_d)
     # composed, as `intarder graph` runs them by default (the gateway in the container with --can)
-    runs = {"direct": (direct, GraphOptions(sim_time=False, quiet=True, domain_id=dom_d, compose=True)),
-            "can": (via_can, GraphOptions(can="virtual", can_log=str(via_can / "frames.blf"), quiet=True,
+    runs = {"direct": (direct, GraphOptions(plots=False, sim_time=False, quiet=True, domain_id=dom_d, compose=True)),
+            "can": (via_can, GraphOptions(plots=False, can="virtual", can_log=str(via_can / "frames.blf"), quiet=True,
                                           domain_id=dom_c, compose=True))}
     codes, walls = {}, {}
 

@@ -114,7 +114,7 @@ class Bench:
         domain = next(d for d in (free_domain() for _ in range(50)) if d != self.domain_ecu)
 
         def go():
-            self.code = run_graph(str(self.sc), self.out, GraphOptions(sim_time=False,
+            self.code = run_graph(str(self.sc), self.out, GraphOptions(plots=False, sim_time=False,
                 without=("bremsomatic_controller",), can=self.spec, bag=str(self.out / "bag"), domain_id=domain,
                 compose=True, quiet=True))
         t = threading.Thread(target=go)

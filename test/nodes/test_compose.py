@@ -105,7 +105,7 @@ def composed_real_time(tmp_path_factory):
     late = None
     try:
         assert early.stdout.readline().strip() == "listening"
-        th = threading.Thread(target=lambda: result.update(code=run_graph("bench_descent_60s", tmp_path / "run", GraphOptions(sim_time=False,
+        th = threading.Thread(target=lambda: result.update(code=run_graph("bench_descent_60s", tmp_path / "run", GraphOptions(plots=False, sim_time=False,
             duration_s=20.0, bag=str(tmp_path / "bag"), quiet=True, domain_id=dom, compose=True,
             on_started=lambda g: procs.update({p.name: p for p in g.procs})))))
         th.start()
@@ -211,7 +211,7 @@ def test_composed_graph_with_an_outside_controller(tmp_path):
     dom = domain()
     sc = "retarder_step_500rpm_20pct"
     cmd = node_command("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})
-    code = run_graph(sc, tmp_path, GraphOptions(sim_time=True, quiet=True, domain_id=dom, compose=True,
+    code = run_graph(sc, tmp_path, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=dom, compose=True,
         without=("bremsomatic_controller",), extra_nodes=[("outside_controller", cmd)]))
     assert code == 0, (tmp_path / "logs" / "test_harness.log").read_text()[-2000:]
     s = summary(tmp_path)
@@ -225,7 +225,7 @@ def test_killed_container_is_named_and_sigint_leaves_nothing(tmp_path, capsys):
     result = {}
 
     def go():
-        result["code"] = run_graph("mountain_sine", tmp_path / "kill", GraphOptions(sim_time=True, duration_s=200.0,
+        result["code"] = run_graph("mountain_sine", tmp_path / "kill", GraphOptions(plots=False, sim_time=True, duration_s=200.0,
             domain_id=domain(), compose=True, on_started=lambda g: procs.update({p.name: p for p in g.procs})))
 
     th = threading.Thread(target=go)

@@ -38,7 +38,7 @@ def _in_thread(scenario_name, out_dir, **options):
     result, procs = {}, {}
 
     def go():
-        result["code"] = run_graph(scenario_name, out_dir, GraphOptions(
+        result["code"] = run_graph(scenario_name, out_dir, GraphOptions(plots=False,
             on_started=lambda g: procs.update({p.name: p for p in g.procs}), **options))
 
     th = threading.Thread(target=go)
@@ -79,7 +79,7 @@ def clean_long(mountain_runs):
 @pytest.fixture(scope="module")
 def clean_step(tmp_path_factory):
     out = tmp_path_factory.mktemp("clean_step")
-    code = run_graph(STEP, out, GraphOptions(sim_time=True, quiet=True, domain_id=domain(), compose=True))
+    code = run_graph(STEP, out, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True))
     assert code == 0
     return summary(out)
 
@@ -136,14 +136,27 @@ FLOOD = textwrap.dedent('''
 ''')
 
 
-def _flooded_run(folder: Path, compose: bool, dom: int) -> tuple[int, int]:
-    """A sim-time run of LONG_S on ROS domain `dom` with a 10 kHz NaN flood on /retarder/command while
-    it steps; (exit, sent)."""
+class _BusyCores:
+    """One busy process per core for the duration of a test (a loaded CI machine, made on purpose)."""
+
+    def __enter__(self):
+        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 2)]
+        return self
+
+    def __exit__(self, *exc):
+        for p in self.procs:
+            p.kill()
+            p.wait(timeout=5)
+
+
+def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
+    """A sim-time run of LONG_S with a 10 kHz NaN flood on /retarder/command while it steps; (exit, sent)."""
+    dom = domain()
     flood = subprocess.Popen([sys.executable, "-c", FLOOD, "/retarder/command", "3.0", "10000"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert flood.stdout.readline().strip() == "ready"
-        code = run_graph("mountain_sine", folder, GraphOptions(sim_time=True, duration_s=LONG_S, quiet=True,
+        code = run_graph("mountain_sine", folder, GraphOptions(plots=False, sim_time=True, duration_s=LONG_S, quiet=True,
             domain_id=dom, compose=compose))
         flood.wait(timeout=30)
         sent = int(flood.stdout.read().split("sent ")[-1])
@@ -155,35 +168,19 @@ def _flooded_run(folder: Path, compose: bool, dom: int) -> tuple[int, int]:
 
 @pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
 def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path, clean_long, compose):
-    """Three flooded runs at once, each on its own ROS domain: their floods (busy loops) and their
-    lockstep graphs (which step as fast as the CPU lets them) keep every core busy, so each run's
-    messages arrive in an order of its own. Each equals the clean run to the last digit (no sim-time
-    decision about a value reads the wall clock: doc/faults.md)."""
+    """Three flooded runs in a row with every core busy: each equals the clean run to the last digit
+    (no sim-time decision about a value reads the wall clock: doc/faults.md)."""
     log = "container.log" if compose else "retarder_plant.log"
-    doms = []
-    while len(doms) < 3:
-        d = domain()
-        doms += [] if d in doms else [d]
-    results = {}
-
-    def go(i):
-        results[i] = _flooded_run(tmp_path / f"run{i}", compose, doms[i])
-
-    threads = [threading.Thread(target=go, args=(i,)) for i in range(3)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join(timeout=600)
-    assert sorted(results) == [0, 1, 2], results  # a run that raised says so in the output above
-    for i in range(3):
-        folder = tmp_path / f"run{i}"
-        code, sent = results[i]
-        assert code in (0, 1), (i, code)
-        assert sent > 5_000, (i, sent)  # a flood of thousands of messages reached the graph during the run
-        s = summary(folder)
-        assert physics(s) == physics(clean_long), i
-        assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
-        assert "rejected input on /retarder/command" in (folder / "logs" / log).read_text()
+    with _BusyCores():
+        for i in range(3):
+            folder = tmp_path / f"run{i}"
+            code, sent = _flooded_run(folder, compose)
+            assert code in (0, 1)
+            assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
+            s = summary(folder)
+            assert physics(s) == physics(clean_long), i
+            assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
+            assert "rejected input on /retarder/command" in (folder / "logs" / log).read_text()
 
 
 # an outside controller (the package's own, as an outside ECU emulator would be) whose command is
@@ -210,7 +207,7 @@ def _garbage_peer_run(folder: Path) -> tuple[int, list[str]]:
     sc = STEP
     cmd = [sys.executable, "-c", GARBAGE_CONTROLLER, ",".join(map(str, GARBAGE_STEPS)), "--ros-args",
            *graph.ros_args("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})]
-    code = run_graph(sc, folder, GraphOptions(sim_time=True, quiet=True, domain_id=domain(), compose=True,
+    code = run_graph(sc, folder, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True,
         without=("bremsomatic_controller",), extra_nodes=[("garbage_controller", cmd)]))
     held = [ln.split("stamp ")[1].split(" s")[0] for ln in (folder / "logs" / "container.log").read_text().splitlines()
             if "was rejected and its writer has moved on" in ln]
@@ -336,7 +333,7 @@ def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
-        code = run_graph("mountain_sine", tmp_path, GraphOptions(sim_time=True, duration_s=LONG_S, quiet=True,
+        code = run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, sim_time=True, duration_s=LONG_S, quiet=True,
             domain_id=dom, compose=True))
     finally:
         ahead.kill()
@@ -355,7 +352,7 @@ def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_
 def test_a_second_vehicle_dynamics_is_in_the_summary(tmp_path):
     cmd = node_command("vehicle_dynamics", {"use_sim_time": False, "scenario": "bench_descent_60s"}) \
         + ["-r", "__node:=vehicle_dynamics_2"]
-    code = run_graph("bench_descent_60s", tmp_path, GraphOptions(sim_time=False, duration_s=8.0, quiet=True,
+    code = run_graph("bench_descent_60s", tmp_path, GraphOptions(plots=False, sim_time=False, duration_s=8.0, quiet=True,
         domain_id=domain(), compose=True, extra_nodes=[("second_vehicle", cmd)]))
     assert code in (0, 1)
     s = summary(tmp_path)
@@ -422,7 +419,7 @@ def test_an_absurd_energy_is_refused(tmp_path, clean_long, energy):
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
-        code = run_graph("mountain_sine", tmp_path, GraphOptions(sim_time=True, duration_s=LONG_S, quiet=True,
+        code = run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, sim_time=True, duration_s=LONG_S, quiet=True,
             domain_id=dom, compose=True))
     finally:
         inj.kill()
@@ -478,7 +475,7 @@ def test_bad_node_parameter_is_one_line_exit_2(tmp_path):
 
 def test_integer_for_a_double_parameter_is_accepted(tmp_path):
     """-p model.mass_kg:=30000 (an integer) for a double: the node takes 30000.0."""
-    code = run_graph(STEP, tmp_path, GraphOptions(sim_time=True, quiet=True, domain_id=domain(), compose=True,
+    code = run_graph(STEP, tmp_path, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True,
         node_params={"vehicle_dynamics": {"model.mass_kg": 30000}, "retarder_plant": {"rate_hz": 1000}}))
     assert code == 0, (tmp_path / "logs" / "container.log").read_text()[-2000:]
 
@@ -488,9 +485,10 @@ def test_graph_rerun_moves_the_previous_run_aside(tmp_path):
     (tmp_path / "summary.json").write_text('{"scenario": "an earlier run"}')
     (tmp_path / "overview.png").write_bytes(b"old")
     with pytest.raises(ValueError, match="--duration"):
-        run_graph(STEP, tmp_path, GraphOptions(duration_s=float("nan")))  # refused before anything moves
+        run_graph(STEP, tmp_path, GraphOptions(plots=False, duration_s=float("nan")))  # refused before anything moves
     assert (tmp_path / "summary.json").exists()
-    code = run_graph(STEP, tmp_path, GraphOptions(sim_time=True, quiet=True, domain_id=domain(), compose=True))
+    code = run_graph(STEP, tmp_path, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True))
     assert code == 0
     assert json.loads((tmp_path / "previous_run" / "summary.json").read_text()) == {"scenario": "an earlier run"}
     assert summary(tmp_path)["scenario"] == STEP and summary(tmp_path)["complete"] is True
+    assert not (tmp_path / "overview.png").exists()  # moved aside, and this run (no plots) wrote none

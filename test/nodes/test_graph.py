@@ -56,6 +56,8 @@ def test_sim_time_runs_are_reproducible(graph_runs):
     for k in ("max_speed_kmh", "mean_speed_kmh", "max_retarder_outlet_temp_degC", "cutback_first_s",
               "energy_retarder_driveshaft_J", "energy_into_coolant_J", "max_torque_ds_Nm"):
         assert s1[k] == pytest.approx(s2[k], rel=1e-9, abs=0.0), k
+    # the second run had no plots (plots=False, `intarder graph --no-plots`): its summary and signals only
+    assert not any(b.glob("*.png")) and (b / "signals.csv").is_file()
 
 
 @pytest.mark.wallclock
@@ -64,7 +66,7 @@ def test_killed_node_is_named_and_graph_stops(tmp_path, capsys):
     result = {}
 
     def go():
-        result["code"] = run_graph("mountain_sine", tmp_path, GraphOptions(sim_time=True, duration_s=200.0,
+        result["code"] = run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, sim_time=True, duration_s=200.0,
             domain_id=domain(), on_started=lambda g: procs.update({p.name: p for p in g.procs})))
 
     th = threading.Thread(target=go)
@@ -119,7 +121,7 @@ def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
 
 def test_without_unknown_node_is_an_error(tmp_path):
     with pytest.raises(ValueError, match="unknown node"):
-        run_graph("mountain_sine", tmp_path, GraphOptions(without=("no_such_node",)))
+        run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, without=("no_such_node",)))
 
 
 def test_graph_bag_has_every_message(tmp_path):
@@ -127,7 +129,7 @@ def test_graph_bag_has_every_message(tmp_path):
     from intarder_ros.bags.reader import open_bag
 
     bag = tmp_path / "bag"
-    code = run_graph("retarder_step_500rpm_20pct", tmp_path / "out", GraphOptions(sim_time=True, bag=str(bag),
+    code = run_graph("retarder_step_500rpm_20pct", tmp_path / "out", GraphOptions(plots=False, sim_time=True, bag=str(bag),
         quiet=True, domain_id=domain()))
     assert code == 0
     counts = {}
@@ -167,7 +169,7 @@ def test_sim_time_graph_waits_for_a_stopped_bag_recorder(tmp_path):
             os.kill(rec.popen.pid, signal.SIGCONT)
         threading.Thread(target=run, daemon=True).start()
 
-    code = run_graph("retarder_step_500rpm_20pct", out, GraphOptions(sim_time=True, bag=str(bag), quiet=True,
+    code = run_graph("retarder_step_500rpm_20pct", out, GraphOptions(plots=False, sim_time=True, bag=str(bag), quiet=True,
         domain_id=domain(), on_started=freeze_recorder))
     assert code == 0 and "at" in paused
     assert paused["during"] <= 1, paused  # the lockstep waited (one progress line is 0.6 s of model time)
@@ -222,7 +224,7 @@ def test_graph_engine_brake_follows_the_lever_stage_like_the_engine(tmp_path):
     doc.update(duration_s=30.0, expect=[])
     path = tmp_path / "lever_c.yaml"
     path.write_text(yaml.safe_dump(doc))
-    code = run_graph(str(path), tmp_path / "out", GraphOptions(sim_time=True, quiet=True, domain_id=domain()))
+    code = run_graph(str(path), tmp_path / "out", GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain()))
     assert code == 0
     g = _summary(tmp_path / "out")
     sc = scenario.load(path)
@@ -244,7 +246,7 @@ def test_graph_warns_when_the_run_leaves_the_envelope(tmp_path):
            "commands": [{"t_s": 0.0, "driver_speed_kmh": 90.0}]}
     path = tmp_path / "over.yaml"
     path.write_text(yaml.safe_dump(doc))
-    assert run_graph(str(path), tmp_path / "out", GraphOptions(sim_time=True, quiet=True, domain_id=domain())) == 0
+    assert run_graph(str(path), tmp_path / "out", GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain())) == 0
     e = engine.run(scenario.load(path), progress=False).summary
     first = e["overspeed"]["vehicle"]["first_s"]
     log = (tmp_path / "out" / "logs" / "vehicle_dynamics.log").read_text()
