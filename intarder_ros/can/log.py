@@ -14,10 +14,16 @@ channel (PCAN) cannot do that: pass the role's bus opened with
 """
 from __future__ import annotations
 
+import copy
 import threading
 from pathlib import Path
 
 import can
+from can.util import channel2int
+
+# BLF stores a frame's channel number + 1 as an unsigned 16-bit number; python-can takes the number
+# from the channel name's trailing digits ("can0" -> 0), so a name like "bench-82267" overflows it
+BLF_MAX_CHANNEL = 0xFFFF - 1
 
 
 class CanLogWriter(can.Listener):
@@ -26,11 +32,15 @@ class CanLogWriter(can.Listener):
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self._writer = can.Logger(str(self.path))
+        self._blf = isinstance(self._writer, can.BLFWriter)
         self._lock = threading.Lock()
         self.frames = 0
         self._closed = False
 
     def on_message_received(self, msg: can.Message) -> None:
+        if self._blf and not 0 <= (channel2int(msg.channel) or 0) <= BLF_MAX_CHANNEL:
+            msg = copy.copy(msg)
+            msg.channel = None  # no BLF channel number in its name: the file's own channel (1)
         with self._lock:
             if not self._closed:
                 self._writer.on_message_received(msg)

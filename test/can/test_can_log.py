@@ -58,3 +58,17 @@ def test_can_spec():
         assert bus.channel_info.endswith("spec-test")
     finally:
         bus.shutdown()
+
+
+@pytest.mark.parametrize("channel", ["intarder-test-60f82267", "can0", None, 3])
+def test_blf_takes_any_channel_name(tmp_path, channel):
+    """BLF numbers channels 1..65535 from the name's trailing digits: a name whose digits overflow that
+    (a test channel "intarder-test-60f82267": 82267) is written on the file's own channel, not a crash."""
+    path = tmp_path / "bus.blf"
+    w = CanLogWriter(path)
+    for i in range(3):
+        w.on_message_received(can.Message(arbitration_id=0x18F00010 + i, data=[i] * 8, channel=channel))
+    w.stop()
+    back = list(can.LogReader(str(path)))
+    assert w.frames == 3 and [m.arbitration_id for m in back] == [0x18F00010, 0x18F00011, 0x18F00012]
+    assert [bytes(m.data) for m in back] == [bytes([i] * 8) for i in range(3)]
