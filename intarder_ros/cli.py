@@ -125,8 +125,28 @@ def _stdout_closed() -> int:
 _sigint = {"seen": False}
 
 
+REDELIVER_S = 0.05  # [s] a Ctrl-C that came inside a compiler callback is delivered again this much later
+
+
+def _in_compiler_callback(frame) -> bool:
+    """True while Python runs code of llvmlite (numba loading or compiling a kernel calls back into
+    Python from C): ctypes prints an exception raised in such a callback and drops it, so a
+    KeyboardInterrupt raised there would be a traceback and a lost Ctrl-C."""
+    while frame is not None:
+        if "llvmlite" in frame.f_code.co_filename:
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _interrupt_once(signum, frame):
-    """SIGINT handler: the first Ctrl-C raises KeyboardInterrupt, later ones are ignored while we exit."""
+    """SIGINT handler: the first Ctrl-C raises KeyboardInterrupt, later ones are ignored while we exit.
+    One that comes inside a compiler callback is sent again REDELIVER_S later, outside it."""
+    if _in_compiler_callback(frame):
+        import threading
+
+        threading.Timer(REDELIVER_S, os.kill, (os.getpid(), signal.SIGINT)).start()
+        return
     _sigint["seen"] = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     raise KeyboardInterrupt

@@ -76,3 +76,31 @@ def test_ctrl_c_after_the_command_ends_exits_quietly(tmp_path):
     """A Ctrl-C while the finished program exits: exit 130 at once, no traceback from the shutdown."""
     code, err = _interrupt(["scenarios"], None, tmp_path, child=CHILD_AFTER)
     assert "Traceback" not in err and code == INTERRUPTED, err
+
+
+def test_ctrl_c_inside_a_compiler_callback_comes_again_outside_it(monkeypatch):
+    """numba loading a kernel calls back into Python from llvmlite; ctypes prints and drops an
+    exception raised there (a traceback, and the Ctrl-C lost). The handler sends it again later."""
+    from types import SimpleNamespace
+
+    from intarder_ros import cli
+
+    sent = []
+
+    class Timer:  # records the re-delivery instead of waiting for it
+        def __init__(self, delay, fn, args):
+            sent.append((delay, fn, args))
+
+        def start(self):
+            pass
+
+    monkeypatch.setattr("threading.Timer", Timer)
+    monkeypatch.setattr(cli.signal, "signal", lambda *a: None)  # leave the test process's handler alone
+    code = lambda name: SimpleNamespace(co_filename=name)  # noqa: E731
+    main_frame = SimpleNamespace(f_code=code("intarder_ros/sim/engine.py"), f_back=None)
+    callback = SimpleNamespace(f_code=code("site-packages/llvmlite/binding/executionengine.py"), f_back=main_frame)
+    cli._interrupt_once(signal.SIGINT, callback)  # inside the callback: no exception, sent again
+    assert sent == [(cli.REDELIVER_S, os.kill, (os.getpid(), signal.SIGINT))]
+    with pytest.raises(KeyboardInterrupt):  # outside it: the KeyboardInterrupt, as before
+        cli._interrupt_once(signal.SIGINT, main_frame)
+    assert len(sent) == 1
