@@ -119,7 +119,14 @@ FLOOD = textwrap.dedent('''
     m.name = ["proportional_valve", "booster_valve"]
     m.effort = [math.nan, math.nan]
     print("ready", flush=True)
-    while not started or pub.get_subscription_count() == 0:  # the run has started and the retarder hears us
+
+    def retarder_hears_us():  # the retarder's subscription is in the graph and every listed one matched
+        subs = node.get_subscriptions_info_by_topic(topic)
+        return any(s.node_name == "retarder_plant" for s in subs) and pub.get_subscription_count() >= len(subs)
+
+    # the run has started and the retarder hears us (another subscriber matched first: on a loaded
+    # host the retarder matched seconds later and got only the last message of the flood)
+    while not started or not retarder_hears_us():
         rclpy.spin_once(node, timeout_sec=0.01)
     t0 = time.monotonic()
     n = 0
@@ -131,6 +138,9 @@ FLOOD = textwrap.dedent('''
         while time.monotonic() - t0 < n / rate and time.monotonic() - t0 < seconds:
             pass
     print(f"sent {n}", flush=True)
+    end = time.monotonic() + 5.0  # the publisher stays a while: the harness looks for second publishers once a second
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.1)
     node.destroy_node()
     rclpy.try_shutdown()
 ''')
