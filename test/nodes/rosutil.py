@@ -18,6 +18,15 @@ def domain() -> int:
     return random.Random(os.getpid() * 1000 + time.monotonic_ns()).choice(free)
 
 
+def domains(n: int) -> list[int]:
+    """n different ROS_DOMAIN_IDs that no process on the host uses, for runs side by side."""
+    out: list[int] = []
+    while len(out) < n:
+        d = domain()
+        out += [] if d in out else [d]
+    return out
+
+
 def spawn(name: str, params: dict, log: Path, dom: int) -> subprocess.Popen:
     fh = open(log, "w")
     p = subprocess.Popen(node_command(name, params), stdout=fh, stderr=subprocess.STDOUT,

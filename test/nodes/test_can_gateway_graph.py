@@ -33,9 +33,11 @@ import pytest
 import yaml
 
 from intarder_ros.can import load_codec
-from intarder_ros.nodes.graph import CONTROLLER_CAN_REMAP, GraphOptions, can_gateway_plan, free_domain, run_graph
+from intarder_ros.nodes.graph import CONTROLLER_CAN_REMAP, GraphOptions, can_gateway_plan, run_graph
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
+
+from .rosutil import domains
 
 SHORT_S = 26.0  # the latest first cutback seen is 20.6 s; the tests look up to 3 s past it
 BRAKE_ON_S = 12.0  # lever at 10 s; the retarder is full about 1 s later (1.4 s in a run at 0.7 of real time)
@@ -80,8 +82,7 @@ def closed_loop(tmp_path_factory):
     base = tmp_path_factory.mktemp("can_graph")
     sc = short_mountain_sine(base)
     direct, via_can = base / "direct", base / "can"
-    dom_d = free_domain()
-    dom_c = next(d for d in (free_domain() for _ in range(50)) if d != dom_d)
+    dom_d, dom_c = domains(2)
     # composed, as `intarder graph` runs them by default (the gateway in the container with --can)
     runs = {"direct": (direct, GraphOptions(plots=False, sim_time=False, quiet=True, domain_id=dom_d, compose=True)),
             "can": (via_can, GraphOptions(plots=False, can="virtual", can_log=str(via_can / "frames.blf"), quiet=True,

@@ -30,9 +30,11 @@ import yaml
 
 from intarder_ros.bags.reader import open_bag
 from intarder_ros.can.listener import analyse
-from intarder_ros.nodes.graph import GraphOptions, free_domain, run_graph
+from intarder_ros.nodes.graph import GraphOptions, run_graph
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
+
+from .rosutil import domains
 
 pytestmark = pytest.mark.slow  # real-time graph runs across processes (each marked wallclock)
 RUN_S = 36.0
@@ -96,7 +98,7 @@ class Bench:
         self.listener = start([sys.executable, "-m", "intarder_ros.can.listener", "--can", self.spec,
                                "--log", str(folder / "bus.blf")], folder / "listener.log")
         wait_line(folder / "listener.log", "recording", self.listener)
-        self.domain_ecu = free_domain()
+        self.domain_ecu, self.domain_plant = domains(2)
         self.ecus: list[subprocess.Popen] = []
         self.start_ecu()
         self.out = folder / "plant"
@@ -111,11 +113,10 @@ class Bench:
         return p
 
     def run_plant(self) -> threading.Thread:
-        domain = next(d for d in (free_domain() for _ in range(50)) if d != self.domain_ecu)
 
         def go():
             self.code = run_graph(str(self.sc), self.out, GraphOptions(plots=False, sim_time=False,
-                without=("bremsomatic_controller",), can=self.spec, bag=str(self.out / "bag"), domain_id=domain,
+                without=("bremsomatic_controller",), can=self.spec, bag=str(self.out / "bag"), domain_id=self.domain_plant,
                 compose=True, quiet=True))
         t = threading.Thread(target=go)
         t.start()
