@@ -1,6 +1,7 @@
 """The `intarder` entry (issue 23): the package's error types are one line and exit 2; a
 closed stdout ends every subcommand quietly (exit 141), in this process and as a real pipe."""
 import argparse
+import json
 import subprocess
 import sys
 
@@ -173,3 +174,24 @@ def test_graph_no_plots_reaches_the_harness(monkeypatch, tmp_path, flag, plots):
     assert main(["graph", "mountain_sine", "--out", str(tmp_path / "o"), "--duration", "1", *flag]) == 0
     assert seen["options"].plots is plots
     assert f"plots:={'true' if plots else 'false'}" in seen["harness"]
+
+
+@pytest.mark.parametrize("cutback, words", [(19.200000000000003, "first cutback at 19.2 s"),
+                                            (None, "no temperature cutback")])
+def test_graph_result_line_rounds_the_cutback_and_says_when_there_is_none(tmp_path, monkeypatch, capsys,
+                                                                          cutback, words):
+    """`intarder graph` printed `cutback at 19.200000000000003 s`, and `cutback at None s` without one."""
+    from intarder_ros.nodes import graph
+
+    def fake_run_graph(scenario, out, options):
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps({
+            "scenario": scenario, "engine": "node graph, sim time", "sim_time_s": 1.0, "wall_time_s": 0.5,
+            "realtime_factor": 2.0, "max_speed_kmh": 60.04, "max_retarder_outlet_temp_degC": 110.04,
+            "cutback_first_s": cutback}))
+        return 0
+
+    monkeypatch.setattr(graph, "run_graph", fake_run_graph)
+    assert main(["graph", "mountain_sine", "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert words in out and "None" not in out and "0000" not in out, out

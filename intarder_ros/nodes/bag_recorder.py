@@ -43,7 +43,6 @@ from pathlib import Path
 import rclpy
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -66,6 +65,7 @@ from intarder_ros.bags.writer import (
 )
 
 from .. import topics as graph_topics
+from .timers import wall_timer
 
 TRANSIENT_LOCAL_TOPICS = {t.name for t in graph_topics.TOPICS} - {"/diagnostics", "/clock"}
 HOUSEKEEPING_PERIOD_S = 0.5  # wall clock: discovery of new topics, QoS check, errors, duration
@@ -111,8 +111,7 @@ class BagRecorder(Node):
                 self._subscribe(topic, types[topic])
             else:
                 self._pending.append(topic)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)  # runs before the first /clock too
-        self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=steady)
+        wall_timer(self, HOUSEKEEPING_PERIOD_S, self._housekeeping)  # runs before the first /clock too
         self.get_logger().info(
             f"recording {len(topics)} topics to {self.path} (time stamps: {self.stamp_source}"
             f"{', sim time' if self.get_parameter('use_sim_time').value else ''})"

@@ -10,6 +10,7 @@ from . import can_link, cdr, harness_io
 from .can_parse import AX, C, parse_command, parse_controller_state, parse_retarder_torque
 from .messages import make_named_vector, set_stamp
 from .qos import loop_qos
+from .timers import wall_timer
 
 
 class EcuSide:
@@ -26,11 +27,11 @@ class EcuSide:
         self.pub_cool = self.create_publisher(JointState, "ecu/cooling/state", loop_qos(False))
         self.vjs = JointState()
         self.vjs.name = list(topics.VEHICLE_JOINTS)
-        self.create_timer(1.0 / rate_hz, self._guard(self._publish_vehicle), clock=self._wall)
-        self.create_timer(0.1, self._guard(self._publish_cooling), clock=self._wall)
+        wall_timer(self, 1.0 / rate_hz, self._guard(self._publish_vehicle))
+        wall_timer(self, 0.1, self._guard(self._publish_cooling))
         if self.role_name == "ecu":  # an ECU program without a harness: the driver's settings come over the bus
             self.pub_harness = self.create_publisher(Joy, "ecu/harness/inputs", loop_qos(False))
-            self.create_timer(0.1, self._guard(self._publish_harness), clock=self._wall)
+            wall_timer(self, 0.1, self._guard(self._publish_harness))
 
     def _on_harness(self, h) -> None:
         """The driver's settings: to the bus as a HIL host would set them (plant), into ERC1's driver

@@ -63,6 +63,7 @@ from .can_parse import (
     parse_vehicle_joints,
     parse_vehicle_state,
 )
+from .timers import wall_timer
 
 ROLES = ("plant", "ecu", "both")
 # interfaces on which a second bus object on the same channel sees every frame (the log recorder's own bus)
@@ -238,12 +239,12 @@ class CanGateway(EcuSide, ModelNode):
         self.cmd = cdr.layout("/retarder/command")  # 1 kHz: written as CDR bytes, no message object
         if not fast_speeds:
             rate = float(self.get_parameter("rate_hz").value)
-            self.create_timer(1.0 / rate, self._guard(self._publish_command), clock=self._wall)
+            wall_timer(self, 1.0 / rate, self._guard(self._publish_command))
         self._setup_engine_retarder()
         self.pub_ctrl = None
         if controller_state:
             self.pub_ctrl = self.create_publisher(JointState, "controller/state", loop_qos(False))
-            self.create_timer(0.1, self._guard(self._publish_controller_state), clock=self._wall)
+            wall_timer(self, 0.1, self._guard(self._publish_controller_state))
 
     def _setup_engine_retarder(self) -> None:
         """The engine brake as the engine retarder (SA 0x0F): its state -> its ERC1 (when the
@@ -252,7 +253,7 @@ class CanGateway(EcuSide, ModelNode):
         self.sub(JointState, "engine_brake/state", parse_engine_brake_state,
                  lambda kw: self.plant.update_engine_brake(**kw))
         self.pub_eb_request = self.create_publisher(JointState, "engine_brake/request", loop_qos(False))
-        self.create_timer(0.1, self._guard(self._publish_engine_brake_request), clock=self._wall)
+        wall_timer(self, 0.1, self._guard(self._publish_engine_brake_request))
 
     def _publish_engine_brake_request(self) -> None:
         pct = self.plant.engine_brake_request()  # None without a fresh TSC1 to 0x0F: no request

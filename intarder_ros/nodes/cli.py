@@ -9,6 +9,7 @@ from pathlib import Path
 
 def cmd_graph(args) -> int:
     from ..models.params import ParameterError
+    from ..sim.output import cutback_text
     from ..sim.scenario import ScenarioError
     from .graph import GraphOptions, run_graph
 
@@ -39,7 +40,7 @@ def cmd_graph(args) -> int:
         s = json.loads(summary.read_text())
         print(f"{s['scenario']} on the node graph ({s['engine']}): {s['sim_time_s']:.1f} s in {s['wall_time_s']:.1f} s "
               f"({s['realtime_factor']:.2f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "
-              f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, cutback at {s['cutback_first_s']} s")
+              f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, {cutback_text(s)}")
         for f in sorted(Path(args.out).glob("*")):
             if f.is_file():
                 print(f"  wrote {f}")

@@ -17,6 +17,7 @@ from . import timing
 from .model_node import ModelNode
 from .realtime import granted
 from .runner import run
+from .timers import wall_timer
 from .timing import Samples
 
 MISS_S = 0.002  # a period over 2 ms is a missed deadline (as LoopNode's "deadline misses")
@@ -31,7 +32,7 @@ class FloorProbe(ModelNode):
         self.last = None
         self.t0 = time.monotonic()
         self.cpu0 = time.process_time()
-        self.create_timer(0.001, self.tick, clock=self._wall)
+        wall_timer(self, 0.001, self.tick)
 
     def tick(self) -> None:
         now = timing.mono_ns()

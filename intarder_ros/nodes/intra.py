@@ -48,6 +48,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
 from . import costs
+from .timers import wall_timer
 
 # topics left to DDS alone: rclpy's own, and those no composed node subscribes to
 DDS_ONLY = frozenset({"/parameter_events", "/rosout", "/diagnostics"})
@@ -218,11 +219,8 @@ class Manager:
         self.publishers.setdefault(pub.topic_name, []).append(pub)
         self._match(pub.topic_name)
         if self._timer is None:  # one wall timer per process sends kept history to late outside subscribers
-            from rclpy.clock import Clock, ClockType
-
-            steady = Clock(clock_type=ClockType.STEADY_TIME)
-            self._timer = node.create_timer(FLUSH_PERIOD_S, self.flush_matched, clock=steady)
-            self._resume = node.create_timer(0.0005, self._resume_drain, clock=steady)
+            self._timer = wall_timer(node, FLUSH_PERIOD_S, self.flush_matched)
+            self._resume = wall_timer(node, 0.0005, self._resume_drain)
             self._resume.cancel()
         return pub
 

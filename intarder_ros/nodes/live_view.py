@@ -29,7 +29,6 @@ import time
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -48,6 +47,7 @@ from intarder_ros.live.server import (
 )
 
 from .. import topics as graph_topics
+from .timers import wall_timer
 
 RECONCILE_PERIOD_S = 0.2  # how often client subscriptions are turned into ROS subscriptions
 DRAIN_PERIOD_S = 0.01  # the 1 kHz topics are taken in batches this often, not one callback a message
@@ -87,9 +87,8 @@ class LiveView(Node):
         # _drain takes them every 10 ms (measured: one executor callback a message cost the process
         # 0.15 core with one client; doc/live.md)
         self.batch = rclpy.create_node("live_view_fast", context=self.context, start_parameter_services=False)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(RECONCILE_PERIOD_S, self._reconcile, clock=steady)
-        self.drain_timer = self.create_timer(DRAIN_PERIOD_S, self._drain, clock=steady)
+        wall_timer(self, RECONCILE_PERIOD_S, self._reconcile)
+        self.drain_timer = wall_timer(self, DRAIN_PERIOD_S, self._drain)
         self.drain_timer.cancel()  # runs only while a 1 kHz topic is subscribed
         self.get_logger().info(f"{READY_LINE} {len(names)} topics on ws://{host}:{self.live.port} "
                                f"(1 kHz topics at {hz:g} Hz)")

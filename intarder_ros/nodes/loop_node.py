@@ -16,6 +16,7 @@ from .inputs import STATS_WINDOW, Inputs
 from .messages import stamp_ns
 from .model_node import ERROR, OK, WARN, ModelNode
 from .qos import FAST_NS, FAST_WINDOW_NS, LOOP_QOS, MAX_CATCHUP, SLOW_NS, input_window_ns
+from .timers import wall_timer
 from .timing import Samples
 
 # /diagnostics keys of a loop node's cumulative real-time counters (read back by the test harness)
@@ -134,13 +135,13 @@ class LoopNode(ModelNode):
         if self.sim_time:
             self._watch_consumers()
             self.inputs.on_new(self.advance)
-            self.create_timer(0.1, self.advance, clock=self._wall)  # re-check after the consumer wait
+            wall_timer(self, 0.1, self.advance)  # re-check after the consumer wait
         elif self.follows is None:
             rate = float(self.get_parameter("rate_hz").value)
-            self.create_timer(1.0 / rate, self.tick, clock=self._wall)
+            wall_timer(self, 1.0 / rate, self.tick)
         if not self.sim_time:
             self._required_topics = set(self.required(1))
-            self.create_timer(STALE_CHECK_S, self._watch_inputs, clock=self._wall)
+            wall_timer(self, STALE_CHECK_S, self._watch_inputs)
         self.health.values["pacing"] = "sim-time lockstep" if self.sim_time else (
             f"follows {self.follows}" if self.follows else "wall timer")
 

@@ -17,7 +17,6 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -27,6 +26,7 @@ from ..models.params import ParameterError, as_double, double_value, from_mappin
 from . import costs, intra, timing
 from .qos import DIAG_QOS, INPUT_DEPTH, loop_qos
 from .realtime import granted as realtime_granted
+from .timers import wall_timer
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 DIAG_PREFIX = "intarder_ros: "  # a node's /diagnostics status name: prefix + node name
@@ -99,8 +99,7 @@ class ModelNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAG_QOS)
-        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self._publish_diagnostics, clock=self._wall)
+        wall_timer(self, 1.0, self._publish_diagnostics)
         self.steps = 0
         self._rate_t0 = time.monotonic()
         self._rate_steps = 0

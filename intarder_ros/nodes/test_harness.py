@@ -60,6 +60,7 @@ from .harness_watch import (  # noqa: F401  (the harness's names, imported from 
     TIMING,
     Watchdog,
 )
+from .timers import wall_timer
 
 
 class TestHarness(RunReport, Watchdog, ModelNode):
@@ -144,11 +145,11 @@ class TestHarness(RunReport, Watchdog, ModelNode):
         self.start_delay = float(self.get_parameter("start_delay_s").value)
         if self.sim_time:
             self._advance_sim()
-            self.create_timer(0.2, self._advance_sim, clock=self._wall)
+            wall_timer(self, 0.2, self._advance_sim)
         else:
             self._wait_t0 = time.monotonic()
-            self.create_timer(0.1, self._tick_real, clock=self._wall)
-        self.create_timer(1.0, self._watchdog, clock=self._wall)
+            wall_timer(self, 0.1, self._tick_real)
+        wall_timer(self, 1.0, self._watchdog)
 
     # --- inputs ---------------------------------------------------------
     def _on_state(self, topic: str, msg: JointState) -> None:

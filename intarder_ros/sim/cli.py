@@ -15,7 +15,7 @@ def _fail(msg: str) -> int:
 
 def cmd_sim(args) -> int:
     from . import engine, scenario
-    from .output import set_aside_previous, write_run
+    from .output import cutback_text, set_aside_previous, write_run
 
     try:
         sc = scenario.load(args.scenario)
@@ -46,8 +46,7 @@ def cmd_sim(args) -> int:
     print(f"{sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
           f"({s['realtime_factor']:.0f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "
           f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, "
-          + (f"first cutback at {s['cutback_first_s']:.1f} s" if s.get("cutback_first_s") is not None
-             else "no temperature cutback"))
+          + cutback_text(s))
     for f in files:
         print(f"  wrote {f}")
     if s.get("overspeed"):

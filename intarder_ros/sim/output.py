@@ -10,6 +10,12 @@ from pathlib import Path
 import numpy as np
 
 
+def cutback_text(summary: Mapping) -> str:
+    """The one-line result's words on the first temperature cutback (both CLIs' summary line)."""
+    t = summary.get("cutback_first_s")
+    return "no temperature cutback" if t is None else f"first cutback at {t:.1f} s"
+
+
 def write_summary(summary: dict, out_dir: Path) -> Path:
     path = Path(out_dir) / "summary.json"
     path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")

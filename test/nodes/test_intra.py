@@ -287,6 +287,7 @@ FLAT = textwrap.dedent('''
     from intarder_ros.nodes import harness_io
     from intarder_ros.nodes.model_node import ModelNode
     from intarder_ros.nodes.runner import run_nodes
+    from intarder_ros.nodes.timers import wall_timer
     from intarder_ros.nodes.retarder_plant import RetarderPlant
     from intarder_ros.nodes.vehicle_dynamics import VehicleDynamics
     from intarder_ros.nodes.bremsomatic_controller import BremsomaticController
@@ -302,7 +303,7 @@ FLAT = textwrap.dedent('''
             self.sc = scenario_mod.load("mountain_sine")
             self.pub = self.loop_publisher(Joy, "/harness/inputs")
             self.loop_subscription(JointState, "/vehicle/state", self.on_state, depth=10)
-            self.create_timer(0.2, self.sample, clock=self._wall)
+            wall_timer(self, 0.2, self.sample)
             self.n = 0
             self.on_state(None)
 
