@@ -25,6 +25,9 @@ class RunReport:
         if self.done:
             return
         self.done = True
+        # one more look for second publishers: a short sim-time run (2.5 s wall) gets only two of the
+        # watchdog's once-a-second looks, and an intruder found in neither went unreported (CI)
+        self._check_publishers()
         if not self.rows:
             self._write_incomplete_without_rows(reason)
             return
