@@ -35,6 +35,12 @@ QUIET_DASK = {
     "DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL": "2s",
     "DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL": "1s",
     "DASK_DISTRIBUTED__SCHEDULER__WORK_STEALING": "False",  # the chunks are alike: nothing to balance
+    # Dask's nanny starts each worker with MALLOC_TRIM_THRESHOLD_=65536: glibc then hands every freed
+    # array back to the kernel and maps it anew for the next case. Measured (engine alone, 60 s cases,
+    # 15 s): 534,000-553,000 page faults and 1.6-1.7 s of system time against 29,000 and 0.2 s without
+    # it, 10-19 % slower a case: most of Dask's 0.86x of the local pool (0.93x without it, RESULTS.md).
+    # None unsets it: the workers keep glibc's own (adaptive) thresholds, as the local pool's do.
+    "DASK_DISTRIBUTED__NANNY__PRE_SPAWN_ENVIRON": "{'MALLOC_TRIM_THRESHOLD_':None}",
 }
 
 

@@ -127,7 +127,7 @@ def test_the_docs_dask_settings_are_the_clusters():
     """doc/sweeps.md's export line sets exactly what LoopbackCluster gives its scheduler and workers."""
     doc = (Path(__file__).resolve().parents[2] / "doc" / "sweeps.md").read_text()
     block = re.search(r"```bash\nexport (DASK_.*?)```", doc, re.S).group(1).replace("\\\n", " ")
-    assert dict(kv.split("=", 1) for kv in block.split()) == QUIET_DASK
+    assert {k: v.strip('"') for k, v in (kv.split("=", 1) for kv in block.split())} == QUIET_DASK
 
 
 def test_the_cluster_workers_run_with_the_quiet_settings(dask_cluster):
@@ -137,4 +137,6 @@ def test_the_cluster_workers_run_with_the_quiet_settings(dask_cluster):
     with Client(dask_cluster.address, timeout="30s") as client:
         profile = client.run(dask.config.get, "distributed.worker.profile.enabled")
         tick = client.run(dask.config.get, "distributed.admin.tick.interval")
+        trim = client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_")  # the nanny's 65536 costs 10-19 % a case
     assert len(profile) == 2 and set(profile.values()) == {False} and set(tick.values()) == {"200ms"}, (profile, tick)
+    assert list(trim.values()) == [None, None], trim
