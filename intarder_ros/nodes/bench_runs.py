@@ -16,6 +16,7 @@ from pathlib import Path
 from . import realtime
 from .graph import GraphOptions, ros_env, run_graph
 from .loop_node import CATCHUP_KEY, LATENCY_KEY, SKIPPED_KEY
+from .processes import free_domain
 
 CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 BENCH_SCENARIO = "bench_descent_60s"  # its expect checks hold over the benched span: a bad run exits 1
@@ -196,12 +197,15 @@ def floor_run(duration_s: float, out_dir: Path, rt: dict | None = None) -> dict:
 
 def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = False, rt: dict | None = None,
                  scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True) -> dict:
+    # one domain for the graph and this process's listener (rclpy.init reads it): without ROS_DOMAIN_ID
+    # the graph went to 42 and the listener to 0, and every timing figure came out None
+    dom = int(os.environ.setdefault("ROS_DOMAIN_ID", str(free_domain())))
     listener = _DiagListener()
     cpu = _CpuSampler()
     load = _Hog(hog_cpu(rt)) if hog else None
     try:
         code = run_graph(scenario, out_dir, GraphOptions(sim_time=False, duration_s=duration_s,
-            on_started=cpu.started, quiet=True, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "42")), compose=compose,
+            on_started=cpu.started, quiet=True, domain_id=dom, compose=compose,
             rt=rt, bag=str(out_dir / "bag") if bag else None, in_process=in_process))
     finally:
         if load is not None:

@@ -6,6 +6,8 @@ target is judged on the right run.
 """
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from intarder_ros.nodes import bench
@@ -73,3 +75,29 @@ def test_the_floor_probe_ticks_and_reports(tmp_path):
     assert 1500 <= r["ticks"] <= 2100  # 1 kHz for 2 s
     assert 0.9 <= r["period_p50_ms"] <= 1.1
     assert 0 <= r["deadline_misses"] <= r["ticks"]
+
+
+def test_a_real_time_run_and_its_listener_share_one_domain(tmp_path, monkeypatch):
+    """Without ROS_DOMAIN_ID the graph went to domain 42 and the /diagnostics listener to 0: every
+    timing figure of `intarder bench graph` came out None."""
+    from intarder_ros.nodes import bench_runs
+
+    seen = {}
+
+    class Listener:
+        def __init__(self):
+            seen["listener"] = os.environ.get("ROS_DOMAIN_ID")  # what rclpy.init will read
+            self.latest, self.first = {}, {}
+
+        def close(self):
+            pass
+
+    def fake_run_graph(scenario, out, options):
+        seen["graph"] = options.domain_id
+        return 0
+
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    monkeypatch.setattr(bench_runs, "_DiagListener", Listener)
+    monkeypatch.setattr(bench_runs, "run_graph", fake_run_graph)
+    bench_runs.realtime_run(1.0, tmp_path, compose=True)
+    assert seen["listener"] is not None and int(seen["listener"]) == seen["graph"], seen
