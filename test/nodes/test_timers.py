@@ -28,7 +28,7 @@ LATE_JOIN = textwrap.dedent('''
     t0 = time.monotonic()
     calls = []
     wall_timer(node, 1.0, lambda: calls.append(time.monotonic() - t0))
-    for _ in range(6):  # the CAN gateway has seven wall timers
+    for _ in range(6):  # the CAN gateway had five wall timers on one clock; six make the burst near-certain
         wall_timer(node, 0.1, lambda: None)
     time.sleep(2.5)  # start-up work after the timers were made: the 1 s timer is overdue
     spin_t = time.monotonic() - t0
