@@ -180,6 +180,9 @@ class CoolingSystem(LoopNode):
             self.health.level, self.health.message = WARN, f"checkpoint not written: {exc}"
         self._last_saved = now
 
+    def rejoining(self):
+        return bool(self._ckpt) and max(self._ckpt) > 0
+
     def on_resume(self, k):
         if k == 0:
             if self._ckpt:  # a fresh run: a checkpoint left from another run does not apply

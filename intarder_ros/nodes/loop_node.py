@@ -24,10 +24,12 @@ SKIPPED_KEY = "model time skipped [s]"
 CATCHUP_KEY = "catch-up ticks"
 STALE_KEY = "stale input time [s]"  # model time a loop node stepped with a stale input (real time)
 LATENCY_KEY = "command to torque"  # real time: from a command's publish to the first torque computed from it
-# sim time, a node that may join a running graph (join_running, a restarted node) waits this long [s wall]
-# for its consumers' history before it takes step 0: 0.5 s (the first choice) was too short on a loaded
-# host, and a restarted cooling_system then started at step 0 and stalled the graph (measured in CI)
+# sim time, a node that may join a running graph (join_running) waits this long [s wall] for its consumers'
+# history before it takes step 0: CONSUMER_WAIT_S when nothing says a graph runs, JOIN_WAIT_S when a consumer
+# topic has a publisher or the node restarts from a checkpoint. A restarted cooling_system that started at
+# step 0 stalled the graph in CI, after 0.5 s and again after 3 s (beside a flood test); liveness only
 CONSUMER_WAIT_S = 3.0
+JOIN_WAIT_S = 60.0
 STALE_CHECK_S = 0.02  # real time: how often a loop node judges its inputs' age [s wall]
 
 
@@ -202,12 +204,12 @@ class LoopNode(ModelNode):
         The consumers' newest outputs say which step of ours they wait for: on a
         fresh start that is step 1 (k = 0); after a restart mid-run it is the
         step after the last one the previous instance published. The model
-        state restarts fresh (see on_resume). Waits up to CONSUMER_WAIT_S for the
-        consumers' history (transient local) to arrive.
+        state restarts fresh (see on_resume). Waits for the consumers' history
+        (transient local) to arrive: _consumers_pending.
         """
         if not all(self.inputs.newest_stamp.get(t, -1) >= 0 for t in self.required(1)):
             return False
-        if len(self._consumer_newest) < len(self.consumers) and time.monotonic() - self._t_started < CONSUMER_WAIT_S:
+        if self._consumers_pending():
             return False
         ks = [f(self._consumer_newest[t]) for t, f in self.consumers if t in self._consumer_newest]
         if not self.get_parameter("join_running").value:
@@ -226,6 +228,17 @@ class LoopNode(ModelNode):
         self.on_resume(self.k)
         self._resolved = True
         return True
+
+    def _consumers_pending(self) -> bool:
+        """Whether to wait on for a consumer topic's history (see CONSUMER_WAIT_S, JOIN_WAIT_S)."""
+        missing = [t for t, _ in self.consumers if t not in self._consumer_newest]
+        waited = time.monotonic() - self._t_started
+        if self.rejoining() or any(self.count_publishers(t) for t in missing):
+            return bool(missing) and waited < JOIN_WAIT_S
+        return bool(missing) and waited < CONSUMER_WAIT_S
+
+    def rejoining(self) -> bool:  # hook: True when the node knows it restarts into a running graph
+        return False
 
     def on_resume(self, k: int) -> None:
         """Hook: set the state for starting at step k (0: a fresh start; > 0: joining a running graph)."""

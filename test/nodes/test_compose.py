@@ -172,7 +172,7 @@ def test_container_builds_only_the_nodes_it_is_asked_for(tmp_path):
     p = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     names = set()
     try:
-        names = _diagnostic_names(env, 8.0)
+        names = _diagnostic_names(env, {"retarder_plant", "cooling_system"})
     finally:
         os.killpg(p.pid, signal.SIGINT)
         p.wait(timeout=10)
@@ -187,7 +187,9 @@ def test_container_start_error_names_the_node(tmp_path):
     assert "retarder_plant: error: pacing = 'sideways'" in r.stdout
 
 
-def _diagnostic_names(env: dict, seconds: float) -> set:
+def _diagnostic_names(env: dict, expect: set, seconds: float = 40.0, after_s: float = 3.0) -> set:
+    """The node names on /diagnostics: listened to until all of `expect` have spoken (a loaded CI host took
+    over 8 s for the second node of a container), then `after_s` more for any other, `seconds` at most."""
     code = textwrap.dedent(f'''
         import time, rclpy
         from diagnostic_msgs.msg import DiagnosticArray
@@ -199,9 +201,11 @@ def _diagnostic_names(env: dict, seconds: float) -> set:
         end = time.monotonic() + {seconds}
         while time.monotonic() < end:
             rclpy.spin_once(n, timeout_sec=0.1)
+            if names >= set({sorted(expect)!r}):
+                end = min(end, time.monotonic() + {after_s})
         print(",".join(sorted(names)))
     ''')
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=seconds + 30)
     return set(filter(None, r.stdout.strip().split(",")))
 
 

@@ -109,7 +109,8 @@ def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
         code = harness.wait(timeout=120)
     finally:
         stop(harness, *procs.values())
-    assert code in (0, 1)
+    assert code in (0, 1), "".join(f"--- {n}\n" + (logs / n).read_text()[-1500:]
+                                   for n in ("harness.log", "cooling_system.log", "cooling_system_2.log"))
     assert "restarted from checkpoint" in (logs / "cooling_system_2.log").read_text()
     s = _summary(tmp_path / "out")
     e = engine.run(dataclasses.replace(scenario.load("mountain_sine"), duration_s=SHORT_S), progress=False).summary
