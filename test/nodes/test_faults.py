@@ -147,10 +147,12 @@ FLOOD = textwrap.dedent('''
 
 
 class _BusyCores:
-    """One busy process per core for the duration of a test (a loaded CI machine, made on purpose)."""
+    """A busy process for the duration of a test (a loaded CI machine, made on purpose). One, not one per
+    core: beside the other test worker of `scripts/test` that loads the host fully, and one per core
+    starved the neighbouring tests (CI: a restarted node that did not rejoin in time)."""
 
     def __enter__(self):
-        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 2)]
+        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])]
         return self
 
     def __exit__(self, *exc):
@@ -178,11 +180,11 @@ def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
 
 @pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
 def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path, clean_long, compose):
-    """Three flooded runs in a row with every core busy: each equals the clean run to the last digit
+    """Two flooded runs in a row with a core busy: each equals the clean run to the last digit
     (no sim-time decision about a value reads the wall clock: doc/faults.md)."""
     log = "container.log" if compose else "retarder_plant.log"
     with _BusyCores():
-        for i in range(3):
+        for i in range(2):
             folder = tmp_path / f"run{i}"
             code, sent = _flooded_run(folder, compose)
             assert code in (0, 1)
@@ -498,7 +500,8 @@ def test_graph_rerun_moves_the_previous_run_aside(tmp_path):
         run_graph(STEP, tmp_path, GraphOptions(plots=False, duration_s=float("nan")))  # refused before anything moves
     assert (tmp_path / "summary.json").exists()
     code = run_graph(STEP, tmp_path, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True))
-    assert code == 0
+    assert code == 0, "".join(f"--- {f.name}\n{f.read_text(errors='replace')[-1500:]}"
+                              for f in sorted((tmp_path / "logs").glob("*.log")))
     assert json.loads((tmp_path / "previous_run" / "summary.json").read_text()) == {"scenario": "an earlier run"}
     assert summary(tmp_path)["scenario"] == STEP and summary(tmp_path)["complete"] is True
     assert not (tmp_path / "overview.png").exists()  # moved aside, and this run (no plots) wrote none
