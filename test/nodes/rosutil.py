@@ -100,3 +100,19 @@ def physics(s: dict) -> dict:
     return {k: v for k, v in numbers(s).items() if k not in WALL_KEYS}
 
 MOUNTAIN_S = 25.0  # the shared sim-time runs (conftest.mountain_runs): mountain_sine cut past its first cutback (about 19 s)
+
+
+def early_braking(folder: Path, duration_s: float = 40.0) -> Path:
+    """bench_descent_60s with the lever at 1 s, not 10 s: full braking torque from about 2 s, the first
+    cutback near 10 s (85 degC coolant), so a real-time fault test need not wait 14 s for it."""
+    import yaml
+
+    from intarder_ros.paths import config_dir
+
+    doc = yaml.safe_load((config_dir() / "scenarios" / "bench_descent_60s.yaml").read_text())
+    doc.update(name="early_braking", duration_s=duration_s)
+    doc["commands"] = [{**c, "t_s": 1.0} if c.get("lever_pct") == 100 else c for c in doc["commands"]]
+    doc["expect"] = [e for e in doc["expect"] if e["key"] == "nan_detected"]
+    path = folder / "early_braking.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path

@@ -1,11 +1,11 @@
 """The ECU on its own side of the bus: `intarder ecu` and the plant graph in separate processes on
 one bus served by python-can-remote, a listener process beside them (real time, marked slow).
 
-- the two-process run (36 s of mountain_sine): the retarder's torque at full demand and the first
-  cutback (about 19 s) as the in-process engine has them, 0 frames outside the TX plan seen by the
-  listener; then, in the same run, the ECU SIGKILLed (at 21.6 s): the plant's command goes to zero and
-  /diagnostics says why; the ECU restarted (at 23.4 s): the plant follows it again and the summary
-  records the silent span (exit 6);
+- the two-process run (27 s of mountain_sine with the lever at 1 s, not 10 s): the retarder's torque at
+  full demand and the first cutback (about 10.5 s) as the in-process engine has them, 0 frames outside the
+  TX plan seen by the listener; then, in the same run, the ECU SIGKILLed (at 13 s): the plant's command
+  goes to zero and /diagnostics says why; the ECU restarted (at 14.3 s): the plant follows it again and the
+  summary records the silent span (exit 6);
 - the bus server killed: both sides name the lost bus, no traceback, the plant's command is zero,
   the ECU program ends with 3 and the plant run with 6, its summary naming the reason;
 - `intarder ecu` with a bad spec, a bad scenario or a port where no bus server answers: exit 2, one line.
@@ -37,23 +37,25 @@ from intarder_ros.sim.output import read_signals_csv
 from .rosutil import domains
 
 pytestmark = pytest.mark.slow  # real-time graph runs across processes (each marked wallclock)
-RUN_S = 36.0
-FULL = (12.0, 18.0)  # lever at 10 s: full braking before the first cutback (about 19 s)
+RUN_S = 27.0
+FULL = (3.0, 9.0)  # lever at 1 s: full braking before the first cutback (about 10.5 s in the engine)
 TOL_FULL_REL = 0.02  # mean driveshaft torque at full demand against the in-process engine
 TOL_CUTBACK_S = 1.5  # the issue's target for two processes; compared only when no time was lost
-# run time of the ECU's SIGKILL and restart, on the harness's progress lines (every RUN_S / 20 = 1.8 s,
+# run time of the ECU's SIGKILL and restart, on the harness's progress lines (every 270 // 20 slots = 1.3 s,
 # which the test waits for): after the first cutback, while the ECU still brakes (its derated Ip is
-# 0.77-0.80 A at 21 s in the engine), with 12.6 s left for the new ECU to start (about 6 s) and brake
-KILL_AT_S, RESTART_AT_S = 21.6, 23.4
-SERVER_KILL_AT_S = 13.0  # run time of the bus server's SIGKILL: braking at full demand
+# 0.82 A at 13 s in the engine), with 12.7 s left for the new ECU to start (about 6 s) and brake
+KILL_AT_S, RESTART_AT_S = 13.0, 14.3
+SERVER_KILL_AT_S = 3.9  # run time of the bus server's SIGKILL: braking at full demand
+# (the lever moved from 10 s to 1 s: the same braking, cutback, kill and restart about 9 s earlier, and
+# 36 s of wall time a run before)
 
 
 def short_scenario(folder: Path) -> Path:
     doc = yaml.safe_load((config_dir() / "scenarios" / "mountain_sine.yaml").read_text())
-    doc.update(name="mountain_sine_30s", duration_s=RUN_S)
-    doc["commands"] = [c for c in doc["commands"] if c["t_s"] <= RUN_S]
+    doc.update(name="mountain_sine_early", duration_s=RUN_S)
+    doc["commands"] = [{**c, "t_s": 1.0} if c["t_s"] == 10.0 else c for c in doc["commands"] if c["t_s"] <= RUN_S]
     doc["expect"] = [e for e in doc["expect"] if e["key"] in ("cutback_first_s", "nan_detected")]
-    path = folder / "mountain_sine_30s.yaml"
+    path = folder / "mountain_sine_early.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
 
@@ -198,7 +200,7 @@ def test_two_processes_brake_as_the_engine_and_keep_the_plan(two_processes):
     print(f"full-demand torque {torque:.0f} Nm (engine {ref['full_torque']:.0f}), cutback {s['cutback_first_s']} s "
           f"(engine {ref['cutback_s']}), skipped {s['real_time']}, ECU silent {s['can']['ecu_silent_spans']}")
     assert torque == pytest.approx(ref["full_torque"], rel=TOL_FULL_REL)  # the torque rise through the bus
-    assert s["cutback_first_s"] is not None  # the ECU cut back, as in the engine (at ~19 s)
+    assert s["cutback_first_s"] is not None  # the ECU cut back, as in the engine (at ~10.5 s)
     lost = sum(v.get("model_time_skipped_s", 0.0) for v in s["real_time"].values())
     if lost == 0.0 and spans[0][0] > KILL_AT_S - 1.5:  # no time lost, the ECU silent only after its SIGKILL
         assert abs(s["cutback_first_s"] - ref["cutback_s"]) <= TOL_CUTBACK_S

@@ -22,7 +22,7 @@ from intarder_ros import topics
 from intarder_ros.nodes import graph, processes
 from intarder_ros.nodes.graph import GraphOptions, node_command, ros_env, run_graph
 
-from .rosutil import MOUNTAIN_S, domain, physics, summary
+from .rosutil import MOUNTAIN_S, domain, early_braking, physics, summary
 
 STEP = "retarder_step_500rpm_20pct"  # 12 s, the fastest scenario with a retarder torque to compare
 
@@ -278,10 +278,11 @@ def test_real_time_hung_node_is_named_and_ends_the_run(tmp_path):
 
 @pytest.mark.wallclock
 def test_real_time_hung_gateway_zeroes_the_command_and_is_named(tmp_path):
-    th, result, procs = _in_thread(scenario_name="bench_descent_60s", out_dir=tmp_path, sim_time=False,
-                                   duration_s=40.0, domain_id=domain(), compose=False, can="virtual",
+    th, result, procs = _in_thread(scenario_name=str(early_braking(tmp_path)), out_dir=tmp_path / "run",
+                                   sim_time=False, domain_id=domain(), compose=False, can="virtual",
                                    node_params={"test_harness": {"hung_timeout_s": 4.0}})
-    _wait_for_progress(tmp_path, "t = 14.")  # braking at full torque since 10 s
+    tmp_path = tmp_path / "run"
+    _wait_for_progress(tmp_path, "t = 6.")  # the lever at 1 s: braking at full torque from about 2 s
     os.kill(procs["can_gateway"].popen.pid, signal.SIGSTOP)
     try:
         th.join(timeout=90)
@@ -295,7 +296,7 @@ def test_real_time_hung_gateway_zeroes_the_command_and_is_named(tmp_path):
 
     sig, _ = read_signals_csv(tmp_path / "signals.csv")
     t, torque = sig["t"], sig["torque_ds"]
-    assert np.nanmax(torque[(t > 12.0) & (t < 14.0)]) > 2000.0  # braking before the hang
+    assert np.nanmax(torque[(t > 4.0) & (t < 6.0)]) > 2000.0  # braking before the hang
     assert np.nanmax(torque[t > t[-1] - 1.0]) < 200.0  # ... and the safe state emptied the retarder
 
 
