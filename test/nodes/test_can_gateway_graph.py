@@ -1,11 +1,11 @@
 """`intarder graph --can`: the closed loop through the CAN gateway, and the command line's checks.
 
-The closed-loop tests are real time: two runs of a 26 s copy of mountain_sine
-(lever at 10 s, first cutback at about 19 s), one on direct topics and one
+The closed-loop tests are real time: two runs of a 17 s copy of mountain_sine
+with the lever at 1 s, not 10 s (first cutback at about 11 s), one on direct topics and one
 through `--can virtual`, side by side on their own ROS domains (each composed
 graph takes about half a core, so two keep real time on the 2-core build
 machine: the comparison below fails if either skipped model time), about
-35 s of wall time (marked `slow`; they run by default and in CI). What is asserted always: both runs complete,
+25 s of wall time (marked `slow`; they run by default and in CI). What is asserted always: both runs complete,
 the full-torque driveshaft torque agrees, the CAN log holds the frames, and
 the ECU cuts back at its threshold in every run that got hot enough. The
 run-to-run comparison of the cutback time and of the mean torque needs both
@@ -39,16 +39,21 @@ from intarder_ros.sim.output import read_signals_csv
 
 from .rosutil import domains
 
-SHORT_S = 26.0  # the latest first cutback seen is 20.6 s; the tests look up to 3 s past it
-BRAKE_ON_S = 12.0  # lever at 10 s; the retarder is full about 1 s later (1.4 s in a run at 0.7 of real time)
-FULL_END_S = 18.0  # before the first cutback in every run seen (19.2-20.6 s)
+# The lever at 1 s (mountain_sine's is at 10 s): the braking, the cutback and every window below 9 s
+# earlier than in mountain_sine, and 9 s less of real time a run (the figures below were measured with
+# the lever at 10 s, on the windows 9 s later)
+LEVER_S = 1.0
+SHORT_S = 17.0  # the latest first cutback seen is 20.6 - 9 s; the tests look up to 3 s past it
+BRAKE_ON_S = 3.0  # lever at 1 s; the retarder is full about 1 s later (1.4 s in a run at 0.7 of real time)
+FULL_END_S = 9.0  # before the first cutback in every run seen (10.2-11.6 s; 10.5 s in the engine)
 # Measured on the 2-core build machine, direct vs --can virtual, three pairs with the real-time loop's
 # catch-up (doc/can.md, "Closed loop through CAN"): mean driveshaft torque at full demand (12-18 s)
 # -0.03 .. -0.04 %, over the braking window (12-40 s) -0.07 .. +0.07 %, first cutback 0.0 .. 0.2 s
 # later through CAN. On a host about 3x slower (day 2, `intarder bench sim` 1,013x against 3,250x)
 # the bus's lag moves the cutback 0.4-1.0 s later and the braking-window mean +0.44, +0.75, +1.22 %
 # (the ECU sees the NTC later, so it derates later). The two runs side by side (26 s each, quiet host):
-# -0.03 % at full demand, -0.07 % over 12-26 s, the same cutback. Limits with margin for a loaded machine:
+# -0.03 % at full demand, -0.07 % over 12-26 s, the same cutback; with the lever at 1 s (17 s each, one run):
+# -0.02 % at full demand (3-9 s), -0.10 % over 3-17 s, cutback 10.9 / 10.8 s. Limits with margin for a loaded machine:
 TOL_FULL_REL = 0.005
 TOL_MEAN_REL = 0.02
 TOL_CUTBACK_S = 1.0
@@ -65,11 +70,12 @@ def _domain() -> int:
 
 
 def short_mountain_sine(folder: Path) -> Path:
-    """mountain_sine cut to SHORT_S: the first descent with its cutback (no second braking to count)."""
+    """mountain_sine cut to SHORT_S, the lever at LEVER_S: the first descent with its cutback (no second
+    braking to count)."""
     doc = yaml.safe_load((config_dir() / "scenarios" / "mountain_sine.yaml").read_text())
     doc["name"] = "mountain_sine_short"
     doc["duration_s"] = SHORT_S
-    doc["commands"] = [c for c in doc["commands"] if c["t_s"] <= SHORT_S]
+    doc["commands"] = [{**c, "t_s": LEVER_S} if c["t_s"] == 10.0 else c for c in doc["commands"] if c["t_s"] <= SHORT_S]
     doc["expect"] = [e for e in doc["expect"] if e["key"] in ("cutback_first_s", "nan_detected")]
     path = folder / "mountain_sine_short.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
@@ -181,7 +187,7 @@ def test_cutback_and_torque_match_the_direct_run(closed_loop):
     assert min(hot.values()) >= start + HOT_ENOUGH_K, (hot, start)
     cut_d, cut_c = s_d["cutback_first_s"], s_c["cutback_first_s"]
     assert cut_d is not None and cut_c is not None, (cut_d, cut_c)
-    assert 12.0 < cut_c < SHORT_S and abs(cut_c - cut_d) <= TOL_CUTBACK_S, (cut_d, cut_c)
+    assert BRAKE_ON_S < cut_c < SHORT_S and abs(cut_c - cut_d) <= TOL_CUTBACK_S, (cut_d, cut_c)
     m_d, m_c = _mean_torque(sig_d, BRAKE_ON_S, SHORT_S), _mean_torque(sig_c, BRAKE_ON_S, SHORT_S)
     print(f"\nmean driveshaft torque {BRAKE_ON_S:.0f}-{SHORT_S:.0f} s: direct {m_d:.0f} Nm, CAN {m_c:.0f} Nm "
           f"({100 * (m_c / m_d - 1):+.2f} %); cutback {cut_d:.1f} / {cut_c:.1f} s")
