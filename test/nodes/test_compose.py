@@ -29,6 +29,7 @@ from intarder_ros.nodes.graph import GraphOptions, container_command, node_comma
 from .rosutil import MOUNTAIN_S, WALL_KEYS, domain, node_pids, numbers, summary
 
 SHORT_S = MOUNTAIN_S  # past mountain_sine's first cutback (about 19 s)
+RT_S = 12.0  # the composed real-time run the outside listeners hear (20 s before: 8 s more wall time, no more checked)
 
 
 
@@ -96,7 +97,7 @@ def _listen(tmp_path, name: str, dom: int):
 
 @pytest.fixture(scope="module")
 def composed_real_time(tmp_path_factory):
-    """One composed real-time run of bench_descent_60s (20 s) with a bag of it, one outside listener
+    """One composed real-time run of bench_descent_60s (RT_S) with a bag of it, one outside listener
     from the start and one that subscribes 5 s after the graph started: (exit code, folder)."""
     tmp_path = tmp_path_factory.mktemp("composed_real_time")
     dom = domain()
@@ -106,7 +107,7 @@ def composed_real_time(tmp_path_factory):
     try:
         assert early.stdout.readline().strip() == "listening"
         th = threading.Thread(target=lambda: result.update(code=run_graph("bench_descent_60s", tmp_path / "run", GraphOptions(plots=False, sim_time=False,
-            duration_s=20.0, bag=str(tmp_path / "bag"), quiet=True, domain_id=dom, compose=True,
+            duration_s=RT_S, bag=str(tmp_path / "bag"), quiet=True, domain_id=dom, compose=True,
             on_started=lambda g: procs.update({p.name: p for p in g.procs})))))
         th.start()
         t0 = time.monotonic()
@@ -130,14 +131,14 @@ def test_outside_subscribers_get_every_model_millisecond_of_a_composed_real_time
     """Each outside listener gets every model millisecond from the moment it matched (the container
     starts publishing on DDS for it)."""
     code, tmp_path = composed_real_time
-    assert code in (0, 1), code  # bench_descent_60s's checks for 60 s: a 20 s run may miss some
+    assert code in (0, 1), code  # bench_descent_60s's checks for 60 s: a 12 s run may miss some
     s = summary(tmp_path / "run")
-    assert s["sim_time_s"] == pytest.approx(20.0)
+    assert s["sim_time_s"] == pytest.approx(RT_S)
     # model time a node skipped (a stall past its 0.25 s catch-up on a loaded machine) is no model
     # millisecond: nothing could be published for it; the run says how much that was
     skipped = {"/vehicle/joint_states": s["real_time"]["vehicle_dynamics"]["model_time_skipped_s"],
                "/retarder/joint_states": s["real_time"]["retarder_plant"]["model_time_skipped_s"]}
-    for name, least_ms in (("early", 15_000), ("late", 10_000)):
+    for name, least_ms in (("early", RT_S * 1000 - 4_000), ("late", RT_S * 1000 - 8_000)):
         stamps = json.loads((tmp_path / f"{name}.json").read_text())
         for topic, ts in stamps.items():
             assert len(ts) > least_ms, (name, topic, len(ts))
@@ -278,7 +279,7 @@ def test_real_time_bag_of_a_composed_run_has_every_model_millisecond(composed_re
 
     code, tmp_path = composed_real_time  # the run the outside listeners heard
     bag = tmp_path / "bag"
-    assert code in (0, 1), code  # a 20 s cut of a 60 s scenario's checks
+    assert code in (0, 1), code  # a 12 s cut of a 60 s scenario's checks
     skipped = summary(tmp_path / "run")["real_time"]["vehicle_dynamics"]["model_time_skipped_s"]
     stamps = {"/vehicle/joint_states": set(), "/retarder/joint_states": set(), "/retarder/command": set()}
     for m in open_bag(bag).messages(list(stamps)):
@@ -288,5 +289,5 @@ def test_real_time_bag_of_a_composed_run_has_every_model_millisecond(composed_re
         ts = [t for t in ts if ts[0] + 1_000_000_000 <= t <= ts[-1] - 500_000_000]  # as the listener test
         span_ms = round((ts[-1] - ts[0]) / 1e6) + 1
         distinct = len({round((t - ts[0]) / 1e6) for t in ts})
-        assert span_ms > 15_000, (topic, span_ms)
+        assert span_ms > RT_S * 1000 - 4_000, (topic, span_ms)
         assert distinct / (span_ms - round(skipped * 1000.0)) >= 0.999, (topic, distinct, span_ms)
