@@ -2,6 +2,8 @@
 import os
 import signal
 
+import pytest
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str((os.getpid() % 90) + 10))
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -15,3 +17,33 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
 # Tests that judge wall-clock timing (real-time graph runs, bus cycle times, stop within a second)
 # carry the mark `wallclock` (pytestmark or @pytest.mark.wallclock, setup.cfg): `bash scripts/test`
 # runs them alone, one at a time, after the rest has run on every core (pytest-xdist).
+
+
+class RunOnce:
+    """A costly run (a graph run, a pair of bag recordings) made once per suite, also under pytest-xdist
+    (issue 20: one run shared among the assertions that can read it). A module- or session-scoped
+    fixture runs once per worker, and worksteal puts one module's tests on both workers: so the runs
+    live beside the workers' folders, and the first worker to need one makes it while the other waits
+    on its lock. `run_once(name, make)`: make(folder) returns a JSON value; (folder, value)."""
+
+    def __init__(self, factory):
+        import os
+
+        base = factory.getbasetemp()
+        self.root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+    def __call__(self, name: str, make):
+        import fcntl
+        import json
+
+        out, done = self.root / name, self.root / f"{name}.result.json"
+        with open(self.root / f"{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not done.exists():
+                done.write_text(json.dumps(make(out)))
+        return out, json.loads(done.read_text())
+
+
+@pytest.fixture(scope="session")
+def run_once(tmp_path_factory):
+    return RunOnce(tmp_path_factory)

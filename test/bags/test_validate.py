@@ -34,35 +34,40 @@ JS = "sensor_msgs/msg/JointState"
 
 
 @pytest.fixture(scope="module")
-def graph_bags(tmp_path_factory):
+def graph_bags(run_once):
     """Bags of two sim-time graph runs, recorded in parallel (different ROS domains)."""
-    from intarder_ros.nodes.graph import GraphOptions, run_graph
+    root, codes = run_once("validate_runs", _record_both)
+    # 0: expect checks passed; 1: some failed (mountain_sine's need the whole 400 s)
+    for key, code in codes.items():
+        assert code in (0, 1), f"graph run {key} ended with code {code}; logs in {root / key / 'logs'}"
+        assert (root / key / "bag" / "metadata.yaml").exists()
+    return {k: root / k / "bag" for k in RUNS}
 
-    root = tmp_path_factory.mktemp("validate_runs")
-    runs = {"step": ("retarder_step_1500rpm_100pct", 10.0), "mountain": ("mountain_sine", 30.0)}
-    from intarder_ros.nodes.graph import free_domain
 
+RUNS = {"step": ("retarder_step_1500rpm_100pct", 10.0), "mountain": ("mountain_sine", 30.0)}
+
+
+def _record_both(root) -> dict:
+    from intarder_ros.nodes.graph import GraphOptions, free_domain, run_graph
+
+    root.mkdir()
     domains = [free_domain()]  # free: not used by another process on this host (another test's graph)
-    while len(domains) < len(runs):
+    while len(domains) < len(RUNS):
         if (d := free_domain()) not in domains:
             domains.append(d)
     codes = {}
 
     def record(key, domain):
-        scenario, duration = runs[key]
+        scenario, duration = RUNS[key]
         codes[key] = run_graph(scenario, root / key, GraphOptions(plots=False, sim_time=True, bag=str(root / key / "bag"),
-            duration_s=duration, domain_id=domain, quiet=True))
+            duration_s=duration, domain_id=domain, quiet=True, compose=True))  # composed, the CLI's default
 
-    threads = [threading.Thread(target=record, args=(k, d)) for k, d in zip(runs, domains)]
+    threads = [threading.Thread(target=record, args=(k, d)) for k, d in zip(RUNS, domains)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    # 0: expect checks passed; 1: some failed (mountain_sine's need the whole 400 s)
-    for key, code in codes.items():
-        assert code in (0, 1), f"graph run {key} ended with code {code}; logs in {root / key / 'logs'}"
-        assert (root / key / "bag" / "metadata.yaml").exists()
-    return {k: root / k / "bag" for k in runs}
+    return codes
 
 
 def sig(result, name):

@@ -77,9 +77,9 @@ def clean_long(mountain_runs):
 
 
 @pytest.fixture(scope="module")
-def clean_step(tmp_path_factory):
-    out = tmp_path_factory.mktemp("clean_step")
-    code = run_graph(STEP, out, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True))
+def clean_step(run_once):
+    out, code = run_once("clean_step", lambda out: run_graph(STEP, out, GraphOptions(
+        plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True)))
     assert code == 0
     return summary(out)
 

@@ -171,7 +171,7 @@ def test_sim_time_graph_waits_for_a_stopped_bag_recorder(tmp_path):
         threading.Thread(target=run, daemon=True).start()
 
     code = run_graph("retarder_step_500rpm_20pct", out, GraphOptions(plots=False, sim_time=True, bag=str(bag), quiet=True,
-        domain_id=domain(), on_started=freeze_recorder))
+        domain_id=domain(), on_started=freeze_recorder, compose=True))  # composed: the faster lockstep to hold back
     assert code == 0 and "at" in paused
     assert paused["during"] <= 1, paused  # the lockstep waited (one progress line is 0.6 s of model time)
     counts = {}
@@ -225,7 +225,10 @@ def test_graph_engine_brake_follows_the_lever_stage_like_the_engine(tmp_path):
     doc.update(duration_s=30.0, expect=[])
     path = tmp_path / "lever_c.yaml"
     path.write_text(yaml.safe_dump(doc))
-    code = run_graph(str(path), tmp_path / "out", GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain()))
+    # composed, as `intarder graph` runs by default (the same node classes; 3x faster in sim time than one
+    # process per node, which the shared mountain runs and the fault tests cover)
+    code = run_graph(str(path), tmp_path / "out", GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(),
+                                                               compose=True))
     assert code == 0
     g = _summary(tmp_path / "out")
     sc = scenario.load(path)
@@ -247,10 +250,11 @@ def test_graph_warns_when_the_run_leaves_the_envelope(tmp_path):
            "commands": [{"t_s": 0.0, "driver_speed_kmh": 90.0}]}
     path = tmp_path / "over.yaml"
     path.write_text(yaml.safe_dump(doc))
-    assert run_graph(str(path), tmp_path / "out", GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain())) == 0
+    assert run_graph(str(path), tmp_path / "out", GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(),
+                                                               compose=True)) == 0
     e = engine.run(scenario.load(path), progress=False).summary
     first = e["overspeed"]["vehicle"]["first_s"]
-    log = (tmp_path / "out" / "logs" / "vehicle_dynamics.log").read_text()
+    log = (tmp_path / "out" / "logs" / "container.log").read_text()  # composed: vehicle_dynamics is in the container
     assert log.count("left the envelope") == 1
     t = float(log.split("overspeed from t = ")[1].split(" s")[0])
     assert abs(t - first) < 0.2
