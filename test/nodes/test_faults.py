@@ -241,7 +241,8 @@ def test_a_peer_that_sends_garbage_for_some_stamps_does_not_stall_the_run(tmp_pa
 
 # --- 3 and 4. a stall is 4 and names the node; real time notices a hung node -------------------
 def test_sim_time_stall_exits_4_naming_the_node(tmp_path, capsys):
-    th, result, procs = _in_thread(scenario_name="mountain_sine", out_dir=tmp_path, sim_time=True, duration_s=200.0,
+    # 40 s: the first progress line (every duration / 20) at 2 s of model time, not 10 s
+    th, result, procs = _in_thread(scenario_name="mountain_sine", out_dir=tmp_path, sim_time=True, duration_s=40.0,
                                    domain_id=domain(), compose=False,
                                    node_params={"test_harness": {"stall_timeout_s": 6.0}})
     _wait_for_progress(tmp_path)

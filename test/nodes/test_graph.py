@@ -19,6 +19,18 @@ from intarder_ros.sim.output import read_signals_csv
 from .rosutil import MOUNTAIN_S, domain, node_pids, spawn, stop
 
 SHORT_S = MOUNTAIN_S  # mountain_sine's first cutback comes at about 19 s
+# the restart test: cooling_system killed at KILL_AT_S of model time, while braking (lever at 10 s), so it
+# resumes a hot state (before, the kill came before the braking, when the state was nearly the start's);
+# the run goes past the first cutback (about 19 s), whose cap makes max_retarder_outlet_temp comparable
+# (a 15 s run's maximum is its last row, where the graph's outlet temperature is a slot off the engine's)
+RESTART_RUN_S = SHORT_S
+KILL_AT_S = 11.0
+
+
+def _progress_s(log) -> float:
+    """The newest model time [s] on the harness's progress lines (0 before the first)."""
+    lines = [ln for ln in log.read_text(errors="replace").splitlines() if "progress: t = " in ln] if log.exists() else []
+    return float(lines[-1].split("progress: t = ")[1].split()[0]) if lines else 0.0
 
 
 def _summary(folder: Path) -> dict:
@@ -94,13 +106,13 @@ def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
     logs.mkdir()
     procs = {n: spawn(n, {**common, **({"checkpoint_file": str(ckpt)} if n == "cooling_system" else {})},
                       logs / f"{n}.log", dom) for n in MODEL_NODES}
-    harness = spawn("test_harness", {**common, "output_dir": str(tmp_path / "out"), "duration_s": SHORT_S},
+    harness = spawn("test_harness", {**common, "output_dir": str(tmp_path / "out"), "duration_s": RESTART_RUN_S},
                     logs / "harness.log", dom)
     try:
-        t0 = time.monotonic()
-        while not ckpt.exists() and time.monotonic() - t0 < 30:
-            time.sleep(0.1)
-        time.sleep(3.0)
+        t0 = time.monotonic()  # killed while braking (lever at 10 s): a hot state to resume, unlike the start's
+        while _progress_s(logs / "harness.log") < KILL_AT_S and time.monotonic() - t0 < 90 and harness.poll() is None:
+            time.sleep(0.05)
+        assert ckpt.exists() and harness.poll() is None, (logs / "harness.log").read_text()[-2000:]
         os.killpg(procs["cooling_system"].pid, signal.SIGKILL)
         procs["cooling_system"].wait(timeout=5)
         time.sleep(1.0)
@@ -113,7 +125,7 @@ def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
                                    for n in ("harness.log", "cooling_system.log", "cooling_system_2.log"))
     assert "restarted from checkpoint" in (logs / "cooling_system_2.log").read_text()
     s = _summary(tmp_path / "out")
-    e = engine.run(dataclasses.replace(scenario.load("mountain_sine"), duration_s=SHORT_S), progress=False).summary
+    e = engine.run(dataclasses.replace(scenario.load("mountain_sine"), duration_s=RESTART_RUN_S), progress=False).summary
     assert s["max_retarder_outlet_temp_degC"] == pytest.approx(e["max_retarder_outlet_temp_degC"], rel=1e-5)
     assert s["energy_into_coolant_J"] == pytest.approx(e["energy_into_coolant_J"], rel=1e-5)
     sig, _ = read_signals_csv(tmp_path / "out" / "signals.csv")
