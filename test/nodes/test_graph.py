@@ -84,9 +84,8 @@ def test_killed_node_is_named_and_graph_stops(tmp_path, capsys):
     th = threading.Thread(target=go)
     t0 = time.monotonic()
     th.start()
-    while "cooling_system" not in procs and time.monotonic() - t0 < 30:
-        time.sleep(0.1)
-    time.sleep(6.0)
+    while _progress_s(tmp_path / "logs" / "test_harness.log") < 10.0 and time.monotonic() - t0 < 60:
+        time.sleep(0.1)  # the run under way (its first progress line; 6 s of sleep before)
     os.killpg(procs["cooling_system"].popen.pid, signal.SIGKILL)
     th.join(timeout=60)
     assert not th.is_alive(), "intarder graph hung after a node died"
