@@ -79,10 +79,8 @@ class LoopNode(ModelNode):
                                        "real time: a 10 Hz input older than this is stale (safe state)", True)}
         #: the topic this node follows in real time (None: it paces itself on a wall timer)
         self.follows = None if (self.sim_time or pacing == "timer") else self.trigger
-        self._last_trigger_ns = None
-        self._last_trigger_wall = None
-        # real-time staleness (_watch_inputs)
-        self._last_watch = None
+        self._last_trigger_ns = self._last_trigger_wall = None
+        self._last_watch = None  # real-time staleness (_watch_inputs)
         self._required_topics: set[str] = set()
         self.stale: set[str] = set()  # the inputs stale in the current step (step() applies the safe state)
         self.stale_steps: dict[str, int] = {}
@@ -96,8 +94,7 @@ class LoopNode(ModelNode):
         self._latency_stamp = None
         self._last_tick = None  # monotonic [ns] of the last tick (or trigger)
         self._anchor = None  # (monotonic [ns], step, ROS time [ns]) the real-time loop counts from
-        self.skipped_steps = 0
-        self.catchup_ticks = 0
+        self.skipped_steps = self.catchup_ticks = 0
         self._last_slot = -1
         self._advancing = False
 
@@ -227,6 +224,8 @@ class LoopNode(ModelNode):
             self.get_logger().warning(f"joined a running graph: resuming at step {self.k}")
         self.on_resume(self.k)
         self._resolved = True
+        if self.health.message.startswith("joining a running graph"):
+            self.health.level, self.health.message = OK, "ok"
         return True
 
     def _consumers_pending(self) -> bool:
@@ -234,6 +233,8 @@ class LoopNode(ModelNode):
         missing = [t for t, _ in self.consumers if t not in self._consumer_newest]
         waited = time.monotonic() - self._t_started
         if self.rejoining() or any(self.count_publishers(t) for t in missing):
+            if missing:  # up to a minute: say so on /diagnostics
+                self.health.level, self.health.message = WARN, f"joining a running graph: waiting for {', '.join(missing)}"
             return bool(missing) and waited < JOIN_WAIT_S
         return bool(missing) and waited < CONSUMER_WAIT_S
 

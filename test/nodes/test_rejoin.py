@@ -45,12 +45,15 @@ JOIN = textwrap.dedent('''
     hs.publish(harness_io.build(dict(zip(topics.HARNESS_AXES, harness_io.default_inputs())), t_ns - 100_000_000))
     cmd = inj.loop_publisher(JointState, "/retarder/command") if case == "announced" else None
     t0 = time.monotonic()
+    waiting = ""  # what /diagnostics said while the node waited
     while time.monotonic() - t0 < 8.0 and not node._resolved:
         if time.monotonic() - t0 > 1.0 and case != "fresh":  # the controller's history arrives late
+            waiting = waiting or node.health.message
             cmd = cmd or inj.loop_publisher(JointState, "/retarder/command")
             cmd.publish(cdr.layout("/retarder/command").encode(t_ns, effort=(0.0, 0.0)))
         ex.spin_once(timeout_sec=0.02)
-    print(json.dumps({"resolved": node._resolved, "k": node.k, "after_s": time.monotonic() - t0}), flush=True)
+    print(json.dumps({"resolved": node._resolved, "k": node.k, "after_s": time.monotonic() - t0, "waiting": waiting,
+                      "after": node.health.message}), flush=True)
 ''')
 
 
@@ -63,3 +66,6 @@ def test_a_joining_node_waits_for_late_history_when_a_graph_runs(tmp_path, case,
     assert got["resolved"] and got["k"] == k, (got, r.stderr[-2000:])
     if case == "fresh":  # nothing says a graph runs: the short wait, not JOIN_WAIT_S
         assert got["after_s"] < 5.0, got
+    else:  # the long wait is said on /diagnostics, and cleared once the node knows its step
+        assert got["waiting"] == "joining a running graph: waiting for /retarder/command", got
+        assert not got["after"].startswith("joining"), got
