@@ -116,3 +116,9 @@ def early_braking(folder: Path, duration_s: float = 40.0) -> Path:
     path = folder / "early_braking.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
+
+
+def progress_s(log: Path) -> float:
+    """The newest model time [s] on a harness log's progress lines (0 before the first)."""
+    lines = [ln for ln in log.read_text(errors="replace").splitlines() if "progress: t = " in ln] if log.exists() else []
+    return float(lines[-1].split("progress: t = ")[1].split()[0]) if lines else 0.0

@@ -34,7 +34,7 @@ from intarder_ros.nodes.graph import GraphOptions, run_graph
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 
-from .rosutil import domains
+from .rosutil import domains, progress_s
 
 pytestmark = pytest.mark.slow  # real-time graph runs across processes (each marked wallclock)
 RUN_S = 27.0
@@ -126,10 +126,7 @@ class Bench:
 
     def run_time(self) -> float:
         """The plant's run time [s] from the harness's progress lines (0 before the first)."""
-        log = self.out / "logs" / "test_harness.log"
-        lines = [ln for ln in log.read_text(errors="replace").splitlines() if "progress: t = " in ln] \
-            if log.exists() else []
-        return float(lines[-1].split("progress: t = ")[1].split()[0]) if lines else 0.0
+        return progress_s(self.out / "logs" / "test_harness.log")
 
     def wait_run_time(self, plant: threading.Thread, t_s: float) -> None:
         while plant.is_alive() and self.run_time() < t_s:

@@ -16,7 +16,7 @@ from intarder_ros.nodes.graph import MODEL_NODES, GraphOptions, run_graph
 from intarder_ros.sim import engine, scenario
 from intarder_ros.sim.output import read_signals_csv
 
-from .rosutil import MOUNTAIN_S, domain, node_pids, spawn, stop
+from .rosutil import MOUNTAIN_S, domain, node_pids, progress_s, spawn, stop
 
 SHORT_S = MOUNTAIN_S  # mountain_sine's first cutback comes at about 19 s
 # the restart test: cooling_system killed at KILL_AT_S of model time, while braking (lever at 10 s), so it
@@ -25,12 +25,6 @@ SHORT_S = MOUNTAIN_S  # mountain_sine's first cutback comes at about 19 s
 # (a 15 s run's maximum is its last row, where the graph's outlet temperature is a slot off the engine's)
 RESTART_RUN_S = SHORT_S
 KILL_AT_S = 11.0
-
-
-def _progress_s(log) -> float:
-    """The newest model time [s] on the harness's progress lines (0 before the first)."""
-    lines = [ln for ln in log.read_text(errors="replace").splitlines() if "progress: t = " in ln] if log.exists() else []
-    return float(lines[-1].split("progress: t = ")[1].split()[0]) if lines else 0.0
 
 
 def _summary(folder: Path) -> dict:
@@ -84,7 +78,7 @@ def test_killed_node_is_named_and_graph_stops(tmp_path, capsys):
     th = threading.Thread(target=go)
     t0 = time.monotonic()
     th.start()
-    while _progress_s(tmp_path / "logs" / "test_harness.log") < 10.0 and time.monotonic() - t0 < 60:
+    while progress_s(tmp_path / "logs" / "test_harness.log") < 10.0 and time.monotonic() - t0 < 60:
         time.sleep(0.1)  # the run under way (its first progress line; 6 s of sleep before)
     os.killpg(procs["cooling_system"].popen.pid, signal.SIGKILL)
     th.join(timeout=60)
@@ -109,7 +103,7 @@ def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
                     logs / "harness.log", dom)
     try:
         t0 = time.monotonic()  # killed while braking (lever at 10 s): a hot state to resume, unlike the start's
-        while _progress_s(logs / "harness.log") < KILL_AT_S and time.monotonic() - t0 < 90 and harness.poll() is None:
+        while progress_s(logs / "harness.log") < KILL_AT_S and time.monotonic() - t0 < 90 and harness.poll() is None:
             time.sleep(0.05)
         assert ckpt.exists() and harness.poll() is None, (logs / "harness.log").read_text()[-2000:]
         os.killpg(procs["cooling_system"].pid, signal.SIGKILL)
