@@ -162,15 +162,15 @@ class _BusyCores:
 
 
 def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
-    """A sim-time run of STEP (12 s) with a 10 kHz NaN flood on /retarder/command while it steps over the
-    run's own stamps; (exit, sent)."""
+    """A sim-time run of LONG_S with a 10 kHz NaN flood on /retarder/command while it steps; (exit, sent).
+    Not the 12 s step: composed, it stepped in about 1.3 s and ended before the flood had matched (CI)."""
     dom = domain()
     flood = subprocess.Popen([sys.executable, "-c", FLOOD, "/retarder/command", "3.0", "10000"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert flood.stdout.readline().strip() == "ready"
-        code = run_graph(STEP, folder, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=dom,
-                                                    compose=compose))
+        code = run_graph("mountain_sine", folder, GraphOptions(plots=False, sim_time=True, duration_s=LONG_S, quiet=True,
+            domain_id=dom, compose=compose))
         flood.wait(timeout=30)
         sent = int(flood.stdout.read().split("sent ")[-1])
     finally:
@@ -180,7 +180,7 @@ def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
 
 
 @pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
-def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path, clean_step, compose):
+def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path, clean_long, compose):
     """Two flooded runs in a row with a core busy: each equals the clean run to the last digit
     (no sim-time decision about a value reads the wall clock: doc/faults.md)."""
     log = "container.log" if compose else "retarder_plant.log"
@@ -191,7 +191,7 @@ def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path
             assert code in (0, 1)
             assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
             s = summary(folder)
-            assert physics(s) == physics(clean_step), i  # (composed and separate equal: test_compose)
+            assert physics(s) == physics(clean_long), i
             assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
             assert "rejected input on /retarder/command" in (folder / "logs" / log).read_text()
 
