@@ -19,7 +19,12 @@ to the manager, which decides the transport:
   at most FLUSH_PERIOD_S after it matched. Seen from outside, the graph is unchanged;
 - the container's own DDS participant ignores its own endpoints (Fast DDS participant property
   `fastdds.ignore_local_endpoints`), so a composed node never gets a composed node's message twice:
-  its DDS subscription hears only publishers outside the process.
+  its DDS subscription hears only publishers outside the process;
+- so on a topic that a composed node writes, whatever a composed node hears on DDS comes from a second
+  writer: it is refused before it is parsed, counted on /diagnostics (`outside_gate`). A second
+  publisher's valid messages cannot race the graph's own for a stamp (rclpy hands a callback no
+  publisher GID to tell writers apart by; here the transport does). A topic written outside the
+  process (a node left out of the container, a gateway in another process) is taken from DDS as before.
 
 Delivery order (deterministic): one first-in-first-out queue per process. A publish appends one
 delivery per local subscription of the topic, in the order the subscriptions were created (the
@@ -223,6 +228,22 @@ class Manager:
             self._resume = wall_timer(node, 0.0005, self._resume_drain)
             self._resume.cancel()
         return pub
+
+    def outside_gate(self, node, topic: str, callback):
+        """The callback for a composed node's DDS subscription of `topic`: what comes from outside the
+        process on a topic a composed node writes is a second writer's, refused before it is parsed."""
+        pubs = self.publishers
+
+        def from_dds(msg):
+            if pubs.get(topic):
+                health = getattr(node, "health", None)
+                if health is not None:
+                    health.reject(topic, "published outside the process on a topic a composed node writes "
+                                         "(a second publisher?): refused")
+                return
+            callback(msg)
+
+        return from_dds
 
     def subscribe(self, node, dds_sub, msg_type, callback, qos: QoSProfile, raw: bool) -> None:
         s = LocalSubscription(dds_sub, msg_type, callback, raw, qos, node.get_name())

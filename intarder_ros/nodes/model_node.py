@@ -145,10 +145,14 @@ class ModelNode(Node):
 
     def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
         """rclpy's subscription (it hears publishers outside the process); in a container with
-        in-process delivery, also a local subscription of the composed nodes' publishers."""
-        sub = super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+        in-process delivery, also a local subscription of the composed nodes' publishers (and the DDS
+        one refuses what comes from outside on a topic a composed node writes: intra.outside_gate)."""
         mgr = intra.manager()
-        if mgr is not None and sub.topic_name not in intra.DDS_ONLY:
+        name = self.resolve_topic_name(topic)
+        local = mgr is not None and name not in intra.DDS_ONLY
+        dds_cb = mgr.outside_gate(self, name, callback) if local else callback
+        sub = super().create_subscription(msg_type, topic, dds_cb, qos_profile, **kwargs)
+        if local:
             mgr.subscribe(self, sub, msg_type, callback, _as_qos(qos_profile), bool(kwargs.get("raw", False)))
         return sub
 

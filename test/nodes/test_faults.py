@@ -341,10 +341,12 @@ AHEAD = textwrap.dedent('''
 @pytest.mark.wallclock  # the intruder stamps ahead of the graph's time as it hears it: a starved one lags
 def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_long):
     dom = domain()
-    # 1 s ahead of the newest vehicle state it heard: the nodes run at most about 0.1 s ahead of that
-    # state, so its stamps stay beyond their 20 ms window unless it lags by most of a second (with
-    # 0.2 s, a loaded host's 80 ms lag put them inside: a second publisher, whose values may mix in)
-    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "1.0", "60"], env=ros_env(dom),
+    # stamps from the newest vehicle state it heard to 0.1 s beyond: the composed nodes run at most
+    # about 0.1 s ahead of that state, so many fall inside their 20 ms window, valid, racing the graph's
+    # own vehicle for a stamp. A composed node refuses them all: on a topic written inside the process,
+    # what comes on DDS is a second writer's (intra.outside_gate). Before, they were refused only when
+    # stamped beyond the window, and a run that stepped faster than the intruder heard it changed (CI)
+    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.0", "60"], env=ros_env(dom),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
@@ -360,7 +362,7 @@ def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_
     assert physics(s) == physics(clean_long)
     assert s["extra_publishers"]["/vehicle/joint_states"] == ["/ahead_vehicle", "/vehicle_dynamics"]
     log = (tmp_path / "logs" / "container.log").read_text()
-    assert "ms ahead of this node's time" in log
+    assert "published outside the process on a topic a composed node writes" in log
 
 
 @pytest.mark.wallclock
@@ -401,7 +403,7 @@ ENERGY = textwrap.dedent('''
     from sensor_msgs.msg import JointState
     from intarder_ros import topics
     from intarder_ros.nodes.base import LOOP_QOS
-    value = float(sys.argv[1])
+    first, then = (float(v) for v in sys.argv[1].split(","))  # the first value until 12 s, then the other
     rclpy.init()
     node = rclpy.create_node("energy_injector")
     pub = node.create_publisher(JointState, "/retarder/state", LOOP_QOS)
@@ -410,13 +412,13 @@ ENERGY = textwrap.dedent('''
     m = JointState()
     m.name = list(topics.RETARDER_STATE)
     m.position = [0.0] * len(m.name)
-    m.position[topics.RETARDER_STATE.index("energy_J")] = value
     sent = 0
     end = time.monotonic() + float(sys.argv[2])
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.01)
         if now[0] is not None and now[0] >= 2 * 10**9 and pub.get_subscription_count() > 0:
             t = now[0] + 100_000_000  # the next slot: before the retarder's own message, in a race
+            m.position[topics.RETARDER_STATE.index("energy_J")] = first if now[0] < 12 * 10**9 else then
             m.header.stamp.sec, m.header.stamp.nanosec = t // 10**9, t % 10**9
             pub.publish(m)
             sent += 1
@@ -425,17 +427,18 @@ ENERGY = textwrap.dedent('''
 ''')
 
 
-@pytest.mark.parametrize("energy", [1e12, 5e9])
-def test_an_absurd_energy_is_refused(tmp_path, clean_long, energy):
+def test_an_absurd_energy_is_refused(tmp_path, clean_long):
     """1e12 J is outside energy's physical range; 5e9 J inside it but more than a retarder delivers
-    in the elapsed seconds: both refused, the coolant stays as in the clean run."""
+    in the elapsed seconds: both refused, the coolant stays as in the clean run. One process per node:
+    a composed graph refuses them unparsed, as a second writer's (test_ahead_stamped_...), and these
+    must reach the cooling system's checks."""
     dom = domain()
-    inj = subprocess.Popen([sys.executable, "-c", ENERGY, str(energy), "60"], env=ros_env(dom),
+    inj = subprocess.Popen([sys.executable, "-c", ENERGY, "1e12,5e9", "90"], env=ros_env(dom),
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
         code = run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, sim_time=True, duration_s=LONG_S, quiet=True,
-            domain_id=dom, compose=True))
+            domain_id=dom, compose=False))
     finally:
         inj.kill()
         out = inj.communicate()[0]
@@ -444,7 +447,9 @@ def test_an_absurd_energy_is_refused(tmp_path, clean_long, energy):
     assert s["max_retarder_outlet_temp_degC"] == clean_long["max_retarder_outlet_temp_degC"]
     assert s["energy_into_coolant_J"] == clean_long["energy_into_coolant_J"]
     assert s["out_of_range"] == {}
-    assert "rejected input on /retarder/state" in (tmp_path / "logs" / "container.log").read_text()
+    log = (tmp_path / "logs" / "cooling_system.log").read_text()
+    assert "energy_J" in log and "outside its physical range" in log, log[-3000:]  # 1e12 J
+    assert "more than a retarder can deliver" in log, log[-3000:]  # 5e9 J
 
 
 def test_energy_check_and_physical_bounds_unit():

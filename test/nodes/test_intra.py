@@ -406,3 +406,32 @@ def test_real_time_refuses_stamps_far_behind_the_clock():
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["rejected"] == 2 and "behind the clock" in out["reason"]
     assert out["k"] == 1 and out["skipped"] == 0  # stepped once, on the real pacer's second message
+
+
+def test_what_comes_from_outside_on_a_topic_written_inside_is_refused_unparsed():
+    """A composed node's DDS subscription hears only writers outside the process: on a topic a composed
+    node writes, each such message is a second writer's, refused and counted before the node's callback
+    (which would parse it) runs; a topic nobody inside writes is taken from DDS."""
+    from types import SimpleNamespace
+
+    from intarder_ros.nodes import intra
+
+    class Health:
+        def __init__(self):
+            self.rejected = []
+
+        def reject(self, topic, reason):
+            self.rejected.append((topic, reason))
+
+    mgr = intra.Manager()
+    node = SimpleNamespace(health=Health())
+    got = []
+    written = mgr.outside_gate(node, "/vehicle/joint_states", got.append)
+    outside = mgr.outside_gate(node, "/cooling/state", got.append)
+    written("before a composed node writes it")  # nothing inside writes it yet: taken
+    mgr.publishers["/vehicle/joint_states"] = [object()]  # a composed vehicle_dynamics's publisher
+    written("a second writer's")
+    outside("from the cooling system in another process")
+    assert got == ["before a composed node writes it", "from the cooling system in another process"]
+    assert node.health.rejected == [("/vehicle/joint_states", "published outside the process on a topic a "
+                                     "composed node writes (a second publisher?): refused")]
