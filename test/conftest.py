@@ -24,13 +24,18 @@ class RunOnce:
     (issue 20: one run shared among the assertions that can read it). A module- or session-scoped
     fixture runs once per worker, and worksteal puts one module's tests on both workers: so the runs
     live beside the workers' folders, and the first worker to need one makes it while the other waits
-    on its lock. `run_once(name, make)`: make(folder) returns a JSON value; (folder, value)."""
+    on its lock. `run_once(name, make)`: make(folder) returns a JSON value; (folder, value).
+    `scripts/test` names one folder for both its parts (INTARDER_TEST_RUNS): a run made in part 1 serves
+    part 2's wall-clock tests too."""
 
     def __init__(self, factory):
         import os
+        from pathlib import Path
 
+        shared = os.environ.get("INTARDER_TEST_RUNS")
         base = factory.getbasetemp()
-        self.root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+        self.root = Path(shared) if shared else base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+        self.root.mkdir(parents=True, exist_ok=True)
 
     def __call__(self, name: str, make):
         import fcntl

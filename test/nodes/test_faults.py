@@ -181,11 +181,14 @@ def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
 
 @pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
 def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path, clean_long, compose):
-    """Two flooded runs in a row with a core busy: each equals the clean run to the last digit
-    (no sim-time decision about a value reads the wall clock: doc/faults.md)."""
+    """Flooded runs with a core busy: each equals the clean run to the last digit (no sim-time decision
+    about a value reads the wall clock: doc/faults.md). One process per node, two in a row: the flood
+    reaches the retarder's checks, and what it fills must not depend on when messages came. Composed,
+    one: a composed node refuses the flood unparsed (a second writer on a topic written inside the
+    process: intra.outside_gate), and what is judged is that 10 kHz of it changes nothing."""
     log = "container.log" if compose else "retarder_plant.log"
     with _BusyCores():
-        for i in range(2):
+        for i in range(1 if compose else 2):
             folder = tmp_path / f"run{i}"
             code, sent = _flooded_run(folder, compose)
             assert code in (0, 1)

@@ -20,7 +20,7 @@ import pytest
 
 from intarder_ros.nodes.graph import container_command, node_command, ros_env
 
-from .rosutil import domain
+from .rosutil import domain, domains
 
 UNIT = textwrap.dedent('''
     import json, sys, time
@@ -237,34 +237,38 @@ STOPPER = textwrap.dedent('''
 ''')
 
 
-def _time_to_exit(cmd, env, sig, wait_s):
-    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         start_new_session=True)
+def _times_to_exit(cmds, sig, wait_s):
+    """Start every (command, environment) at once, signal each after wait_s: [(seconds it took to exit,
+    process)]."""
+    ps = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                           start_new_session=True) for cmd, env in cmds]
     try:
         time.sleep(wait_s)
-        assert p.poll() is None, p.stdout.read()
-        t0 = time.monotonic()
-        p.send_signal(sig)
-        p.wait(timeout=10)
-        return time.monotonic() - t0, p
+        out = []
+        for p in ps:
+            assert p.poll() is None, p.stdout.read()
+            t0 = time.monotonic()
+            p.send_signal(sig)
+            p.wait(timeout=10)
+            out.append((time.monotonic() - t0, p))
+        return out
     finally:
-        if p.poll() is None:
-            p.kill()
+        for p in ps:
+            if p.poll() is None:
+                p.kill()
 
 
 @pytest.mark.wallclock
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_an_idle_node_and_a_container_stop_within_a_second_of_a_signal(sig):
-    env = ros_env(domain())
     # an idle node: sim time, no inputs, so nothing but its 1 s diagnostics timer ever runs
     alone = node_command("cooling_system", {"use_sim_time": True})
-    dt, p = _time_to_exit(alone, env, sig, 4.0)
-    assert dt < 1.0, dt
-    assert p.returncode == 0, p.stdout.read()[-2000:]
     box = container_command({n: ["-p", "use_sim_time:=true"] for n in ("retarder_plant", "cooling_system")})
-    dt, p = _time_to_exit(box, env, sig, 5.0)
-    assert dt < 1.0, dt
-    assert p.returncode == 0
+    # both at once, each on a domain of its own, built and idle after 6 s
+    d1, d2 = domains(2)
+    for dt, p in _times_to_exit([(alone, ros_env(d1)), (box, ros_env(d2))], sig, 6.0):
+        assert dt < 1.0, dt
+        assert p.returncode == 0, p.stdout.read()[-2000:]
 
 
 @pytest.mark.wallclock
