@@ -152,7 +152,9 @@ class GraphRun:
         return proc
 
     def stop_all(self, grace_s: float = 5.0, keep=()) -> None:
-        """SIGINT, then SIGTERM, then SIGKILL: nothing survives (but `keep`)."""
+        """SIGINT, then SIGTERM, then SIGKILL: nothing survives (but `keep`). A node stopped by SIGSTOP
+        (a hung node in the fault tests, a debugger's stop) acts on no signal until it is continued: it
+        gets SIGCONT after the signal, so it ends as cleanly as the others, not after the grace times."""
         for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
             alive = [p for p in self.procs if p.popen.poll() is None and p not in keep]
             if not alive:
@@ -160,11 +162,22 @@ class GraphRun:
             for p in alive:
                 try:
                     os.killpg(p.popen.pid, sig)
+                    if sig != signal.SIGKILL and stopped(p.popen.pid):
+                        os.killpg(p.popen.pid, signal.SIGCONT)
                 except ProcessLookupError:
                     pass
             end = time.monotonic() + wait
             while time.monotonic() < end and any(p.popen.poll() is None for p in alive):
                 time.sleep(0.05)
+
+
+def stopped(pid: int) -> bool:
+    """The process is stopped by a signal (state T in /proc; False where there is no /proc)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "T"
+    except (OSError, IndexError):
+        return False
 
 
 def tail(path: Path, n: int = 15) -> str:

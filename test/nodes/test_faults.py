@@ -380,6 +380,24 @@ def test_a_second_vehicle_dynamics_is_in_the_summary(tmp_path):
     assert "more than one publisher on /vehicle/joint_states" in (tmp_path / "logs" / "test_harness.log").read_text()
 
 
+def test_a_node_stopped_by_sigstop_ends_on_the_first_signal_not_the_last(tmp_path):
+    """stop_all continues a stopped process after its SIGINT: it ends by that SIGINT (before, it sat
+    through the grace times and died by SIGKILL)."""
+    g = processes.GraphRun(out_dir=tmp_path, env=dict(os.environ))
+    p = g.start("sleeper", [sys.executable, "-c", "import time; print('up', flush=True); time.sleep(60)"])
+    end = time.monotonic() + 30
+    while "up" not in p.log.read_text() and time.monotonic() < end:
+        time.sleep(0.05)
+    os.kill(p.popen.pid, signal.SIGSTOP)
+    end = time.monotonic() + 10
+    while not processes.stopped(p.popen.pid) and time.monotonic() < end:
+        time.sleep(0.02)
+    assert processes.stopped(p.popen.pid)
+    g.stop_all(grace_s=30.0)
+    assert p.popen.returncode == -signal.SIGINT, p.popen.returncode  # not -SIGKILL
+    assert not processes.stopped(p.popen.pid)
+
+
 def test_the_supervisor_picks_a_domain_nobody_uses(monkeypatch):
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
     monkeypatch.setattr(processes, "domains_in_use", lambda: set(range(10, 99)))
