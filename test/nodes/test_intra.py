@@ -109,6 +109,9 @@ OUTSIDE = textwrap.dedent('''
     n.create_subscription(JointState, "/retarder/command", lambda m: got.append(m.header.stamp.nanosec), QoSProfile(depth=500))
     print("listening", flush=True)
     end = time.monotonic() + float(sys.argv[1])
+    while time.monotonic() < end and len(got) < 300:  # all 300, or the window's end
+        rclpy.spin_once(n, timeout_sec=0.05)
+    end = time.monotonic() + 1.0  # then a second more: a message that came twice would come now
     while time.monotonic() < end:
         rclpy.spin_once(n, timeout_sec=0.05)
     print(json.dumps(got), flush=True)
