@@ -424,7 +424,7 @@ ENERGY = textwrap.dedent('''
     from sensor_msgs.msg import JointState
     from intarder_ros import topics
     from intarder_ros.nodes.base import LOOP_QOS
-    first, then = (float(v) for v in sys.argv[1].split(","))  # the first value until 12 s, then the other
+    first, then = (float(v) for v in sys.argv[1].split(","))  # the first value until 6 s, then the other
     rclpy.init()
     node = rclpy.create_node("energy_injector")
     pub = node.create_publisher(JointState, "/retarder/state", LOOP_QOS)
@@ -439,7 +439,7 @@ ENERGY = textwrap.dedent('''
         rclpy.spin_once(node, timeout_sec=0.01)
         if now[0] is not None and now[0] >= 2 * 10**9 and pub.get_subscription_count() > 0:
             t = now[0] + 100_000_000  # the next slot: before the retarder's own message, in a race
-            m.position[topics.RETARDER_STATE.index("energy_J")] = first if now[0] < 12 * 10**9 else then
+            m.position[topics.RETARDER_STATE.index("energy_J")] = first if now[0] < 6 * 10**9 else then
             m.header.stamp.sec, m.header.stamp.nanosec = t // 10**9, t % 10**9
             pub.publish(m)
             sent += 1
@@ -448,7 +448,7 @@ ENERGY = textwrap.dedent('''
 ''')
 
 
-def test_an_absurd_energy_is_refused(tmp_path, clean_long):
+def test_an_absurd_energy_is_refused(tmp_path, clean_step):
     """1e12 J is outside energy's physical range; 5e9 J inside it but more than a retarder delivers
     in the elapsed seconds: both refused, the coolant stays as in the clean run. One process per node:
     a composed graph refuses them unparsed, as a second writer's (test_ahead_stamped_...), and these
@@ -458,15 +458,15 @@ def test_an_absurd_energy_is_refused(tmp_path, clean_long):
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         time.sleep(1.0)
-        code = run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, sim_time=True, duration_s=LONG_S, quiet=True,
-            domain_id=dom, compose=False))
+        code = run_graph(STEP, tmp_path, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=dom,
+                                                      compose=False))
     finally:
         inj.kill()
         out = inj.communicate()[0]
     assert code in (0, 1), out
     s = summary(tmp_path)
-    assert s["max_retarder_outlet_temp_degC"] == clean_long["max_retarder_outlet_temp_degC"]
-    assert s["energy_into_coolant_J"] == clean_long["energy_into_coolant_J"]
+    assert s["max_retarder_outlet_temp_degC"] == clean_step["max_retarder_outlet_temp_degC"]
+    assert s["energy_into_coolant_J"] == clean_step["energy_into_coolant_J"]
     assert s["out_of_range"] == {}
     log = (tmp_path / "logs" / "cooling_system.log").read_text()
     assert "energy_J" in log and "outside its physical range" in log, log[-3000:]  # 1e12 J
