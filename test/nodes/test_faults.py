@@ -372,7 +372,9 @@ def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_
 def test_a_second_vehicle_dynamics_is_in_the_summary(tmp_path):
     cmd = node_command("vehicle_dynamics", {"use_sim_time": False, "scenario": "bench_descent_60s"}) \
         + ["-r", "__node:=vehicle_dynamics_2"]
-    code = run_graph("bench_descent_60s", tmp_path, GraphOptions(plots=False, sim_time=False, duration_s=8.0, quiet=True,
+    # 5 s of real time: the second vehicle is started first, and the harness looks for second publishers
+    # once a second and once more at the end
+    code = run_graph("bench_descent_60s", tmp_path, GraphOptions(plots=False, sim_time=False, duration_s=5.0, quiet=True,
         domain_id=domain(), compose=True, extra_nodes=[("second_vehicle", cmd)]))
     assert code in (0, 1)
     s = summary(tmp_path)

@@ -136,7 +136,7 @@ def test_graph_bag_has_every_message(tmp_path):
 
     bag = tmp_path / "bag"
     code = run_graph("retarder_step_500rpm_20pct", tmp_path / "out", GraphOptions(plots=False, sim_time=True, bag=str(bag),
-        quiet=True, domain_id=domain()))
+        quiet=True, domain_id=domain(), compose=True))  # composed: the CLI's default, and the faster lockstep
     assert code == 0
     counts = {}
     b = open_bag(bag)

@@ -240,15 +240,15 @@ STOPPER = textwrap.dedent('''
 ''')
 
 
-def _times_to_exit(cmds, sig, wait_s):
-    """Start every (command, environment) at once, signal each after wait_s: [(seconds it took to exit,
-    process)]."""
+def _times_to_exit(cmds, sigs, wait_s):
+    """Start every (command, environment) at once, send each its signal of `sigs` after wait_s:
+    [(seconds it took to exit, process)]."""
     ps = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                            start_new_session=True) for cmd, env in cmds]
     try:
         time.sleep(wait_s)
         out = []
-        for p in ps:
+        for p, sig in zip(ps, sigs):
             assert p.poll() is None, p.stdout.read()
             t0 = time.monotonic()
             p.send_signal(sig)
@@ -262,16 +262,18 @@ def _times_to_exit(cmds, sig, wait_s):
 
 
 @pytest.mark.wallclock
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_an_idle_node_and_a_container_stop_within_a_second_of_a_signal(sig):
+def test_an_idle_node_and_a_container_stop_within_a_second_of_a_signal():
     # an idle node: sim time, no inputs, so nothing but its 1 s diagnostics timer ever runs
     alone = node_command("cooling_system", {"use_sim_time": True})
     box = container_command({n: ["-p", "use_sim_time:=true"] for n in ("retarder_plant", "cooling_system")})
-    # both at once, each on a domain of its own, built and idle after 6 s
-    d1, d2 = domains(2)
-    for dt, p in _times_to_exit([(alone, ros_env(d1)), (box, ros_env(d2))], sig, 6.0):
-        assert dt < 1.0, dt
-        assert p.returncode == 0, p.stdout.read()[-2000:]
+    # each alone and composed, for SIGINT and SIGTERM: all four at once, each on a domain of its own,
+    # built and idle after 8 s (four start-ups on two cores)
+    doms = iter(domains(4))
+    cmds = [(cmd, ros_env(next(doms))) for _ in (signal.SIGINT, signal.SIGTERM) for cmd in (alone, box)]
+    ps = _times_to_exit(cmds, [signal.SIGINT, signal.SIGINT, signal.SIGTERM, signal.SIGTERM], 8.0)
+    for (dt, p), what in zip(ps, ["alone, SIGINT", "composed, SIGINT", "alone, SIGTERM", "composed, SIGTERM"]):
+        assert dt < 1.0, (what, dt)
+        assert p.returncode == 0, (what, p.stdout.read()[-2000:])
 
 
 @pytest.mark.wallclock
