@@ -29,6 +29,10 @@ Parameters (type, default, unit):
   never runs further ahead of the recorder than the publishers' history
   (200 messages) covers: a recorder that falls behind slows the graph
   instead of losing messages.
+- report_matched (bool, false): publish ~/matched (diagnostic_msgs/DiagnosticStatus, reliable,
+  transient local): per recorded topic, how many publishers its subscription has matched, on every
+  change. In real time the harness waits for it before slot 0 (`intarder graph --realtime --bag`):
+  the topics are volatile, and what goes out before the match is not in the bag.
 - use_sim_time (bool, false): the standard ROS parameter.
 
 Exit codes: 0 bag closed, 1 a write error (disk full, ...), 2 the bag could
@@ -42,7 +46,9 @@ from pathlib import Path
 
 import rclpy
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -96,6 +102,10 @@ class BagRecorder(Node):
         self._newest: dict[str, int] = {}  # 1 kHz topic -> newest header stamp handed to the writer
         self._progress_ns = -1
         self.pub_progress = self.create_publisher(Time, "~/recorded_until", PROGRESS_QOS) if progress else None
+        report = self._param("report_matched", False, ParameterType.PARAMETER_BOOL,
+                             "publish ~/matched: the publishers each recorded topic has matched")
+        self.pub_matched = self.create_publisher(DiagnosticStatus, "~/matched", PROGRESS_QOS) if report else None
+        self._matched: dict[str, int] = {}  # topic -> publishers its subscription has matched (report_matched)
         if self.stamp_source not in STAMP_SOURCES:
             raise BagError(f"parameter timestamp must be one of {STAMP_SOURCES}, got {self.stamp_source!r}")
 
@@ -111,6 +121,7 @@ class BagRecorder(Node):
                 self._subscribe(topic, types[topic])
             else:
                 self._pending.append(topic)
+        self._report_matched()
         wall_timer(self, HOUSEKEEPING_PERIOD_S, self._housekeeping)  # runs before the first /clock too
         self.get_logger().info(
             f"recording {len(topics)} topics to {self.path} (time stamps: {self.stamp_source}"
@@ -136,8 +147,23 @@ class BagRecorder(Node):
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE,
         )
-        sub = self.create_subscription(cls, topic, self._make_callback(topic, msgtype), qos, raw=True)
+        events = None
+        if self.pub_matched is not None:
+            self._matched[topic] = 0
+            events = SubscriptionEventCallbacks(matched=lambda info, t=topic: self._report_matched(t, info.current_count))
+        sub = self.create_subscription(cls, topic, self._make_callback(topic, msgtype), qos, raw=True,
+                                       event_callbacks=events)
         self._subs[topic] = (sub, msgtype, reliable)
+
+    def _report_matched(self, topic: str | None = None, count: int = 0) -> None:
+        """~/matched (report_matched): every recorded topic with the publishers it has matched."""
+        if self.pub_matched is None:
+            return
+        if topic is not None:
+            self._matched[topic] = count
+        st = DiagnosticStatus(name="bag_recorder: matched publishers", hardware_id="intarder_ros")
+        st.values = [KeyValue(key=t, value=str(n)) for t, n in self._matched.items()]
+        self.pub_matched.publish(st)
 
     def _make_callback(self, topic: str, msgtype: str):
         put = self.writer.put

@@ -56,11 +56,6 @@ from .processes import (  # noqa: F401  (the graph's process helpers, imported f
 
 MODEL_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller", "cooling_system")
 ALL_NODES = MODEL_NODES + ("can_gateway", "test_harness")
-# [s wall] real time with --bag: the harness waits this long before slot 0, so the recorder has matched
-# every publisher (the topics are volatile: what goes out before the match is not in the bag). Sim time
-# needs none: slot 0 waits for the recorder on /clock, the loop topics keep 200 messages for a late
-# subscriber, and the slots are paced by the recorder's progress (test_harness: wait_for_recorder)
-REAL_TIME_BAG_DELAY_S = 3.0
 
 
 # bremsomatic_controller behind the CAN bus (`--can`, both roles): its command
@@ -207,8 +202,10 @@ def start_processes(plan: Plan, g: GraphRun, extra_nodes) -> Proc:
     expected = (list(plan.models) + (gw["expected_extra"] if gw else [])) or ["vehicle_dynamics"]
     return g.start("test_harness", node_command("test_harness", {
         **common, "output_dir": str(plan.out_dir), "expected_nodes": expected,
-        "duration_s": float(plan.duration_s or 0.0), "start_delay_s": REAL_TIME_BAG_DELAY_S if plan.bag and not plan.sim_time else 0.0,
-        "wait_for_recorder": bool(plan.bag) and plan.sim_time, "plots": plan.plots,
+        "duration_s": float(plan.duration_s or 0.0),
+        # with a bag the harness waits for the recorder: in sim time it paces the slots by the recorder's
+        # progress, in real time slot 0 waits until it has matched every publisher (test_harness)
+        "wait_for_recorder": bool(plan.bag), "plots": plan.plots,
         **plan.node_params.get("test_harness", {})}))
 
 
@@ -326,7 +323,8 @@ def _start_recorder(g: GraphRun, bag: Path, sim_time: bool, say) -> Proc:
     # in sim time the harness paces the lockstep by the recorder's progress: nothing is lost
     # the loop topics are transient local in sim time only (base.loop_qos): a transient-local
     # subscription would not match real time's volatile publishers
-    params = (f"transient_local:={'true' if sim_time else 'false'}",) + (("progress:=true",) if sim_time else ())
+    params = (f"transient_local:={'true' if sim_time else 'false'}",) + (("progress:=true",) if sim_time else
+                                                                         ("report_matched:=true",))
     rec = g.start("bag_recorder", recorder_command(bag, sim_time=sim_time, header_stamps=sim_time, params=params))
     end = time.monotonic() + 30.0
     while time.monotonic() < end:

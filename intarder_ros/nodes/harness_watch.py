@@ -30,6 +30,11 @@ EXIT_STALLED = 4
 # (200 messages at 1 kHz) of history the publishers keep (base.LOOP_QOS)
 RECORDER_LEAD_NS = 50_000_000
 RECORDER_TOPIC = "/bag_recorder/recorded_until"
+# real time with a bag: slot 0 waits until the recorder has matched every publisher, on this topic [s
+# wall at most, then the run starts and warns]: the recorder is up before the nodes start (graph.py), so
+# this only covers a discovery slowed by a loaded host
+MATCHED_TOPIC = "/bag_recorder/matched"
+RECORDER_MATCH_WAIT_S = 20.0
 # sim time, before the first row: how long the lockstep may wait for a node to start before the run is
 # ended as stalled [s wall]. Liveness only (no value depends on it). A fresh machine compiles the numba
 # kernels on the first start (each node process at once); on a loaded 2-core host that outlasted the

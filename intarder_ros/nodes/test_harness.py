@@ -17,10 +17,14 @@ In real time the summary also says whether the run kept real time:
 /diagnostics (1 Hz, so the last second may be missing); a run whose nodes
 skipped model time lost that much heat, travel and control time, and the
 harness logs a warning naming them.
-With `wait_for_recorder` (sim time with a bag) slot n also waits until the
+With `wait_for_recorder` (a bag): in sim time slot n also waits until the
 bag recorder's /bag_recorder/recorded_until reaches n*0.1 s - RECORDER_LEAD:
 a recorder that falls behind slows the lockstep instead of losing the
-messages its publishers' 200-message history no longer holds.
+messages its publishers' 200-message history no longer holds. In real time
+slot 0 waits until the recorder's /bag_recorder/matched counts, on every topic
+it records, the publishers the harness sees there (the topics are volatile:
+what goes out before the match is not in the bag); after RECORDER_MATCH_WAIT_S
+the run starts anyway and says so.
 """
 from __future__ import annotations
 
@@ -30,7 +34,7 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Joy
@@ -53,8 +57,10 @@ from .harness_report import RunReport
 from .harness_watch import (  # noqa: F401  (the harness's names, imported from here too)
     ALL_NODES,
     EXIT_STALLED,
+    MATCHED_TOPIC,
     OPTIONAL_TIMING,
     RECORDER_LEAD_NS,
+    RECORDER_MATCH_WAIT_S,
     RECORDER_TOPIC,
     STATE_TOPICS,
     TIMING,
@@ -85,7 +91,8 @@ class TestHarness(RunReport, Watchdog, ModelNode):
         self.declare_parameter("start_timeout_s", 60.0, ParameterDescriptor(
             description="[s] wall time to wait for the expected nodes (real time)", read_only=True))
         self.declare_parameter("wait_for_recorder", False, ParameterDescriptor(
-            description=f"sim time: pace the slots by the bag recorder's {RECORDER_TOPIC} (intarder graph --bag)",
+            description=f"sim time: pace the slots by the bag recorder's {RECORDER_TOPIC}; real time: slot 0 "
+                        f"waits until it has matched every publisher ({MATCHED_TOPIC}) (intarder graph --bag)",
             read_only=True))
         self.declare_parameter("duration_s", 0.0, ParameterDescriptor(
             description="[s] run only this long (0: the scenario's duration)", read_only=True))
@@ -125,12 +132,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
         self.timing_at_start: dict[str, dict] = {}
         if not self.sim_time:
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
-        self.wait_for_recorder = self.sim_time and bool(self.get_parameter("wait_for_recorder").value)
-        self.recorded_until_ns = -1
-        if self.wait_for_recorder:
-            from .bag_recorder import PROGRESS_QOS
-
-            self.create_subscription(Time, RECORDER_TOPIC, self._on_recorded, PROGRESS_QOS)
+        self._setup_recorder_wait()
         self.pub_clock = self.create_publisher(Clock, "/clock", 10) if self.sim_time else None
         self.n_slots = int(round(self.sc.duration_s / scenario_mod.SLOW_DT_S))
         self.next_slot = 0
@@ -148,6 +150,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
             wall_timer(self, 0.2, self._advance_sim)
         else:
             self._wait_t0 = time.monotonic()
+            self._recorder_waited = False
             wall_timer(self, 0.1, self._tick_real)
         wall_timer(self, 1.0, self._watchdog)
 
@@ -169,6 +172,40 @@ class TestHarness(RunReport, Watchdog, ModelNode):
     def _on_recorded(self, msg: Time) -> None:
         self.recorded_until_ns = max(self.recorded_until_ns, msg.sec * 1_000_000_000 + msg.nanosec)
         self._advance_sim()
+
+    def _setup_recorder_wait(self) -> None:
+        """wait_for_recorder: sim time paces by the recorder's progress, real time gates slot 0 on its matches."""
+        self.wait_for_recorder = bool(self.get_parameter("wait_for_recorder").value)
+        self.recorded_until_ns = -1
+        self.recorder_matched: dict[str, int] | None = None  # real time: the recorder's ~/matched
+        if self.wait_for_recorder:
+            from .bag_recorder import PROGRESS_QOS
+
+            if self.sim_time:
+                self.create_subscription(Time, RECORDER_TOPIC, self._on_recorded, PROGRESS_QOS)
+            else:
+                self.create_subscription(DiagnosticStatus, MATCHED_TOPIC, self._on_matched, PROGRESS_QOS)
+
+    def _on_matched(self, msg: DiagnosticStatus) -> None:
+        try:
+            self.recorder_matched = {kv.key: int(kv.value) for kv in msg.values}
+        except ValueError as exc:
+            self.health.reject(MATCHED_TOPIC, str(exc))
+
+    def _recorder_unmatched(self) -> list[str]:
+        """Real time with a bag: the recorded topics whose publishers (as this node sees them) the recorder
+        has not all matched yet ([] once it has, or after RECORDER_MATCH_WAIT_S, said once)."""
+        if not self.wait_for_recorder or self.sim_time or self._recorder_waited:
+            return []
+        m = self.recorder_matched
+        behind = ["the recorder's " + MATCHED_TOPIC] if m is None else [
+            t for t, n in m.items() if t not in ("/diagnostics", "/clock") and n < self.count_publishers(t)]
+        if behind and time.monotonic() - self._wait_t0 > RECORDER_MATCH_WAIT_S:
+            self.get_logger().warning(f"the bag recorder has not matched every publisher after {RECORDER_MATCH_WAIT_S:.0f} s "
+                                      f"({', '.join(behind)}): starting anyway; the bag may miss the first messages")
+            self._recorder_waited = True
+            return []
+        return behind
 
     def _recorder_behind(self, n: int) -> bool:
         if not self.wait_for_recorder:
@@ -301,6 +338,10 @@ class TestHarness(RunReport, Watchdog, ModelNode):
                     self.exit_code = EXIT_STALLED
                     return
             if time.monotonic() - self.t_created < self.start_delay or unmatched:
+                return
+            behind = self._recorder_unmatched()
+            if behind:
+                self.health.level, self.health.message = WARN, "waiting for the bag recorder: " + ", ".join(behind)
                 return
             if missing:
                 self._publish_slot(0, self.ros_now_ns(), 0.0)

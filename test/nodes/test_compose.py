@@ -95,10 +95,28 @@ def _listen(tmp_path, name: str, dom: int):
                              str(tmp_path / "stop")], env=ros_env(dom), stdout=subprocess.PIPE, text=True)
 
 
+RECORDER_FROZEN_S = 3.0
+
+
+def _freeze(proc) -> None:
+    """SIGSTOP the process now, SIGCONT it RECORDER_FROZEN_S later (a thread)."""
+    os.kill(proc.popen.pid, signal.SIGSTOP)
+
+    def cont():
+        time.sleep(RECORDER_FROZEN_S)
+        try:
+            os.kill(proc.popen.pid, signal.SIGCONT)
+        except ProcessLookupError:
+            pass
+    threading.Thread(target=cont, daemon=True).start()
+
+
 @pytest.fixture(scope="module")
 def composed_real_time(tmp_path_factory):
     """One composed real-time run of bench_descent_60s (RT_S) with a bag of it, one outside listener
-    from the start and one that subscribes 5 s after the graph started: (exit code, folder)."""
+    from the start and one that subscribes 5 s after the graph started: (exit code, folder). The bag
+    recorder is frozen (SIGSTOP) for RECORDER_FROZEN_S as the nodes start, so it matches their
+    publishers late: slot 0 must wait for it (test_harness: wait_for_recorder)."""
     tmp_path = tmp_path_factory.mktemp("composed_real_time")
     dom = domain()
     early = _listen(tmp_path, "early", dom)
@@ -108,7 +126,7 @@ def composed_real_time(tmp_path_factory):
         assert early.stdout.readline().strip() == "listening"
         th = threading.Thread(target=lambda: result.update(code=run_graph("bench_descent_60s", tmp_path / "run", GraphOptions(plots=False, sim_time=False,
             duration_s=RT_S, bag=str(tmp_path / "bag"), quiet=True, domain_id=dom, compose=True,
-            on_started=lambda g: procs.update({p.name: p for p in g.procs})))))
+            on_started=lambda g: (procs.update({p.name: p for p in g.procs}), _freeze(procs["bag_recorder"]))))))
         th.start()
         t0 = time.monotonic()
         while "container" not in procs and time.monotonic() - t0 < 30:
@@ -284,6 +302,9 @@ def test_real_time_bag_of_a_composed_run_has_every_model_millisecond(composed_re
     stamps = {"/vehicle/joint_states": set(), "/retarder/joint_states": set(), "/retarder/command": set()}
     for m in open_bag(bag).messages(list(stamps)):
         stamps[m.topic].add(header_stamp_ns(m.data))
+    # from the run's first slot: the recorder, frozen as the nodes started, matched them before slot 0
+    n_state = sum(1 for _ in open_bag(bag).messages(["/vehicle/state"]))
+    assert n_state >= RT_S * 10, n_state
     for topic, ts in stamps.items():
         ts = sorted(ts)
         ts = [t for t in ts if ts[0] + 1_000_000_000 <= t <= ts[-1] - 500_000_000]  # as the listener test
