@@ -19,6 +19,7 @@ from pathlib import Path
 
 from intarder_ros.bags.recording import recorder_command
 from intarder_ros.benchjson import write_bench_json
+from intarder_ros.procfs import cpu_s
 
 BENCH_TOPICS = {  # topic -> joint names, as in intarder_ros.topics
     "/vehicle/joint_states": ("vehicle", "driveshaft", "engine"),
@@ -26,12 +27,6 @@ BENCH_TOPICS = {  # topic -> joint names, as in intarder_ros.topics
     "/retarder/command": ("proportional_valve", "booster_valve"),
 }
 RATE_HZ = 1000.0
-
-
-def _cpu_s(pid: int) -> float:
-    """utime + stime of a process [s] (Linux /proc)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def run(out_path: str | os.PathLike | None, duration_s: float = 60.0, bag_dir: str | os.PathLike | None = None) -> dict:
@@ -71,7 +66,7 @@ def run(out_path: str | os.PathLike | None, duration_s: float = 60.0, bag_dir: s
         late_ticks = 0
         n_ticks = int(duration_s * RATE_HZ)
         clock = node.get_clock()
-        cpu0, wall0 = _cpu_s(recorder.pid), time.monotonic()
+        cpu0, wall0 = cpu_s(recorder.pid), time.monotonic()
         t0 = time.perf_counter()
         for k in range(n_ticks):
             wait = t0 + k / RATE_HZ - time.perf_counter()
@@ -87,7 +82,7 @@ def run(out_path: str | os.PathLike | None, duration_s: float = 60.0, bag_dir: s
                 published[topic] += 1
         publish_wall = time.perf_counter() - t0
         time.sleep(1.0)  # let the last messages arrive
-        cpu1, wall1 = _cpu_s(recorder.pid), time.monotonic()
+        cpu1, wall1 = cpu_s(recorder.pid), time.monotonic()
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

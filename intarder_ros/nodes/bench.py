@@ -30,7 +30,6 @@ from pathlib import Path
 from ..benchjson import write_bench_json
 from .bench_runs import (  # noqa: F401
     BENCH_SCENARIO,
-    CLK_TCK,
     COST_KEYS,
     FAST_NODES,
     TARGETS,

@@ -13,12 +13,12 @@ import threading
 import time
 from pathlib import Path
 
+from ..procfs import cpu_s
 from . import realtime
 from .graph import GraphOptions, ros_env, run_graph
 from .loop_node import CATCHUP_KEY, LATENCY_KEY, SKIPPED_KEY
 from .processes import free_domain
 
-CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 BENCH_SCENARIO = "bench_descent_60s"  # its expect checks hold over the benched span: a bad run exits 1
 FAST_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller")
 COST_KEYS = ("model steps", "input parsing and checks", "in-process delivery",
@@ -32,8 +32,7 @@ TARGETS = {  # issue 17, for the composed graph on a quiet 2-core host
 
 def _cpu_s(pid: int) -> float | None:
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / CLK_TCK
+        return cpu_s(pid)
     except (OSError, IndexError, ValueError):
         return None
 

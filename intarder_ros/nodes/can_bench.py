@@ -43,6 +43,7 @@ import numpy as np
 
 from ..benchjson import write_bench_json
 from ..can import listener
+from ..procfs import cpu_s
 
 BAG_TOPICS = ("/retarder/command", "/retarder/joint_states", "/controller/state")
 MATCH_WINDOW_S = 1.0  # an Ip step not in the plant's command within this long counts as not found
@@ -91,12 +92,6 @@ def serve_process(workdir: Path) -> tuple[subprocess.Popen, str]:
     p = _start([sys.executable, "-m", "intarder_ros.can.serve", "--port", "0"], log)
     line = _wait_for(log, " at ws://", p, 30.0)
     return p, line.split(" at ", 1)[1].split()[0]
-
-
-def cpu_s(pid: int) -> float:
-    """User + system CPU [s] of a running process (Linux /proc)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 # --- the bus server alone: latency at our plan, burst throughput ---------------------------

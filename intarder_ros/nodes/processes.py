@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..paths import config_dir
+from ..procfs import stopped
 
 
 def domains_in_use() -> set[int]:
@@ -169,15 +170,6 @@ class GraphRun:
             end = time.monotonic() + wait
             while time.monotonic() < end and any(p.popen.poll() is None for p in alive):
                 time.sleep(0.05)
-
-
-def stopped(pid: int) -> bool:
-    """The process is stopped by a signal (state T in /proc; False where there is no /proc)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] == "T"
-    except (OSError, IndexError):
-        return False
 
 
 def tail(path: Path, n: int = 15) -> str:
