@@ -6,6 +6,10 @@ import pytest
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str((os.getpid() % 90) + 10))
+# each pytest-xdist worker a domain of its own: the workers inherit one ROS_DOMAIN_ID, and two bag tests
+# that publish on the suite's domain, one on each worker, recorded each other's messages (5,005 for 5,000)
+if (_worker := os.environ.get("PYTEST_XDIST_WORKER", "")).startswith("gw"):
+    os.environ["ROS_DOMAIN_ID"] = str((int(os.environ["ROS_DOMAIN_ID"]) - 10 + 1 + int(_worker[2:])) % 90 + 10)
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 # A suite started in the background of a non-interactive shell (`bash scripts/test &`, some CI
