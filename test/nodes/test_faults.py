@@ -181,22 +181,21 @@ def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
 
 @pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
 def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path, clean_long, compose):
-    """Flooded runs with a core busy: each equals the clean run to the last digit (no sim-time decision
-    about a value reads the wall clock: doc/faults.md). One process per node, two in a row: the flood
-    reaches the retarder's checks, and what it fills must not depend on when messages came. Composed,
-    one: a composed node refuses the flood unparsed (a second writer on a topic written inside the
-    process: intra.outside_gate), and what is judged is that 10 kHz of it changes nothing."""
+    """A flooded run with a core busy equals the clean run to the last digit (no sim-time decision about
+    a value reads the wall clock: doc/faults.md). One process per node: the flood reaches the retarder's
+    checks, and what it fills must not depend on when messages came. Composed: a composed node refuses
+    the flood unparsed (a second writer on a topic written inside the process: intra.outside_gate), and
+    what is judged is that 10 kHz of it changes nothing. The clean run is itself reproducible
+    (test_compose, test_graph: two runs each), so "differently each time" shows as a difference here."""
     log = "container.log" if compose else "retarder_plant.log"
     with _BusyCores():
-        for i in range(1 if compose else 2):
-            folder = tmp_path / f"run{i}"
-            code, sent = _flooded_run(folder, compose)
-            assert code in (0, 1)
-            assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
-            s = summary(folder)
-            assert physics(s) == physics(clean_long), i
-            assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
-            assert "rejected input on /retarder/command" in (folder / "logs" / log).read_text()
+        code, sent = _flooded_run(tmp_path, compose)
+    assert code in (0, 1)
+    assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
+    s = summary(tmp_path)
+    assert physics(s) == physics(clean_long)
+    assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
+    assert "rejected input on /retarder/command" in (tmp_path / "logs" / log).read_text()
 
 
 # an outside controller (the package's own, as an outside ECU emulator would be) whose command is
