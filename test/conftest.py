@@ -31,17 +31,13 @@ WALLCLOCK_GROUP = "wallclock_heavy"
 # wait (bag recording in real time, timers, Dask clusters): for 70 s, 1.0-1.3 cores of 2 were busy. So
 # the files that keep a core busy (graph runs in sim time, fits, sweeps) open the first half, and the
 # files that mostly wait (under 0.75 core, measured per file with resource.getrusage) open the second,
-# each beside the other. test_fit comes first: on a fresh clone numba's caches are empty, and it compiles
-# the models and the engine (26 s of one core) in one process, while the other half's first files (bags,
-# timers) use no model; after it every process loads them (with the sweeps first, each Dask worker and
-# graph node compiled them at once: 27 s for a sweep fixture's set-up). test_compose next: it makes the
-# shared mountain runs the next two files read.
-CPU_FIRST = ("analysis/test_fit.py", "nodes/test_compose.py", "nodes/test_faults.py", "nodes/test_graph.py",
-             "bags/test_validate.py", "sweep/test_sweep_faults.py", "sweep/test_sweep_cli.py",
+# each beside the other. test_compose comes first: it makes the shared mountain runs the next two need.
+CPU_FIRST = ("nodes/test_compose.py", "nodes/test_faults.py", "nodes/test_graph.py", "bags/test_validate.py",
+             "sweep/test_sweep_faults.py", "sweep/test_sweep_cli.py", "analysis/test_fit.py",
              "analysis/test_frf_engine.py", "sim/test_cli_interrupt.py")
 MOSTLY_WAITING = ("bags/test_bag_ros.py", "nodes/test_timers.py", "nodes/test_intra.py", "nodes/test_rejoin.py",
-                  "nodes/test_can_gateway_graph.py", "nodes/test_can_processes.py", "live/test_live_view.py",
-                  "nodes/test_harness_real_time.py", "nodes/test_bench_graph.py", "sweep/test_sweep_run.py")
+                  "sweep/test_sweep_run.py", "nodes/test_can_gateway_graph.py", "nodes/test_can_processes.py",
+                  "live/test_live_view.py", "nodes/test_harness_real_time.py", "nodes/test_bench_graph.py")
 
 
 def _side_by_side(items: list) -> list:
