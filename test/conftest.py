@@ -26,44 +26,11 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
 # about half a core, measured per test), which leave a heavy one the core it needs.
 WALLCLOCK_GROUP = "wallclock_heavy"
 
-# Part 1's order. pytest-xdist (worksteal) gives each worker a contiguous half of the list, then an idle
-# worker takes half of what the other has left. In file order both workers began with files that mostly
-# wait (bag recording in real time, timers, Dask clusters): for 70 s, 1.0-1.3 cores of 2 were busy. So
-# the files that keep a core busy (graph runs in sim time, fits, sweeps) open the first half, and the
-# files that mostly wait (under 0.75 core, measured per file with resource.getrusage) open the second,
-# each beside the other. test_compose comes first: it makes the shared mountain runs the next two need.
-CPU_FIRST = ("nodes/test_compose.py", "nodes/test_faults.py", "nodes/test_graph.py", "bags/test_validate.py",
-             "sweep/test_sweep_faults.py", "sweep/test_sweep_cli.py", "analysis/test_fit.py",
-             "analysis/test_frf_engine.py", "sim/test_cli_interrupt.py")
-MOSTLY_WAITING = ("bags/test_bag_ros.py", "nodes/test_timers.py", "nodes/test_intra.py", "nodes/test_rejoin.py",
-                  "sweep/test_sweep_run.py", "nodes/test_can_gateway_graph.py", "nodes/test_can_processes.py",
-                  "live/test_live_view.py", "nodes/test_harness_real_time.py", "nodes/test_bench_graph.py")
 
-
-def _side_by_side(items: list) -> list:
-    """items reordered by whole files (a file's own order kept): CPU_FIRST, the other files up to half
-    the items, MOSTLY_WAITING, the rest."""
-    files: dict[str, list] = {}
-    for item in items:
-        files.setdefault(item.nodeid.split("::")[0].removeprefix("test/"), []).append(item)
-    first = [f for f in CPU_FIRST if f in files]
-    waiting = [f for f in MOSTLY_WAITING if f in files]
-    head = first + [f for f in files if f not in first and f not in waiting]
-    out: list = []
-    while head and len(out) + len(files[head[0]]) <= len(items) // 2:
-        out += files[head.pop(0)]
-    for f in waiting + head:
-        out += files[f]
-    return out
-
-
-@pytest.hookimpl(trylast=True)  # after -m has deselected: the halves are of what runs
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("wallclock") and not item.get_closest_marker("light"):
             item.add_marker(pytest.mark.xdist_group(WALLCLOCK_GROUP))
-    if os.environ.get("PYTEST_XDIST_WORKER"):  # a worker (its own --dist reads "no"); every worker the same
-        items[:] = _side_by_side(items)
 
 
 class RunOnce:
