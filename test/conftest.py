@@ -20,17 +20,7 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
 
 # Tests that judge wall-clock timing (real-time graph runs, bus cycle times, stop within a second)
 # carry the mark `wallclock` (pytestmark or @pytest.mark.wallclock, setup.cfg): `bash scripts/test`
-# runs them after the rest has run on every core (pytest-xdist), on two workers: the heavy ones (a graph
-# in real time, about a core each) one at a time, in one xdist group; beside them, on the other worker,
-# the ones also marked `light` (the virtual bus's cycle times, one gateway node, a bus server: at most
-# about half a core, measured per test), which leave a heavy one the core it needs.
-WALLCLOCK_GROUP = "wallclock_heavy"
-
-
-def pytest_collection_modifyitems(config, items):
-    for item in items:
-        if item.get_closest_marker("wallclock") and not item.get_closest_marker("light"):
-            item.add_marker(pytest.mark.xdist_group(WALLCLOCK_GROUP))
+# runs them alone, one at a time, after the rest has run on every core (pytest-xdist).
 
 
 class RunOnce:

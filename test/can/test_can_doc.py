@@ -23,7 +23,6 @@ def test_default_config_valid_for_both_roles():
 
 
 @pytest.mark.wallclock
-@pytest.mark.light
 def test_bench_runs_and_writes_json(tmp_path):
     import json
 

@@ -12,7 +12,7 @@ from intarder_ros.models import engine_brake as eb
 from intarder_ros.models import parameter_set
 from intarder_ros.models.params import vector
 
-pytestmark = [pytest.mark.wallclock, pytest.mark.light]  # cycle times
+pytestmark = pytest.mark.wallclock  # cycle times
 
 ERC1_0F = 0x18F0000F
 

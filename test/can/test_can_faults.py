@@ -9,7 +9,7 @@ from conftest import start, wait_for
 
 from intarder_ros.can import EcuSide, Level, PlantSide, load_codec
 
-pytestmark = [pytest.mark.wallclock, pytest.mark.light]  # silence and bus-off timing
+pytestmark = pytest.mark.wallclock  # silence and bus-off timing
 
 
 @pytest.fixture

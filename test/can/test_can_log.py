@@ -5,7 +5,7 @@ from conftest import wait_for
 
 from intarder_ros.can import CanLogRecorder, CanLogWriter, EcuSide, PlantSide, load_codec, open_bus, parse_can_spec
 
-pytestmark = [pytest.mark.wallclock, pytest.mark.light]  # frames from threads on the virtual bus, stopped with timeouts
+pytestmark = pytest.mark.wallclock  # frames from threads on the virtual bus, stopped with timeouts
 
 
 @pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])

@@ -19,7 +19,7 @@ from intarder_ros.can import EcuSide, Level, PlantSide, load_codec, parse_can_sp
 from intarder_ros.can.bus import open_bus
 from intarder_ros.can.listener import analyse, in_plan, tx_plan
 
-pytestmark = [pytest.mark.wallclock, pytest.mark.light]  # frames across processes
+pytestmark = pytest.mark.wallclock  # frames across processes
 
 
 def serve(tmp: Path, *args) -> tuple[subprocess.Popen, str]:

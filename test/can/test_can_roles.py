@@ -8,7 +8,7 @@ from conftest import start, wait_for
 from intarder_ros.can import EcuSide, Level, PlantSide, j1939, load_codec, load_role_config
 from intarder_ros.can.config import ConfigError, load_config_file
 
-pytestmark = [pytest.mark.wallclock, pytest.mark.light]  # cycle times
+pytestmark = pytest.mark.wallclock  # cycle times
 
 
 def test_both_roles_talk(buses, roles):

@@ -69,7 +69,6 @@ def test_the_hog_runs_where_the_loop_does_not():
 
 
 @pytest.mark.wallclock
-@pytest.mark.light
 def test_the_floor_probe_ticks_and_reports(tmp_path):
     r = bench.floor_run(2.0, tmp_path)
     assert r["exit_code"] == 0, r

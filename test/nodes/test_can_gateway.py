@@ -24,7 +24,7 @@ from intarder_ros.can import EcuSide, PlantSide, j1939, load_codec
 from intarder_ros.nodes.base import LOOP_QOS, loop_qos, make_named_vector
 from intarder_ros.nodes.can_gateway import CanGateway
 
-pytestmark = [pytest.mark.wallclock, pytest.mark.light]  # bus cycle times
+pytestmark = pytest.mark.wallclock  # bus cycle times
 
 
 def wait_for(pred, timeout=3.0, step=0.02):

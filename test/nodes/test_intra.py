@@ -145,7 +145,6 @@ PUBLISHER = textwrap.dedent('''
 
 
 @pytest.mark.wallclock
-@pytest.mark.light
 def test_a_subscriber_outside_the_process_gets_what_is_published_after_it_matched():
     env = ros_env(domain())
     listener = subprocess.Popen([sys.executable, "-c", OUTSIDE, "15"], env=env, stdout=subprocess.PIPE, text=True)
@@ -278,7 +277,6 @@ def test_an_idle_node_and_a_container_stop_within_a_second_of_a_signal():
 
 
 @pytest.mark.wallclock
-@pytest.mark.light
 def test_stop_requested_ends_the_spin_at_once():
     r = subprocess.run([sys.executable, "-c", STOPPER], env=ros_env(domain()), capture_output=True, text=True,
                        timeout=60)
@@ -408,7 +406,6 @@ FOREIGN = textwrap.dedent('''
 
 
 @pytest.mark.wallclock
-@pytest.mark.light
 def test_real_time_refuses_stamps_far_behind_the_clock():
     """Another graph in sim time on the same ROS domain (stamps of seconds since 0) neither steps a
     follower nor counts as skipped model time."""
