@@ -122,6 +122,13 @@ def _die_with_parent() -> None:
         pass
 
 
+# The processes of a run that step no model: they import the models only for their layouts and
+# parameters, so njit is a pass-through there (models/jit.py, INTARDER_NO_NUMBA) and each start is
+# spared numba's import (0.6 CPU-s here; a one-process-per-node run starts 5-8 processes on 2 cores).
+STEP_NO_MODEL = frozenset({"test_harness", "bag_recorder", "can_gateway", "live_view"})
+NO_MODEL_ENV = {"INTARDER_NO_NUMBA": "1"}
+
+
 @dataclass
 class Proc:
     name: str
@@ -144,7 +151,8 @@ class GraphRun:
         log = self.out_dir / "logs" / f"{name}.log"
         log.parent.mkdir(parents=True, exist_ok=True)
         fh = open(log, "w")
-        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env={**self.env, **(env or {})},
+        own = NO_MODEL_ENV if name in STEP_NO_MODEL else {}
+        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env={**self.env, **own, **(env or {})},
                              start_new_session=True,
                              preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
         fh.close()

@@ -38,9 +38,11 @@ RT_S = 12.0  # the composed real-time run the outside listeners hear (20 s befor
 
 @pytest.fixture(scope="module")
 def sim_runs(mountain_runs):
-    """One separate and two composed sim-time runs of the shortened mountain_sine (shared)."""
+    """One separate and two composed sim-time runs of the shortened mountain_sine (shared); the second
+    composed run is the one under a garbage flood with a core busy (conftest.MountainRuns.flooded)."""
+    code, out, _ = mountain_runs.flooded("composed")
     return {"separate": mountain_runs.get("separate_1"), "composed_1": mountain_runs.get("composed_1"),
-            "composed_2": mountain_runs.get("composed_2")}
+            "composed_2": (code, out)}
 
 
 def test_composed_sim_time_equals_separate_exactly(sim_runs):

@@ -103,99 +103,23 @@ def test_a_stopped_harness_is_never_a_pass(tmp_path, sig, capsys):
 
 
 # --- 2. a flood never stalls the lockstep -------------------------------------------------------
-FLOOD = textwrap.dedent('''
-    import math, sys, time
-    import rclpy
-    from sensor_msgs.msg import JointState
-    from intarder_ros.nodes.base import LOOP_QOS  # the graph's own sim-time QoS: its nodes take these messages
-    topic, seconds, rate = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
-    rclpy.init()
-    node = rclpy.create_node("flood")
-    pub = node.create_publisher(JointState, topic, LOOP_QOS)
-    from rosgraph_msgs.msg import Clock
-    started = []
-    node.create_subscription(Clock, "/clock", lambda c: started.append(1), 10)
-    m = JointState()
-    m.name = ["proportional_valve", "booster_valve"]
-    m.effort = [math.nan, math.nan]
-    print("ready", flush=True)
-
-    def retarder_hears_us():  # the retarder's subscription is in the graph and every listed one matched
-        subs = node.get_subscriptions_info_by_topic(topic)
-        return any(s.node_name == "retarder_plant" for s in subs) and pub.get_subscription_count() >= len(subs)
-
-    # the run has started and the retarder hears us (another subscriber matched first: on a loaded
-    # host the retarder matched seconds later and got only the last message of the flood)
-    while not started or not retarder_hears_us():
-        rclpy.spin_once(node, timeout_sec=0.01)
-    t0 = time.monotonic()
-    n = 0
-    while time.monotonic() - t0 < seconds:
-        t = (n % 12_000) * 1_000_000  # stamps over the run's own milliseconds: the stamps the lockstep needs
-        m.header.stamp.sec, m.header.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
-        pub.publish(m)
-        n += 1
-        while time.monotonic() - t0 < n / rate and time.monotonic() - t0 < seconds:
-            pass
-    print(f"sent {n}", flush=True)
-    end = time.monotonic() + 5.0  # the publisher stays a while: the harness looks for second publishers once a second
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    node.destroy_node()
-    rclpy.try_shutdown()
-''')
-
-
-class _BusyCores:
-    """A busy process for the duration of a test (a loaded CI machine, made on purpose). One, not one per
-    core: beside the other test worker of `scripts/test` that loads the host fully, and one per core
-    starved the neighbouring tests (CI: a restarted node that did not rejoin in time)."""
-
-    def __enter__(self):
-        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])]
-        return self
-
-    def __exit__(self, *exc):
-        for p in self.procs:
-            p.kill()
-            p.wait(timeout=5)
-
-
-def _flooded_run(folder: Path, compose: bool) -> tuple[int, int]:
-    """A sim-time run of LONG_S with a 10 kHz NaN flood on /retarder/command while it steps; (exit, sent).
-    Not the 12 s step: composed, it stepped in about 1.3 s and ended before the flood had matched (CI)."""
-    dom = domain()
-    flood = subprocess.Popen([sys.executable, "-c", FLOOD, "/retarder/command", "3.0", "10000"], env=ros_env(dom),
-                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        assert flood.stdout.readline().strip() == "ready"
-        code = run_graph("mountain_sine", folder, GraphOptions(plots=False, sim_time=True, duration_s=LONG_S, quiet=True,
-            domain_id=dom, compose=compose))
-        flood.wait(timeout=30)
-        sent = int(flood.stdout.read().split("sent ")[-1])
-    finally:
-        if flood.poll() is None:
-            flood.kill()
-    return code, sent
-
-
-@pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
-def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(tmp_path, clean_long, compose):
-    """A flooded run with a core busy equals the clean run to the last digit (no sim-time decision about
-    a value reads the wall clock: doc/faults.md). One process per node: the flood reaches the retarder's
-    checks, and what it fills must not depend on when messages came. Composed: a composed node refuses
-    the flood unparsed (a second writer on a topic written inside the process: intra.outside_gate), and
-    what is judged is that 10 kHz of it changes nothing. The clean run is itself reproducible
-    (test_compose, test_graph: two runs each), so "differently each time" shows as a difference here."""
-    log = "container.log" if compose else "retarder_plant.log"
-    with _BusyCores():
-        code, sent = _flooded_run(tmp_path, compose)
+@pytest.mark.parametrize("mode", ["composed", "separate"])
+def test_a_garbage_flood_leaves_a_sim_time_run_bit_identical_under_load(mountain_runs, clean_long, mode):
+    """A flooded run with a core busy (flood.py) equals the clean run to the last digit (no sim-time
+    decision about a value reads the wall clock: doc/faults.md). One process per node: the flood reaches
+    the retarder's checks, and what it fills must not depend on when messages came. Composed: a composed
+    node refuses the flood unparsed (a second writer on a topic written inside the process:
+    intra.outside_gate), and what is judged is that 10 kHz of it changes nothing. The flooded runs are
+    shared (conftest.MountainRuns): test_graph and test_compose read them as the second run of their
+    reproducibility checks, so a flood that changed a run "differently each time" fails those too."""
+    code, out, sent = mountain_runs.flooded(mode)
+    log = "container.log" if mode == "composed" else "retarder_plant.log"
     assert code in (0, 1)
     assert sent > 5_000  # a flood of thousands of messages reached the graph during the run
-    s = summary(tmp_path)
+    s = summary(out)
     assert physics(s) == physics(clean_long)
     assert s["extra_publishers"].get("/retarder/command")  # and the second publisher was noticed
-    assert "rejected input on /retarder/command" in (tmp_path / "logs" / log).read_text()
+    assert "rejected input on /retarder/command" in (out / "logs" / log).read_text()
 
 
 # an outside controller (the package's own, as an outside ECU emulator would be) whose command is

@@ -33,8 +33,10 @@ def _summary(folder: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def graph_runs(mountain_runs):
-    """Two sim-time runs of the shortened mountain_sine on the node graph, one process per node (shared)."""
-    return [mountain_runs.get("separate_1"), mountain_runs.get("separate_2")]
+    """Two sim-time runs of the shortened mountain_sine on the node graph, one process per node (shared):
+    a clean one, and one under a garbage flood with a core busy (conftest.MountainRuns.flooded)."""
+    code, out, _ = mountain_runs.flooded("separate")
+    return [mountain_runs.get("separate_1"), (code, out)]
 
 
 def test_graph_agrees_with_engine(graph_runs):
@@ -57,6 +59,8 @@ def test_graph_agrees_with_engine(graph_runs):
 
 
 def test_sim_time_runs_are_reproducible(graph_runs):
+    """The second run is the flooded one (test_faults): reproducible to the last digit though 10 kHz of
+    garbage and a busy core changed every arrival time."""
     (c1, a), (c2, b) = graph_runs
     s1, s2 = _summary(a), _summary(b)
     for k in ("max_speed_kmh", "mean_speed_kmh", "max_retarder_outlet_temp_degC", "cutback_first_s",
