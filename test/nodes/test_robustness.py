@@ -4,6 +4,7 @@ model node: rejected, counted, logged at most once a second, reported on
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -92,31 +93,28 @@ NODES = {
 BAD_ROUNDS = 12  # rounds of bad input, 0.2 s each: over two seconds, so "logged at most once a second" is judged
 
 
-@pytest.mark.parametrize("node_name", list(NODES))
-def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
+def _probe(node_name: str, folder) -> dict:
+    """Start one node in a domain of its own, send it good and bad input for BAD_ROUNDS rounds, and
+    return what it said: /diagnostics counts, its outputs, its log, whether it survived."""
     inputs, output = NODES[node_name]
     dom = domain()
-    log = tmp_path / f"{node_name}.log"
+    log = folder / f"{node_name}.log"
     proc = spawn(node_name, {"scenario": "mountain_sine"}, log, dom)
-    import os
-
-    os.environ["ROS_DOMAIN_ID"] = str(dom)
     ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, domain_id=dom)
     node = rclpy.create_node("robustness_probe", context=ctx)
     ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     pubs = {t: node.create_publisher(Joy if t == "/harness/inputs" else JointState, t, LOOP_QOS) for t in inputs}
-    outputs = []
-    diag = {}
+    r = {"outputs": [], "diag": {}, "sent": {t: 0 for t in inputs}, "log": log}
 
     def on_out(m):
-        outputs.append(np.array(list(m.position) + list(m.velocity) + list(m.effort), dtype=float))
+        r["outputs"].append(np.array(list(m.position) + list(m.velocity) + list(m.effort), dtype=float))
 
     def on_diag(m):
         for st in m.status:
             if st.name.endswith(node_name):
-                diag.update({kv.key: kv.value for kv in st.values})
+                r["diag"].update({kv.key: kv.value for kv in st.values})
 
     node.create_subscription(JointState, output, on_out, loop_qos(False, 100))  # the node runs in real time
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
@@ -137,7 +135,6 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
             set_stamp(m, time.time_ns())
             p.publish(m)
         spin(0.5)
-        sent = {t: 0 for t in inputs}
         t_bad = time.monotonic()
         for _ in range(BAD_ROUNDS):  # 2.4 s of bad input at 20 Hz per topic
             for t, p in pubs.items():
@@ -149,24 +146,56 @@ def test_bad_inputs_are_rejected_counted_and_reported(node_name, tmp_path):
                 for m in bad_variants(t):
                     set_stamp(m, now)
                     p.publish(m)
-                    sent[t] += 1
+                    r["sent"][t] += 1
             # 0.2 s a round: the node (INPUT_DEPTH 10 a topic, newest wins) takes a round's 5 messages
             # a topic before the next come, even after a catch-up burst on a loaded host (0.1 s lost 12 of 100)
             spin(0.2)
-        bad_s = time.monotonic() - t_bad
+        r["bad_s"] = time.monotonic() - t_bad
         end = time.monotonic() + 10.0  # until /diagnostics (1 Hz) has counted every rejected message
-        while time.monotonic() < end and any(int(diag.get(f"rejected {t}", 0)) < sent[t] for t in inputs):
+        while time.monotonic() < end and any(int(r["diag"].get(f"rejected {t}", 0)) < r["sent"][t] for t in inputs):
             spin(0.1)
         spin(0.2)  # nothing more is counted than was sent
-        assert proc.poll() is None, f"{node_name} died:\n{log.read_text()[-2000:]}"
+        r["alive"] = proc.poll() is None
     finally:
         node.destroy_node()
         ctx.try_shutdown()
         stop(proc)
-    for t in inputs:
-        assert int(diag.get(f"rejected {t}", 0)) == sent[t], (t, diag)
-    assert outputs, "no output seen"
-    assert all(np.all(np.isfinite(o)) for o in outputs)
+    return r
+
+
+@pytest.fixture(scope="module")
+def probes(tmp_path_factory):
+    """The four nodes probed at once, each in its own domain and thread (one node after another took
+    23 s of wall time, alone in the wall-clock part; side by side they take as long as the slowest)."""
+    folder = tmp_path_factory.mktemp("robustness")
+    results, errors = {}, {}
+
+    def run(name):
+        try:
+            results[name] = _probe(name, folder)
+        except Exception as e:  # reported by the node's test
+            errors[name] = e
+
+    threads = [threading.Thread(target=run, args=(n,)) for n in NODES]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return results, errors
+
+
+@pytest.mark.parametrize("node_name", list(NODES))
+def test_bad_inputs_are_rejected_counted_and_reported(node_name, probes):
+    results, errors = probes
+    if node_name in errors:
+        raise errors[node_name]
+    r = results[node_name]
+    log = r["log"]
+    assert r["alive"], f"{node_name} died:\n{log.read_text()[-2000:]}"
+    for t in NODES[node_name][0]:
+        assert int(r["diag"].get(f"rejected {t}", 0)) == r["sent"][t], (t, r["diag"])
+    assert r["outputs"], "no output seen"
+    assert all(np.all(np.isfinite(o)) for o in r["outputs"])
     # logged at most once a second
     warnings = log_lines(log, "rejected input")
-    assert 1 <= len(warnings) <= bad_s + 4.0, len(warnings)
+    assert 1 <= len(warnings) <= r["bad_s"] + 4.0, len(warnings)
