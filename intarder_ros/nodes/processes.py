@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..paths import config_dir
 from ..procfs import stopped
+from . import dds_profile
 
 
 def domains_in_use() -> set[int]:
@@ -58,7 +59,7 @@ def ros_env(domain_id: int | None = None) -> dict:
         env["ROS_DOMAIN_ID"] = str(free_domain())
     env.setdefault("MPLBACKEND", "Agg")
     env.setdefault("PYTHONUNBUFFERED", "1")
-    return env
+    return dds_profile.env_with_profile(env)
 
 
 def ros_args(name: str, params: dict, params_file: bool = True) -> list[str]:

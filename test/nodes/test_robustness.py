@@ -19,7 +19,7 @@ from intarder_ros.models.params import vector
 from intarder_ros.nodes import harness_io
 from intarder_ros.nodes.base import LOOP_QOS, loop_qos, set_stamp
 
-from .rosutil import domain, log_lines, spawn, stop
+from .rosutil import domains, log_lines, spawn, stop
 
 pytestmark = pytest.mark.wallclock  # real-time nodes
 
@@ -93,11 +93,10 @@ NODES = {
 BAD_ROUNDS = 12  # rounds of bad input, 0.2 s each: over two seconds, so "logged at most once a second" is judged
 
 
-def _probe(node_name: str, folder) -> dict:
-    """Start one node in a domain of its own, send it good and bad input for BAD_ROUNDS rounds, and
-    return what it said: /diagnostics counts, its outputs, its log, whether it survived."""
+def _probe(node_name: str, folder, dom: int) -> dict:
+    """Start one node on ROS domain dom, send it good and bad input for BAD_ROUNDS rounds, and return
+    what it said: /diagnostics counts, its outputs, its log, whether it survived."""
     inputs, output = NODES[node_name]
-    dom = domain()
     log = folder / f"{node_name}.log"
     proc = spawn(node_name, {"scenario": "mountain_sine"}, log, dom)
     ctx = rclpy.Context()
@@ -165,18 +164,23 @@ def _probe(node_name: str, folder) -> dict:
 
 @pytest.fixture(scope="module")
 def probes(tmp_path_factory):
-    """The four nodes probed at once, each in its own domain and thread (one node after another took
-    23 s of wall time, alone in the wall-clock part; side by side they take as long as the slowest)."""
+    """The four nodes probed two at a time, each in its own domain (one after another took 23 s of the
+    wall-clock part). Not all four at once: with a core kept busy beside them, four starved nodes
+    lost bad messages from their input queues (44 of 48 counted), and two did not (a node's rejection
+    count must equal what was sent)."""
     folder = tmp_path_factory.mktemp("robustness")
     results, errors = {}, {}
+    doms = dict(zip(NODES, domains(len(NODES))))  # all different: no probe hears another's node
 
-    def run(name):
-        try:
-            results[name] = _probe(name, folder)
-        except Exception as e:  # reported by the node's test
-            errors[name] = e
+    def run(names):
+        for name in names:
+            try:
+                results[name] = _probe(name, folder, doms[name])
+            except Exception as e:  # reported by the node's test
+                errors[name] = e
 
-    threads = [threading.Thread(target=run, args=(n,)) for n in NODES]
+    names = list(NODES)
+    threads = [threading.Thread(target=run, args=(names[i::2],)) for i in range(2)]
     for t in threads:
         t.start()
     for t in threads:
