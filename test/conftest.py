@@ -61,3 +61,48 @@ class RunOnce:
 @pytest.fixture(scope="session")
 def run_once(tmp_path_factory):
     return RunOnce(tmp_path_factory)
+
+
+# Two composed sim-time graph runs recorded in bags, side by side (different ROS domains), once for the
+# suite: test_validate replays models from both, test_graph counts every message of the step run.
+# retarder_step_1500rpm_100pct (the thesis Fig. 3.7 bench step) and mountain_sine cut to 30 s (lever
+# braking from 10 s downhill: retarder at low speed, coolant heating, driver and gears).
+GRAPH_BAG_RUNS = {"step": ("retarder_step_1500rpm_100pct", 10.0), "mountain": ("mountain_sine", 30.0)}
+
+
+def _record_graph_bags(root) -> dict:
+    import threading
+
+    from intarder_ros.nodes.graph import GraphOptions, free_domain, run_graph
+
+    root.mkdir()
+    domains = [free_domain()]  # free: not used by another process on this host (another test's graph)
+    while len(domains) < len(GRAPH_BAG_RUNS):
+        if (d := free_domain()) not in domains:
+            domains.append(d)
+    codes = {}
+
+    def record(key, domain):
+        scenario, duration = GRAPH_BAG_RUNS[key]
+        codes[key] = run_graph(scenario, root / key, GraphOptions(plots=False, sim_time=True, bag=str(root / key / "bag"),
+            duration_s=duration, domain_id=domain, quiet=True, compose=True))  # composed, the CLI's default
+
+    threads = [threading.Thread(target=record, args=(k, d)) for k, d in zip(GRAPH_BAG_RUNS, domains)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return codes
+
+
+@pytest.fixture(scope="session")
+def graph_bags(run_once):
+    """{"step": bag folder, "mountain": bag folder} of the two recorded runs (each run's outputs beside
+    its bag: summary.json, logs/). The step run passes its checks (exit 0); mountain_sine's need the
+    whole 400 s (exit 1)."""
+    root, codes = run_once("validate_runs", _record_graph_bags)
+    assert codes["step"] == 0, f"graph run step ended with code {codes['step']}; logs in {root / 'step' / 'logs'}"
+    assert codes["mountain"] in (0, 1), f"graph run mountain ended with {codes['mountain']}; logs in {root / 'mountain'}"
+    for key in GRAPH_BAG_RUNS:
+        assert (root / key / "bag" / "metadata.yaml").exists()
+    return {k: root / k / "bag" for k in GRAPH_BAG_RUNS}

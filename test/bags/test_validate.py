@@ -1,7 +1,7 @@
 """`intarder validate`: open-loop replay of one model from a recorded graph run.
 
-Two sim-time graph runs are recorded once for the module, side by side (2 x
-~6 processes; about 50 s wall on a loaded 2-core machine):
+Two composed sim-time graph runs are recorded once for the suite, side by side
+(test/conftest.py graph_bags; test_graph counts the step run's messages):
 retarder_step_1500rpm_100pct (10 s, the thesis Fig. 3.7 bench step) and
 mountain_sine cut to 30 s (lever braking from 10 s downhill: retarder at low
 speed, coolant heating, driver and gears).
@@ -18,7 +18,6 @@ Bounds on the replays with the recorded parameters, and why:
   by a few mm/s (measured: max 2.7 mm/s); bound 0.01 m/s (0.036 km/h).
 """
 import json
-import threading
 
 import numpy as np
 import pytest
@@ -31,43 +30,6 @@ from intarder_ros.models import retarder
 from intarder_ros.models.params import ParameterError, vector
 
 JS = "sensor_msgs/msg/JointState"
-
-
-@pytest.fixture(scope="module")
-def graph_bags(run_once):
-    """Bags of two sim-time graph runs, recorded in parallel (different ROS domains)."""
-    root, codes = run_once("validate_runs", _record_both)
-    # 0: expect checks passed; 1: some failed (mountain_sine's need the whole 400 s)
-    for key, code in codes.items():
-        assert code in (0, 1), f"graph run {key} ended with code {code}; logs in {root / key / 'logs'}"
-        assert (root / key / "bag" / "metadata.yaml").exists()
-    return {k: root / k / "bag" for k in RUNS}
-
-
-RUNS = {"step": ("retarder_step_1500rpm_100pct", 10.0), "mountain": ("mountain_sine", 30.0)}
-
-
-def _record_both(root) -> dict:
-    from intarder_ros.nodes.graph import GraphOptions, free_domain, run_graph
-
-    root.mkdir()
-    domains = [free_domain()]  # free: not used by another process on this host (another test's graph)
-    while len(domains) < len(RUNS):
-        if (d := free_domain()) not in domains:
-            domains.append(d)
-    codes = {}
-
-    def record(key, domain):
-        scenario, duration = RUNS[key]
-        codes[key] = run_graph(scenario, root / key, GraphOptions(plots=False, sim_time=True, bag=str(root / key / "bag"),
-            duration_s=duration, domain_id=domain, quiet=True, compose=True))  # composed, the CLI's default
-
-    threads = [threading.Thread(target=record, args=(k, d)) for k, d in zip(RUNS, domains)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    return codes
 
 
 def sig(result, name):

@@ -134,25 +134,22 @@ def test_without_unknown_node_is_an_error(tmp_path):
         run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, without=("no_such_node",)))
 
 
-def test_graph_bag_has_every_message(tmp_path):
-    """`intarder graph --bag`: the recorder starts first, the run waits for it, nothing is lost."""
+def test_graph_bag_has_every_message(graph_bags):
+    """`intarder graph --bag`: the recorder starts first, the run waits for it, nothing is lost (the
+    composed 10 s bench step recorded for the suite, test/conftest.graph_bags)."""
     from intarder_ros.bags.reader import open_bag
 
-    bag = tmp_path / "bag"
-    code = run_graph("retarder_step_500rpm_20pct", tmp_path / "out", GraphOptions(plots=False, sim_time=True, bag=str(bag),
-        quiet=True, domain_id=domain(), compose=True))  # composed: the CLI's default, and the faster lockstep
-    assert code == 0
     counts = {}
-    b = open_bag(bag)
+    b = open_bag(graph_bags["step"])
     for m in b.messages(None):
         counts[m.topic] = counts.get(m.topic, 0) + 1
-    steps = 12_000  # 12 s at 1 kHz, plus the step-0 outputs
+    steps = 10_000  # 10 s at 1 kHz, plus the step-0 outputs
     assert counts["/vehicle/joint_states"] == steps + 1
     assert counts["/retarder/command"] == steps + 1
     assert counts["/retarder/joint_states"] >= steps + 1
-    assert counts["/harness/inputs"] == 120 and counts["/clock"] == 120
+    assert counts["/harness/inputs"] == 100 and counts["/clock"] == 100
     for t in ("/vehicle/state", "/retarder/state", "/cooling/state", "/controller/state", "/engine_brake/state"):
-        assert counts[t] == 121, t
+        assert counts[t] == 101, t
 
 
 def test_sim_time_graph_waits_for_a_stopped_bag_recorder(tmp_path):
