@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from nodes.rosutil import domain
+from nodes.rosutil import domain, early_braking
 
 from intarder_ros import topics
 from intarder_ros.bags.reader import open_bag
@@ -29,7 +29,7 @@ from intarder_ros.nodes.graph import GraphOptions, ros_env, run_graph
 
 from .fgclient import Background, connect_and_listen
 
-RUN_S = 15.0
+RUN_S = 9.0  # bench_descent_60s braking from 1 s (rosutil.early_braking): 15 s of mountain_sine braked from 10 s
 DECIMATE_HZ = 100.0
 SUBSCRIBED = ["/vehicle/state", "/signals/vehicle/state", "/retarder/command", "/signals/retarder/command",
               "/diagnostics"]
@@ -55,7 +55,7 @@ def live_run(tmp_path_factory):
         clients["dropper"] = threading.Thread(target=_drop_mid_run, args=(url, clients), daemon=True)
         clients["dropper"].start()
 
-    code = run_graph("mountain_sine", out, GraphOptions(plots=False, sim_time=False, duration_s=RUN_S, quiet=True,
+    code = run_graph(str(early_braking(out.parent, RUN_S)), out, GraphOptions(plots=False, sim_time=False, duration_s=RUN_S, quiet=True,
         domain_id=domain(), compose=True, bag=str(out / "bag"), live_port=port, on_started=started))
     session = clients["main"].stop()
     clients["dropper"].join(timeout=5.0)
@@ -100,7 +100,7 @@ def _bag_by_stamp(bag_dir: Path, topic: str) -> dict[int, object]:
 
 @pytest.mark.wallclock  # the real-time run's live view
 def test_run_completes_with_a_client_dropping_out(live_run):
-    assert live_run["code"] in (0, 1), live_run["code"]  # 1: mountain_sine's checks do not hold for 15 s
+    assert live_run["code"] in (0, 1), live_run["code"]  # 1: a check of the 60 s scenario missed in 9 s
     assert live_run["dropped"] is not None, "the second client never dropped its connection"
     log = (live_run["out"] / "logs" / "live_view.log").read_text()
     assert "Traceback" not in log
