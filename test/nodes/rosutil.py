@@ -118,6 +118,23 @@ def early_braking(folder: Path, duration_s: float = 40.0) -> Path:
     return path
 
 
+def mountain_early(folder: Path, duration_s: float) -> Path:
+    """mountain_sine cut to duration_s with the lever at 1 s, not 10 s: the same braking downhill and the
+    first cutback about 9 s earlier (10.5 s in the engine), so a test need not run 19 s to reach it.
+    Only the expects that a short run can meet are kept (cutback_first_s, nan_detected)."""
+    import yaml
+
+    from intarder_ros.paths import config_dir
+
+    doc = yaml.safe_load((config_dir() / "scenarios" / "mountain_sine.yaml").read_text())
+    doc.update(name="mountain_sine_early", duration_s=duration_s)
+    doc["commands"] = [{**c, "t_s": 1.0} if c["t_s"] == 10.0 else c for c in doc["commands"] if c["t_s"] <= duration_s]
+    doc["expect"] = [e for e in doc["expect"] if e["key"] in ("cutback_first_s", "nan_detected")]
+    path = folder / "mountain_sine_early.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
 def progress_s(log: Path) -> float:
     """The newest model time [s] on a harness log's progress lines (0 before the first)."""
     lines = [ln for ln in log.read_text(errors="replace").splitlines() if "progress: t = " in ln] if log.exists() else []

@@ -26,15 +26,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from intarder_ros.bags.reader import open_bag
 from intarder_ros.can.listener import analyse
 from intarder_ros.nodes.graph import GraphOptions, run_graph
-from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 
-from .rosutil import domains, progress_s
+from .rosutil import domains, mountain_early, progress_s
 
 pytestmark = pytest.mark.slow  # real-time graph runs across processes (each marked wallclock)
 RUN_S = 22.0
@@ -49,16 +47,6 @@ KILL_AT_S, RESTART_AT_S = 13.0, 14.3
 SERVER_KILL_AT_S = 3.9  # run time of the bus server's SIGKILL: braking at full demand
 # (the lever moved from 10 s to 1 s: the same braking, cutback, kill and restart about 9 s earlier, and
 # 36 s of wall time a run before)
-
-
-def short_scenario(folder: Path) -> Path:
-    doc = yaml.safe_load((config_dir() / "scenarios" / "mountain_sine.yaml").read_text())
-    doc.update(name="mountain_sine_early", duration_s=RUN_S)
-    doc["commands"] = [{**c, "t_s": 1.0} if c["t_s"] == 10.0 else c for c in doc["commands"] if c["t_s"] <= RUN_S]
-    doc["expect"] = [e for e in doc["expect"] if e["key"] in ("cutback_first_s", "nan_detected")]
-    path = folder / "mountain_sine_early.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return path
 
 
 def start(cmd: list[str], log: Path) -> subprocess.Popen:
@@ -94,7 +82,7 @@ class Bench:
 
     def __init__(self, folder: Path):
         self.dir = folder
-        self.sc = short_scenario(folder)
+        self.sc = mountain_early(folder, RUN_S)
         self.server = start([sys.executable, "-m", "intarder_ros.can.serve", "--port", "0"], folder / "serve.log")
         self.url = wait_line(folder / "serve.log", " at ws://", self.server).split(" at ", 1)[1].split()[0]
         self.spec = f"remote:{self.url}"

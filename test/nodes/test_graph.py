@@ -16,15 +16,16 @@ from intarder_ros.nodes.graph import MODEL_NODES, GraphOptions, run_graph
 from intarder_ros.sim import engine, scenario
 from intarder_ros.sim.output import read_signals_csv
 
-from .rosutil import MOUNTAIN_S, domain, node_pids, progress_s, spawn, stop
+from .rosutil import MOUNTAIN_S, domain, mountain_early, node_pids, progress_s, spawn, stop
 
 SHORT_S = MOUNTAIN_S  # mountain_sine's first cutback comes at about 19 s
-# the restart test: cooling_system killed at KILL_AT_S of model time, while braking (lever at 10 s), so it
-# resumes a hot state (before, the kill came before the braking, when the state was nearly the start's);
-# the run goes past the first cutback (about 19 s), whose cap makes max_retarder_outlet_temp comparable
-# (a 15 s run's maximum is its last row, where the graph's outlet temperature is a slot off the engine's)
-RESTART_RUN_S = SHORT_S
-KILL_AT_S = 11.0
+# the restart test, on mountain_sine with the lever at 1 s (rosutil.mountain_early): cooling_system killed
+# at KILL_AT_S of model time, while braking, so it resumes a hot state (before, the kill came before the
+# braking, when the state was nearly the start's); the run goes past the first cutback (about 10.5 s),
+# whose cap makes max_retarder_outlet_temp comparable (a run that ends before it has its maximum in its
+# last row, where the graph's outlet temperature is a slot off the engine's). 25 s with the lever at 10 s before.
+RESTART_RUN_S = 14.0
+KILL_AT_S = 5.0
 
 
 def _summary(folder: Path) -> dict:
@@ -96,7 +97,7 @@ def test_killed_node_is_named_and_graph_stops(tmp_path, capsys):
 def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
     """Kill cooling_system mid-run in sim time, start a new one: it resumes from its checkpoint."""
     dom = domain()
-    sc_file = str(scenario.scenario_path("mountain_sine"))
+    sc_file = str(mountain_early(tmp_path, RESTART_RUN_S))
     ckpt = tmp_path / "cooling.ckpt"
     common = {"use_sim_time": True, "scenario": sc_file}
     logs = tmp_path / "logs"
@@ -106,7 +107,7 @@ def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
     harness = spawn("test_harness", {**common, "output_dir": str(tmp_path / "out"), "duration_s": RESTART_RUN_S},
                     logs / "harness.log", dom)
     try:
-        t0 = time.monotonic()  # killed while braking (lever at 10 s): a hot state to resume, unlike the start's
+        t0 = time.monotonic()  # killed while braking (lever at 1 s): a hot state to resume, unlike the start's
         while progress_s(logs / "harness.log") < KILL_AT_S and time.monotonic() - t0 < 90 and harness.poll() is None:
             time.sleep(0.05)
         assert ckpt.exists() and harness.poll() is None, (logs / "harness.log").read_text()[-2000:]
@@ -122,7 +123,8 @@ def test_restarted_cooling_rejoins_and_changes_nothing(tmp_path):
                                    for n in ("harness.log", "cooling_system.log", "cooling_system_2.log"))
     assert "restarted from checkpoint" in (logs / "cooling_system_2.log").read_text()
     s = _summary(tmp_path / "out")
-    e = engine.run(dataclasses.replace(scenario.load("mountain_sine"), duration_s=RESTART_RUN_S), progress=False).summary
+    e = engine.run(scenario.load(sc_file), progress=False).summary
+    assert s["cutback_first_s"] is not None and e["cutback_first_s"] is not None  # past the first cutback
     assert s["max_retarder_outlet_temp_degC"] == pytest.approx(e["max_retarder_outlet_temp_degC"], rel=1e-5)
     assert s["energy_into_coolant_J"] == pytest.approx(e["energy_into_coolant_J"], rel=1e-5)
     sig, _ = read_signals_csv(tmp_path / "out" / "signals.csv")
