@@ -139,7 +139,8 @@ GARBAGE_CONTROLLER = textwrap.dedent('''
 
     sys.exit(run(GarbageController))
 ''')
-GARBAGE_STEPS = (2_501, 5_003, 8_007, 11_001)  # inside the 12 s run, none at a 10 Hz slot
+GARBAGE_STEPS = (2_501, 4_003, 6_007, 7_501)  # while braking (1-8 s), none at a 10 Hz slot
+GARBAGE_RUN_S = 9.0  # of the 12 s step: the braking and its end (each run steps about 1x real time)
 
 
 def _garbage_peer_run(folder: Path) -> tuple[int, list[str]]:
@@ -147,7 +148,7 @@ def _garbage_peer_run(folder: Path) -> tuple[int, list[str]]:
     cmd = [sys.executable, "-c", GARBAGE_CONTROLLER, ",".join(map(str, GARBAGE_STEPS)), "--ros-args",
            *graph.ros_args("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})]
     code = run_graph(sc, folder, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True,
-        without=("bremsomatic_controller",), extra_nodes=[("garbage_controller", cmd)]))
+        duration_s=GARBAGE_RUN_S, without=("bremsomatic_controller",), extra_nodes=[("garbage_controller", cmd)]))
     held = [ln.split("stamp ")[1].split(" s")[0] for ln in (folder / "logs" / "container.log").read_text().splitlines()
             if "was rejected and its writer has moved on" in ln]
     return code, held
