@@ -25,6 +25,7 @@ from intarder_ros.nodes.graph import GraphOptions, node_command, ros_env, run_gr
 from .rosutil import MOUNTAIN_S, domain, early_braking, physics, summary
 
 STEP = "retarder_step_500rpm_20pct"  # 12 s, the fastest scenario with a retarder torque to compare
+STEP_S = 9.0  # the clean, garbage-peer and absurd-energy runs: the step's braking (1-8 s) and its end
 
 
 
@@ -79,7 +80,7 @@ def clean_long(mountain_runs):
 @pytest.fixture(scope="module")
 def clean_step(run_once):
     out, code = run_once("clean_step", lambda out: run_graph(STEP, out, GraphOptions(
-        plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True)))
+        plots=False, sim_time=True, quiet=True, duration_s=STEP_S, domain_id=domain(), compose=True)))
     assert code == 0
     return summary(out)
 
@@ -140,7 +141,6 @@ GARBAGE_CONTROLLER = textwrap.dedent('''
     sys.exit(run(GarbageController))
 ''')
 GARBAGE_STEPS = (2_501, 4_003, 6_007, 7_501)  # while braking (1-8 s), none at a 10 Hz slot
-GARBAGE_RUN_S = 9.0  # of the 12 s step: the braking and its end (each run steps about 1x real time)
 
 
 def _garbage_peer_run(folder: Path) -> tuple[int, list[str]]:
@@ -148,7 +148,7 @@ def _garbage_peer_run(folder: Path) -> tuple[int, list[str]]:
     cmd = [sys.executable, "-c", GARBAGE_CONTROLLER, ",".join(map(str, GARBAGE_STEPS)), "--ros-args",
            *graph.ros_args("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})]
     code = run_graph(sc, folder, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True,
-        duration_s=GARBAGE_RUN_S, without=("bremsomatic_controller",), extra_nodes=[("garbage_controller", cmd)]))
+        duration_s=STEP_S, without=("bremsomatic_controller",), extra_nodes=[("garbage_controller", cmd)]))
     held = [ln.split("stamp ")[1].split(" s")[0] for ln in (folder / "logs" / "container.log").read_text().splitlines()
             if "was rejected and its writer has moved on" in ln]
     return code, held
@@ -385,7 +385,7 @@ def test_an_absurd_energy_is_refused(tmp_path, clean_step):
     try:
         time.sleep(1.0)
         code = run_graph(STEP, tmp_path, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=dom,
-                                                      compose=False))
+                                                      duration_s=STEP_S, compose=False))
     finally:
         inj.kill()
         out = inj.communicate()[0]

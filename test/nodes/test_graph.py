@@ -179,14 +179,14 @@ def test_sim_time_graph_waits_for_a_stopped_bag_recorder(tmp_path):
         threading.Thread(target=run, daemon=True).start()
 
     code = run_graph("retarder_step_500rpm_20pct", out, GraphOptions(plots=False, sim_time=True, bag=str(bag), quiet=True,
-        domain_id=domain(), on_started=freeze_recorder, compose=True))  # composed: the faster lockstep to hold back
+        duration_s=6.0, domain_id=domain(), on_started=freeze_recorder, compose=True))  # composed: the faster lockstep
     assert code == 0 and "at" in paused
-    assert paused["during"] <= 1, paused  # the lockstep waited (one progress line is 0.6 s of model time)
+    assert paused["during"] <= 1, paused  # the lockstep waited (one progress line is 0.3 s of model time)
     counts = {}
     for m in open_bag(bag).messages(None):
         counts[m.topic] = counts.get(m.topic, 0) + 1
-    assert counts["/vehicle/joint_states"] == 12_001 and counts["/retarder/command"] == 12_001
-    assert counts["/retarder/joint_states"] >= 12_001 and counts["/clock"] == 120
+    assert counts["/vehicle/joint_states"] == 6_001 and counts["/retarder/command"] == 6_001
+    assert counts["/retarder/joint_states"] >= 6_001 and counts["/clock"] == 60
 
 
 @pytest.mark.wallclock
