@@ -37,12 +37,11 @@ from intarder_ros.nodes.graph import CONTROLLER_CAN_REMAP, GraphOptions, can_gat
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 
-from .rosutil import domains
+from .rosutil import domains, mountain_early
 
-# The lever at 1 s (mountain_sine's is at 10 s): the braking, the cutback and every window below 9 s
+# The lever at 1 s (mountain_sine's is at 10 s; rosutil.mountain_early): the braking, the cutback and every window below 9 s
 # earlier than in mountain_sine, and 9 s less of real time a run (the figures below were measured with
 # the lever at 10 s, on the windows 9 s later)
-LEVER_S = 1.0
 SHORT_S = 17.0  # the latest first cutback seen is 20.6 - 9 s; the tests look up to 3 s past it
 BRAKE_ON_S = 3.0  # lever at 1 s; the retarder is full about 1 s later (1.4 s in a run at 0.7 of real time)
 FULL_END_S = 9.0  # before the first cutback in every run seen (10.2-11.6 s; 10.5 s in the engine)
@@ -69,24 +68,11 @@ def _domain() -> int:
     return random.Random(time.monotonic_ns()).randint(10, 99)
 
 
-def short_mountain_sine(folder: Path) -> Path:
-    """mountain_sine cut to SHORT_S, the lever at LEVER_S: the first descent with its cutback (no second
-    braking to count)."""
-    doc = yaml.safe_load((config_dir() / "scenarios" / "mountain_sine.yaml").read_text())
-    doc["name"] = "mountain_sine_short"
-    doc["duration_s"] = SHORT_S
-    doc["commands"] = [{**c, "t_s": LEVER_S} if c["t_s"] == 10.0 else c for c in doc["commands"] if c["t_s"] <= SHORT_S]
-    doc["expect"] = [e for e in doc["expect"] if e["key"] in ("cutback_first_s", "nan_detected")]
-    path = folder / "mountain_sine_short.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return path
-
-
 @pytest.fixture(scope="module")
 def closed_loop(tmp_path_factory):
     """(direct, can) output folders: two real-time runs of the short mountain_sine."""
     base = tmp_path_factory.mktemp("can_graph")
-    sc = short_mountain_sine(base)
+    sc = mountain_early(base, SHORT_S)  # the first descent with its cutback (no second braking to count)
     direct, via_can = base / "direct", base / "can"
     dom_d, dom_c = domains(2)
     # composed, as `intarder graph` runs them by default (the gateway in the container with --can)

@@ -77,13 +77,14 @@ def test_killed_node_is_named_and_graph_stops(tmp_path, capsys):
     result = {}
 
     def go():
-        result["code"] = run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, sim_time=True, duration_s=200.0,
+        # 40 s: the harness's first progress line (every duration / 20) at 2 s of model time, not 10 s
+        result["code"] = run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, sim_time=True, duration_s=40.0,
             domain_id=domain(), on_started=lambda g: procs.update({p.name: p for p in g.procs})))
 
     th = threading.Thread(target=go)
     t0 = time.monotonic()
     th.start()
-    while progress_s(tmp_path / "logs" / "test_harness.log") < 10.0 and time.monotonic() - t0 < 60:
+    while progress_s(tmp_path / "logs" / "test_harness.log") < 2.0 and time.monotonic() - t0 < 60:
         time.sleep(0.1)  # the run under way (its first progress line; 6 s of sleep before)
     os.killpg(procs["cooling_system"].popen.pid, signal.SIGKILL)
     th.join(timeout=60)
