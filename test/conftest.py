@@ -11,11 +11,6 @@ os.environ.setdefault("ROS_DOMAIN_ID", str((os.getpid() % 90) + 10))
 if (_worker := os.environ.get("PYTEST_XDIST_WORKER", "")).startswith("gw"):
     os.environ["ROS_DOMAIN_ID"] = str((int(os.environ["ROS_DOMAIN_ID"]) - 10 + 1 + int(_worker[2:])) % 90 + 10)
 os.environ.setdefault("MPLBACKEND", "Agg")
-# the package's quick-discovery DDS profile for the tests' own probes too, as its processes have it
-# (nodes/dds_profile.py: a probe started before a node found it 0.5-3.6 s later, and 0.6-1.2 s with it)
-from intarder_ros.nodes import dds_profile  # noqa: E402
-
-dds_profile.use()
 
 # A suite started in the background of a non-interactive shell (`bash scripts/test &`, some CI
 # runners) inherits SIGINT ignored, and so would every process the tests start: the tests that

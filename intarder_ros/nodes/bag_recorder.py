@@ -71,7 +71,6 @@ from intarder_ros.bags.writer import (
 )
 
 from .. import topics as graph_topics
-from . import dds_profile
 from .timers import wall_timer
 
 TRANSIENT_LOCAL_TOPICS = {t.name for t in graph_topics.TOPICS} - {"/diagnostics", "/clock"}
@@ -258,7 +257,6 @@ def spin_until_done(node: BagRecorder) -> int:
 
 def run(args=None, parameter_overrides=None) -> int:
     """Record until Ctrl-C, SIGTERM, the duration parameter or a write error; returns the exit code."""
-    dds_profile.use()
     rclpy.init(args=args)
     node = None
     code = 0

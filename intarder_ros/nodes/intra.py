@@ -52,8 +52,7 @@ from collections import deque
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
-from . import costs, dds_profile
-from .dds_profile import PROFILE_ENV
+from . import costs
 from .timers import wall_timer
 
 # topics left to DDS alone: rclpy's own, and those no composed node subscribes to
@@ -63,18 +62,13 @@ DDS_ONLY = frozenset({"/parameter_events", "/rosout", "/diagnostics"})
 # executor must still run the nodes' timers, signals and what comes from outside the process
 DRAIN_BUDGET_NS = 20_000_000
 FLUSH_PERIOD_S = 0.05  # [s wall] how often the outside subscribers are counted (and kept history sent)
+PROFILE_ENV = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 FASTDDS_RMW = ("rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
 IGNORE_LOCAL_XML = """<?xml version="1.0" encoding="UTF-8" ?>
 <dds xmlns="http://www.eprosima.com">
   <profiles>
     <participant profile_name="intarder_container" is_default_profile="true">
       <rtps>
-        <builtin>
-          <discovery_config>
-            <!-- the package's quick discovery (dds_profile.py, config/fastdds_profile.xml) -->
-            <initialAnnouncements><count>30</count><period><nanosec>100000000</nanosec></period></initialAnnouncements>
-          </discovery_config>
-        </builtin>
         <propertiesPolicy>
           <properties>
             <property><name>fastdds.ignore_local_endpoints</name><value>true</value></property>
@@ -103,7 +97,7 @@ def why_not(env=None) -> str | None:
     if rmw not in FASTDDS_RMW:
         return f"RMW_IMPLEMENTATION={rmw}: in-process delivery needs Fast DDS ({', '.join(FASTDDS_RMW)})"
     for name in PROFILE_ENV:
-        if env.get(name) and not dds_profile.is_ours(env[name]):
+        if env.get(name):
             return f"{name} is set (a Fast DDS profile of your own): in-process delivery would replace it"
     return None
 

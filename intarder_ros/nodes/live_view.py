@@ -47,7 +47,6 @@ from intarder_ros.live.server import (
 )
 
 from .. import topics as graph_topics
-from . import dds_profile
 from .timers import wall_timer
 
 RECONCILE_PERIOD_S = 0.2  # how often client subscriptions are turned into ROS subscriptions
@@ -183,7 +182,6 @@ def start_in_graph(g, port: int, say) -> object:
 def run(args=None) -> int:
     from .base import make_executor  # the one executor factory of the graph's processes
 
-    dds_profile.use()
     rclpy.init(args=args)
     node = None
     code = 0

@@ -17,7 +17,6 @@ from pathlib import Path
 
 from ..paths import config_dir
 from ..procfs import stopped
-from . import dds_profile
 
 
 def domains_in_use() -> set[int]:
@@ -59,7 +58,7 @@ def ros_env(domain_id: int | None = None) -> dict:
         env["ROS_DOMAIN_ID"] = str(free_domain())
     env.setdefault("MPLBACKEND", "Agg")
     env.setdefault("PYTHONUNBUFFERED", "1")
-    return dds_profile.env_with_profile(env)
+    return env
 
 
 def ros_args(name: str, params: dict, params_file: bool = True) -> list[str]:
@@ -126,7 +125,9 @@ def _die_with_parent() -> None:
 # The processes of a run that step no model: they import the models only for their layouts and
 # parameters, so njit is a pass-through there (models/jit.py, INTARDER_NO_NUMBA) and each start is
 # spared numba's import (0.6 CPU-s here; a one-process-per-node run starts 5-8 processes on 2 cores).
-STEP_NO_MODEL = frozenset({"test_harness", "bag_recorder", "can_gateway", "live_view"})
+# Not the harness: up 0.6 s sooner, it delayed the first slot of a one-process-per-node sim-time run
+# by 1.5-2 s (0.1 s runs: the first slot at 4.9-5.7 s against 3.0-3.9 s, measured; why is not known).
+STEP_NO_MODEL = frozenset({"bag_recorder", "can_gateway", "live_view"})
 NO_MODEL_ENV = {"INTARDER_NO_NUMBA": "1"}
 
 

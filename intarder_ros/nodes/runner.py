@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from ..models.params import ParameterError
-from . import dds_profile, intra, realtime
+from . import intra, realtime
 from .model_node import ModelNode
 
 # the spin loop's one call waits at most this long [s] before it looks again (never in practice: a signal
@@ -48,7 +48,6 @@ def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
     try:
         settings = realtime.settings_from_env() if settings is None else settings
         realtime.apply(**settings)
-        dds_profile.use()
         rclpy.init(args=args)
         _stop_on_signals(nodes, stop, signals)
         for factory in factories:

@@ -27,8 +27,8 @@ def test_a_model_run_loads_no_blas():
 
 
 def test_the_processes_that_step_no_model_start_without_numba(tmp_path):
-    """A run's harness, recorder, gateway and live view get njit as a pass-through; the model nodes and
-    the container do not."""
+    """A run's recorder, gateway and live view get njit as a pass-through; the model nodes, the container
+    and the harness do not (processes.STEP_NO_MODEL: why not the harness)."""
     g = processes.GraphRun(out_dir=tmp_path, env={"PATH": "/usr/bin:/bin"})
     probe = [sys.executable, "-c", "import os; print(os.environ.get('INTARDER_NO_NUMBA'))"]
     names = ("test_harness", "bag_recorder", "can_gateway", "live_view", "retarder_plant", "container")
@@ -36,5 +36,5 @@ def test_the_processes_that_step_no_model_start_without_numba(tmp_path):
     for p in procs:
         p.popen.wait(timeout=30)
     seen = {p.name: p.log.read_text().strip() for p in procs}
-    assert seen == {"test_harness": "1", "bag_recorder": "1", "can_gateway": "1", "live_view": "1",
+    assert seen == {"test_harness": "None", "bag_recorder": "1", "can_gateway": "1", "live_view": "1",
                     "retarder_plant": "None", "container": "None"}

@@ -1,7 +1,7 @@
 """The ECU on its own side of the bus: `intarder ecu` and the plant graph in separate processes on
 one bus served by python-can-remote, a listener process beside them (real time, marked slow).
 
-- the two-process run (22 s of mountain_sine with the lever at 1 s, not 10 s): the retarder's torque at
+- the two-process run (24 s of mountain_sine with the lever at 1 s, not 10 s): the retarder's torque at
   full demand and the first cutback (about 10.5 s) as the in-process engine has them, 0 frames outside the
   TX plan seen by the listener; then, in the same run, the ECU SIGKILLed (at 13 s): the plant's command
   goes to zero and /diagnostics says why; the ECU restarted (at 14.3 s): the plant follows it again and the
@@ -35,14 +35,15 @@ from intarder_ros.sim.output import read_signals_csv
 from .rosutil import domains, mountain_early, progress_s
 
 pytestmark = pytest.mark.slow  # real-time graph runs across processes (each marked wallclock)
-RUN_S = 22.0
+RUN_S = 24.0
 FULL = (3.0, 9.0)  # lever at 1 s: full braking before the first cutback (about 10.5 s in the engine)
 TOL_FULL_REL = 0.02  # mean driveshaft torque at full demand against the in-process engine
 TOL_CUTBACK_S = 1.5  # the issue's target for two processes; compared only when no time was lost
 # run time of the ECU's SIGKILL and restart, on the harness's progress lines (every 220 // 20 slots = 1.1 s,
 # which the test waits for): after the first cutback, while the ECU still brakes (its derated Ip is
-# 0.82 A at 13 s in the engine), with 7.7 s left for the new ECU to start and brake (heard 2.9 s after
-# its start here with the package's quick discovery, dds_profile.py; about 6 s before it, when the run was 27 s)
+# 0.82 A at 13 s in the engine), with 9.7 s left for the new ECU to start and brake (heard 2.9 s after its
+# start in one run here, about 6 s in the runs that set the 27 s this was before; DDS discovery adds 3 s
+# to a start in about half the starts, measured: benchmarks/startup_bench.py)
 KILL_AT_S, RESTART_AT_S = 13.0, 14.3
 SERVER_KILL_AT_S = 3.9  # run time of the bus server's SIGKILL: braking at full demand
 # (the lever moved from 10 s to 1 s: the same braking, cutback, kill and restart about 9 s earlier, and
