@@ -11,6 +11,7 @@ for code that uses no linear algebra (test_jit: no model function calls BLAS). `
 lets that one check find no BLAS; scipy itself stays whole for whoever imports it later.
 """
 import os
+import sys
 
 
 def _no_blas_probe() -> None:
@@ -19,7 +20,7 @@ def _no_blas_probe() -> None:
     for scipy when they are compiled (numba.np.linalg.ensure_blas, left as it is)."""
     import numba.np.linalg as linalg
 
-    if "numba.np.arraymath" in __import__("sys").modules:
+    if "numba.np.arraymath" in sys.modules:
         return
     probe = linalg.ensure_blas
 

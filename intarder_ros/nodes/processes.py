@@ -126,7 +126,8 @@ def _die_with_parent() -> None:
 # parameters, so njit is a pass-through there (models/jit.py, INTARDER_NO_NUMBA) and each start is
 # spared numba's import (0.6 CPU-s here; a one-process-per-node run starts 5-8 processes on 2 cores).
 # Not the harness: up 0.6 s sooner, it delayed the first slot of a one-process-per-node sim-time run
-# by 1.5-2 s (0.1 s runs: the first slot at 4.9-5.7 s against 3.0-3.9 s, measured; why is not known).
+# by 1.5-2 s (0.1 s runs, two sets of 6: the first slot at 4.9-5.7 s against 3.0-3.9 s, and 5.1-5.4 s
+# against 3.9-4.4 s; why is not known).
 STEP_NO_MODEL = frozenset({"bag_recorder", "can_gateway", "live_view"})
 NO_MODEL_ENV = {"INTARDER_NO_NUMBA": "1"}
 
