@@ -75,7 +75,7 @@ setup(
             f"{name} = {package_name}.nodes.{name}:main" for name in NODES
         ]
         # several of the nodes composed in one process, on one executor
-        + [f"intarder_container = {package_name}.nodes.container:main"]
+        + [f"intarder_container = {package_name}.runtime.container:main"]
         + [f"intarder = {package_name}.cli:main"],
     },
 )

@@ -25,14 +25,14 @@ import time
 from pathlib import Path
 
 from intarder_ros.benchjson import write_bench_json
-from intarder_ros.nodes.graph import GraphOptions, run_graph
-from intarder_ros.nodes.processes import free_domain, node_command, ros_env
+from intarder_ros.graph.processes import free_domain, node_command, ros_env
+from intarder_ros.graph.supervisor import GraphOptions, run_graph
 
 PROBE = """
 import subprocess, sys, time
 import rclpy
 from sensor_msgs.msg import JointState
-from intarder_ros.nodes.qos import LOOP_QOS
+from intarder_ros.runtime.qos import LOOP_QOS
 first = sys.argv[1]
 if first == "node":  # the node started, then the probe (a test's spawn, then its probe)
     t0 = time.monotonic()

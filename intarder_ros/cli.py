@@ -17,8 +17,8 @@ COMMAND_MODULES = [
     "intarder_ros.analysis.cli",
     "intarder_ros.bags.cli",
     "intarder_ros.can.cli",
-    "intarder_ros.nodes.cli",  # graph, bench graph
-    "intarder_ros.nodes.ecu_program",  # ecu: the emulated ECU on its own side of a CAN bus
+    "intarder_ros.graph.cli",  # graph, bench graph
+    "intarder_ros.graph.ecu_program",  # ecu: the emulated ECU on its own side of a CAN bus
     "intarder_ros.sweep.cli",  # sweep, sweeps, bench sweep
 ]
 
@@ -40,7 +40,7 @@ def _rewrite_params_doc(path=None):
 # The only arrows up: work that sits in a layer above a command's own area (test_layers). The
 # area's CLI module finds it on its parsed arguments (args.run_recorder, ...), handed in here.
 def _run_can_processes_bench(*args, **kwargs):
-    from intarder_ros.nodes.can_bench import run
+    from intarder_ros.graph.bench.can_processes import run
 
     return run(*args, **kwargs)
 

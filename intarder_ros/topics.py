@@ -103,7 +103,7 @@ TOPIC_BY_NAME = {t.name: t for t in TOPICS}
 
 def markdown_table() -> str:
     """The README's topic table (a test keeps the README in step with this)."""
-    # nodes/base.loop_qos: sim time keeps history for late and restarted nodes; real time keeps none
+    # runtime/qos.loop_qos: sim time keeps history for late and restarted nodes; real time keeps none
     sim, real = "reliable, transient local, depth 200", "reliable, volatile, depth 300 (inputs: 10, newest wins)"
     rows = ["| topic | type | rate | publisher | subscribers | QoS sim time | QoS real time | content (units) |",
             "|---|---|---|---|---|---|---|---|"]

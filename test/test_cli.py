@@ -152,13 +152,13 @@ def test_other_errors_are_not_hidden(monkeypatch):
 @pytest.mark.parametrize("flag, plots", [((), True), (("--no-plots",), False)])
 def test_graph_no_plots_reaches_the_harness(monkeypatch, tmp_path, flag, plots):
     """`intarder graph --no-plots`: the run's options say so, and the harness gets plots:=false."""
-    from intarder_ros.nodes import graph
+    from intarder_ros.graph import supervisor
 
     seen = {}
 
     def fake_run_graph(scenario, out, options):
         seen["options"] = options
-        plan = graph.plan_run(scenario, out, options)
+        plan = supervisor.plan_run(scenario, out, options)
         plan.out_dir.mkdir(parents=True, exist_ok=True)  # as run_graph does before it starts anything
         started = []
 
@@ -166,11 +166,11 @@ def test_graph_no_plots_reaches_the_harness(monkeypatch, tmp_path, flag, plots):
             def start(self, name, cmd, **kw):
                 started.append((name, cmd))
 
-        graph.start_processes(plan, G(), ())
+        supervisor.start_processes(plan, G(), ())
         seen["harness"] = next(cmd for name, cmd in started if name == "test_harness")
         return 0
 
-    monkeypatch.setattr(graph, "run_graph", fake_run_graph)
+    monkeypatch.setattr(supervisor, "run_graph", fake_run_graph)
     assert main(["graph", "mountain_sine", "--out", str(tmp_path / "o"), "--duration", "1", *flag]) == 0
     assert seen["options"].plots is plots
     assert f"plots:={'true' if plots else 'false'}" in seen["harness"]
@@ -181,7 +181,7 @@ def test_graph_no_plots_reaches_the_harness(monkeypatch, tmp_path, flag, plots):
 def test_graph_result_line_rounds_the_cutback_and_says_when_there_is_none(tmp_path, monkeypatch, capsys,
                                                                           cutback, words):
     """`intarder graph` printed `cutback at 19.200000000000003 s`, and `cutback at None s` without one."""
-    from intarder_ros.nodes import graph
+    from intarder_ros.graph import supervisor
 
     def fake_run_graph(scenario, out, options):
         out.mkdir(parents=True, exist_ok=True)
@@ -191,7 +191,7 @@ def test_graph_result_line_rounds_the_cutback_and_says_when_there_is_none(tmp_pa
             "cutback_first_s": cutback}))
         return 0
 
-    monkeypatch.setattr(graph, "run_graph", fake_run_graph)
+    monkeypatch.setattr(supervisor, "run_graph", fake_run_graph)
     assert main(["graph", "mountain_sine", "--out", str(tmp_path / "o")]) == 0
     out = capsys.readouterr().out
     assert words in out and "None" not in out and "0000" not in out, out

@@ -77,7 +77,8 @@ def test_the_checks_see_a_long_function_and_a_long_parameter_list():
     assert many_positional("def h(self, a, b, c, d, e, f, g, h, *, i):\n    pass\n", "m.py") == []
 
 
-def test_no_file_under_nodes_is_over_450_lines():
-    """Issue 20: the 1 kHz machinery in rooms of its own; a newcomer reads one job a file."""
-    long = {p.name: n for p in sorted((PKG / "nodes").glob("*.py")) if (n := len(p.read_text().splitlines())) > 450}
+def test_no_file_of_the_node_graph_is_over_450_lines():
+    """Issues 20 and 30: the 1 kHz machinery in rooms of its own; a newcomer reads one job a file."""
+    files = [p for d in ("nodes", "runtime", "graph") for p in sorted((PKG / d).rglob("*.py"))]
+    long = {p.relative_to(PKG).as_posix(): n for p in files if (n := len(p.read_text().splitlines())) > 450}
     assert not long, long

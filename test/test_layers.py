@@ -94,8 +94,10 @@ LAYERS = {
     "sim": 2, "topics": 2, "param_table": 2,  # the engine; the models described for the outside
     "sweep": 3, "analysis": 3, "bags": 3, "can": 3,  # what runs the engine or reads its results
     "live": 3,  # the live view's server and channels (bags and the node use them)
-    "nodes": 4,  # the rclpy graph
-    "cli": 5, "readme": 5,  # the `intarder` entry and the docs generator
+    "runtime": 4,  # the node framework and the 1 kHz loop (rclpy)
+    "nodes": 5,  # the ROS nodes (and their helpers)
+    "graph": 6,  # starting and supervising a graph run, its benchmarks
+    "cli": 7, "readme": 7,  # the `intarder` entry and the docs generator
 }
 
 
@@ -127,10 +129,24 @@ def test_every_package_folder_has_a_layer():
     assert folders <= set(LAYERS), folders - set(LAYERS)
 
 
-def test_nothing_outside_nodes_imports_nodes_at_import_time():
-    up = {m: sorted(d for d in deps if d.startswith("intarder_ros.nodes"))
-          for m, deps in package_graph().items() if not m.startswith("intarder_ros.nodes")}
+def test_nothing_below_the_graph_imports_the_nodes_or_the_graph_at_import_time():
+    """runtime/ may not know the nodes (the container finds them by name); the layers below, no rclpy graph."""
+    above = ("intarder_ros.nodes", "intarder_ros.graph")
+    up = {m: sorted(d for d in deps if d.startswith(above))
+          for m, deps in package_graph().items() if not m.startswith(above) and layer(m) < layer("intarder_ros.graph")}
     assert not {m: d for m, d in up.items() if d}
+
+
+def test_runtime_never_imports_a_node_even_lazily():
+    up = {m: sorted(d for d in deps if d.startswith(("intarder_ros.nodes", "intarder_ros.graph")))
+          for m, deps in package_graph(lazy=True).items() if m.startswith("intarder_ros.runtime")}
+    assert not {m: d for m, d in up.items() if d}
+
+
+def test_every_folder_of_the_node_graph_says_what_it_holds_and_may_import():
+    for folder in ("runtime", "nodes", "nodes/gateway", "nodes/harness", "graph", "graph/bench"):
+        doc = ast.get_docstring(ast.parse((PKG / folder / "__init__.py").read_text())) or ""
+        assert "May import" in doc, folder
 
 
 def test_models_depend_only_on_models_units_and_paths():

@@ -13,17 +13,17 @@ import os
 import platform
 import time
 
-from . import frf
+from intarder_ros.analysis import frf_experiment, frf_io, frf_signal
 
 TARGET_WALL_S = 60.0
 
 
 def _series(controller: str, duration_s: float, workers: int) -> tuple[dict, list]:
-    cfg = frf.FrfConfig(controller=controller, duration_s=duration_s)
+    cfg = frf_experiment.FrfConfig(controller=controller, duration_s=duration_s)
     t0 = time.perf_counter()
-    results = frf.run_frf(cfg, workers=workers)
+    results = frf_experiment.run_frf(cfg, workers=workers)
     wall = time.perf_counter() - t0
-    rows = frf.margins_table(results)
+    rows = frf_experiment.margins_table(results)
     sim_s = len(results) * (cfg.settle_s + cfg.duration_s)
     figures = {
         "controller": controller,
@@ -56,7 +56,7 @@ def run_bench(workers: int = 2, duration_s: float = 4000.0, with_linear: bool = 
         "benchmark": "intarder bench frf",
         "scenario": "bremsomatic_descent",
         "workers": workers,
-        "amplitudes_A": list(frf.THESIS_AMPLITUDES_A),
+        "amplitudes_A": list(frf_signal.THESIS_AMPLITUDES_A),
         "f_range_hz": [0.02, 1.0],
         "plant_rate_hz": 1000.0,
         "target_wall_s": TARGET_WALL_S,
@@ -73,9 +73,9 @@ def run_bench(workers: int = 2, duration_s: float = 4000.0, with_linear: bool = 
     out["nonlinear_phase_margin_shrinks_with_amplitude"] = (
         None not in pm and all(a >= b for a, b in zip(pm, pm[1:])))
     t0 = time.perf_counter()
-    runs = frf.phase_plane_runs("bremsomatic_descent", initial_offsets_kmh=(0.0,), duration_s=600.0)
-    out["limit_cycle"] = frf.limit_cycle(runs)
+    runs = frf_experiment.phase_plane_runs("bremsomatic_descent", initial_offsets_kmh=(0.0,), duration_s=600.0)
+    out["limit_cycle"] = frf_experiment.limit_cycle(runs)
     out["wall_s_limit_cycle_runs"] = time.perf_counter() - t0
     out["wall_s_total"] = time.perf_counter() - t_all
     out["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
-    return frf._jsonable(out)
+    return frf_io._jsonable(out)

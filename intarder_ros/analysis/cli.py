@@ -20,12 +20,13 @@ def _fmt(x, spec: str = ".2f") -> str:
 
 
 def cmd_frf(args) -> int:
+    from intarder_ros.analysis import frf_experiment, frf_io, frf_signal
+
     from ..models.params import ParameterError
     from ..sim.scenario import ScenarioError
-    from . import frf
 
-    cfg = frf.FrfConfig(
-        scenario=args.scenario, amplitudes_A=tuple(args.amplitudes or frf.THESIS_AMPLITUDES_A), f0_hz=args.f_range[0],
+    cfg = frf_experiment.FrfConfig(
+        scenario=args.scenario, amplitudes_A=tuple(args.amplitudes or frf_signal.THESIS_AMPLITUDES_A), f0_hz=args.f_range[0],
         f1_hz=args.f_range[1], duration_s=args.duration, settle_s=args.settle, sweep_s=args.sweep,
         segment_s=args.segment, controller=args.controller, coherence_min=args.coherence_min,
         estimator=args.estimator, smooth_decades=args.smooth, param_folder=args.config)
@@ -34,10 +35,10 @@ def cmd_frf(args) -> int:
         from ..sim import scenario
 
         scenario.load(cfg.scenario)
-        frf.load_param_folder(cfg.param_folder)
+        frf_experiment.load_param_folder(cfg.param_folder)
     except (ValueError, ScenarioError, ParameterError, FileNotFoundError) as exc:
         return _fail(str(exc))
-    info = frf.measure(cfg, args.out, workers=args.workers, phase_plane=not args.no_phase_plane,
+    info = frf_io.measure(cfg, args.out, workers=args.workers, phase_plane=not args.no_phase_plane,
                        phase_duration_s=args.phase_duration)
     print(f"{cfg.scenario}, {info['controller']} controller: {len(cfg.amplitudes_A)} x "
           f"{cfg.duration_s:.0f} s at 1 kHz in {info['wall_frf_s']:.1f} s wall ({args.workers} workers), "

@@ -38,37 +38,5 @@ Code: signal processing in :mod:`.frf_signal`, the engine experiments in
 """
 from __future__ import annotations
 
-from .frf_experiment import (  # noqa: F401 (re-exported: the old import path)
-    FrfConfig,
-    PhaseRun,
-    _margin_keys,
-    _run_one,
-    _scenario_linear,
-    analyse_record,
-    limit_cycle,
-    load_param_folder,
-    margins_table,
-    phase_plane_runs,
-    run_experiment,
-    run_frf,
-    with_controller,
-)
-from .frf_io import _jsonable, measure, write_frf_csv  # noqa: F401 (re-exported: the old import path)
-from .frf_signal import (  # noqa: F401 (re-exported: the old import path)
-    CONTROLLERS,
-    ESTIMATORS,
-    FAST_HZ,
-    FILTER_ORDER,
-    LOW_FREQ_REF,
-    STAGES,
-    THESIS_AMPLITUDES_A,
-    FrfEstimate,
-    _wrap180,
-    decimate_two_stage,
-    estimate_loop_frf,
-    margins,
-    phase_deg,
-    smooth_frf,
-)
 
 

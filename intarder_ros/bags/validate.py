@@ -13,7 +13,7 @@ one with header stamps. Stamps below SIM_TIME_MAX_S are model time (a
 sim-time graph run, origin 0); larger ones are wall-clock time, and the
 origin is the first stamp of the topics used.
 
-Lockstep order (intarder_ros/nodes/base.py, sim/engine.py), reproduced here:
+Lockstep order (intarder_ros/runtime/__init__.py, sim/engine.py), reproduced here:
 
 - retarder (1 kHz): step k (output stamped k ms) uses /retarder/command and
   the /vehicle/joint_states driveshaft speed stamped (k-1) ms;
@@ -40,51 +40,21 @@ import json
 import time
 from pathlib import Path
 
-from .validate_compute import (  # noqa: F401 (re-exported: the old import path)
-    COOLING_EPS_S,
+from .validate_compute import (
     REPLAYS,
-    Compared,
-    _steps,
     compare,
-    driver_at_slot_end,
-    replay_cooling,
-    replay_retarder,
-    replay_vehicle,
 )
-from .validate_io import (  # noqa: F401 (re-exported: the old import path)
-    ReplayParams,
-    Series,
-    _needed_topics,
-    at_origin,
+from .validate_io import (
     check_model,
-    gaps,
-    hold,
     load_params,
     parse_sets,
     read_bag,
 )
-from .validate_plot import MAX_POINTS, PANELS, _decimate, plot  # noqa: F401 (re-exported: the old import path)
-from .validate_spec import (  # noqa: F401 (re-exported: the old import path)
-    AIR_PRESSURE,
-    CS,
-    FAST_NS,
-    HI,
-    JS,
+from .validate_plot import plot
+from .validate_spec import (
     MODELS,
-    PLOT_FIRST,
-    RC,
-    RJ,
-    RS,
-    SIM_TIME_MAX_S,
-    SLOW_NS,
     SPECS,
-    VJ,
-    VS,
-    ZERO_BEFORE_FIRST,
-    ModelSpec,
-    Source,
     ValidationError,
-    _named,
 )
 
 # --------------------------------------------------------------------------

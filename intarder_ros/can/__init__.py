@@ -17,7 +17,8 @@ from .config import ConfigError, RoleConfig, load_role_config
 from .dbc import Codec, CodecError
 from .dbc import load as load_codec
 from .log import CanLogRecorder, CanLogWriter
-from .roles import EcuSide, Level, PlantSide, RetarderCommand, Status, VehicleInputs, make_role
+from .roles import EcuSide, PlantSide, RetarderCommand, VehicleInputs, make_role
+from .status import Level, Status
 
 __all__ = [
     "CanLogRecorder", "CanLogWriter", "Codec", "CodecError", "ConfigError", "EcuSide", "Level",

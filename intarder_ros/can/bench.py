@@ -37,8 +37,9 @@ import can
 import cantools
 
 from ..benchjson import write_bench_json
-from . import EcuSide, PlantSide, load_codec
+from .dbc import load as load_codec
 from .j1939 import pgn_of
+from .roles import EcuSide, PlantSide
 
 # bits of a classic CAN 2.0B data frame with 8 data bytes, before bit stuffing:
 # SOF 1, ID 11+18, SRR/IDE/RTR 3, r1/r0 2, DLC 4, data 64, CRC 15+1, ACK 2, EOF 7, IFS 3

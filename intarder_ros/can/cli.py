@@ -7,8 +7,8 @@ import sys
 
 def role_plan(config: str | None = None) -> dict:
     """Per role: claimed addresses, periodic TX (ID, period), on-request TX and RX, from the config and the DBC."""
-    from . import load_codec, load_role_config
-    from .config import ROLES
+    from .config import ROLES, load_role_config
+    from .dbc import load as load_codec
 
     codec = load_codec()
     out = {}
@@ -71,7 +71,7 @@ def cmd_serve(args) -> int:
 
 def cmd_bench_processes(args) -> int:
     """The graph (a layer above can/) runs in this benchmark: the `intarder` entry hands its runner
-    in as args.run_can_processes_bench (nodes/can_bench.py)."""
+    in as args.run_can_processes_bench (graph/bench/can_processes.py)."""
     res = args.run_can_processes_bench(args.out, args.scenario, args.duration or 60.0, virtual=not args.no_virtual)
     for t in res["targets"]:
         verdict = {True: "met", False: "MISSED", None: "not measured"}[t["met"]]

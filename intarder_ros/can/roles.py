@@ -14,7 +14,7 @@
   limits addressed to it and answers a Request for RC (PGN 65249) with the
   transport protocol.
 
-The machinery (threads, guarded send, receive path, status) is in base.py.
+The machinery (threads, guarded send, receive path, status) is in role_runtime.py, the status types in status.py.
 The public methods are thread-safe and cheap: `update()` stores values,
 `command()` / `inputs()` read them.
 
@@ -30,8 +30,8 @@ from dataclasses import dataclass
 import can
 
 from .. import units
-from .base import STAT_KEYS, Level, Role, Status  # noqa: F401  (re-exported)
 from .config import ConfigError
+from .role_runtime import Role
 
 
 @dataclass(frozen=True)

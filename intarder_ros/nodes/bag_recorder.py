@@ -71,7 +71,7 @@ from intarder_ros.bags.writer import (
 )
 
 from .. import topics as graph_topics
-from .timers import wall_timer
+from ..runtime.wall_timer import wall_timer
 
 TRANSIENT_LOCAL_TOPICS = {t.name for t in graph_topics.TOPICS} - {"/diagnostics", "/clock"}
 HOUSEKEEPING_PERIOD_S = 0.5  # wall clock: discovery of new topics, QoS check, errors, duration
@@ -245,7 +245,7 @@ class BagRecorder(Node):
 
 
 def spin_until_done(node: BagRecorder) -> int:
-    from .base import make_executor  # the one executor factory of the graph's processes
+    from ..runtime.runner import make_executor  # the one executor factory of the graph's processes
 
     # Spin in slices: EventsExecutor.spin() without a timeout hangs in rclpy 7.1 from PyPI.
     executor = make_executor()

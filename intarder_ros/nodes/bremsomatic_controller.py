@@ -16,16 +16,11 @@ from sensor_msgs.msg import JointState, Joy
 
 from .. import topics
 from ..models import blending, cooling, ecu
-from . import cdr, harness_io
-from .base import (
-    FAST_NS,
-    LoopNode,
-    fast_resume,
-    joint_values,
-    make_named_vector,
-    named_vector,
-    run,
-)
+from ..runtime import cdr, harness_inputs
+from ..runtime.loop_node import LoopNode, fast_resume
+from ..runtime.messages import joint_values, make_named_vector, named_vector
+from ..runtime.qos import FAST_NS
+from ..runtime.runner import run
 
 AX = topics.AX
 NTC = topics.COOLING_STATE.index("ntc_ohm")
@@ -63,7 +58,7 @@ class BremsomaticController(LoopNode):
         self.inputs.add("/vehicle/joint_states", JointState, parse_vehicle,
                         raw_layout=cdr.layout("/vehicle/joint_states"))
         self.inputs.add("/cooling/state", JointState, parse_ntc, default=r0)
-        self.inputs.add("/harness/inputs", Joy, harness_io.parse)
+        self.inputs.add("/harness/inputs", Joy, harness_inputs.parse)
         self.cmd = cdr.layout("/retarder/command")
         self.start()
 

@@ -42,20 +42,20 @@ from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import UInt8MultiArray
 
 from .. import topics
-from ..can import CanLogRecorder, CanLogWriter, ConfigError, Level, load_role_config, make_role, open_bus
-from ..can.bus import DEFAULT_BITRATE, DEFAULT_VIRTUAL_CHANNEL
-from . import can_link, cdr, harness_io
-from .base import (
-    INPUT_DEPTH,
-    WARN,
-    InputError,
-    ModelNode,
-    loop_qos,
-    make_named_vector,
-    run,
-)
-from .can_ecu_side import EcuSide
-from .can_parse import (
+from ..can.bus import DEFAULT_BITRATE, DEFAULT_VIRTUAL_CHANNEL, open_bus
+from ..can.config import ConfigError, load_role_config
+from ..can.log import CanLogRecorder, CanLogWriter
+from ..can.roles import make_role
+from ..can.status import Level
+from ..runtime import cdr, harness_inputs
+from ..runtime.graph_node import WARN, ModelNode
+from ..runtime.messages import InputError, make_named_vector
+from ..runtime.qos import INPUT_DEPTH, loop_qos
+from ..runtime.runner import run
+from ..runtime.wall_timer import wall_timer
+from .gateway import ecu_silence
+from .gateway.ecu_topics import EcuSide
+from .gateway.parse import (
     mode_of,
     parse_cooling_state,
     parse_engine_brake_state,
@@ -63,7 +63,6 @@ from .can_parse import (
     parse_vehicle_joints,
     parse_vehicle_state,
 )
-from .timers import wall_timer
 
 ROLES = ("plant", "ecu", "both")
 # interfaces on which a second bus object on the same channel sees every frame (the log recorder's own bus)
@@ -109,7 +108,7 @@ class CanGateway(EcuSide, ModelNode):
             description="plant role: take the speeds from /vehicle/joint_states (1 kHz) instead of /vehicle/state",
             **ro))
         self.declare_parameter("exit_on_bus_lost", False, ParameterDescriptor(
-            description=f"end the node (exit {can_link.EXIT_BUS_LOST}) when the bus is lost for good (intarder ecu); "
+            description=f"end the node (exit {ecu_silence.EXIT_BUS_LOST}) when the bus is lost for good (intarder ecu); "
                         "else stay in the safe state and report it on /diagnostics", read_only=True))
         self.declare_parameter("ecu_rate_hz", 100.0, ParameterDescriptor(
             description="[Hz] ecu role: rate of ecu/vehicle/joint_states (ETC1 comes every 10 ms)",
@@ -151,7 +150,7 @@ class CanGateway(EcuSide, ModelNode):
         self._warned: set = set()
         self.cooling = None  # newest parsed /cooling/state
         self._ecu_cmd = None  # ecu: last (Ip, Ib) stored in the I/O box frame
-        self.silence = can_link.SilenceLog()  # plant: when the ECU's command was missing
+        self.silence = ecu_silence.SilenceLog()  # plant: when the ECU's command was missing
         self.spec = f"{self.interface}:{channel}" if channel else self.interface
         self._lost_said = False
         self.plant = self.roles.get("plant")
@@ -162,7 +161,7 @@ class CanGateway(EcuSide, ModelNode):
         if self.ecu is not None:
             self._setup_ecu(float(p["ecu_rate_hz"]))
         if self.roles:
-            self.sub(Joy, "harness/inputs", harness_io.parse, self._on_harness)
+            self.sub(Joy, "harness/inputs", harness_inputs.parse, self._on_harness)
         if p["allow_raw"]:
             self.create_subscription(UInt8MultiArray, "~/raw_tx", self._guard(self._on_raw), 10)
         self.get_logger().info(
@@ -416,11 +415,11 @@ class CanGateway(EcuSide, ModelNode):
         if lost is None or self._lost_said:
             return
         self._lost_said = True
-        self.health.values[can_link.BUS_LOST_KEY] = f"{self.spec}: {lost}"
+        self.health.values[ecu_silence.BUS_LOST_KEY] = f"{self.spec}: {lost}"
         what = "retarder command forced to zero" if self.plant is not None else "the ECU stops"
         self.get_logger().error(f"CAN bus {self.spec} lost: {lost}; {what}")
         if self.get_parameter("exit_on_bus_lost").value:
-            self.exit_code = can_link.EXIT_BUS_LOST
+            self.exit_code = ecu_silence.EXIT_BUS_LOST
             self.stop_requested = True
 
 

@@ -26,17 +26,12 @@ from sensor_msgs.msg import JointState, Joy, Temperature
 
 from .. import topics
 from ..models import cooling
-from . import harness_io
-from .base import (
-    SLOW_NS,
-    WARN,
-    LoopNode,
-    make_named_vector,
-    named_vector,
-    run,
-    set_stamp,
-    slot_resume,
-)
+from ..runtime import harness_inputs
+from ..runtime.graph_node import WARN
+from ..runtime.loop_node import LoopNode, slot_resume
+from ..runtime.messages import make_named_vector, named_vector, set_stamp
+from ..runtime.qos import SLOW_NS
+from ..runtime.runner import run
 
 AX = topics.AX
 R_E = topics.RETARDER_STATE.index("energy_J")
@@ -142,7 +137,7 @@ class CoolingSystem(LoopNode):
         self.pub_temp = self.loop_publisher(Temperature, "/cooling/retarder_outlet_temperature")
         self.inputs.add("/retarder/state", JointState, EnergyCheck(self.sim_time))
         self.inputs.add("/vehicle/state", JointState, parse_vehicle)
-        self.inputs.add("/harness/inputs", Joy, harness_io.parse, default=harness_io.default_inputs(self.ambient0))
+        self.inputs.add("/harness/inputs", Joy, harness_inputs.parse, default=harness_inputs.default_inputs(self.ambient0))
         self.declare_parameter("checkpoint_file", "", ParameterDescriptor(
             description="file for the state checkpoint ('' = none); a restarted node resumes from it", read_only=True))
         self._last_saved = None

@@ -47,7 +47,7 @@ from intarder_ros.live.server import (
 )
 
 from .. import topics as graph_topics
-from .timers import wall_timer
+from ..runtime.wall_timer import wall_timer
 
 RECONCILE_PERIOD_S = 0.2  # how often client subscriptions are turned into ROS subscriptions
 DRAIN_PERIOD_S = 0.01  # the 1 kHz topics are taken in batches this often, not one callback a message
@@ -180,7 +180,7 @@ def start_in_graph(g, port: int, say) -> object:
 
 
 def run(args=None) -> int:
-    from .base import make_executor  # the one executor factory of the graph's processes
+    from ..runtime.runner import make_executor  # the one executor factory of the graph's processes
 
     rclpy.init(args=args)
     node = None

@@ -13,15 +13,11 @@ from sensor_msgs.msg import JointState
 
 from .. import topics
 from ..models import retarder
-from . import cdr
-from .base import (
-    FAST_NS,
-    LoopNode,
-    fast_resume,
-    joint_values,
-    make_named_vector,
-    run,
-)
+from ..runtime import cdr
+from ..runtime.loop_node import LoopNode, fast_resume
+from ..runtime.messages import joint_values, make_named_vector
+from ..runtime.qos import FAST_NS
+from ..runtime.runner import run
 
 W_MAX = 1000.0  # |driveshaft speed| accepted [rad/s] (~9,500 rpm)
 IP_MAX = 5.0  # proportional valve current accepted [A]

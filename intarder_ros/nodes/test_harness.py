@@ -40,21 +40,18 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Joy
 
 from .. import bounds, topics
+from ..runtime import harness_inputs
+from ..runtime.graph_node import DIAG_PREFIX, OK, WARN, ModelNode
+from ..runtime.messages import named_vector
+from ..runtime.qos import SLOW_NS
+from ..runtime.runner import run
+from ..runtime.wall_timer import wall_timer
 from ..sim import scenario as scenario_mod
 from ..units import KMH_PER_MPS
 from ..units import RPM_PER_RAD_S as RPM
-from . import can_link, harness_io
-from .base import (
-    DIAG_PREFIX,
-    OK,
-    SLOW_NS,
-    WARN,
-    ModelNode,
-    named_vector,
-    run,
-)
-from .harness_report import RunReport
-from .harness_watch import (  # noqa: F401  (the harness's names, imported from here too)
+from .gateway import ecu_silence
+from .harness.report import RunReport
+from .harness.watchdog import (
     ALL_NODES,
     EXIT_STALLED,
     MATCHED_TOPIC,
@@ -66,7 +63,6 @@ from .harness_watch import (  # noqa: F401  (the harness's names, imported from 
     TIMING,
     Watchdog,
 )
-from .timers import wall_timer
 
 
 class TestHarness(RunReport, Watchdog, ModelNode):
@@ -241,26 +237,26 @@ class TestHarness(RunReport, Watchdog, ModelNode):
     def _on_gateway(self, vals: dict) -> None:
         """A --can run: keep the gateway's ECU-silence record; a lost bus ends the run (EXIT_CAN, named)."""
         self.can_values = vals
-        lost = vals.get(can_link.BUS_LOST_KEY)
+        lost = vals.get(ecu_silence.BUS_LOST_KEY)
         if lost and not self.done:
             self.get_logger().error(f"CAN bus lost: {lost}; ending the run")
             self._finish(complete=False, reason=f"CAN bus lost: {lost}")
-            self.exit_code = can_link.EXIT_CAN
+            self.exit_code = ecu_silence.EXIT_CAN
 
     def can_record(self) -> dict | None:
         """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
         after it had been heard, their total, and a lost bus; None unless a plant-side gateway reported."""
         v = self.can_values
-        if v is None or can_link.HEARD_KEY not in v:
+        if v is None or ecu_silence.HEARD_KEY not in v:
             return None
-        spans, since, heard = can_link.parse_spans(v)
+        spans, since, heard = ecu_silence.parse_spans(v)
         now = self.get_clock().now().nanoseconds * 1e-9
         if since is not None:
             spans.append((since, now))
         t0 = self.t_start_ros_s if self.t_start_ros_s is not None else now
         run = [[round(max(a - t0, 0.0), 3), round(b - t0, 3)] for a, b in spans if b > t0]
         return {"role": v.get("role"), "ecu_heard": heard, "ecu_silent_spans": run,
-                "ecu_silent_s": round(sum(b - a for a, b in run), 3), "bus_lost": v.get(can_link.BUS_LOST_KEY)}
+                "ecu_silent_s": round(sum(b - a for a, b in run), 3), "bus_lost": v.get(ecu_silence.BUS_LOST_KEY)}
 
     def real_time_kept(self) -> dict:
         """Per node: what it skipped and caught up between the start and now (see the module docstring)."""
@@ -285,7 +281,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
             c = Clock()
             c.clock.sec, c.clock.nanosec = int(t_ns // 1_000_000_000), int(t_ns % 1_000_000_000)
             self.pub_clock.publish(c)
-        self.pub_inputs.publish(harness_io.build(self._slot_values(n, distance_m), t_ns))
+        self.pub_inputs.publish(harness_inputs.build(self._slot_values(n, distance_m), t_ns))
 
     # --- sim time: lockstep on stamps -------------------------------------
     def _advance_sim(self) -> None:

@@ -20,19 +20,14 @@ from .. import topics
 from ..models import blending, driver, engine_brake, vehicle
 from ..models.params import replace
 from ..models.vehicle import initial_speed_mps
+from ..runtime import cdr, harness_inputs
+from ..runtime.graph_node import WARN
+from ..runtime.loop_node import LoopNode, fast_resume
+from ..runtime.messages import joint_values, make_named_vector, named_vector
+from ..runtime.qos import FAST_NS
+from ..runtime.runner import run
 from ..units import KMH_PER_MPS
 from ..units import RPM_PER_RAD_S as RPM
-from . import cdr, harness_io
-from .base import (
-    FAST_NS,
-    WARN,
-    LoopNode,
-    fast_resume,
-    joint_values,
-    make_named_vector,
-    named_vector,
-    run,
-)
 
 AX = topics.AX
 TORQUE_MAX = 20000.0  # retarder torque accepted [Nm]
@@ -71,7 +66,7 @@ class VehicleDynamics(LoopNode):
         self.pub_state = self.loop_publisher(JointState, "/vehicle/state")
         self.inputs.add("/retarder/joint_states", JointState, parse_retarder, default=0.0,
                         raw_layout=cdr.layout("/retarder/joint_states"))
-        self.inputs.add("/harness/inputs", Joy, harness_io.parse)
+        self.inputs.add("/harness/inputs", Joy, harness_inputs.parse)
         self.js = cdr.layout("/vehicle/joint_states")
         self._setup_engine_brake()
         self.start()

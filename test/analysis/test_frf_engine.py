@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from intarder_ros.analysis import frf
+from intarder_ros.analysis import frf_experiment
 from intarder_ros.cli import main
 
 AMPS = (0.1, 0.05, 0.025, 0.0125)
@@ -19,12 +19,12 @@ SHORT = dict(amplitudes_A=AMPS, duration_s=600.0, sweep_s=100.0, f0_hz=0.02, f1_
 
 @pytest.fixture(scope="module")
 def nonlinear():
-    return frf.margins_table(frf.run_frf(frf.FrfConfig(controller="nonlinear", **SHORT), workers=2))
+    return frf_experiment.margins_table(frf_experiment.run_frf(frf_experiment.FrfConfig(controller="nonlinear", **SHORT), workers=2))
 
 
 @pytest.fixture(scope="module")
 def linear():
-    return frf.margins_table(frf.run_frf(frf.FrfConfig(controller="linear", **SHORT), workers=2))
+    return frf_experiment.margins_table(frf_experiment.run_frf(frf_experiment.FrfConfig(controller="linear", **SHORT), workers=2))
 
 
 def _col(rows, key):
@@ -85,8 +85,8 @@ def test_instrument_estimator_agrees_for_the_linear_loop(linear):
 
 
 def test_limit_cycle_with_nonlinear_controller_only():
-    runs = frf.phase_plane_runs("bremsomatic_descent", initial_offsets_kmh=(0.0,), duration_s=300.0)
-    lc = {x["controller"]: x for x in frf.limit_cycle(runs)}
+    runs = frf_experiment.phase_plane_runs("bremsomatic_descent", initial_offsets_kmh=(0.0,), duration_s=300.0)
+    lc = {x["controller"]: x for x in frf_experiment.limit_cycle(runs)}
     nl, li = lc["nonlinear"], lc["linear"]
     assert nl["limit_cycle"] is True
     assert 0.5 < nl["speed_pp_kmh"] < 2.5  # thesis Fig. 6.3: about a km/h

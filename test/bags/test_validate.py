@@ -23,7 +23,9 @@ import numpy as np
 import pytest
 
 from intarder_ros import topics
-from intarder_ros.bags.validate import ValidationError, load_params, parse_sets, validate
+from intarder_ros.bags.validate import validate
+from intarder_ros.bags.validate_io import load_params, parse_sets
+from intarder_ros.bags.validate_spec import ValidationError
 from intarder_ros.bags.writer import joint_state, record_messages
 from intarder_ros.cli import main
 from intarder_ros.models import retarder
@@ -68,12 +70,13 @@ def test_retarder_smaller_shape_factor_brakes_less_while_filling(graph_bags, tmp
     t = sig(res, "torque_ds_Nm")
     assert t["rms_error"] > 20.0 and t["max_abs_error"] > 300.0
     # the error over time, from the same replay as arrays
-    from intarder_ros.bags import validate as v
+    from intarder_ros.bags.validate_compute import compare, replay_retarder
+    from intarder_ros.bags.validate_io import read_bag
 
-    rp = v.load_params("retarder", sets={"shape_factor": 0.8 * lam})
-    series, _ = v.read_bag(bag, "retarder")
-    t_end, out = v.replay_retarder(series, rp, {})
-    c = next(c for c in v.compare(series, "retarder", t_end, out) if c.name == "torque_ds_Nm")
+    rp = load_params("retarder", sets={"shape_factor": 0.8 * lam})
+    series, _ = read_bag(bag, "retarder")
+    t_end, out = replay_retarder(series, rp, {})
+    c = next(c for c in compare(series, "retarder", t_end, out) if c.name == "torque_ds_Nm")
     filling = (c.t_s > 1.0) & (c.t_s < 1.4)
     assert c.error[filling].mean() < -50.0 and c.error[filling].min() < -300.0  # less torque
     held = (c.t_s > 3.0) & (c.t_s < 6.9)

@@ -3,7 +3,8 @@ from pathlib import Path
 
 import pytest
 
-from intarder_ros.can import load_codec, load_role_config
+from intarder_ros.can.config import load_role_config
+from intarder_ros.can.dbc import load as load_codec
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from conftest import start, wait_for
 
-from intarder_ros.can import EcuSide, PlantSide, j1939, load_codec, load_role_config
-from intarder_ros.can.config import load_config_file
+from intarder_ros.can import j1939
+from intarder_ros.can.config import load_config_file, load_role_config
+from intarder_ros.can.dbc import load as load_codec
+from intarder_ros.can.roles import EcuSide, PlantSide
 from intarder_ros.models import engine_brake as eb
 from intarder_ros.models import parameter_set
 from intarder_ros.models.params import vector

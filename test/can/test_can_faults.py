@@ -7,7 +7,9 @@ import pytest
 from can.interfaces.virtual import VirtualBus
 from conftest import start, wait_for
 
-from intarder_ros.can import EcuSide, Level, PlantSide, load_codec
+from intarder_ros.can.dbc import load as load_codec
+from intarder_ros.can.roles import EcuSide, PlantSide
+from intarder_ros.can.status import Level
 
 pytestmark = pytest.mark.wallclock  # silence and bus-off timing
 

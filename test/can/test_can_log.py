@@ -3,7 +3,10 @@ import can
 import pytest
 from conftest import wait_for
 
-from intarder_ros.can import CanLogRecorder, CanLogWriter, EcuSide, PlantSide, load_codec, open_bus, parse_can_spec
+from intarder_ros.can.bus import open_bus, parse_can_spec
+from intarder_ros.can.dbc import load as load_codec
+from intarder_ros.can.log import CanLogRecorder, CanLogWriter
+from intarder_ros.can.roles import EcuSide, PlantSide
 
 pytestmark = pytest.mark.wallclock  # frames from threads on the virtual bus, stopped with timeouts
 

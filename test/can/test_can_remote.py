@@ -15,9 +15,11 @@ from pathlib import Path
 import pytest
 from conftest import wait_for
 
-from intarder_ros.can import EcuSide, Level, PlantSide, load_codec, parse_can_spec
-from intarder_ros.can.bus import open_bus
+from intarder_ros.can.bus import open_bus, parse_can_spec
+from intarder_ros.can.dbc import load as load_codec
 from intarder_ros.can.listener import analyse, in_plan, tx_plan
+from intarder_ros.can.roles import EcuSide, PlantSide
+from intarder_ros.can.status import Level
 
 pytestmark = pytest.mark.wallclock  # frames across processes
 

@@ -5,8 +5,11 @@ import statistics
 import pytest
 from conftest import start, wait_for
 
-from intarder_ros.can import EcuSide, Level, PlantSide, j1939, load_codec, load_role_config
-from intarder_ros.can.config import ConfigError, load_config_file
+from intarder_ros.can import j1939
+from intarder_ros.can.config import ConfigError, load_config_file, load_role_config
+from intarder_ros.can.dbc import load as load_codec
+from intarder_ros.can.roles import EcuSide, PlantSide
+from intarder_ros.can.status import Level
 
 pytestmark = pytest.mark.wallclock  # cycle times
 

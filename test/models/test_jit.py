@@ -3,7 +3,7 @@ import json
 import subprocess
 import sys
 
-from intarder_ros.nodes import processes
+from intarder_ros.graph import processes
 
 ENGINE_RUN = """
 import json, sys

@@ -20,9 +20,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8MultiArray
 
 from intarder_ros import topics
-from intarder_ros.can import EcuSide, PlantSide, j1939, load_codec
-from intarder_ros.nodes.base import LOOP_QOS, loop_qos, make_named_vector
+from intarder_ros.can import j1939
+from intarder_ros.can.dbc import load as load_codec
+from intarder_ros.can.roles import EcuSide, PlantSide
 from intarder_ros.nodes.can_gateway import CanGateway
+from intarder_ros.runtime.messages import make_named_vector
+from intarder_ros.runtime.qos import LOOP_QOS, loop_qos
 
 pytestmark = pytest.mark.wallclock  # bus cycle times
 

@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from helpers.rosutil import domains, log_lines, spawn, stop
 from sensor_msgs.msg import JointState, Joy
 
 from intarder_ros import topics
 from intarder_ros.models import cooling, parameter_set
 from intarder_ros.models.params import vector
-from intarder_ros.nodes import harness_io
-from intarder_ros.nodes.base import LOOP_QOS, loop_qos, set_stamp
-
-from .rosutil import domains, log_lines, spawn, stop
+from intarder_ros.runtime import harness_inputs
+from intarder_ros.runtime.messages import set_stamp
+from intarder_ros.runtime.qos import LOOP_QOS, loop_qos
 
 pytestmark = pytest.mark.wallclock  # real-time nodes
 
@@ -44,7 +44,7 @@ def good(topic):
     if topic == "/harness/inputs":
         v = {a: 0.0 for a in topics.HARNESS_AXES}
         v.update(driver_speed_mps=16.0, ambient_degC=20.0, lever_pct=33.0)
-        return harness_io.build(v, 0)
+        return harness_inputs.build(v, 0)
     if topic == "/cooling/state":
         return js(topics.COOLING_STATE, list(cooling.initial_outputs(vector(parameter_set.section("cooling")), 90.0)))
     if topic == "/retarder/state":

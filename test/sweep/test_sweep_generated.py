@@ -163,7 +163,7 @@ def test_generated_specs_work_or_fail_in_one_line_and_change_nothing(tmp_path, e
 def test_the_generator_is_seeded_and_bounded():
     """Same seed, same files (compared as text: nan != nan); a spec that is valid has at most 12 short cases."""
     from intarder_ros.sweep.cases import build_cases
-    from intarder_ros.sweep.spec import SweepError
+    from intarder_ros.sweep.errors import SweepError
 
     first, again = random.Random(SEED), random.Random(SEED)
     assert [repr(generate(first)) for _ in range(5)] == [repr(generate(again)) for _ in range(5)]

@@ -6,7 +6,7 @@ from sweep_helpers import SMALL, write_spec
 
 from intarder_ros.cli import main
 from intarder_ros.sweep import cases, spec
-from intarder_ros.sweep.spec import SweepError
+from intarder_ros.sweep.errors import SweepError
 
 
 def _with(**changes):

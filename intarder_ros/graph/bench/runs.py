@@ -1,0 +1,261 @@
+"""The runs `intarder bench graph` is made of, each measured alone: the floor (a bare 1 kHz timer),
+a real-time graph run (CPU from /proc, the nodes' own timing from /diagnostics, optionally with a CPU
+hog or a bag) and a sim-time run (its real-time factor). bench.py plans them and judges the figures;
+live_bench.py adds the live view to a real-time run.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from ...procfs import cpu_s
+from ...runtime import realtime_settings
+from ...runtime.loop_node import CATCHUP_KEY, LATENCY_KEY, SKIPPED_KEY
+from ..processes import free_domain, ros_env
+from ..supervisor import GraphOptions, run_graph
+
+BENCH_SCENARIO = "bench_descent_60s"  # its expect checks hold over the benched span: a bad run exits 1
+FAST_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller")
+COST_KEYS = ("model steps", "input parsing and checks", "in-process delivery",
+             "DDS publishing for outside subscribers", "the rest")
+TARGETS = {  # issue 17, for the composed graph on a quiet 2-core host
+    "container_cpu_cores_max": 0.30, "container_cpu_cores_goal": 0.20, "miss_fraction_max": 0.001,
+    "miss_ratio_to_floor_max": 2.0, "period_p99_ms_max": 1.2, "latency_p99_ms_max": 2.0, "latency_p50_ms_min": 0.0,
+    "hog_miss_fraction_max": 0.005, "bag_miss_fraction_max": 0.002, "model_time_skipped_s": 0.0,
+    "simtime_realtime_factor_min": 10.0}
+
+
+def _cpu_s(pid: int) -> float | None:
+    try:
+        return cpu_s(pid)
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+class _DiagListener:
+    """Keeps the newest /diagnostics status per node (own rclpy context, own thread)."""
+
+    def __init__(self):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("bench_diag_listener", context=self.ctx)
+        self.latest: dict[str, dict] = {}
+        self.first: dict[str, dict] = {}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._cb, 50)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.stop = False
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _cb(self, msg):
+        for st in msg.status:
+            name = st.name.split(": ", 1)[-1]
+            self.latest[name] = {kv.key: kv.value for kv in st.values}
+            self.first.setdefault(name, self.latest[name])
+
+    def _spin(self):
+        while not self.stop and self.ctx.ok():
+            self.executor.spin_once(timeout_sec=0.1)
+
+    def close(self):
+        self.stop = True
+        self.thread.join(timeout=2.0)
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+
+
+def _f(d: dict, key: str):
+    try:
+        return float(d[key])
+    except (KeyError, ValueError, TypeError):
+        return None
+
+
+def hog_cpu(rt: dict | None) -> int | None:
+    """Where the hog runs: a CPU the loop does not use when --cpus is given (a bench PC's isolated
+    core), else the last one (the loop may run anywhere)."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    cpus = sorted(os.sched_getaffinity(0))
+    if rt and rt.get("cpus"):
+        free = [c for c in cpus if c not in realtime_settings.parse_cpus(rt["cpus"])]
+        return free[-1] if free else None
+    return cpus[-1]
+
+
+class _Hog:
+    """A busy process pinned to one core, for the 'loaded bench' figures."""
+
+    def __init__(self, cpu: int | None):
+        code = ("import os\n" + (f"os.sched_setaffinity(0, {{{cpu}}})\n" if cpu is not None else "")
+                + "while True:\n    pass\n")
+        self.cpu = cpu
+        self.p = subprocess.Popen([sys.executable, "-c", code])
+
+    def stop(self):
+        self.p.kill()
+        self.p.wait(timeout=5)
+
+
+class _CpuSampler:
+    """Each process's CPU time from /proc, sampled every 0.5 s in a thread: cores used over the run."""
+
+    def __init__(self):
+        self.procs: dict[str, int] = {}
+        self.hosted: dict[str, tuple] = {}
+        self.first: dict[str, tuple[float, float]] = {}
+        self.last: dict[str, tuple[float, float]] = {}
+        self.on = True
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def started(self, g) -> None:  # run_graph's on_started
+        for p in g.procs:
+            self.procs[p.name] = p.popen.pid
+            self.hosted[p.name] = p.nodes
+
+    def _run(self) -> None:
+        while self.on:
+            for name, pid in list(self.procs.items()):
+                c = _cpu_s(pid)
+                if c is not None:
+                    now = time.monotonic()
+                    self.first.setdefault(name, (now, c))
+                    self.last[name] = (now, c)
+            time.sleep(0.5)
+
+    def stop(self) -> dict:
+        self.on = False
+        self.thread.join(timeout=2.0)
+        out = {}
+        for name in self.procs:
+            a, b = self.first.get(name), self.last.get(name)
+            cpu = (b[1] - a[1]) / (b[0] - a[0]) if a and b and b[0] > a[0] else None
+            out[name] = {"cpu_cores": cpu, "nodes": list(self.hosted.get(name) or (name,))}
+        return out
+
+
+def _node_figures(diag: dict, first: dict, processes: dict) -> dict:
+    """Per node, from its newest /diagnostics: timing, misses, skipped time, latency, costs, what it was granted."""
+    nodes = {}
+    for name, d in diag.items():
+        ticks = _f(d, "ticks")
+        misses = _f(d, "deadline misses")
+        proc = next((p for p, v in processes.items() if name in v["nodes"]), None)
+        nodes[name] = {
+            "process": proc,
+            "process_cpu_cores": processes[proc]["cpu_cores"] if proc else None,
+            "cpu_in_steps_cores": _f(d, "cpu in steps [cores]"),
+            "pacing": d.get("pacing"),
+            "in_process_delivery": d.get("in-process delivery"),
+            "achieved_rate_hz": _f(d, "achieved rate [Hz]"),
+            "period_p50_ms": _f(d, "period p50 [ms]"),
+            "period_p99_ms": _f(d, "period p99 [ms]"),
+            "period_max_ms": _f(d, "period max [ms]"),
+            "deadline_misses": misses,
+            "deadline_miss_fraction": (misses / ticks) if (misses is not None and ticks) else None,
+            "model_time_skipped_s": _f(d, SKIPPED_KEY),
+            "catchup_ticks": _f(d, CATCHUP_KEY),
+            "latency_p50_ms": _f(d, f"{LATENCY_KEY} p50 [ms]"),
+            "latency_p99_ms": _f(d, f"{LATENCY_KEY} p99 [ms]"),
+            "latency_max_ms": _f(d, f"{LATENCY_KEY} max [ms]"),
+            "costs_cores": {k: _f(d, f"cost {k} [cores]") for k in COST_KEYS},
+            "loop_thread_cores": _f(d, "cpu loop thread [cores]"),
+            "allocated_blocks": {"first": _f(first.get(name, {}), "allocated blocks"), "last": _f(d, "allocated blocks")},
+            "rt_granted": {k: v for k, v in d.items() if k.startswith("rt ")},
+        }
+    return nodes
+
+
+def _worst(nodes: dict, key: str):
+    vals = [nodes[n][key] for n in FAST_NODES if n in nodes and nodes[n][key] is not None]
+    return max(vals) if vals else None
+
+
+def floor_run(duration_s: float, out_dir: Path, rt: dict | None = None) -> dict:
+    """The bare 1 kHz timer (floor.py) in a process of its own, with the graph's real-time settings."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    out = out_dir / "floor.json"
+    env = {**ros_env(), **realtime_settings.env_for(**(rt or {}))}
+    cmd = [sys.executable, "-m", "intarder_ros.graph.bench.floor_probe", "--ros-args", "-p", f"duration_s:={float(duration_s)}",
+           "-p", f"output:={out}"]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration_s + 120)
+    if r.returncode != 0 or not out.exists():
+        return {"time": "floor", "exit_code": r.returncode, "error": (r.stdout + r.stderr)[-2000:]}
+    return {"time": "floor", "exit_code": 0, **json.loads(out.read_text())}
+
+
+def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = False, rt: dict | None = None,
+                 scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True) -> dict:
+    # one domain for the graph and this process's listener (rclpy.init reads it): without ROS_DOMAIN_ID
+    # the graph went to 42 and the listener to 0, and every timing figure came out None
+    dom = int(os.environ.setdefault("ROS_DOMAIN_ID", str(free_domain())))
+    listener = _DiagListener()
+    cpu = _CpuSampler()
+    load = _Hog(hog_cpu(rt)) if hog else None
+    try:
+        code = run_graph(scenario, out_dir, GraphOptions(sim_time=False, duration_s=duration_s,
+            on_started=cpu.started, quiet=True, domain_id=dom, compose=compose,
+            rt=rt, bag=str(out_dir / "bag") if bag else None, in_process=in_process))
+    finally:
+        if load is not None:
+            load.stop()
+        processes = cpu.stop()
+        diag, first = dict(listener.latest), dict(listener.first)
+        listener.close()
+    nodes = _node_figures(diag, first, processes)
+    veh = nodes.get("vehicle_dynamics", {})
+    ret = nodes.get("retarder_plant", {})
+    return {
+        "mode": "composed" if compose else "separate",
+        "time": "real",
+        "in_process_delivery": in_process if compose else None,
+        "bag": bag,
+        "cpu_hog": {"cpu": load.cpu} if load is not None else None,
+        "exit_code": code,
+        "duration_s": duration_s,
+        "processes": processes,
+        "nodes": nodes,
+        "total_cpu_cores": sum(p["cpu_cores"] or 0.0 for p in processes.values()),
+        "container_cpu_cores": processes.get("container", {}).get("cpu_cores"),
+        "worst_fast_period_p50_ms": _worst(nodes, "period_p50_ms"),
+        "worst_fast_period_p99_ms": _worst(nodes, "period_p99_ms"),
+        "worst_fast_period_max_ms": _worst(nodes, "period_max_ms"),
+        "worst_fast_miss_fraction": _worst(nodes, "deadline_miss_fraction"),
+        "model_time_skipped_s": {n: k["model_time_skipped_s"]
+                                 for n, k in (_summary(out_dir).get("real_time") or {}).items()},
+        "latency": {"command_to_torque_p50_ms": ret.get("latency_p50_ms"),
+                    "command_to_torque_p99_ms": ret.get("latency_p99_ms"),
+                    "command_to_torque_max_ms": ret.get("latency_max_ms"),
+                    "basis": "in-process: publish to publish" if (compose and in_process) else
+                             "another process: the command's arrival to the torque's publish (no DDS source "
+                             "timestamp: this rclpy's EventsExecutor hands no message info to a callback)"},
+        "cost_split_cores": veh.get("costs_cores") if compose else None,
+        "loop_thread_cores": veh.get("loop_thread_cores") if compose else None,
+        "allocated_blocks": veh.get("allocated_blocks"),
+    }
+
+
+def _summary(out_dir: Path) -> dict:
+    f = Path(out_dir) / "summary.json"
+    return json.loads(f.read_text()) if f.exists() else {}
+
+
+def simtime_run(duration_s: float, out_dir: Path, compose: bool, scenario: str = BENCH_SCENARIO) -> dict:
+    code = run_graph(scenario, out_dir, GraphOptions(sim_time=True, duration_s=duration_s, quiet=True,
+        compose=compose))
+    s = _summary(out_dir)
+    return {"mode": "composed" if compose else "separate", "time": "sim", "exit_code": code,
+            "sim_time_s": s.get("sim_time_s"), "wall_time_s": s.get("wall_time_s"),
+            "realtime_factor": s.get("realtime_factor")}
+
+

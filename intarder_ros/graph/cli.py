@@ -1,0 +1,125 @@
+"""`intarder graph` and `intarder bench graph`."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def cmd_graph(args) -> int:
+    from ..models.params import ParameterError
+    from ..sim.output import cutback_text
+    from ..sim.scenario import ScenarioError
+    from .supervisor import GraphOptions, run_graph
+
+    try:
+        if args.can and getattr(args, "sim_time_asked", False):
+            print("intarder graph: note: --can runs in real time (the bus has its own timing); --sim-time ignored",
+                  file=sys.stderr)
+        rt = {"rt_priority": args.rt_priority, "cpus": args.cpus, "lock_memory": args.lock_memory}
+        if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+            raise ValueError(f"--rt-priority {args.rt_priority}: valid 1 .. 99 (SCHED_FIFO priority)")
+        if args.cpus:
+            from ..runtime.realtime_settings import parse_cpus
+
+            parse_cpus(args.cpus)
+        live_port = None
+        if args.live or args.live_port is not None:
+            live_port = 8765 if args.live_port is None else args.live_port
+            if not 1 <= live_port <= 65535:
+                raise ValueError(f"--live-port {live_port}: valid 1 .. 65535")
+        code = run_graph(args.scenario, Path(args.out), GraphOptions(sim_time=not args.realtime,
+            without=tuple(args.without or ()), can=args.can, can_log=args.can_log, bag=args.bag,
+            duration_s=args.duration, compose=not args.separate, rt=rt, live_port=live_port, plots=not args.no_plots))
+    except (ScenarioError, ParameterError, FileNotFoundError, ValueError, RuntimeError) as exc:
+        print(f"intarder: error: {exc}", file=sys.stderr)
+        return 2
+    summary = Path(args.out) / "summary.json"
+    if summary.exists() and code in (0, 1):
+        s = json.loads(summary.read_text())
+        print(f"{s['scenario']} on the node graph ({s['engine']}): {s['sim_time_s']:.1f} s in {s['wall_time_s']:.1f} s "
+              f"({s['realtime_factor']:.2f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "
+              f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, {cutback_text(s)}")
+        for f in sorted(Path(args.out).glob("*")):
+            if f.is_file():
+                print(f"  wrote {f}")
+        log = Path(args.can_log).resolve() if args.can_log else None
+        if log is not None and log.parent != Path(args.out).resolve():
+            print(f"  wrote {log}")
+    return code
+
+
+class _SimTimeAsked(argparse.Action):
+    """--sim-time (the default anyway): remember that it was asked for, to note that --can ignores it."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        namespace.sim_time = True
+        namespace.sim_time_asked = True
+
+
+def register(sub) -> None:
+    p = sub.add_parser("graph", help="run a scenario on the ROS 2 node graph (nodes composed in one process, "
+                       "or one process per node)")
+    p.add_argument("scenario", help="scenario name or YAML path")
+    p.add_argument("--out", required=True, help="output folder (summary.json, signals.csv, plots, logs/)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--sim-time", action=_SimTimeAsked, nargs=0, default=True,
+                      help="lockstep in sim time, reproducible, as fast as the machine allows (default)")
+    mode.add_argument("--realtime", action="store_true", help="wall-clock time (a bench with a real ECU)")
+    p.add_argument("--without", nargs="+", metavar="NODE", help="leave nodes out (e.g. bremsomatic_controller)")
+    p.add_argument("--can", metavar="SPEC", help="run the retarder command and its inputs through the CAN gateway, "
+                   "in real time: 'virtual' (both bus roles in the gateway process) or e.g. 'socketcan:can0' with "
+                   "--without bremsomatic_controller (a real ECU on the bus); see doc/can.md")
+    p.add_argument("--can-log", metavar="FILE", help="with --can: write every frame to FILE "
+                   "(.log candump, .asc, .blf by suffix)")
+    p.add_argument("--bag", metavar="PATH", help="record every graph topic into a rosbag2 (MCAP) bag at PATH")
+    p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario")
+    p.add_argument("--no-plots", action="store_true", help="no overview.png and retarder.png (batch runs)")
+    p.add_argument("--live", action="store_true", help="serve the graph's topics to the Foxglove app on "
+                   "ws://127.0.0.1:8765 (the live_view node, its own process; doc/live.md)")
+    p.add_argument("--live-port", type=int, metavar="N", help="--live on port N (default 8765)")
+    proc = p.add_mutually_exclusive_group()
+    proc.add_argument("--compose", dest="separate", action="store_false", default=False,
+                      help="the model nodes (and the CAN gateway) in one process on one executor (default; "
+                      "README: the measured comparison)")
+    proc.add_argument("--separate", dest="separate", action="store_true",
+                      help="one process per node, as `ros2 run` starts them")
+    p.add_argument("--rt-priority", type=int, metavar="N",
+                   help="real time: run the model nodes SCHED_FIFO at priority N (1..99) if the OS permits")
+    p.add_argument("--cpus", metavar="LIST", help="real time: pin the model nodes to these CPUs (e.g. 1 or 0,1)")
+    p.add_argument("--lock-memory", action="store_true", help="real time: mlockall the model nodes if permitted")
+    p.set_defaults(func=cmd_graph)
+
+
+def cmd_bench_graph(args) -> int:
+    from .bench.plan import run_bench
+
+    rt = {"rt_priority": args.rt_priority, "cpus": args.cpus, "lock_memory": args.lock_memory}
+    result = run_bench(Path(args.out), duration_s=args.duration, sim_duration_s=args.sim_duration, rt=rt,
+                       say=lambda *a, **k: print(*a, file=sys.stderr, **k),
+                       modes=tuple(args.modes), hog=not args.no_hog, bag=not args.no_bag,
+                       dds_only=not args.no_dds_only, live=not args.no_live)
+    for name, t in result["targets"].items():
+        bound = f"<= {t['target_max']}" if "target_max" in t else f">= {t['target_min']}"
+        print(f"{name}: {t['figure']} (target {bound}): {'met' if t['met'] else 'MISSED'}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def register_bench(bench) -> None:
+    p = bench.add_parser("graph", help="node graph: rates, timer periods, deadline misses, CPU, latency, sim-time speed")
+    p.add_argument("--out", default="out/bench_graph.json")
+    p.add_argument("--duration", type=float, default=60.0, help="real-time run length [s]")
+    p.add_argument("--sim-duration", type=float, default=60.0, help="sim-time run length [s]")
+    p.add_argument("--modes", nargs="+", choices=("separate", "composed"), default=["separate", "composed"],
+                   help="which process layouts to bench (default both)")
+    p.add_argument("--no-hog", action="store_true", help="leave out the runs with a CPU hog")
+    p.add_argument("--no-bag", action="store_true", help="leave out the composed run with a bag of every topic")
+    p.add_argument("--no-live", action="store_true", help="leave out the runs with the live view")
+    p.add_argument("--no-dds-only", action="store_true",
+                   help="leave out the composed run with every message through DDS (no in-process delivery)")
+    p.add_argument("--rt-priority", type=int, metavar="N", help="SCHED_FIFO priority for the model nodes")
+    p.add_argument("--cpus", metavar="LIST", help="CPU affinity for the model nodes")
+    p.add_argument("--lock-memory", action="store_true", help="mlockall the model nodes")
+    p.set_defaults(func=cmd_bench_graph)

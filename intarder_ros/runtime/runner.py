@@ -1,0 +1,173 @@
+"""Running nodes: init, build, spin on one executor until a signal or a node asks to stop, clean
+shutdown. One node per process (`ros2 run intarder_ros retarder_plant`) and the composed container
+(several nodes, one process, one executor) both run here.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from collections.abc import Callable
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.task import Future
+
+from ..models.params import ParameterError
+from . import intra_process, realtime_settings
+from .graph_node import ModelNode
+
+# the spin loop's one call waits at most this long [s] before it looks again (never in practice: a signal
+# or stop_requested completes its future). EventsExecutor.spin_until_future_complete without a timeout
+# does not return when the future completes in this rclpy (measured), with one it does at once
+SPIN_TIMEOUT_S = 3600.0
+
+
+def run(node_factory: Callable[[], Node], args=None) -> int:
+    """Jazzy-style main of one node: see run_nodes."""
+    return run_nodes([node_factory], args)
+
+
+def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
+    """Init, build the nodes, spin them on ONE executor, clean shutdown on Ctrl-C/SIGTERM.
+
+    Returns the exit code: 2 for a node that cannot start (bad parameter, missing file: a one-line
+    error naming the node), else the first non-zero `exit_code` a node set (the harness's verdict),
+    else 0. A node ends the run by setting `stop_requested` (the harness at the end).
+    `settings`: realtime_settings.apply's keyword arguments (default: from the environment). They are applied
+    before rclpy.init, so the threads DDS starts inherit them, and again to every thread once the
+    nodes are built (what each kind of thread was granted is on /diagnostics).
+    """
+    nodes: list = []
+    code = 0
+    building: list = [None]  # the factory being called (a start-up error names its node)
+    stop = Future()
+    signals = [0]
+    try:
+        settings = realtime_settings.settings_from_env() if settings is None else settings
+        realtime_settings.apply(**settings)
+        rclpy.init(args=args)
+        _stop_on_signals(nodes, stop, signals)
+        for factory in factories:
+            building[0] = factory
+            nodes.append(factory())
+        building[0] = None
+        realtime_settings.apply(**settings)  # the threads made since (DDS's, the executor's)
+        if intra_process.manager() is not None:
+            intra_process.manager().start()
+        realtime_settings.freeze_heap()
+        if not any(getattr(n, "stop_requested", False) for n in nodes):
+            _spin(nodes, stop)
+        if signals[0]:  # a node that must not pass for a run it did not finish (the harness) says so
+            for n in nodes:
+                if hasattr(n, "on_interrupted"):
+                    n.on_interrupted(signals[0])
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, FileNotFoundError, ValueError, ParameterException) as exc:
+        name = _factory_name(building[0]) if building[0] is not None else ", ".join(n.get_name() for n in nodes)
+        print(f"{name or 'node'}: error: {_one_line(exc)}", flush=True)
+        code = 2
+    finally:
+        ModelNode.stop_hook = None
+        for n in nodes:
+            code = code or getattr(n, "exit_code", 0) or 0
+        for n in reversed(nodes):
+            n.destroy_node()
+        rclpy.try_shutdown()
+        intra_process.disable()
+    return code
+
+
+def _stop_on_signals(nodes: list, stop: Future, signals: list) -> None:
+    """Ctrl-C / SIGTERM and a node's stop_requested complete `stop`, which ends the spin: no
+    KeyboardInterrupt lands inside a callback, and the nodes are destroyed while the context is valid."""
+
+    def request_stop():
+        if not stop.done():
+            stop.set_result(True)
+
+    def on_signal(signum, frame):
+        signals[0] = signum
+        for n in nodes:
+            n.stop_requested = True
+        request_stop()
+
+    ModelNode.stop_hook = request_stop
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+
+
+class _SignalWaker:
+    """Wakes the executor when a signal arrives: Python runs a signal handler only when the main
+    thread runs Python code, and an idle EventsExecutor waits in C++. The C-level handler writes the
+    signal number to a pipe (signal.set_wakeup_fd); this thread reads it and wakes the executor, whose
+    return to Python runs the handler (measured: the loop ends within 1 ms of SIGINT on an idle node)."""
+
+    def __init__(self, executor):
+        self.executor = executor
+        self.r, self.w = os.pipe()
+        os.set_blocking(self.w, False)
+        self.closing = False
+        self.old_fd = signal.set_wakeup_fd(self.w)
+        self.thread = threading.Thread(target=self._run, name="intarder-signal-waker", daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while True:
+            try:
+                os.read(self.r, 1)
+            except OSError:
+                return
+            if self.closing:
+                return
+            self.executor.wake()
+
+    def close(self) -> None:
+        self.closing = True
+        signal.set_wakeup_fd(self.old_fd)
+        try:
+            os.write(self.w, b"\0")
+        except OSError:
+            pass
+        self.thread.join(timeout=1.0)
+        os.close(self.r)
+        os.close(self.w)
+
+
+def _spin(nodes: list, stop: Future) -> None:
+    """One executor for all the nodes, spun in one call until a signal or a node asks to stop (both
+    complete `stop`): no periodic restarts of the spin (0.1 s slices, the first version, cost about
+    0.035 % deadline misses of their own, measured)."""
+    executor = make_executor()
+    for n in nodes:
+        executor.add_node(n)
+    waker = _SignalWaker(executor)
+    try:
+        while rclpy.ok() and not stop.done():
+            executor.spin_until_future_complete(stop, timeout_sec=SPIN_TIMEOUT_S)
+    finally:
+        waker.close()
+
+
+def _one_line(exc: Exception) -> str:
+    return " ".join(str(exc).split())
+
+
+def _factory_name(factory) -> str:
+    f = getattr(factory, "func", factory)  # functools.partial (the container's)
+    return getattr(factory, "node_name", None) or getattr(f, "__name__", "node")
+
+
+def make_executor():
+    """The executor every process of the graph spins (EventsExecutor; INTARDER_EXECUTOR=single for the classic one)."""
+    if os.environ.get("INTARDER_EXECUTOR") == "single":
+        return rclpy.executors.SingleThreadedExecutor()
+    try:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    except ImportError:  # older rclpy
+        return rclpy.executors.SingleThreadedExecutor()
