@@ -1,0 +1,28 @@
+"""The exit codes of every `intarder` command and node process: one home, one meaning a number.
+
+README.md ("Exit codes") lists the same table; test/test_exit_codes.py keeps the two, and every
+command, on it. A number means the same in every command that can return it: `intarder sim` uses
+0-2, `intarder graph` all of them, `intarder ecu` 0, 2, 6 and the signals.
+"""
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class ExitCode(IntEnum):
+    OK = 0  # the run completed and every expect check passed
+    CHECK_FAILED = 1  # the run completed and an expect check failed (a sweep: a case failed)
+    BAD_INPUT = 2  # bad input before the run: one line names the file, key or parameter and the valid range
+    NODE_DIED = 3  # a node (or the container) died, or the harness was stopped before the end
+    STALLED = 4  # the graph stalled (sim time) or a node hung (real time)
+    BAG_NOT_CLOSED = 5  # the bag recorder did not close the bag cleanly
+    CAN_LINK = 6  # --can / intarder ecu: the ECU on the bus fell silent, or the bus was lost
+    SIGHUP = 129  # stopped by SIGHUP (128 + 1), as a shell reports it
+    INTERRUPTED = 130  # stopped by SIGINT, Ctrl-C (128 + 2)
+    STDOUT_CLOSED = 141  # stdout closed by its reader (`intarder params | head`): 128 + SIGPIPE
+    SIGTERM = 143  # stopped by SIGTERM (128 + 15)
+
+
+def for_signal(signum: int) -> int:
+    """The exit code after signal `signum`: 128 + the signal, as a shell reports it."""
+    return 128 + int(signum)
