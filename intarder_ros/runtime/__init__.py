@@ -1,12 +1,15 @@
 """The node framework and the 1 kHz loop: what every node of the graph shares, and running nodes.
 
-- graph_node.py: parameters, health, /diagnostics, where publishers and subscriptions go;
+- graph_node.py: GraphNode, every node's base (health, /diagnostics, where publishers and
+  subscriptions go), and ModelNode, a node with a model (its parameters);
 - loop_node.py: stepping in lockstep or in real time (pacing, catch-up, staleness);
 - inputs.py: input buffers, the lockstep's rules against floods and garbage;
 - messages.py: JointState <-> named vectors, reading checked and building; cdr.py: raw CDR layouts;
 - harness_inputs.py: the harness's /harness/inputs message, built and read;
 - qos.py: step lengths, QoS, history depths, input windows;
 - period_stats.py: the loop's clock and O(1) timing statistics; wall_timer.py: a wall timer on a clock of its own;
+- process.py: NodeProcess, what the nodes of one process share (the in-process manager, the cost
+  account, the granted real-time settings, the stop), made by the process and handed to each node;
 - runner.py: init, spin, signals, shutdown; container.py: several nodes in one process;
   intra_process.py: in-process delivery in the container; cost_split.py: where the loop thread's time goes;
   realtime_settings.py: scheduling, CPUs, memory.

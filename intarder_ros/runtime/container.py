@@ -34,6 +34,7 @@ import shlex
 import sys
 
 from . import intra_process
+from .process import NodeProcess
 from .runner import run_nodes
 
 #: node name -> class in intarder_ros.nodes.<name>
@@ -96,14 +97,14 @@ def main(args=None) -> int:
     except ValueError as exc:
         print(f"intarder_container: error: {exc}", file=sys.stderr, flush=True)
         return 2
+    # the real-time settings: from these flags only (realtime_settings.py), never the environment
     settings = {"rt_priority": opts.rt_priority, "cpus": opts.cpus, "lock_memory": opts.lock_memory}
-    if not any(settings.values()):
-        settings = None  # from the environment (intarder graph --rt-priority)
     if opts.dds_only:
-        intra_process.turned_off("--dds-only")
-    else:
-        intra_process.enable()  # before rclpy.init: the participant is made to ignore its own endpoints
-    return run_nodes(fs, args=argv, settings=settings)
+        process = NodeProcess(intra_status=intra_process.turned_off("--dds-only"))
+    else:  # before rclpy.init: the participant is made to ignore its own endpoints
+        manager, status = intra_process.enable()
+        process = NodeProcess(intra=manager, intra_status=status)
+    return run_nodes(fs, args=argv, settings=settings, process=process)
 
 
 if __name__ == "__main__":

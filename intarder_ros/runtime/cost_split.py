@@ -4,14 +4,14 @@ and of /diagnostics ("cost ... [cores]").
 Sections (exclusive: time in a nested section counts only there):
 - MODEL: the model steps (LoopNode.step);
 - INPUTS: decoding, parsing and checking an input message (Inputs callbacks);
-- DELIVERY: handing messages between composed nodes (intra.Manager.drain, without the callbacks);
+- DELIVERY: handing messages between composed nodes (intra_process.Manager.drain, without the callbacks);
 - DDS: publishing on DDS for subscribers outside the process (and asking whether there are any).
 Everything else the thread does (rclpy's executor, timers, the nodes' own logic, encoding the
 outputs) is "the rest": the thread's CPU time (time.thread_time, read once a second) less the
 sections. A section is timed with the monotonic clock around it (0.25 us a read here; the thread
 CPU clock costs 4 us a read on this host, too much to read at every section): on a loop thread that
 is not preempted the two agree, and a preempted section shows up as a deadline miss as well.
-One Account per process: the loop is one executor thread.
+One Account per process (process.NodeProcess.account): the loop is one executor thread.
 """
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ class Account:
         self.stack.clear()
 
 
-class _Off:
+class Off:
     """No accounting (sim time: its split means nothing there, and the clock reads cost 5 % of a step)."""
 
     __slots__ = ("ns", "stack", "mark")
@@ -65,30 +65,18 @@ class _Off:
         pass
 
 
-ACCOUNT: Account | _Off = Account()
-
-
-def switch_off() -> None:
-    """Before the nodes are built (their callbacks hold ACCOUNT): no accounting in this process."""
-    global ACCOUNT
-    ACCOUNT = _Off()
-
-
-def on() -> bool:
-    return isinstance(ACCOUNT, Account)
-
-
 class Rates:
     """Cores per section (and the rest) between two readings, for /diagnostics."""
 
-    def __init__(self):
+    def __init__(self, account: Account | Off):
+        self.account = account
         self.t0 = time.monotonic()
         self.cpu0 = time.thread_time()
-        self.ns0 = list(ACCOUNT.ns)
+        self.ns0 = list(account.ns)
 
     def read(self) -> dict:
         """Cores per section since the last read, and the rest of the loop thread's CPU."""
-        t, cpu, ns = time.monotonic(), time.thread_time(), list(ACCOUNT.ns)
+        t, cpu, ns = time.monotonic(), time.thread_time(), list(self.account.ns)
         span = max(t - self.t0, 1e-9)
         parts = [(b - a) * 1e-9 / span for a, b in zip(self.ns0, ns)]
         thread = (cpu - self.cpu0) / span

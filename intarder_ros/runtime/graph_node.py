@@ -1,13 +1,19 @@
-"""The model node: what every node of the graph shares - parameters declared from the model
-dataclasses (validated on set, applied after), input health counters, /diagnostics once a second,
-the time mode, and where its publishers and subscriptions go (DDS, or in-process delivery when the
-container turned it on: intra_process.py).
+"""The graph's node base classes.
+
+- GraphNode: what every node of the graph shares, with or without a model: health (a Condition the
+  logic reads, a message for people) and its rejected-input counters, /diagnostics once a second, the
+  time mode, its own double parameters, and where its publishers and subscriptions go (DDS, or
+  in-process delivery when the container turned it on: intra_process.py, through the process's
+  NodeProcess, process.py);
+- ModelNode(GraphNode): a node with a model: the model's parameters declared from the model
+  dataclasses (validated on set, applied after).
 """
 from __future__ import annotations
 
 import sys
 import time
 from dataclasses import fields
+from enum import Enum
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -23,9 +29,10 @@ from rclpy.qos import QoSProfile
 
 from ..models import parameter_set
 from ..models.params import ParameterError, as_double, double_value, from_mapping, node_value, vector
-from . import cost_split, intra_process, period_stats
+from . import intra_process, period_stats
+from .cost_split import Rates
+from .process import NodeProcess
 from .qos import DIAG_QOS, INPUT_DEPTH, loop_qos
-from .realtime_settings import granted as realtime_granted
 from .wall_timer import wall_timer
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -34,8 +41,22 @@ DIAG_PREFIX = "intarder_ros: "  # a node's /diagnostics status name: prefix + no
 INTRA_KEY = "in-process delivery"
 
 
+class Condition(Enum):
+    """What a node's health is, for the logic that reads it (the loop clears what it set, and only
+    that); Health.message is for people and may be reworded freely."""
+
+    OK = "ok"
+    WAITING_FOR_INPUTS = "waiting for inputs"  # real time: an input the step needs never came
+    STALE_INPUT = "stale input"  # real time: an input older than its limit; the safe state
+    JOINING = "joining a running graph"  # sim time: waiting for the consumers' history
+    PACER_SILENT = "pacing node silent"  # real time, a follower: its trigger input stopped
+    MORE_THAN_ONE_PUBLISHER = "more than one publisher"  # an input topic has a second writer
+    NODE = "the node's own"  # set by the node itself (an overspeed, a checkpoint not written, ...)
+
+
 class Health:
-    """Counts rejected inputs per topic, logs at most once a second, reports on /diagnostics."""
+    """Counts rejected inputs per topic, logs at most once a second, reports on /diagnostics.
+    `condition` is the state the logic reads; `level` and `message` are what /diagnostics shows."""
 
     def __init__(self, node: Node):
         self.node = node
@@ -43,8 +64,27 @@ class Health:
         self.last_reason: dict[str, str] = {}
         self._last_log = 0.0
         self.level = OK
-        self.message = "ok"
+        self.condition = Condition.OK
+        self._message = "ok"
         self.values: dict[str, str] = {}
+
+    def set(self, condition: Condition, level: bytes, message: str) -> None:
+        self.condition, self.level, self._message = condition, level, message
+
+    def clear(self, *conditions: Condition) -> None:
+        """Back to ok if the health is one of `conditions` (what the caller set and now finds gone)."""
+        if self.condition in conditions:
+            self.set(Condition.OK, OK, "ok")
+
+    @property
+    def message(self) -> str:
+        return self._message
+
+    @message.setter
+    def message(self, text: str) -> None:
+        """A message set directly is the node's own condition (Condition.NODE): the loop leaves it alone."""
+        self._message = text
+        self.condition = Condition.OK if text == "ok" else Condition.NODE
 
     def reject(self, topic: str, reason: str) -> None:
         self.rejected[topic] = self.rejected.get(topic, 0) + 1
@@ -73,28 +113,24 @@ class Health:
         return st
 
 
-class ModelNode(Node):
-    """Base of the model nodes: parameters, health, diagnostics, time mode."""
+class GraphNode(Node):
+    """Base of every node of the graph (with or without a model): health, /diagnostics once a second,
+    the time mode, its own double parameters, and where its publishers and subscriptions go."""
 
-    #: (section name in parameter_set.SECTIONS, ROS parameter prefix)
-    model_sections: tuple = ()
-    #: parameters whose change needs a restart (delay buffer sizes)
-    restart_only: tuple = ()
-
-    def __init__(self, name: str, **node_kwargs):
-        """node_kwargs go to rclpy's Node (cli_args: a composed node's own --ros-args)."""
+    def __init__(self, name: str, *, process: NodeProcess | None = None, **node_kwargs):
+        """process: what the nodes of this process share (runner.run_nodes hands it in; None: a process
+        of its own, DDS only). node_kwargs go to rclpy's Node (cli_args: a composed node's own --ros-args)."""
+        # before rclpy's Node.__init__, which already creates a publisher (/parameter_events) through ours
+        self.process = NodeProcess() if process is None else process
         super().__init__(name, **node_kwargs)
         self.health = Health(self)
         self.declare_double("rate_hz", 1000.0, 1.0, 2000.0, "Hz", "model step rate in real time", read_only=True)
         self.declare_parameter("scenario", "", ParameterDescriptor(
             description="scenario name or YAML path: initial conditions and vehicle mass", read_only=True))
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
-        if self.sim_time and cost_split.on():
-            cost_split.switch_off()  # the cost split is a real-time figure
-        self.params = {}
-        self.vectors: dict[str, np.ndarray] = {}
-        for section, prefix in self.model_sections:
-            self._declare_model(section, prefix)
+        if self.sim_time:
+            self.process.accounting_off()  # the cost split is a real-time figure
+        self.declare_model_parameters()
         self.add_pre_set_parameters_callback(self._ints_as_doubles)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -105,8 +141,11 @@ class ModelNode(Node):
         self._rate_steps = 0
         self._step_ns = 0  # time in this node's model steps [ns] (cost_split.MODEL, this node's share)
         self._cpu_t0 = time.monotonic()
-        self._costs = cost_split.Rates()
-        self.health.values[INTRA_KEY] = intra_process.STATUS
+        self._costs = Rates(self.process.account)
+        self.health.values[INTRA_KEY] = self.process.intra_status
+
+    def declare_model_parameters(self) -> None:
+        """Hook (ModelNode): declare the model's parameters, before the parameter callbacks are added."""
 
     def declare_double(self, name: str, default: float, lo: float, hi: float, unit: str, description: str,
                        read_only: bool = False) -> float:
@@ -121,9 +160,6 @@ class ModelNode(Node):
             ignore_override=True).value
 
     # --- where publishers and subscriptions go (intra_process.py) ----------------------
-    #: set by runner.run_nodes: completes the spin loop's stop future (a node's stop_requested)
-    stop_hook = None
-
     @property
     def stop_requested(self) -> bool:
         """A node ends the run by setting this (the harness at the end; a signal sets it on every node)."""
@@ -132,13 +168,13 @@ class ModelNode(Node):
     @stop_requested.setter
     def stop_requested(self, value: bool) -> None:
         self._stop_requested = bool(value)
-        if value and ModelNode.stop_hook is not None:
-            ModelNode.stop_hook()
+        if value and self.process.request_stop is not None:
+            self.process.request_stop()  # runner.run_nodes: completes the spin loop's stop future
 
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
         """rclpy's publisher; in a container with in-process delivery, behind intra_process.Publisher."""
         pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
-        mgr = intra_process.manager()
+        mgr = self.process.intra
         if mgr is None or pub.topic_name in intra_process.DDS_ONLY:
             return pub
         return mgr.publisher(self, pub, msg_type, _as_qos(qos_profile))
@@ -147,7 +183,7 @@ class ModelNode(Node):
         """rclpy's subscription (it hears publishers outside the process); in a container with
         in-process delivery, also a local subscription of the composed nodes' publishers (and the DDS
         one refuses what comes from outside on a topic a composed node writes: intra_process.outside_gate)."""
-        mgr = intra_process.manager()
+        mgr = self.process.intra
         name = self.resolve_topic_name(topic)
         local = mgr is not None and name not in intra_process.DDS_ONLY
         dds_cb = mgr.outside_gate(self, name, callback) if local else callback
@@ -157,7 +193,7 @@ class ModelNode(Node):
         return sub
 
     def destroy_subscription(self, subscription) -> bool:
-        mgr = intra_process.manager()
+        mgr = self.process.intra
         if mgr is not None:
             mgr.unsubscribe(subscription)
         return super().destroy_subscription(subscription)
@@ -178,6 +214,96 @@ class ModelNode(Node):
         return self.create_subscription(msg_type, topic, callback, loop_qos(self.sim_time, depth), raw=raw)
 
     # --- parameters -----------------------------------------------------
+    def _ints_as_doubles(self, params) -> list:
+        """Pre-set: `ros2 param set ... 30000` for a double parameter means 30000.0."""
+        out = []
+        for prm in params:
+            if self.has_parameter(prm.name) and self.describe_parameter(prm.name).type in (
+                    ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_DOUBLE_ARRAY):
+                v = as_double(prm.value)
+                prm = prm if v is prm.value else Parameter(prm.name, value=v)
+            out.append(prm)
+        return out
+
+    def _validate_parameters(self, params) -> SetParametersResult:
+        """On-set: check a change first (check_parameters), so a rejected change applies nothing; the
+        post-set callback applies it."""
+        try:
+            self.check_parameters(params)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def check_parameters(self, params) -> None:
+        """Hook: raise ParameterError for a change that must be refused (the descriptors check ranges)."""
+
+    def _apply_parameters(self, params) -> None:
+        """Post-set: the node's own settings (on_parameter)."""
+        for prm in params:
+            self.on_parameter(prm.name, prm.value)
+
+    def on_parameter(self, name: str, value) -> None:
+        """Hook: a node's own (non-model) parameter changed; the descriptor checked its range."""
+
+    # --- scenario --------------------------------------------------------
+    def load_scenario(self):
+        name = self.get_parameter("scenario").value
+        if not name:
+            return None
+        from ..sim import scenario
+
+        return scenario.load(name)
+
+    # --- diagnostics -----------------------------------------------------
+    def count_step(self) -> None:
+        self.steps += 1
+        self._rate_steps += 1
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        rate = self._rate_steps / max(now - self._rate_t0, 1e-9)
+        self._rate_t0, self._rate_steps = now, 0
+        self.health.values["steps"] = str(self.steps)
+        self.health.values["achieved rate [Hz]"] = f"{rate:.1f}"
+        self.health.values["time mode"] = "sim (lockstep)" if self.sim_time else "real time"
+        self.health.values["cpu in steps [cores]"] = f"{self._step_ns * 1e-9 / max(now - self._cpu_t0, 1e-9):.4f}"
+        self.health.values.update(self.process.granted)
+        if self.process.accounting:
+            self.health.values.update(self._costs.read())
+        self.health.values["allocated blocks"] = str(sys.getallocatedblocks())
+        mgr = self.process.intra
+        if mgr is not None:
+            self.health.values.update(mgr.figures())
+        period_stats.refresh_offset()
+        if hasattr(self, "timing_values"):
+            self.health.values.update(self.timing_values())
+        if hasattr(self, "update_loop_health"):
+            self.update_loop_health()
+        self.update_diagnostics()
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [self.health.status()]
+        self.diag_pub.publish(arr)
+
+    def update_diagnostics(self) -> None:
+        """Hook: add node-specific values to self.health.values."""
+
+
+class ModelNode(GraphNode):
+    """Base of the nodes with a model: its parameters declared from the model dataclasses (validated
+    on set, applied after: `params` by section, `vectors` as the kernels take them)."""
+
+    #: (section name in parameter_set.SECTIONS, ROS parameter prefix)
+    model_sections: tuple = ()
+    #: parameters whose change needs a restart (delay buffer sizes)
+    restart_only: tuple = ()
+
+    def declare_model_parameters(self) -> None:
+        self.params = {}
+        self.vectors: dict[str, np.ndarray] = {}
+        for section, prefix in self.model_sections:
+            self._declare_model(section, prefix)
+
     def _declare_model(self, section: str, prefix: str) -> None:
         node_file, key, cls = parameter_set.SECTIONS[section]
         defaults = parameter_set.section(section)  # the package's config file: the one home of the values
@@ -226,86 +352,23 @@ class ModelNode(Node):
                 others.append(prm)
         return changes, others
 
-    def _ints_as_doubles(self, params) -> list:
-        """Pre-set: `ros2 param set ... 30000` for a double parameter means 30000.0."""
-        out = []
-        for prm in params:
-            if self.has_parameter(prm.name) and self.describe_parameter(prm.name).type in (
-                    ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_DOUBLE_ARRAY):
-                v = as_double(prm.value)
-                prm = prm if v is prm.value else Parameter(prm.name, value=v)
-            out.append(prm)
-        return out
-
-    def _validate_parameters(self, params) -> SetParametersResult:
-        """On-set: check a change (names, ranges, table order) for every section first, so a rejected
-        change applies nothing; the post-set callback applies it."""
+    def check_parameters(self, params) -> None:
+        """A model change is checked for every section first (names, ranges, table order)."""
         changes, _ = self._split(params)
-        try:
-            for section, override in changes.items():
-                prefix = dict(self.model_sections)[section]
-                _, _, cls = parameter_set.SECTIONS[section]
-                values = {f.name: self.get_parameter(f"{prefix}.{f.name}").value for f in fields(cls)}
-                from_mapping(cls, {**values, **override}, f"{self.get_name()}.{prefix}")
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
+        for section, override in changes.items():
+            prefix = dict(self.model_sections)[section]
+            _, _, cls = parameter_set.SECTIONS[section]
+            values = {f.name: self.get_parameter(f"{prefix}.{f.name}").value for f in fields(cls)}
+            from_mapping(cls, {**values, **override}, f"{self.get_name()}.{prefix}")
 
     def _apply_parameters(self, params) -> None:
-        """Post-set: the accepted change goes into the model vectors and the node's own settings."""
+        """Post-set: the accepted change goes into the model vectors, then the node's own settings."""
         changes, others = self._split(params)
         for section, override in changes.items():
             self._rebuild(section, dict(self.model_sections)[section], override)
         if changes:
             self.get_logger().info(f"model parameters changed: {sorted(k for o in changes.values() for k in o)}")
-        for prm in others:
-            self.on_parameter(prm.name, prm.value)
-
-    def on_parameter(self, name: str, value) -> None:
-        """Hook: a node's own (non-model) parameter changed; the descriptor checked its range."""
-
-    # --- scenario --------------------------------------------------------
-    def load_scenario(self):
-        name = self.get_parameter("scenario").value
-        if not name:
-            return None
-        from ..sim import scenario
-
-        return scenario.load(name)
-
-    # --- diagnostics -----------------------------------------------------
-    def count_step(self) -> None:
-        self.steps += 1
-        self._rate_steps += 1
-
-    def _publish_diagnostics(self) -> None:
-        now = time.monotonic()
-        rate = self._rate_steps / max(now - self._rate_t0, 1e-9)
-        self._rate_t0, self._rate_steps = now, 0
-        self.health.values["steps"] = str(self.steps)
-        self.health.values["achieved rate [Hz]"] = f"{rate:.1f}"
-        self.health.values["time mode"] = "sim (lockstep)" if self.sim_time else "real time"
-        self.health.values["cpu in steps [cores]"] = f"{self._step_ns * 1e-9 / max(now - self._cpu_t0, 1e-9):.4f}"
-        self.health.values.update(realtime_granted())
-        if cost_split.on():
-            self.health.values.update(self._costs.read())
-        self.health.values["allocated blocks"] = str(sys.getallocatedblocks())
-        mgr = intra_process.manager()
-        if mgr is not None:
-            self.health.values.update(mgr.figures())
-        period_stats.refresh_offset()
-        if hasattr(self, "timing_values"):
-            self.health.values.update(self.timing_values())
-        if hasattr(self, "update_loop_health"):
-            self.update_loop_health()
-        self.update_diagnostics()
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [self.health.status()]
-        self.diag_pub.publish(arr)
-
-    def update_diagnostics(self) -> None:
-        """Hook: add node-specific values to self.health.values."""
+        super()._apply_parameters(others)
 
 
 def _as_qos(qos) -> QoSProfile:

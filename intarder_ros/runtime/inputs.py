@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import cost_split, intra_process, period_stats
+from . import cost_split, period_stats
 from .messages import InputError, stamp_ns
 from .period_stats import Samples
 from .qos import FAST_WINDOW_NS, INPUT_DEPTH, TRIGGER_DEPTH, input_window_ns
@@ -82,10 +82,9 @@ class Inputs:
     # --- real time -------------------------------------------------------------
     def _real_callback(self, topic, parse, raw_layout, window, trigger):
         node = self.node
-        acc = cost_split.ACCOUNT
+        acc, mgr = node.process.account, node.process.intra
 
         def cb(msg):
-            mgr = intra_process.manager()
             # one clock read: handed over in-process, a message arrives when it is published
             now = mgr.publish_wall_ns if (mgr is not None and mgr.draining) else period_stats.mono_ns()
             acc.enter(cost_split.INPUTS)
@@ -121,7 +120,7 @@ class Inputs:
 
     # --- sim time --------------------------------------------------------------
     def _sim_callback(self, topic, parse, raw_layout, window):
-        acc = cost_split.ACCOUNT
+        acc = self.node.process.account
         buf, seen, rejected = self.by_stamp[topic], self.raw_seen[topic], self.rejected[topic]
         # the topic's checks and buffers, one tuple (_check_sim)
         spec = (topic, parse, raw_layout, window, buf, seen, rejected, KEEP_STAMPS[window == FAST_WINDOW_NS])

@@ -1,7 +1,8 @@
 """In-process delivery between the nodes of one container: what rclcpp's intra-process manager does for
 composed C++ nodes, for our rclpy nodes.
 
-The container (runtime/container.py) turns it on before rclpy.init (`enable`); a node started alone
+The container (runtime/container.py) turns it on before rclpy.init (`enable`) and hands the manager
+to its nodes (process.NodeProcess); a node started alone
 (`ros2 run intarder_ros retarder_plant`) never sees it and talks DDS as before. The node classes keep
 their publish/subscribe code: ModelNode.create_publisher / create_subscription hand what they create
 to the manager, which decides the transport:
@@ -80,14 +81,9 @@ IGNORE_LOCAL_XML = """<?xml version="1.0" encoding="UTF-8" ?>
 </dds>
 """
 
-_manager: Manager | None = None
-#: what the process decided (shown on every node's /diagnostics as "in-process delivery")
-STATUS = "off (a node alone: DDS)"
-
-
-def manager() -> Manager | None:
-    """The process's manager, or None (DDS only: a node alone, or the container with delivery off)."""
-    return _manager
+#: what a process without in-process delivery shows on /diagnostics ("in-process delivery")
+ALONE = "off (a node alone: DDS)"
+ON = "on (composed nodes hand messages over directly; DDS for subscribers outside the process)"
 
 
 def why_not(env=None) -> str | None:
@@ -103,37 +99,23 @@ def why_not(env=None) -> str | None:
 
 
 def enable() -> tuple[Manager | None, str]:
-    """Before rclpy.init: make this process's participant ignore its own endpoints and install the
-    manager. Returns (manager or None, what was decided, for /diagnostics)."""
-    global _manager, STATUS
+    """Before rclpy.init: make this process's participant ignore its own endpoints and make the
+    manager. Returns (manager or None, what was decided, for /diagnostics); the caller hands both to
+    its nodes (process.NodeProcess)."""
     reason = why_not()
     if reason is not None:
-        STATUS = f"off ({reason})"
-        return None, STATUS
+        return None, turned_off(reason)
     fd, path = tempfile.mkstemp(prefix="intarder_intra_", suffix=".xml")
     with os.fdopen(fd, "w") as f:
         f.write(IGNORE_LOCAL_XML)
     for name in PROFILE_ENV:
         os.environ[name] = path
-    _manager = Manager(profile_file=path)
-    STATUS = "on (composed nodes hand messages over directly; DDS for subscribers outside the process)"
-    return _manager, STATUS
+    return Manager(profile_file=path), ON
 
 
 def turned_off(reason: str) -> str:
-    """The container was told not to use it (--dds-only)."""
-    global STATUS
-    STATUS = f"off ({reason})"
-    return STATUS
-
-
-def disable() -> None:
-    """After rclpy.try_shutdown (and in tests): no manager, no profile file."""
-    global _manager, STATUS
-    if _manager is not None:
-        _manager.forget_profile()
-    _manager = None
-    STATUS = "off (a node alone: DDS)"
+    """What /diagnostics says when the process does not use it (the container's --dds-only, or why_not)."""
+    return f"off ({reason})"
 
 
 def _compatible(pub_qos: QoSProfile, sub_qos: QoSProfile) -> bool:
@@ -168,7 +150,7 @@ class Publisher:
 
     def publish(self, msg) -> None:
         mgr = self.mgr
-        acc = cost_split.ACCOUNT
+        acc = mgr.account
         if self.outside:  # somebody outside the process
             acc.enter(cost_split.DDS)
             if self.unsent:
@@ -208,6 +190,8 @@ class Manager:
 
     def __init__(self, profile_file: str | None = None):
         self.profile_file = profile_file
+        #: the process's cost account (process.NodeProcess sets it; its own until then)
+        self.account: cost_split.Account | cost_split.Off = cost_split.Account()
         self.subscribers: dict[str, list[LocalSubscription]] = {}
         self.publishers: dict[str, list[Publisher]] = {}
         self.queue: deque = deque()
@@ -300,7 +284,7 @@ class Manager:
             self.drain()
 
     def drain(self) -> None:
-        acc = cost_split.ACCOUNT
+        acc = self.account
         q = self.queue
         self.draining = True
         depth = len(acc.stack)

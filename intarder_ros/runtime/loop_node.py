@@ -12,7 +12,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from sensor_msgs.msg import JointState
 
 from . import cost_split, period_stats
-from .graph_node import ERROR, OK, WARN, ModelNode
+from .graph_node import ERROR, OK, WARN, Condition, ModelNode
 from .inputs import STATS_WINDOW, Inputs
 from .messages import stamp_ns
 from .period_stats import Samples
@@ -224,8 +224,7 @@ class LoopNode(ModelNode):
             self.get_logger().warning(f"joined a running graph: resuming at step {self.k}")
         self.on_resume(self.k)
         self._resolved = True
-        if self.health.message.startswith("joining a running graph"):
-            self.health.level, self.health.message = OK, "ok"
+        self.health.clear(Condition.JOINING)
         return True
 
     def _consumers_pending(self) -> bool:
@@ -234,7 +233,7 @@ class LoopNode(ModelNode):
         waited = time.monotonic() - self._t_started
         if self.rejoining() or any(self.count_publishers(t) for t in missing):
             if missing:  # up to a minute: say so on /diagnostics
-                self.health.level, self.health.message = WARN, f"joining a running graph: waiting for {', '.join(missing)}"
+                self.health.set(Condition.JOINING, WARN, f"joining a running graph: waiting for {', '.join(missing)}")
             return bool(missing) and waited < JOIN_WAIT_S
         return bool(missing) and waited < CONSUMER_WAIT_S
 
@@ -265,7 +264,7 @@ class LoopNode(ModelNode):
 
     def _step_timed(self, k: int, values: dict) -> None:
         """One model step, its time counted (cost_split.MODEL, and this node's own share)."""
-        acc = cost_split.ACCOUNT
+        acc = self.process.account
         acc.enter(cost_split.MODEL)
         t0 = acc.mark
         try:
@@ -289,18 +288,17 @@ class LoopNode(ModelNode):
         Also judges staleness (see _judge_stale)."""
         values = {topic: self.inputs.latest.get(topic) for topic in self.required(k)}
         if any(v is None for v in values.values()):
-            self.health.level, self.health.message = WARN, "waiting for inputs: " + ", ".join(
-                t for t, v in values.items() if v is None)
+            self.health.set(Condition.WAITING_FOR_INPUTS, WARN, "waiting for inputs: " + ", ".join(
+                t for t, v in values.items() if v is None))
             return None
         if self.stale:
             now = period_stats.mono_ns()
-            self.health.level = ERROR
-            self.health.message = "stale input: " + ", ".join(
+            self.health.set(Condition.STALE_INPUT, ERROR, "stale input: " + ", ".join(
                 f"{t} (no message for {(now - self.inputs.arrived.get(t, now)) * 1e-6:.0f} ms, "
-                f"limit {self._stale_limit(t) * 1e3:.0f} ms)" for t in sorted(self.stale)) + \
-                ": safe state" + (f" ({self.safe_state})" if self.safe_state else "")
-        elif self.health.message.startswith(("waiting", "stale")):
-            self.health.level, self.health.message = OK, "ok"
+                f"limit {self._stale_limit(t) * 1e3:.0f} ms)" for t in sorted(self.stale)) +
+                ": safe state" + (f" ({self.safe_state})" if self.safe_state else ""))
+        else:
+            self.health.clear(Condition.WAITING_FOR_INPUTS, Condition.STALE_INPUT)
         return values
 
     #: what step() does with a stale input (for the /diagnostics message); '' = it holds the last value
@@ -420,13 +418,12 @@ class LoopNode(ModelNode):
 
     def update_loop_health(self) -> None:
         """Once a second (diagnostics): a follower whose trigger fell silent, inputs with more than one publisher."""
-        if self.health.message.startswith(("more than one publisher", "no /")):
-            self.health.level, self.health.message = OK, "ok"  # judged afresh below
+        self.health.clear(Condition.MORE_THAN_ONE_PUBLISHER, Condition.PACER_SILENT)  # judged afresh below
         if not self.sim_time and self.follows and self._last_trigger_wall is not None:
             silent = (period_stats.mono_ns() - self._last_trigger_wall) * 1e-9
             if silent > 0.5:
-                self.health.level = ERROR
-                self.health.message = f"no {self.follows} for {silent:.1f} s: the pacing node is silent, not stepping"
+                self.health.set(Condition.PACER_SILENT, ERROR,
+                                f"no {self.follows} for {silent:.1f} s: the pacing node is silent, not stepping")
         extra = {}
         for topic in self.inputs.by_stamp:
             try:
@@ -445,6 +442,5 @@ class LoopNode(ModelNode):
         for topic, names in extra.items():
             self.health.values[f"publishers {topic}"] = ", ".join(names)
         if extra and self.health.level == OK:
-            self.health.level = WARN
-            self.health.message = "more than one publisher: " + "; ".join(
-                f"{t}: {', '.join(n)}" for t, n in extra.items())
+            self.health.set(Condition.MORE_THAN_ONE_PUBLISHER, WARN, "more than one publisher: " + "; ".join(
+                f"{t}: {', '.join(n)}" for t, n in extra.items()))

@@ -9,11 +9,13 @@ What a 1 kHz loop on a bench PC asks of the OS (README, "Bench PC set-up"):
   out of its reach (gc.freeze), so a collection in the loop only looks at
   what the loop itself allocated (little: the 1 kHz messages are raw CDR).
 Each request falls back quietly when the OS refuses it; what was granted is
-reported on /diagnostics (keys "rt ...") and in `intarder bench graph`.
+kept by the process (process.NodeProcess.granted), reported on /diagnostics
+(keys "rt ...") and in `intarder bench graph`.
 
-The settings come from the container's flags or, for nodes started one per
-process, from the environment (INTARDER_RT_PRIORITY, INTARDER_CPUS,
-INTARDER_MLOCK=1), which `intarder graph --rt-priority` sets for every node.
+One way in each: the container takes them from its flags (--rt-priority,
+--cpus, --lock-memory) and nothing else; a node started alone (one process a
+node) from the environment (INTARDER_RT_PRIORITY, INTARDER_CPUS,
+INTARDER_MLOCK=1), which `intarder graph --separate --rt-priority` sets for it.
 """
 from __future__ import annotations
 
@@ -27,8 +29,6 @@ ENV_PRIORITY = "INTARDER_RT_PRIORITY"
 ENV_CPUS = "INTARDER_CPUS"
 ENV_MLOCK = "INTARDER_MLOCK"
 MCL_CURRENT, MCL_FUTURE = 1, 2
-
-_granted: dict[str, str] = {}
 
 
 def parse_cpus(text: str) -> set[int]:
@@ -93,11 +93,12 @@ def thread_kind(tid: int) -> str:
 def apply(rt_priority: int | None = None, cpus: str | None = None, lock_memory: bool = False) -> dict:
     """Ask the OS for what was requested, for every thread of the process (the DDS threads that
     rclpy.init started, the executor's): a thread started later inherits it from its creator. Returns
-    (and remembers) what was granted, per kind of thread; never raises for a refusal."""
+    what was granted, per kind of thread ("rt ..." keys; the caller keeps it); never raises for a refusal."""
     if rt_priority and not 1 <= int(rt_priority) <= 99:
         raise ValueError(f"rt_priority = {rt_priority}: valid 1 .. 99 (SCHED_FIFO)")
     want = parse_cpus(cpus) if cpus else None
     refused: dict[str, str] = {}
+    granted: dict[str, str] = {}
     for tid in thread_ids():
         if rt_priority:
             try:
@@ -110,20 +111,20 @@ def apply(rt_priority: int | None = None, cpus: str | None = None, lock_memory: 
             except (OSError, AttributeError) as exc:
                 refused.setdefault("rt cpus", f"refused ({exc}); all")
     if rt_priority:
-        _granted["rt scheduling"] = refused.get("rt scheduling", f"SCHED_FIFO {int(rt_priority)}")
+        granted["rt scheduling"] = refused.get("rt scheduling", f"SCHED_FIFO {int(rt_priority)}")
     if want:
-        _granted["rt cpus"] = refused.get("rt cpus") or ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
+        granted["rt cpus"] = refused.get("rt cpus") or ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
     if lock_memory:
         try:
             libc = ctypes.CDLL(None, use_errno=True)
             if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
                 raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
-            _granted["rt memory"] = "locked (mlockall)"
+            granted["rt memory"] = "locked (mlockall)"
         except (OSError, AttributeError) as exc:
-            _granted["rt memory"] = f"not locked ({exc})"
+            granted["rt memory"] = f"not locked ({exc})"
     if rt_priority or want:
-        _granted["rt threads"] = threads_report()
-    return dict(_granted)
+        granted["rt threads"] = threads_report()
+    return granted
 
 
 def threads_report() -> str:
@@ -147,12 +148,9 @@ def threads_report() -> str:
     return "; ".join(parts)
 
 
-def freeze_heap() -> None:
-    """After start-up: collect once, then keep every object made so far out of the collector's work."""
+def freeze_heap() -> dict:
+    """After start-up: collect once, then keep every object made so far out of the collector's work.
+    Returns what it did ("rt gc"), for the process's granted settings."""
     gc.collect()
     gc.freeze()
-    _granted["rt gc"] = f"frozen {gc.get_freeze_count()} start-up objects"
-
-
-def granted() -> dict:
-    return dict(_granted)
+    return {"rt gc": f"frozen {gc.get_freeze_count()} start-up objects"}

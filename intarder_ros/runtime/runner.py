@@ -16,8 +16,8 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from ..models.params import ParameterError
-from . import intra_process, realtime_settings
-from .graph_node import ModelNode
+from . import realtime_settings
+from .process import NodeProcess
 
 # the spin loop's one call waits at most this long [s] before it looks again (never in practice: a signal
 # or stop_requested completes its future). EventsExecutor.spin_until_future_complete without a timeout
@@ -25,39 +25,43 @@ from .graph_node import ModelNode
 SPIN_TIMEOUT_S = 3600.0
 
 
-def run(node_factory: Callable[[], Node], args=None) -> int:
-    """Jazzy-style main of one node: see run_nodes."""
-    return run_nodes([node_factory], args)
+def run(node_factory: Callable[..., Node], args=None) -> int:
+    """Jazzy-style main of one node started alone (`ros2 run`, `intarder graph --separate`): its
+    real-time settings come from the environment (realtime_settings.settings_from_env); see run_nodes."""
+    return run_nodes([node_factory], args, settings=realtime_settings.settings_from_env())
 
 
-def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
+def run_nodes(factories: list, args=None, settings: dict | None = None, process: NodeProcess | None = None) -> int:
     """Init, build the nodes, spin them on ONE executor, clean shutdown on Ctrl-C/SIGTERM.
 
     Returns the exit code: 2 for a node that cannot start (bad parameter, missing file: a one-line
     error naming the node), else the first non-zero `exit_code` a node set (the harness's verdict),
     else 0. A node ends the run by setting `stop_requested` (the harness at the end).
-    `settings`: realtime_settings.apply's keyword arguments (default: from the environment). They are applied
-    before rclpy.init, so the threads DDS starts inherit them, and again to every thread once the
-    nodes are built (what each kind of thread was granted is on /diagnostics).
+    `factories` are called with `process=`: the one NodeProcess of this process (`process`, made by
+    the caller when it chose in-process delivery, the container; else a new one, DDS only).
+    `settings`: realtime_settings.apply's keyword arguments (None: none). They are applied before
+    rclpy.init, so the threads DDS starts inherit them, and again to every thread once the nodes are
+    built (what each kind of thread was granted is on /diagnostics).
     """
     nodes: list = []
     code = 0
     building: list = [None]  # the factory being called (a start-up error names its node)
     stop = Future()
     signals = [0]
+    process = NodeProcess() if process is None else process
+    settings = settings or {}
     try:
-        settings = realtime_settings.settings_from_env() if settings is None else settings
-        realtime_settings.apply(**settings)
+        process.granted.update(realtime_settings.apply(**settings))
         rclpy.init(args=args)
-        _stop_on_signals(nodes, stop, signals)
+        _stop_on_signals(nodes, stop, signals, process)
         for factory in factories:
             building[0] = factory
-            nodes.append(factory())
+            nodes.append(factory(process=process))
         building[0] = None
-        realtime_settings.apply(**settings)  # the threads made since (DDS's, the executor's)
-        if intra_process.manager() is not None:
-            intra_process.manager().start()
-        realtime_settings.freeze_heap()
+        process.granted.update(realtime_settings.apply(**settings))  # the threads made since (DDS's, the executor's)
+        if process.intra is not None:
+            process.intra.start()
+        process.granted.update(realtime_settings.freeze_heap())
         if not any(getattr(n, "stop_requested", False) for n in nodes):
             _spin(nodes, stop)
         if signals[0]:  # a node that must not pass for a run it did not finish (the harness) says so
@@ -71,17 +75,18 @@ def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
         print(f"{name or 'node'}: error: {_one_line(exc)}", flush=True)
         code = 2
     finally:
-        ModelNode.stop_hook = None
+        process.request_stop = None
         for n in nodes:
             code = code or getattr(n, "exit_code", 0) or 0
         for n in reversed(nodes):
             n.destroy_node()
         rclpy.try_shutdown()
-        intra_process.disable()
+        if process.intra is not None:
+            process.intra.forget_profile()
     return code
 
 
-def _stop_on_signals(nodes: list, stop: Future, signals: list) -> None:
+def _stop_on_signals(nodes: list, stop: Future, signals: list, process: NodeProcess) -> None:
     """Ctrl-C / SIGTERM and a node's stop_requested complete `stop`, which ends the spin: no
     KeyboardInterrupt lands inside a callback, and the nodes are destroyed while the context is valid."""
 
@@ -95,7 +100,7 @@ def _stop_on_signals(nodes: list, stop: Future, signals: list) -> None:
             n.stop_requested = True
         request_stop()
 
-    ModelNode.stop_hook = request_stop
+    process.request_stop = request_stop
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
 

@@ -24,8 +24,8 @@ from intarder_ros.graph.processes import container_command, node_command, ros_en
 UNIT = textwrap.dedent('''
     import json, sys, time
     from intarder_ros.runtime import cdr, intra_process
-    if sys.argv[1] == "intra":
-        intra_process.enable()
+    from intarder_ros.runtime.process import NodeProcess
+    proc = NodeProcess(*intra_process.enable()) if sys.argv[1] == "intra" else NodeProcess()
     import rclpy
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -33,7 +33,7 @@ UNIT = textwrap.dedent('''
     from intarder_ros.runtime.qos import LOOP_QOS, loop_qos
     from intarder_ros.runtime.runner import make_executor
     rclpy.init()
-    a, b = ModelNode("pub_node"), ModelNode("sub_node")
+    a, b = ModelNode("pub_node", process=proc), ModelNode("sub_node", process=proc)
     lay = cdr.layout("/retarder/command")
     pub = a.create_publisher(JointState, "/retarder/command", loop_qos(False))  # reliable, volatile
     got = {"raw": [], "obj": [], "transient_local": []}
@@ -47,7 +47,7 @@ UNIT = textwrap.dedent('''
     ex = make_executor()
     ex.add_node(a)
     ex.add_node(b)
-    mgr = intra_process.manager()
+    mgr = proc.intra
     if mgr is not None:
         mgr.start()
     end = time.monotonic() + 5.0
@@ -119,19 +119,20 @@ OUTSIDE = textwrap.dedent('''
 PUBLISHER = textwrap.dedent('''
     import sys, time
     from intarder_ros.runtime import cdr, intra_process
-    intra_process.enable()
+    from intarder_ros.runtime.process import NodeProcess
+    proc = NodeProcess(*intra_process.enable())
     import rclpy
     from sensor_msgs.msg import JointState
     from intarder_ros.runtime.graph_node import ModelNode
     from intarder_ros.runtime.qos import loop_qos
     from intarder_ros.runtime.runner import make_executor
     rclpy.init()
-    a = ModelNode("pub_node")
+    a = ModelNode("pub_node", process=proc)
     lay = cdr.layout("/retarder/command")
     pub = a.create_publisher(JointState, "/retarder/command", loop_qos(False))
     ex = make_executor()
     ex.add_node(a)
-    intra_process.manager().start()
+    proc.intra.start()
     end = time.monotonic() + 20.0
     while time.monotonic() < end and pub.outside == 0:  # counted every 50 ms by the manager's timer
         ex.spin_once(timeout_sec=0.01)
@@ -161,23 +162,23 @@ def test_a_subscriber_outside_the_process_gets_what_is_published_after_it_matche
 BAD = textwrap.dedent('''
     import json, math, sys, time
     from intarder_ros.runtime import cdr, intra_process
-    if sys.argv[1] == "intra":
-        intra_process.enable()
+    from intarder_ros.runtime.process import NodeProcess
+    proc = NodeProcess(*intra_process.enable()) if sys.argv[1] == "intra" else NodeProcess()
     import rclpy
     from sensor_msgs.msg import JointState
     from intarder_ros.runtime.graph_node import ModelNode
     from intarder_ros.nodes.retarder_plant import RetarderPlant
     from intarder_ros.runtime.runner import make_executor
     rclpy.init(args=["x", "--ros-args", "-p", "use_sim_time:=true", "-p", "join_running:=false"])
-    rp = RetarderPlant()
-    inj = ModelNode("injector")
+    rp = RetarderPlant(process=proc)
+    inj = ModelNode("injector", process=proc)
     pub = inj.loop_publisher(JointState, "/retarder/command")
     vpub = inj.loop_publisher(JointState, "/vehicle/joint_states")
     ex = make_executor()
     ex.add_node(rp)
     ex.add_node(inj)
-    if intra_process.manager() is not None:
-        intra_process.manager().start()
+    if proc.intra is not None:
+        proc.intra.start()
     end = time.monotonic() + 5.0
     while time.monotonic() < end and pub.get_subscription_count() < 1:
         ex.spin_once(timeout_sec=0.05)
@@ -227,8 +228,8 @@ STOPPER = textwrap.dedent('''
     from intarder_ros.runtime.graph_node import ModelNode
     from intarder_ros.runtime.runner import run
     class Stopper(ModelNode):
-        def __init__(self):
-            super().__init__("stopper")
+        def __init__(self, **kw):
+            super().__init__("stopper", **kw)
             self.t0 = time.monotonic()
             self.create_timer(0.05, self.check)
         def check(self):
@@ -288,7 +289,8 @@ def test_stop_requested_ends_the_spin_at_once():
 FLAT = textwrap.dedent('''
     import array, json, math, sys, time
     from intarder_ros.runtime import intra_process
-    intra_process.enable()
+    from intarder_ros.runtime.process import NodeProcess
+    proc = NodeProcess(*intra_process.enable())
     import rclpy
     from sensor_msgs.msg import JointState, Joy
     from intarder_ros import topics
@@ -306,8 +308,8 @@ FLAT = textwrap.dedent('''
 
     class Feeder(ModelNode):
         """The harness's slots without its records: /harness/inputs for slot n once the vehicle is there."""
-        def __init__(self):
-            super().__init__("feeder")
+        def __init__(self, **kw):
+            super().__init__("feeder", **kw)
             self.sc = scenario_mod.load("mountain_sine")
             self.pub = self.loop_publisher(Joy, "/harness/inputs")
             self.loop_subscription(JointState, "/vehicle/state", self.on_state, depth=10)
@@ -338,13 +340,13 @@ FLAT = textwrap.dedent('''
     nodes = []
     args = ["x", "--ros-args", "-p", "use_sim_time:=true", "-p", "scenario:=mountain_sine", "-p", "join_running:=false"]
     def build(cls):
-        def f():
-            n = cls()
+        def f(**kw):
+            n = cls(**kw)
             nodes.append(n)
             return n
         return f
     code = run_nodes([build(RetarderPlant), build(Vehicle), build(BremsomaticController), build(CoolingSystem),
-                      Feeder], args=args)
+                      Feeder], args=args, process=proc)
     print(json.dumps({"code": code, "blocks": list(blocks), "steps": nodes[1].k}), flush=True)
 ''')
 
@@ -375,20 +377,21 @@ def test_a_composed_step_allocates_nothing_that_stays():
 FOREIGN = textwrap.dedent('''
     import json, time
     from intarder_ros.runtime import cdr, intra_process, period_stats
-    intra_process.enable()
+    from intarder_ros.runtime.process import NodeProcess
+    proc = NodeProcess(*intra_process.enable())
     import rclpy
     from sensor_msgs.msg import JointState
     from intarder_ros.runtime.graph_node import ModelNode
     from intarder_ros.nodes.retarder_plant import RetarderPlant
     from intarder_ros.runtime.runner import make_executor
     rclpy.init(args=["x", "--ros-args", "-p", "use_sim_time:=false"])
-    rp = RetarderPlant()
-    inj = ModelNode("foreign_graph")
+    rp = RetarderPlant(process=proc)
+    inj = ModelNode("foreign_graph", process=proc)
     vpub = inj.loop_publisher(JointState, "/vehicle/joint_states")
     ex = make_executor()
     ex.add_node(rp)
     ex.add_node(inj)
-    intra_process.manager().start()
+    proc.intra.start()
     lay = cdr.layout("/vehicle/joint_states")
     def js(t):
         return lay.encode(t, position=(0, 0, 0), velocity=(10.0, 50.0, 100.0), effort=(0, 0, 0))

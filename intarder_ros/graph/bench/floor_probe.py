@@ -14,16 +14,15 @@ import time
 
 from ...benchjson import write_bench_json
 from ...runtime import period_stats
-from ...runtime.graph_node import ModelNode
+from ...runtime.graph_node import GraphNode
 from ...runtime.period_stats import Samples
-from ...runtime.realtime_settings import granted
 from ...runtime.runner import run
 from ...runtime.wall_timer import wall_timer
 
 MISS_S = 0.002  # a period over 2 ms is a missed deadline (as LoopNode's "deadline misses")
 
 
-class FloorProbe(ModelNode):
+class FloorProbe(GraphNode):
     def __init__(self, **node_kwargs):
         super().__init__("bench_floor", **node_kwargs)
         self.duration = self.declare_double("duration_s", 60.0, 1.0, 3600.0, "s", "how long to tick", True)
@@ -51,7 +50,7 @@ class FloorProbe(ModelNode):
         out = {"ticks": ticks, "deadline_misses": misses, "deadline_miss_fraction": misses / ticks if ticks else None,
                "period_p50_ms": s.get("p50"), "period_p99_ms": s.get("p99"), "period_max_ms": s.get("max"),
                "cpu_cores": (time.process_time() - self.cpu0) / wall, "duration_s": wall,
-               "rt_granted": granted()}
+               "rt_granted": dict(self.process.granted)}
         path = self.get_parameter("output").value
         if path:
             write_bench_json(out, path)
