@@ -67,6 +67,17 @@ X_PRESEL_T = 1  # time since the stage was last about to be used [s]
 X_V_PREV = 2  # the previous step's vehicle speed [m/s]
 N_X = 3
 
+# inputs u (step's input vector)
+U_LEVER_PCT = 0  # lever position [%] (0/33/66/100)
+U_MAPPING = 1  # lever mapping: MAPPING_DAF (0) or MAPPING_THESIS (1)
+U_EB_DEMAND_PCT = 2  # direct engine-brake request [%]
+U_BREMSO_EB_ON = 3  # the Bremsomatic engine-brake stage armed [0/1]
+U_SET_MPS = 4  # Bremsomatic set speed [m/s] (0: off)
+U_V_MPS = 5  # vehicle speed [m/s]
+U_M_CMD_NM = 6  # the ECU's torque command [Nm]
+U_M_LIM_NM = 7  # the ECU's torque limit [Nm]
+N_U = 8
+
 Y_RET_PCT = 0  # retarder lever demand to the ECU [%]
 Y_EB_REQ = 1  # engine-brake request [0..1]
 Y_BREMSO_EB = 2  # of which the Bremsomatic stage [0..1]
@@ -112,8 +123,13 @@ def lever_engine_brake(p, lever_pct, mapping):
 
 
 @njit(cache=True)
-def step(x, p, lever_pct, mapping, eb_demand_pct, bremso_eb_on, set_mps, v_mps, m_cmd_Nm, m_lim_Nm, dt_s, y):
-    """One tick. mapping 0 = daf, 1 = thesis; eb_demand_pct a direct request [%]."""
+def step(x, p, u, dt_s, y):
+    """One tick of dt_s [s]: state x (X_*), parameters p (P_*), inputs u (U_*: lever, mapping,
+    direct engine-brake request, Bremsomatic stage and set speed, vehicle speed, the ECU's torque
+    command and limit), outputs y (Y_*)."""
+    lever_pct, mapping, eb_demand_pct = u[U_LEVER_PCT], u[U_MAPPING], u[U_EB_DEMAND_PCT]
+    bremso_eb_on, set_mps, v_mps = u[U_BREMSO_EB_ON], u[U_SET_MPS], u[U_V_MPS]
+    m_cmd_Nm, m_lim_Nm = u[U_M_CMD_NM], u[U_M_LIM_NM]
     ret = lever_retarder_pct(p, lever_pct, mapping)
     eb = lever_engine_brake(p, lever_pct, mapping)
     x[X_PRESEL_T] += dt_s

@@ -38,6 +38,7 @@ balance closes exactly: E_retarder = E_into_coolant + tau_ret_m * P_hx.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,8 +162,21 @@ X_E_EB_IN = 23  # cumulative engine-brake heat handed in [J]
 N_X_HEAD = 24
 N_BUFFERS = 3  # engine channel, duct, radiator core
 
-# inputs: retarder mean power [W], engine speed [rad/s], engine power [W]
-# (negative motoring), engine load [0..1], vehicle speed [m/s], ambient [degC]
+# inputs u (step's input vector)
+U_P_RET_W = 0  # retarder power, the mean over the step [W]
+U_W_ENG_RAD_S = 1  # engine speed [rad/s] (coolant pump, fan drive)
+U_P_ENG_W = 2  # engine power [W] (negative motoring)
+U_LOAD = 3  # engine load, fraction of full-load torque [0..1]
+U_V_MPS = 4  # vehicle speed [m/s] (ram air)
+U_T_AMB_DEGC = 5  # ambient temperature [degC]
+U_P_EB_COOLANT_W = 6  # the engine brake's heat into the coolant, the mean over the step [W]
+N_U = 7
+
+# what the substeps of one call share (step computes it once): the substep h [s], the coolant's
+# rho * cp [J/(m^3 K)], the first-order lag factors 1 - exp(-h / tau) [-] of the heat exchanger,
+# the chamber walls, the intercooler, the sensors and the thermostat, the coolant capacities of
+# heat exchanger and engine [J/K], the thermostat's half hysteresis [K]
+Substep = namedtuple("Substep", "h rho_cp a_hx a_walls a_ic a_sens a_th c_hx c_eng hyst")
 
 Y_T_RET_OUT = 0
 Y_T_RET_IN = 1
@@ -297,8 +311,9 @@ def _fan(x, p, w_eng_rad_s, dt_s):
 
 
 @njit(cache=True)
-def _heat_exchanger(x, p, p_ret_W, t_ret_in, q_ret, a_hx, c_hx, rho_cp, h):
-    """Retarder heat exchanger (thesis 5.1): oil/metal lag, then the coolant node."""
+def _heat_exchanger(x, p, s, p_ret_W, t_ret_in, q_ret):
+    """Retarder heat exchanger (thesis 5.1): oil/metal lag, then the coolant node (s: Substep)."""
+    h, a_hx, c_hx, rho_cp = s.h, s.a_hx, s.c_hx, s.rho_cp
     p_hx_old = x[X_P_HX]
     x[X_P_HX] = p_hx_old + (p_ret_W - p_hx_old) * a_hx
     # exact energy into coolant over the substep for a constant input
@@ -310,9 +325,10 @@ def _heat_exchanger(x, p, p_ret_W, t_ret_in, q_ret, a_hx, c_hx, rho_cp, h):
 
 
 @njit(cache=True)
-def _thermostat(x, p, hyst, a_th):
+def _thermostat(x, p, s):
     """Thermostat on the retarder outlet temperature with play hysteresis (Fig. 5.13);
-    returns the temperature it sees and its open fraction (leak included)."""
+    returns the temperature it sees and its open fraction (leak included) (s: Substep)."""
+    hyst, a_th = s.hyst, s.a_th
     t_th = x[X_T_RET]
     if t_th > x[X_TH_TEFF] + hyst:
         x[X_TH_TEFF] = t_th - hyst
@@ -324,9 +340,10 @@ def _thermostat(x, p, hyst, a_th):
 
 
 @njit(cache=True)
-def _radiator(x, p, q_rad, t_th, ua, t_amb_degC, p_ic_src, a_ic, rho_cp, h):
+def _radiator(x, p, s, q_rad, t_th, ua, t_amb_degC, p_ic_src):
     """Radiator node with the intercooler's heat on the same air (thesis 5.3);
-    returns the heat to air [W]."""
+    returns the heat to air [W] (s: Substep)."""
+    h, a_ic, rho_cp = s.h, s.a_ic, s.rho_cp
     t_rad = x[X_T_RAD]
     x[X_P_IC] += (p_ic_src - x[X_P_IC]) * a_ic
     p_rad_air = max(ua * (t_rad - t_amb_degC) - x[X_P_IC], 0.0)
@@ -336,8 +353,9 @@ def _radiator(x, p, q_rad, t_th, ua, t_amb_degC, p_ic_src, a_ic, rho_cp, h):
 
 
 @njit(cache=True)
-def _engine(x, p, p_cool_src, t_eng_in, q_pump, a_walls, c_eng, rho_cp, h):
-    """Engine (thesis 5.6): walls lag, block, coolant node."""
+def _engine(x, p, s, p_cool_src, t_eng_in, q_pump):
+    """Engine (thesis 5.6): walls lag, block, coolant node (s: Substep)."""
+    h, a_walls, c_eng, rho_cp = s.h, s.a_walls, s.c_eng, s.rho_cp
     x[X_P_WALLS] += (p_cool_src - x[X_P_WALLS]) * a_walls
     q_block = p[P_G_BLOCK] * (x[X_T_BLOCK] - x[X_T_ENG])
     x[X_T_BLOCK] += (x[X_P_WALLS] - q_block) * h / p[P_C_BLOCK]
@@ -382,15 +400,28 @@ def _outputs(x, p, t_eng_in, p_rad_air, q_pump, y):
 
 
 @njit(cache=True)
-def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, p_eb_coolant_W=0.0):
-    """Advance the cooling circuit by dt_s with the mean retarder power p_ret_W
-    (and the engine brake's mean heat into the coolant p_eb_coolant_W).
+def _substep(p, h):
+    """What every substep of h [s] shares (Substep), once a call; the intercooler lags as the chamber walls."""
+    rho_cp = p[P_RHO] * p[P_CP]
+    a_walls = 1.0 - math.exp(-h / p[P_TAU_WALLS])
+    return Substep(h, rho_cp, 1.0 - math.exp(-h / p[P_TAU_HX]), a_walls, a_walls,
+                   1.0 - math.exp(-h / p[P_TAU_SENS]), 1.0 - math.exp(-h / p[P_TAU_TH]),
+                   p[P_V_HX] * rho_cp, p[P_V_ENG] * rho_cp, 0.5 * p[P_TH_HYST])
+
+
+@njit(cache=True)
+def step(x, p, u, dt_s, y):
+    """Advance the cooling circuit by dt_s [s]: state x (X_*, then the delay buffers),
+    parameters p (P_*), inputs u (U_*: the mean retarder power, engine speed, power and load,
+    vehicle speed, ambient, the engine brake's mean heat into the coolant), outputs y (Y_*).
 
     Per call: engine heat sources and the fan; then n_sub substeps of heat
     exchanger, thermostat, radiator, pump-inlet mixing, engine and sensors."""
+    p_ret_W, w_eng_rad_s, p_eng_W, load = u[U_P_RET_W], u[U_W_ENG_RAD_S], u[U_P_ENG_W], u[U_LOAD]
+    v_mps, t_amb_degC, p_eb_coolant_W = u[U_V_MPS], u[U_T_AMB_DEGC], u[U_P_EB_COOLANT_W]
     n_sub = int(p[P_SUBSTEPS])
-    h = dt_s / n_sub
-    rho_cp = p[P_RHO] * p[P_CP]
+    s = _substep(p, dt_s / n_sub)
+    h = s.h
     n_buf = int(x[X_NBUF])
 
     p_cool_src, p_ic_src = _engine_heat(x, p, p_eng_W, load, dt_s, p_eb_coolant_W)
@@ -402,14 +433,6 @@ def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, 
     fan = _fan(x, p, w_eng_rad_s, dt_s)
     ua = p[P_UA_MIN] + p[P_UA_RAM] * abs(v_mps) + p[P_UA_FAN] * fan / p[P_FAN_REF]
 
-    a_hx = 1.0 - math.exp(-h / p[P_TAU_HX])
-    a_walls = 1.0 - math.exp(-h / p[P_TAU_WALLS])
-    a_ic = a_walls
-    a_sens = 1.0 - math.exp(-h / p[P_TAU_SENS])
-    a_th = 1.0 - math.exp(-h / p[P_TAU_TH])
-    c_hx = p[P_V_HX] * rho_cp
-    c_eng = p[P_V_ENG] * rho_cp
-    hyst = 0.5 * p[P_TH_HYST]
     p_rad_air = 0.0
     t_eng_in = x[X_T_ENG]
 
@@ -419,19 +442,19 @@ def step(x, p, p_ret_W, w_eng_rad_s, p_eng_W, load, v_mps, t_amb_degC, dt_s, y, 
         t_eng_out = _delayed(x, 0, n_buf, ptr, p[P_V_CHAN] / q_pump / h)
         t_ret_in = _delayed(x, 1, n_buf, ptr, p[P_V_DUCT] / q_ret / h)
 
-        _heat_exchanger(x, p, p_ret_W, t_ret_in, q_ret, a_hx, c_hx, rho_cp, h)
-        t_th, open_frac = _thermostat(x, p, hyst, a_th)
+        _heat_exchanger(x, p, s, p_ret_W, t_ret_in, q_ret)
+        t_th, open_frac = _thermostat(x, p, s)
         q_rad = open_frac * q_ret
         q_byp = q_ret - q_rad
-        p_rad_air = _radiator(x, p, q_rad, t_th, ua, t_amb_degC, p_ic_src, a_ic, rho_cp, h)
+        p_rad_air = _radiator(x, p, s, q_rad, t_th, ua, t_amb_degC, p_ic_src)
         t_rad_out = _delayed(x, 2, n_buf, ptr, p[P_V_RAD] / max(q_rad, 1e-6) / h)
 
         # pump inlet mixing: radiator + bypass + oil-cooler branch
         q_oc = q_pump - q_ret
         t_eng_in = (q_rad * t_rad_out + q_byp * t_th + q_oc * t_eng_out) / q_pump
 
-        _engine(x, p, p_cool_src, t_eng_in, q_pump, a_walls, c_eng, rho_cp, h)
-        _sensors_and_delays(x, n_buf, ptr, t_eng_out, t_ret_in, t_rad_out, a_sens)
+        _engine(x, p, s, p_cool_src, t_eng_in, q_pump)
+        _sensors_and_delays(x, n_buf, ptr, t_eng_out, t_ret_in, t_rad_out, s.a_sens)
 
     _outputs(x, p, t_eng_in, p_rad_air, q_pump, y)
 

@@ -80,6 +80,13 @@ X_SINCE_SHIFT = 1  # time since the last shift request [s]
 X_GEAR_REQ = 2  # requested gear
 N_X = 3
 
+# inputs u (step's input vector)
+U_TARGET_MPS = 0  # the speed the driver holds [m/s]
+U_RETARDER_APPLIED = 1  # retarder lever, torque demand or engine brake applied: off the pedal [0/1]
+U_BRAKE_ENABLED = 2  # the service brake may be used [0/1]
+U_BRAKE_GEAR = 3  # the engine brake requested or about to be used (blending.Y_BRAKE_GEAR) [0/1]
+N_U = 4
+
 Y_ACCEL = 0
 Y_BRAKE = 1
 Y_GEAR_REQ = 2
@@ -94,10 +101,12 @@ def make_state(gear: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def step(x, p, pv, yv, target_mps, retarder_applied, brake_enabled, dt_s, y, brake_gear=0.0):
-    """One driver decision on the vehicle's previous outputs yv (vehicle.Y_*); pv is the
-    vehicle parameter vector (gear ratios); brake_gear > 0.5 while the engine brake is
-    requested or about to be used."""
+def step(x, p, pv, yv, u, dt_s, y):
+    """One driver decision over dt_s [s] on the vehicle's previous outputs yv (vehicle.Y_*): state
+    x (X_*), parameters p (P_*), pv the vehicle parameter vector (gear ratios), inputs u (U_*:
+    target speed, retarder applied, service brake enabled, brake gear), outputs y (Y_*)."""
+    target_mps, retarder_applied = u[U_TARGET_MPS], u[U_RETARDER_APPLIED]
+    brake_enabled, brake_gear = u[U_BRAKE_ENABLED], u[U_BRAKE_GEAR]
     v_mps = yv[veh.Y_V]
     gear_now = yv[veh.Y_GEAR]
     e = target_mps - v_mps

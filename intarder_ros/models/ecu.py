@@ -86,6 +86,16 @@ MODE_OFF = 0.0
 MODE_LEVER = 1.0
 MODE_BREMSOMATIC = 2.0
 
+# inputs u (step's input vector)
+U_V_MPS = 0  # vehicle speed [m/s]
+U_W_DS_RAD_S = 1  # driveshaft speed [rad/s]
+U_NTC_OHM = 2  # retarder-outlet sensor resistance [ohm]
+U_LEVER_PCT = 3  # the lever's retarder demand [%] (blending.Y_RET_PCT)
+U_DEMAND_PCT = 4  # direct torque demand [%]
+U_SET_MPS = 5  # Bremsomatic set speed [m/s] (0: off)
+U_LINEAR = 6  # Bremsomatic controller: 1 the linear PI, 0 the EST42's nonlinear one
+N_U = 7
+
 Y_IP = 0  # proportional valve current command v [A]
 Y_IB = 1  # booster valve [0/1]
 Y_M_CMD = 2  # intended braking torque [Nm]
@@ -117,8 +127,11 @@ def torque_of_ip(p, ip_A):
 
 
 @njit(cache=True)
-def step(x, p, v_mps, w_ds_rad_s, ntc_ohm, lever_pct, demand_pct, set_mps, linear, dt_s, y):
-    """One 1 kHz tick of the ECU; recomputes every cycle_s."""
+def step(x, p, u, dt_s, y):
+    """One 1 kHz tick of dt_s [s] of the ECU, recomputing every cycle_s: state x (X_*), parameters
+    p (P_*), inputs u (U_*: speeds, sensor, demands, set speed, controller kind), outputs y (Y_*)."""
+    v_mps, w_ds_rad_s, ntc_ohm = u[U_V_MPS], u[U_W_DS_RAD_S], u[U_NTC_OHM]
+    lever_pct, demand_pct, set_mps, linear = u[U_LEVER_PCT], u[U_DEMAND_PCT], u[U_SET_MPS], u[U_LINEAR]
     x[X_TIMER] += dt_s
     cyc = p[P_CYCLE]
     if x[X_TIMER] >= cyc - 1e-9:

@@ -92,6 +92,15 @@ X_SIN = 12  # ... its sine ...
 X_COS = 13  # ... and cosine (recomputed when the slope changes)
 N_X = 14
 
+# inputs u (step's input vector)
+U_ACCEL = 0  # accelerator [0..1]
+U_BRAKE = 1  # service brake [0..1]
+U_GEAR_REQ = 2  # requested gear 1..12
+U_GRADE_RAD = 3  # road slope [rad], positive uphill
+U_M_RET_DS_NM = 4  # retarder braking torque at the driveshaft [Nm]
+U_T_EB_NM = 5  # engine-brake torque at the crankshaft [Nm] (>= 0)
+N_U = 6
+
 Y_V = 0  # speed [m/s]
 Y_S = 1  # distance [m]
 Y_W_DS = 2  # driveshaft speed [rad/s]
@@ -239,8 +248,11 @@ def _work(x, v, dt_s, f_ret, f_eb, f_brake, f_eng, p_eng):
 
 
 @njit(cache=True)
-def step(x, p, accel, brake, gear_request, grade_rad, m_ret_ds_Nm, dt_s, y, t_eb_Nm=0.0):
-    """Advance by dt_s: accel, brake in [0, 1]; gear_request 1..12; t_eb_Nm engine brake at the crank (>= 0)."""
+def step(x, p, u, dt_s, y):
+    """Advance by dt_s [s]: state x (X_*), parameters p (P_*), inputs u (U_*: accelerator, brake, gear
+    request, road slope, retarder torque, engine-brake torque at the crank), outputs y (Y_*)."""
+    accel, brake, gear_request = u[U_ACCEL], u[U_BRAKE], u[U_GEAR_REQ]
+    grade_rad, m_ret_ds_Nm, t_eb_Nm = u[U_GRADE_RAD], u[U_M_RET_DS_NM], u[U_T_EB_NM]
     v = x[X_V]
     r = p[P_R]
     ia = p[P_IA]

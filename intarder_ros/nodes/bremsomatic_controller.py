@@ -48,6 +48,7 @@ class BremsomaticController(LoopNode):
         self.dt = FAST_NS * 1e-9
         self.x = ecu.make_state()
         self.y = np.zeros(ecu.N_Y)
+        self.u = np.zeros(ecu.N_U)  # the step's inputs, filled every step
         sc = self.load_scenario()
         self.mapping = blending.mapping_code(sc.lever_mapping if sc else "daf")
         t0 = sc.initial_coolant_degC if sc else 80.0
@@ -63,7 +64,9 @@ class BremsomaticController(LoopNode):
         self.start()
 
     def warm_up(self):
-        ecu.step(self.x.copy(), self.vectors["ecu"], 0.0, 0.0, 1e4, 0.0, 0.0, 0.0, 0.0, self.dt, self.y.copy())
+        u = np.zeros(ecu.N_U)
+        u[ecu.U_NTC_OHM] = 1e4
+        ecu.step(self.x.copy(), self.vectors["ecu"], u, self.dt, self.y.copy())
         blending.lever_retarder_pct(self.vectors["blending"], 0.0, self.mapping)
 
     def required(self, k):
@@ -75,8 +78,11 @@ class BremsomaticController(LoopNode):
     def step(self, k, v):
         speed, w_ds = v["/vehicle/joint_states"]
         h = v["/harness/inputs"]
-        ecu.step(self.x, self.vectors["ecu"], speed, w_ds, v["/cooling/state"], self._lever_retarder_pct(h),
-                 h[AX["demand_pct"]], h[AX["bremsomatic_set_mps"]], h[AX["controller_linear"]], self.dt, self.y)
+        u = self.u
+        u[ecu.U_V_MPS], u[ecu.U_W_DS_RAD_S], u[ecu.U_NTC_OHM] = speed, w_ds, v["/cooling/state"]
+        u[ecu.U_LEVER_PCT], u[ecu.U_DEMAND_PCT] = self._lever_retarder_pct(h), h[AX["demand_pct"]]
+        u[ecu.U_SET_MPS], u[ecu.U_LINEAR] = h[AX["bremsomatic_set_mps"]], h[AX["controller_linear"]]
+        ecu.step(self.x, self.vectors["ecu"], u, self.dt, self.y)
         if self.stale:
             self.y[ecu.Y_IP] = 0.0
             self.y[ecu.Y_IB] = 0.0

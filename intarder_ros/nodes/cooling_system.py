@@ -131,6 +131,7 @@ class CoolingSystem(LoopNode):
         p = self.vectors["cooling"]
         self.x = cooling.make_state(p, self.dt, self.t0)
         self.y = cooling.initial_outputs(p, self.t0)
+        self.u = np.zeros(cooling.N_U)  # the step's inputs, filled every step (no engine-brake heat here)
         self.e_prev = None
         self.t_prev_ns = None
         self.pub_state = self.loop_publisher(JointState, "/cooling/state")
@@ -209,7 +210,9 @@ class CoolingSystem(LoopNode):
         super().tick()
 
     def warm_up(self):
-        cooling.step(self.x.copy(), self.vectors["cooling"], 0.0, 100.0, 0.0, 0.0, 0.0, 20.0, self.dt, self.y.copy())
+        u = np.zeros(cooling.N_U)
+        u[cooling.U_W_ENG_RAD_S], u[cooling.U_T_AMB_DEGC] = 100.0, 20.0
+        cooling.step(self.x.copy(), self.vectors["cooling"], u, self.dt, self.y.copy())
 
     def step(self, m, v):
         e = v["/retarder/state"]
@@ -222,7 +225,10 @@ class CoolingSystem(LoopNode):
             p_ret = self._p_real
         w_eng, p_eng, load, speed = v["/vehicle/state"]
         amb = v["/harness/inputs"][AX["ambient_degC"]]
-        cooling.step(self.x, self.vectors["cooling"], max(p_ret, 0.0), w_eng, p_eng, load, speed, amb, self.dt, self.y)
+        u = self.u
+        u[cooling.U_P_RET_W], u[cooling.U_W_ENG_RAD_S], u[cooling.U_P_ENG_W] = max(p_ret, 0.0), w_eng, p_eng
+        u[cooling.U_LOAD], u[cooling.U_V_MPS], u[cooling.U_T_AMB_DEGC] = load, speed, amb
+        cooling.step(self.x, self.vectors["cooling"], u, self.dt, self.y)
 
     def publish(self, k, t_ns):
         if k > 0 and (self.sim_time or k % 10 == 0):

@@ -62,6 +62,7 @@ class VehicleDynamics(LoopNode):
         self.y = vehicle.initial_outputs(pv, self.x)
         self.xd = driver.make_state(int(self.x[vehicle.X_GEAR]))
         self.yd = np.zeros(driver.N_Y)
+        self.uv, self.ud = np.zeros(vehicle.N_U), np.zeros(driver.N_U)  # the steps' inputs, filled every step
         self.pub_js = self.loop_publisher(JointState, "/vehicle/joint_states")
         self.pub_state = self.loop_publisher(JointState, "/vehicle/state")
         self.inputs.add("/retarder/joint_states", JointState, parse_retarder, default=0.0,
@@ -107,9 +108,12 @@ class VehicleDynamics(LoopNode):
     def warm_up(self):
         pv, pd = self.vectors["vehicle"], self.vectors["driver"]
         x, y = self.x.copy(), self.y.copy()
-        driver.step(self.xd.copy(), pd, pv, y, 0.0, 0.0, 0.0, self.dt, self.yd.copy(), 0.0)
-        driver.step(self.xd.copy(), pd, pv, y, 0.0, 0.0, 0.0, self.dt, self.yd.copy(), 1.0)
-        vehicle.step(x, pv, 0.0, 0.0, y[vehicle.Y_GEAR], 0.0, 0.0, self.dt, y, 0.0)
+        ud, uv = np.zeros(driver.N_U), np.zeros(vehicle.N_U)
+        driver.step(self.xd.copy(), pd, pv, y, ud, self.dt, self.yd.copy())
+        ud[driver.U_BRAKE_GEAR] = 1.0
+        driver.step(self.xd.copy(), pd, pv, y, ud, self.dt, self.yd.copy())
+        uv[vehicle.U_GEAR_REQ] = y[vehicle.Y_GEAR]
+        vehicle.step(x, pv, uv, self.dt, y)
         engine_brake.step(self.xb.copy(), self.vectors["engine_brake"], 0.0, 100.0, 1.0, 1.0, self.dt, self.yb.copy())
         blending.lever_engine_brake(self.vectors["blending"], 0.0, self.mapping)
 
@@ -125,10 +129,14 @@ class VehicleDynamics(LoopNode):
             return
         t_eb, eb_req = self._engine_brake_step(h)
         applied = 1.0 if (h[AX["lever_pct"]] > 0.0 or h[AX["demand_pct"]] > 0.0 or eb_req > 0.0) else 0.0
-        driver.step(self.xd, pd, pv, y, h[AX["driver_speed_mps"]], applied, h[AX["service_brake"]], self.dt,
-                    self.yd, 1.0 if eb_req > 0.0 else 0.0)
-        vehicle.step(self.x, pv, self.yd[driver.Y_ACCEL], self.yd[driver.Y_BRAKE], self.yd[driver.Y_GEAR_REQ],
-                     h[AX["grade_rad"]], v["/retarder/joint_states"], self.dt, y, t_eb)
+        ud, uv, yd = self.ud, self.uv, self.yd
+        ud[driver.U_TARGET_MPS], ud[driver.U_RETARDER_APPLIED] = h[AX["driver_speed_mps"]], applied
+        ud[driver.U_BRAKE_ENABLED], ud[driver.U_BRAKE_GEAR] = h[AX["service_brake"]], 1.0 if eb_req > 0.0 else 0.0
+        driver.step(self.xd, pd, pv, y, ud, self.dt, yd)
+        uv[vehicle.U_ACCEL], uv[vehicle.U_BRAKE] = yd[driver.Y_ACCEL], yd[driver.Y_BRAKE]
+        uv[vehicle.U_GEAR_REQ], uv[vehicle.U_GRADE_RAD] = yd[driver.Y_GEAR_REQ], h[AX["grade_rad"]]
+        uv[vehicle.U_M_RET_DS_NM], uv[vehicle.U_T_EB_NM] = v["/retarder/joint_states"], t_eb
+        vehicle.step(self.x, pv, uv, self.dt, y)
         if self.overspeed_at is None and (y[vehicle.Y_W_ENG] > self.w_eng_max or y[vehicle.Y_V] > self.v_max):
             self._overspeed(k)
 

@@ -166,8 +166,9 @@ def _log_row(log, row, t, cmd, y, u, xv):
 
 
 # what run_period works on, grouped (numba compiles named tuples of arrays):
-# one model's state x, parameter vector p and outputs y ...
-Model = namedtuple("Model", "x p y")
+# one model's state x, parameter vector p, input vector u (its U_* entries; empty for the retarder
+# and the engine brake, which take their few inputs as scalars) and outputs y ...
+Model = namedtuple("Model", "x p u y")
 # ... the seven fast-rate models (cooling is stepped per period, outside) ...
 Models = namedtuple("Models", "retarder vehicle driver ecu cooling engine_brake blending")
 # ... and where the log rows (every log_every steps) and the 1 kHz record (if fast_on) go
@@ -175,18 +176,37 @@ Output = namedtuple("Output", "log log_every fast fast_on")
 
 
 @njit(cache=True)
-def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
-    """n fast steps from step k0 (Jacobi: each model sees the others' k-1 outputs) on `m` (Models of
-    Model(x, p, y)); returns the log rows written from row log_row0. Controller side: blending, ECU;
-    vehicle side: engine brake on the previous request, driver, vehicle (without an engine brake
-    request possible, eb_used false: only the lever's retarder demand and the brake's active flag).
-    If out.fast_on, out.fast gets u, v and vehicle speed of every step from row k0 (FRF)."""
-    (xr, pr, yr), (xv, pv, yv), (xd, pd, yd), (xe, pe, ye) = m.retarder, m.vehicle, m.driver, m.ecu
-    (xb, pb, yb), (xl, pl, yl), yc = m.engine_brake, m.blending, m.cooling.y
+def _period_inputs(cmd, m):
+    """The models' inputs that hold for a whole period: its commands, and the NTC reading (the
+    cooling steps between periods); run_period fills the rest every step."""
+    ul, ue, ud, uv = m.blending.u, m.ecu.u, m.driver.u, m.vehicle.u
+    ul[blending.U_LEVER_PCT] = cmd[C_LEVER]
+    ul[blending.U_MAPPING] = cmd[C_MAPPING]
+    ul[blending.U_EB_DEMAND_PCT] = cmd[C_EB_DEMAND]
+    ul[blending.U_BREMSO_EB_ON] = cmd[C_BREMSO_EB]
+    ul[blending.U_SET_MPS] = cmd[C_SET_MPS]
+    ue[ecu.U_NTC_OHM] = m.cooling.y[cooling.Y_NTC_OHM]
+    ue[ecu.U_DEMAND_PCT] = cmd[C_DEMAND]
+    ue[ecu.U_SET_MPS] = cmd[C_SET_MPS]
+    ue[ecu.U_LINEAR] = cmd[C_LINEAR]
+    ud[driver.U_TARGET_MPS] = cmd[C_DRIVER_MPS]
+    ud[driver.U_BRAKE_ENABLED] = cmd[C_BRAKE_EN]
+    uv[vehicle.U_GRADE_RAD] = cmd[C_GRADE_RAD]
+
+
+@njit(cache=True)
+def run_period(k0, n, dt, cmd, inp, m, out, log_row0):
+    """n fast steps of dt [s] from step k0 on `m` (Models of Model(x, p, u, y)), the period's commands
+    cmd and the run's inputs inp (Inputs); returns the log rows written from row log_row0. Controller
+    side: blending, ECU; vehicle side: engine brake on the previous request, driver, vehicle (eb_used
+    false: no engine brake request possible, only the lever's retarder demand and the brake's active
+    flag). If out.fast_on, out.fast gets u, v and vehicle speed of every step from row k0 (FRF)."""
+    (xr, pr, _, yr), (xv, pv, uv, yv), (xd, pd, ud, yd) = m.retarder, m.vehicle, m.driver
+    (xe, pe, ue, ye), (xb, pb, _, yb), (xl, pl, ul, yl) = m.ecu, m.engine_brake, m.blending
     log, log_every, fast, fast_on = out
-    # The k-1 outputs each model reads: the vehicle steps last, so yv still holds step k-1 for
-    # everything before it; of the others only the few values read after their own model has
-    # stepped are kept (copying whole output vectors every step cost about a tenth of the run).
+    _period_inputs(cmd, m)
+    # The k-1 outputs each model reads: the vehicle steps last, so yv holds step k-1 for all before it; of the
+    # others only the values read after their own model stepped are kept (copying whole vectors cost a tenth).
     eb_used = cmd[C_EB_USED] > 0.5
     rows = 0
     u = 0.0
@@ -194,23 +214,24 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
     for i in range(n):
         k = k0 + i
         t = (k + 1) * dt
-        ip_prev, ib_prev = ye[ecu.Y_IP], ye[ecu.Y_IB]
-        mr_ds_prev = yr[retarder.Y_MR_DS]
+        ip_prev, ib_prev, mr_ds_prev = ye[ecu.Y_IP], ye[ecu.Y_IB], yr[retarder.Y_MR_DS]
         eb_req, brake_gear = yl[blending.Y_EB_REQ], yl[blending.Y_BRAKE_GEAR]
         # blending + ECU on the previous vehicle outputs and the latest sensor reading
         if eb_used:
-            blending.step(xl, pl, cmd[C_LEVER], cmd[C_MAPPING], cmd[C_EB_DEMAND], cmd[C_BREMSO_EB],
-                          cmd[C_SET_MPS], yv[vehicle.Y_V], ye[ecu.Y_M_CMD], ye[ecu.Y_M_LIM], dt, yl)
+            ul[blending.U_V_MPS] = yv[vehicle.Y_V]
+            ul[blending.U_M_CMD_NM], ul[blending.U_M_LIM_NM] = ye[ecu.Y_M_CMD], ye[ecu.Y_M_LIM]
+            blending.step(xl, pl, ul, dt, yl)
         else:  # what blending.step gives when no engine brake can be requested: the lever's retarder demand
             yl[blending.Y_RET_PCT] = blending.lever_retarder_pct(pl, cmd[C_LEVER], cmd[C_MAPPING])
-        ecu.step(xe, pe, yv[vehicle.Y_V], yv[vehicle.Y_W_DS], yc[cooling.Y_NTC_OHM],
-                 yl[blending.Y_RET_PCT], cmd[C_DEMAND], cmd[C_SET_MPS], cmd[C_LINEAR], dt, ye)
+        ue[ecu.U_V_MPS], ue[ecu.U_W_DS_RAD_S] = yv[vehicle.Y_V], yv[vehicle.Y_W_DS]
+        ue[ecu.U_LEVER_PCT] = yl[blending.Y_RET_PCT]
+        ecu.step(xe, pe, ue, dt, ye)
         # retarder on the previous ECU command and driveshaft speed (summing node u = v + w)
-        u = max(ip_prev + injection_at(inj, t - dt), 0.0)
-        retarder.step(xr, pr, u, ib_prev, air_bar, yv[vehicle.Y_W_DS], dt, yr)
+        u = max(ip_prev + injection_at(inp.inj, t - dt), 0.0)
+        retarder.step(xr, pr, u, ib_prev, inp.air_bar, yv[vehicle.Y_W_DS], dt, yr)
         # engine brake, driver + vehicle on the previous retarder torque
-        if dyno_w > 0.0:
-            vehicle.dyno_hold(yv, pv, dyno_w)
+        if inp.dyno_w > 0.0:
+            vehicle.dyno_hold(yv, pv, inp.dyno_w)
             engine_brake.step_unrequested(xb, pb, yv[vehicle.Y_W_ENG], 0.0, 0.0, dt, yb)
         else:
             if eb_used:
@@ -220,15 +241,16 @@ def run_period(k0, n, dt, cmd, inj, dyno_w, air_bar, m, out, log_row0):
                 engine_brake.step_unrequested(xb, pb, yv[vehicle.Y_W_ENG], yv[vehicle.Y_GEAR],
                                               yv[vehicle.Y_CLUTCH], dt, yb)
             applied = 1.0 if (cmd[C_LEVER] > 0.0 or cmd[C_DEMAND] > 0.0 or eb_req > 0.0) else 0.0
-            driver.step(xd, pd, pv, yv, cmd[C_DRIVER_MPS], applied, cmd[C_BRAKE_EN], dt, yd, brake_gear)
-            vehicle.step(xv, pv, yd[driver.Y_ACCEL], yd[driver.Y_BRAKE], yd[driver.Y_GEAR_REQ],
-                         cmd[C_GRADE_RAD], mr_ds_prev, dt, yv, yb[engine_brake.Y_TORQUE])
+            ud[driver.U_RETARDER_APPLIED], ud[driver.U_BRAKE_GEAR] = applied, brake_gear
+            driver.step(xd, pd, pv, yv, ud, dt, yd)
+            uv[vehicle.U_ACCEL], uv[vehicle.U_BRAKE] = yd[driver.Y_ACCEL], yd[driver.Y_BRAKE]
+            uv[vehicle.U_GEAR_REQ], uv[vehicle.U_M_RET_DS_NM] = yd[driver.Y_GEAR_REQ], mr_ds_prev
+            uv[vehicle.U_T_EB_NM] = yb[engine_brake.Y_TORQUE]
+            vehicle.step(xv, pv, uv, dt, yv)
         if fast_on:
-            fast[k0 + i, 0] = u
-            fast[k0 + i, 1] = ip_prev
-            fast[k0 + i, 2] = yv[vehicle.Y_V]
+            fast[k, 0], fast[k, 1], fast[k, 2] = u, ip_prev, yv[vehicle.Y_V]
         if to_log == 0:
-            _log_row(log, log_row0 + rows, t, cmd, (yv, yd, ye, yr, yc, yb, yl), u, xv)
+            _log_row(log, log_row0 + rows, t, cmd, (yv, yd, ye, yr, m.cooling.y, yb, yl), u, xv)
             rows += 1
             to_log = log_every
         to_log -= 1
@@ -259,7 +281,7 @@ def run_periods(n0, n1, inp, m, out, acc):
     heat to coolant at the end of the last period]; returns the log rows written."""
     xr = m.retarder.x
     yv = m.vehicle.y
-    xc, pc, yc = m.cooling
+    xc, pc, uc, yc = m.cooling
     xb = m.engine_brake.x
     cmd = np.empty(N_C)
     rows = int(acc[0])
@@ -267,16 +289,18 @@ def run_periods(n0, n1, inp, m, out, acc):
         cmd[:] = inp.cmds[n]
         grade = road_grade_pct(inp.road, inp.road_x, inp.road_g, n * SLOW_DT_S, yv[vehicle.Y_S])
         cmd[C_GRADE_RAD] = math.atan(grade / 100.0)
-        rows += run_period(n * STEPS_PER_SLOW, STEPS_PER_SLOW, FAST_DT_S, cmd, inp.inj, inp.dyno_w, inp.air_bar,
-                           m, out, rows)
+        rows += run_period(n * STEPS_PER_SLOW, STEPS_PER_SLOW, FAST_DT_S, cmd, inp, m, out, rows)
         e_now = xr[retarder.X_ENERGY]
         p_mean = (e_now - acc[1]) / SLOW_DT_S
         acc[1] = e_now
         eb_now = xb[engine_brake.X_E_COOL]
         p_eb_cool = (eb_now - acc[2]) / SLOW_DT_S
         acc[2] = eb_now
-        cooling.step(xc, pc, p_mean, yv[vehicle.Y_W_ENG], yv[vehicle.Y_P_ENG], yv[vehicle.Y_LOAD],
-                     yv[vehicle.Y_V], cmd[C_AMBIENT], SLOW_DT_S, yc, p_eb_cool)
+        uc[cooling.U_P_RET_W], uc[cooling.U_P_EB_COOLANT_W] = p_mean, p_eb_cool
+        uc[cooling.U_W_ENG_RAD_S], uc[cooling.U_P_ENG_W] = yv[vehicle.Y_W_ENG], yv[vehicle.Y_P_ENG]
+        uc[cooling.U_LOAD], uc[cooling.U_V_MPS] = yv[vehicle.Y_LOAD], yv[vehicle.Y_V]
+        uc[cooling.U_T_AMB_DEGC] = cmd[C_AMBIENT]
+        cooling.step(xc, pc, uc, SLOW_DT_S, yc)
     acc[0] = rows
     return rows
 
@@ -376,8 +400,11 @@ def initial_models(scenario: Scenario, ps: ModelSet, vec: dict, dt: float) -> tu
     yb = np.zeros(engine_brake.N_Y)
     xl = blending.make_state()
     yl = np.zeros(blending.N_Y)
-    models = Models(Model(xr, pr, yr), Model(xv, pv, yv), Model(xd, pd, yd), Model(xe, pe, ye),
-                    Model(xc, pc, yc), Model(xb, pb, yb), Model(xl, pl, yl))
+    none = np.zeros(0)  # the retarder's and the engine brake's inputs are scalars
+    models = Models(Model(xr, pr, none, yr), Model(xv, pv, np.zeros(vehicle.N_U), yv),
+                    Model(xd, pd, np.zeros(driver.N_U), yd), Model(xe, pe, np.zeros(ecu.N_U), ye),
+                    Model(xc, pc, np.zeros(cooling.N_U), yc), Model(xb, pb, none, yb),
+                    Model(xl, pl, np.zeros(blending.N_U), yl))
     return models, dyno_w
 
 

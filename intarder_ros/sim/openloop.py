@@ -127,7 +127,10 @@ def _outputs_at(t: np.ndarray, t_end_steps: np.ndarray, y_steps: np.ndarray, y0:
 # --------------------------------------------------------------------------
 
 @njit(cache=True)
-def _retarder_loop(x, p, ip, ib, psys, w_ds, dt_s, y, ys):
+def _retarder_loop(x, p, ins, dt_s, y, ys):
+    """One retarder step of dt_s [s] a sample of ins, the arrays (Ip [A], Ib [0/1], air pressure
+    [bar], driveshaft speed [rad/s]); ys gets each step's outputs."""
+    ip, ib, psys, w_ds = ins
     for k in range(ip.size):
         retarder.step(x, p, ip[k], ib[k], psys[k], w_ds[k], dt_s, y)
         ys[k, :] = y
@@ -164,7 +167,7 @@ def replay_retarder(t_s, ip_A, ib, psys_bar, w_ds_rad_s, *, params=None, dt_s: f
     x = retarder.make_state(p, dt_s, full_booster=full_booster)
     y = np.zeros(retarder.N_Y)
     ys = np.zeros((tg.size, retarder.N_Y))
-    _retarder_loop(x, p, ins[0], ins[1], ins[2], ins[3], dt_s, y, ys)
+    _retarder_loop(x, p, tuple(ins), dt_s, y, ys)
     return _outputs_at(t, tg, ys, np.zeros(retarder.N_Y), retarder.OUTPUT_NAMES)
 
 
@@ -173,9 +176,11 @@ def replay_retarder(t_s, ip_A, ib, psys_bar, w_ds_rad_s, *, params=None, dt_s: f
 # --------------------------------------------------------------------------
 
 @njit(cache=True)
-def _cooling_loop(x, p, p_ret, w_eng, p_eng, load, v, t_amb, dt_s, y, ys):
-    for k in range(p_ret.size):
-        cooling.step(x, p, p_ret[k], w_eng[k], p_eng[k], load[k], v[k], t_amb[k], dt_s, y)
+def _cooling_loop(x, p, us, dt_s, y, ys):
+    """One cooling step of dt_s [s] a row of the input table us (its columns cooling.U_*);
+    ys gets each step's outputs."""
+    for k in range(us.shape[0]):
+        cooling.step(x, p, us[k], dt_s, y)
         ys[k, :] = y
 
 
@@ -236,7 +241,12 @@ def replay_cooling(t_s, retarder_power_W, engine_speed_rad_s, engine_power_W, en
     y0 = cooling.initial_outputs(p, float(initial_temp_degC))
     y = y0.copy()
     ys = np.zeros((tg.size, cooling.N_Y))
-    _cooling_loop(x, p, p_ret, rest[0], rest[1], rest[2], rest[3], rest[4], dt_s, y, ys)
+    us = np.zeros((tg.size, cooling.N_U))  # no engine-brake heat (U_P_EB_COOLANT_W 0)
+    us[:, cooling.U_P_RET_W] = p_ret
+    for col, values in zip((cooling.U_W_ENG_RAD_S, cooling.U_P_ENG_W, cooling.U_LOAD, cooling.U_V_MPS,
+                            cooling.U_T_AMB_DEGC), rest):
+        us[:, col] = values
+    _cooling_loop(x, p, us, dt_s, y, ys)
     return _outputs_at(t, tg, ys, y0, cooling.OUTPUT_NAMES, strict=outputs_after_step_end)
 
 
@@ -245,9 +255,11 @@ def replay_cooling(t_s, retarder_power_W, engine_speed_rad_s, engine_power_W, en
 # --------------------------------------------------------------------------
 
 @njit(cache=True)
-def _vehicle_loop(x, p, accel, brake, gear, grade, m_ret, dt_s, y, ys):
-    for k in range(accel.size):
-        vehicle.step(x, p, accel[k], brake[k], gear[k], grade[k], m_ret[k], dt_s, y)
+def _vehicle_loop(x, p, us, dt_s, y, ys):
+    """One vehicle step of dt_s [s] a row of the input table us (its columns vehicle.U_*);
+    ys gets each step's outputs."""
+    for k in range(us.shape[0]):
+        vehicle.step(x, p, us[k], dt_s, y)
         ys[k, :] = y
 
 
@@ -313,7 +325,11 @@ def replay_vehicle(t_s, accel, brake, gear, grade_rad, retarder_torque_ds_Nm, in
     y0[vehicle.Y_GEAR] = x[vehicle.X_GEAR]
     y = y0.copy()
     ys = np.zeros((tg.size, vehicle.N_Y))
-    _vehicle_loop(x, p, ins[0], ins[1], ins[2], ins[3], ins[4], dt_s, y, ys)
+    us = np.zeros((tg.size, vehicle.N_U))  # no engine brake (U_T_EB_NM 0)
+    for col, values in zip((vehicle.U_ACCEL, vehicle.U_BRAKE, vehicle.U_GEAR_REQ, vehicle.U_GRADE_RAD,
+                            vehicle.U_M_RET_DS_NM), ins):
+        us[:, col] = values
+    _vehicle_loop(x, p, us, dt_s, y, ys)
     return _outputs_at(t, tg, ys, y0, vehicle.OUTPUT_NAMES)
 
 

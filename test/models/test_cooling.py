@@ -1,6 +1,7 @@
 """Cooling circuit (thesis ch. 5): steady state, energy balance, thermostat, fan."""
 import numpy as np
 import pytest
+from helpers.model_inputs import inputs
 
 from intarder_ros.models import cooling as c
 from intarder_ros.models import parameter_set
@@ -16,9 +17,10 @@ def params():
 
 def _run(p, x, n, p_ret=0.0, w_eng=130.0, p_eng=60e3, load=0.3, v=16.7, amb=20.0):
     y = np.zeros(c.N_Y)
+    u = inputs(c, p_ret_w=p_ret, w_eng_rad_s=w_eng, p_eng_w=p_eng, load=load, v_mps=v, t_amb_degc=amb)
     rows = []
     for _ in range(n):
-        c.step(x, p, p_ret, w_eng, p_eng, load, v, amb, DT, y)
+        c.step(x, p, u, DT, y)
         rows.append(y.copy())
     return np.array(rows)
 
@@ -39,8 +41,10 @@ def test_energy_balance_closes(params):
     x = c.make_state(p, DT, 80.0)
     power = 300e3 * (1 + np.sin(np.arange(3000) * 0.01))
     y = np.zeros(c.N_Y)
+    u = inputs(c, w_eng_rad_s=140.0, p_eng_w=-30e3, load=0.0, v_mps=20.0, t_amb_degc=20.0)
     for pw in power:
-        c.step(x, p, pw, 140.0, -30e3, 0.0, 20.0, 20.0, DT, y)
+        u[c.U_P_RET_W] = pw
+        c.step(x, p, u, DT, y)
     e_in = power.sum() * DT
     stored = c.stored_hx_energy_J(x, p)
     assert x[c.X_E_RET_IN] == pytest.approx(e_in, rel=1e-12)
@@ -60,7 +64,7 @@ def _thermostat_loop(params, hysteresis):
     up, down = [], []
     for i in range(12000):
         heating = i < 6000
-        c.step(x, heat if heating else cool, 30e3 if heating else 0.0, 140.0, 0.0, 0.0, 0.0, 0.0, DT, y)
+        c.step(x, heat if heating else cool, inputs(c, p_ret_w=30e3 if heating else 0.0, w_eng_rad_s=140.0), DT, y)
         (up if heating else down).append((y[c.Y_T_RET_OUT], y[c.Y_TH_POS]))
     up, down = np.array(up), np.array(down)
     t_probe = 0.5 * (pp.thermostat_min_degC + pp.thermostat_max_degC)

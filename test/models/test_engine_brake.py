@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers.model_inputs import inputs
 
 from intarder_ros.models import blending as bl
 from intarder_ros.models import driver as d
@@ -152,15 +153,15 @@ def test_vehicle_takes_the_engine_brake_through_the_driveline_only_in_gear(ps):
     ig = v.gear_ratio(p, x0[v.X_GEAR])
     eta = ps.vehicle.gearbox_efficiency * ps.vehicle.axle_efficiency
     x, y, y0 = x0.copy(), np.zeros(v.N_Y), np.zeros(v.N_Y)
-    v.step(x0.copy(), p, 0.0, 0.0, x0[v.X_GEAR], 0.0, 0.0, 1e-3, y0)
-    v.step(x, p, 0.0, 0.0, x0[v.X_GEAR], 0.0, 0.0, 1e-3, y, 1000.0)
+    v.step(x0.copy(), p, inputs(v, gear_req=x0[v.X_GEAR]), 1e-3, y0)
+    v.step(x, p, inputs(v, gear_req=x0[v.X_GEAR], t_eb_nm=1000.0), 1e-3, y)
     f = 1000.0 * ig * ps.vehicle.axle_ratio / ps.vehicle.wheel_radius_m / eta
     assert y[v.Y_F_EB] == pytest.approx(f * math.tanh(20.0 / 0.05), rel=1e-9)
     assert y[v.Y_ACC] < y0[v.Y_ACC]
     # shifting (clutch open): the engine brake does not reach the wheels
     xs = x0.copy()
     xs[v.X_SHIFT] = 1.0
-    v.step(xs, p, 0.0, 0.0, xs[v.X_GEAR], 0.0, 0.0, 1e-3, y, 1000.0)
+    v.step(xs, p, inputs(v, gear_req=xs[v.X_GEAR], t_eb_nm=1000.0), 1e-3, y)
     assert y[v.Y_F_EB] == 0.0 and y[v.Y_CLUTCH] == 0.0
 
 
@@ -217,10 +218,10 @@ def test_driver_requests_the_brake_gear_only_while_asked_to(ps):
     y = np.zeros(d.N_Y)
     yv = vehicle_outputs(40.0, 12)
     x = d.make_state(12)
-    d.step(x, pd, pv, yv, 40.0 / 3.6, 1.0, 0.0, 1e-3, y, 1.0)
+    d.step(x, pd, pv, yv, inputs(d, target_mps=40.0 / 3.6, retarder_applied=1.0, brake_gear=1.0), 1e-3, y)
     assert y[d.Y_GEAR_REQ] == d.brake_gear_for(pd, pv, 40.0 / 3.6, d.speed_after_shift(pv, yv), 12) < 11
     x = d.make_state(12)
-    d.step(x, pd, pv, yv, 40.0 / 3.6, 1.0, 0.0, 1e-3, y, 0.0)
+    d.step(x, pd, pv, yv, inputs(d, target_mps=40.0 / 3.6, retarder_applied=1.0), 1e-3, y)
     assert y[d.Y_GEAR_REQ] == 11  # the ordinary rule: one down below the downshift speed
 
 
@@ -231,13 +232,14 @@ def test_driver_shifts_up_and_brakes_above_the_engine_speed_limit(ps):
     for brake_gear in (0.0, 1.0):
         x = d.make_state(6)
         y = np.zeros(d.N_Y)
-        d.step(x, pd, pv, yv, kmh / 3.6, 1.0, 1.0, 1e-3, y, brake_gear)
+        d.step(x, pd, pv, yv, inputs(d, target_mps=kmh / 3.6, retarder_applied=1.0, brake_enabled=1.0,
+                                     brake_gear=brake_gear), 1e-3, y)
         w_ds = kmh / 3.6 / ps.vehicle.wheel_radius_m * ps.vehicle.axle_ratio
         assert y[d.Y_GEAR_REQ] > 6
         assert w_ds * ps.vehicle.gear_ratios[int(y[d.Y_GEAR_REQ]) - 1] * RPM <= ps.vehicle.engine_max_rpm
         assert y[d.Y_BRAKE] > 0.0  # service brake allowed: it brakes on the excess
     x = d.make_state(6)
-    d.step(x, pd, pv, yv, kmh / 3.6, 1.0, 0.0, 1e-3, y)
+    d.step(x, pd, pv, yv, inputs(d, target_mps=kmh / 3.6, retarder_applied=1.0), 1e-3, y)
     assert y[d.Y_BRAKE] == 0.0  # not allowed: it does not
 
 
@@ -248,7 +250,7 @@ def test_driver_shifts_up_and_brakes_above_the_engine_speed_limit(ps):
 ])
 def test_lever_stages(ps, lever, mapping, ret, req):
     x, y = bl.make_state(), np.zeros(bl.N_Y)
-    bl.step(x, vector(ps.blending), lever, mapping, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3, y)
+    bl.step(x, vector(ps.blending), inputs(bl, lever_pct=lever, mapping=mapping), 1e-3, y)
     assert y[bl.Y_RET_PCT] == ret and y[bl.Y_EB_REQ] == req
 
 
@@ -262,7 +264,8 @@ def test_bremsomatic_stage_ramps_only_when_the_retarder_is_saturated(ps):
     def run(n, v0, dv, m_cmd, set_mps=20.0, armed=1.0):
         gear = []
         for k in range(n):
-            bl.step(x, p, 0.0, 0.0, 0.0, armed, set_mps, v0 + dv * k, m_cmd, 4000.0, 1e-3, y)
+            u = inputs(bl, bremso_eb_on=armed, set_mps=set_mps, v_mps=v0 + dv * k, m_cmd_nm=m_cmd, m_lim_nm=4000.0)
+            bl.step(x, p, u, 1e-3, y)
             gear.append(y[bl.Y_BRAKE_GEAR])
         return np.array(gear)
 
@@ -283,11 +286,12 @@ def test_the_brake_gear_is_pre_selected_just_before_the_stage_and_held(ps):
     x, y = bl.make_state(), np.zeros(bl.N_Y)
     v = 20.0 + 0.5 * bp.bremso_eb_on_mps  # above the set speed, not yet by the stage's margin
     for k in range(100):
-        bl.step(x, p, 0.0, 0.0, 0.0, 1.0, 20.0, v + 1e-6 * k, 4000.0, 4000.0, 1e-3, y)
+        bl.step(x, p, inputs(bl, bremso_eb_on=1.0, set_mps=20.0, v_mps=v + 1e-6 * k, m_cmd_nm=4000.0,
+                             m_lim_nm=4000.0), 1e-3, y)
     assert y[bl.Y_BRAKE_GEAR] == 1.0 and y[bl.Y_EB_REQ] == 0.0  # pre-selected, the stage not used
     n_hold = int(round(bp.bremso_eb_preselect_hold_s / 1e-3))
     held = []
     for _ in range(n_hold + 10):  # the retarder no longer at its limit: held, then released
-        bl.step(x, p, 0.0, 0.0, 0.0, 1.0, 20.0, v, 2000.0, 4000.0, 1e-3, y)
+        bl.step(x, p, inputs(bl, bremso_eb_on=1.0, set_mps=20.0, v_mps=v, m_cmd_nm=2000.0, m_lim_nm=4000.0), 1e-3, y)
         held.append(y[bl.Y_BRAKE_GEAR])
     assert min(held[:n_hold - 5]) == 1.0 and held[-1] == 0.0

@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers.model_inputs import inputs
 
 from intarder_ros.models import driver as d
 from intarder_ros.models import ecu as e
@@ -25,7 +26,7 @@ def test_coasting_force_terms(ps):
     y = np.zeros(v.N_Y)
     x[v.X_SHIFT] = 1.0  # clutch open
     grade = math.atan(0.02)
-    v.step(x, p, 0.0, 0.0, x[v.X_GEAR], grade, 0.0, 1e-3, y)
+    v.step(x, p, inputs(v, gear_req=x[v.X_GEAR], grade_rad=grade), 1e-3, y)
     m = ps.vehicle.mass_kg
     m_eff = m + ps.vehicle.wheel_inertia_kg_m2 / ps.vehicle.wheel_radius_m ** 2
     f = m * G * math.sin(grade) + m * G * math.cos(grade) * ps.vehicle.rolling_coeff * math.tanh(20 / 0.05) \
@@ -38,8 +39,8 @@ def test_retarder_torque_decelerates_through_axle(ps):
     x = v.make_state(p, 20.0)
     y0, y1 = np.zeros(v.N_Y), np.zeros(v.N_Y)
     x1 = x.copy()
-    v.step(x, p, 0.0, 0.0, x[v.X_GEAR], 0.0, 0.0, 1e-3, y0)
-    v.step(x1, p, 0.0, 0.0, x1[v.X_GEAR], 0.0, 3000.0, 1e-3, y1)
+    v.step(x, p, inputs(v, gear_req=x[v.X_GEAR]), 1e-3, y0)
+    v.step(x1, p, inputs(v, gear_req=x1[v.X_GEAR], m_ret_ds_nm=3000.0), 1e-3, y1)
     assert y1[v.Y_F_RET] == pytest.approx(3000.0 * ps.vehicle.axle_ratio / ps.vehicle.wheel_radius_m, rel=1e-6)
     assert y1[v.Y_ACC] < y0[v.Y_ACC]
 
@@ -49,7 +50,7 @@ def test_no_rolling_back(ps):
     x = v.make_state(p, 0.01)
     y = np.zeros(v.N_Y)
     for _ in range(2000):
-        v.step(x, p, 0.0, 1.0, x[v.X_GEAR], math.atan(0.1), 4000.0, 1e-3, y)
+        v.step(x, p, inputs(v, brake=1.0, gear_req=x[v.X_GEAR], grade_rad=math.atan(0.1), m_ret_ds_nm=4000.0), 1e-3, y)
     assert y[v.Y_V] == 0.0
 
 
@@ -61,9 +62,11 @@ def test_driver_holds_speed_on_flat_and_shifts(ps):
     y[v.Y_V] = 5.0
     y[v.Y_GEAR] = x[v.X_GEAR]
     gears = set()
+    ud, uv = inputs(d, target_mps=60 / 3.6), inputs(v)
     for _ in range(200_000):  # 200 s
-        d.step(xd, pd, pv, y, 60 / 3.6, 0.0, 0.0, 1e-3, yd)
-        v.step(x, pv, yd[d.Y_ACCEL], yd[d.Y_BRAKE], yd[d.Y_GEAR_REQ], 0.0, 0.0, 1e-3, y)
+        d.step(xd, pd, pv, y, ud, 1e-3, yd)
+        uv[v.U_ACCEL], uv[v.U_BRAKE], uv[v.U_GEAR_REQ] = yd[d.Y_ACCEL], yd[d.Y_BRAKE], yd[d.Y_GEAR_REQ]
+        v.step(x, pv, uv, 1e-3, y)
         gears.add(int(y[v.Y_GEAR]))
     assert y[v.Y_V] * 3.6 == pytest.approx(60.0, abs=1.0)
     assert len(gears - {0}) >= 3  # it shifted up through several gears
@@ -74,9 +77,9 @@ def test_driver_service_brake_only_when_enabled(ps):
     xd = d.make_state(10)
     yd, yv = np.zeros(d.N_Y), np.zeros(v.N_Y)
     yv[v.Y_V], yv[v.Y_GEAR] = 25.0, 10
-    d.step(xd, pd, pv, yv, 15.0, 0.0, 0.0, 1e-3, yd)
+    d.step(xd, pd, pv, yv, inputs(d, target_mps=15.0), 1e-3, yd)
     assert yd[d.Y_BRAKE] == 0.0
-    d.step(xd, pd, pv, yv, 15.0, 0.0, 1.0, 1e-3, yd)
+    d.step(xd, pd, pv, yv, inputs(d, target_mps=15.0, brake_enabled=1.0), 1e-3, yd)
     assert yd[d.Y_BRAKE] > 0.0 and yd[d.Y_ACCEL] == 0.0
 
 
@@ -86,9 +89,10 @@ def _ecu(ps, n, **kw):
     y = np.zeros(e.N_Y)
     args = dict(v_mps=20.0, w_ds=100.0, ntc=10000.0, lever=0.0, demand=0.0, set_mps=0.0, linear=0.0)
     args.update(kw)
+    u = inputs(e, v_mps=args["v_mps"], w_ds_rad_s=args["w_ds"], ntc_ohm=args["ntc"], lever_pct=args["lever"],
+               demand_pct=args["demand"], set_mps=args["set_mps"], linear=args["linear"])
     for _ in range(n):
-        e.step(x, p, args["v_mps"], args["w_ds"], args["ntc"], args["lever"], args["demand"],
-               args["set_mps"], args["linear"], 1e-3, y)
+        e.step(x, p, u, 1e-3, y)
     return y
 
 
@@ -135,7 +139,7 @@ def test_ecu_cycle_holds_outputs(ps):
     y = np.zeros(e.N_Y)
     seen = []
     for k in range(30):
-        e.step(x, p, 20.0, 100.0, _ntc(80.0), 0.0, float(k), 0.0, 0.0, 1e-3, y)
+        e.step(x, p, inputs(e, v_mps=20.0, w_ds_rad_s=100.0, ntc_ohm=_ntc(80.0), demand_pct=float(k)), 1e-3, y)
         seen.append(y[e.Y_IP])
     changes = np.flatnonzero(np.diff(seen))
     assert np.all(np.diff(changes) == round(ps.ecu.cycle_s / 1e-3))
