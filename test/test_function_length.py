@@ -1,5 +1,6 @@
-"""Function size across the whole package (issues 14 and 20): no function over 60 lines, none
-with more than 8 positional parameters. Each allow-list entry says why it stays."""
+"""Function size across the whole package (issues 14, 20 and 30): no function over 60 lines, none
+with more than 8 positional parameters. Each allow-list entry of the length says why it stays; the
+parameter count has no allow-list (the numba kernels take grouped inputs, issue 30)."""
 import ast
 from pathlib import Path
 
@@ -17,15 +18,6 @@ LONG_ALLOWED: dict[str, str] = {
     "bags/player.py:play": "left for a later clean-up: the replay loop with pacing, acks and the live path",
     "bags/validate_io.py:read_bag": "left for a later clean-up: one pass over the bag that fills every series",
 }
-# numba-compiled kernels (@njit): numba has no keyword-only parameters, and their parameters are
-# the state, parameter and output arrays each step reads and writes in place, one per array
-NUMBA = "numba kernel (@njit): no keyword-only parameters; one parameter per state/parameter/output array"
-POSITIONAL_ALLOWED: dict[str, str] = {
-    f"{name}": NUMBA for name in (
-        "models/blending.py:step", "models/cooling.py:_heat_exchanger", "models/cooling.py:_radiator",
-        "models/cooling.py:_engine", "models/cooling.py:step", "models/driver.py:step", "models/ecu.py:step",
-        "models/vehicle.py:step", "sim/engine.py:run_period", "sim/openloop.py:_retarder_loop",
-        "sim/openloop.py:_cooling_loop", "sim/openloop.py:_vehicle_loop")}
 
 
 def _functions(src: str):
@@ -41,9 +33,8 @@ def positional(n) -> int:
     return len([a for a in n.args.posonlyargs + n.args.args if a.arg not in ("self", "cls")])
 
 
-def many_positional(src: str, name: str, allowed=POSITIONAL_ALLOWED) -> list[str]:
-    return [f"{name}:{n.name} ({positional(n)} positional)" for n in _functions(src)
-            if positional(n) > MAX_POSITIONAL and f"{name}:{n.name}" not in allowed]
+def many_positional(src: str, name: str) -> list[str]:
+    return [f"{name}:{n.name} ({positional(n)} positional)" for n in _functions(src) if positional(n) > MAX_POSITIONAL]
 
 
 def _package():
@@ -64,9 +55,8 @@ def test_every_allowed_entry_still_exists_and_still_needs_it():
     """An entry whose function was split, renamed or slimmed must leave the list."""
     funcs = {f"{name}:{n.name}": n for src, name in _package() for n in _functions(src)}
     stale = [k for k in LONG_ALLOWED if k not in funcs or funcs[k].end_lineno - funcs[k].lineno + 1 <= MAX_LINES]
-    stale += [k for k in POSITIONAL_ALLOWED if k not in funcs or positional(funcs[k]) <= MAX_POSITIONAL]
     assert not stale, stale
-    assert all(why.strip() for why in {**LONG_ALLOWED, **POSITIONAL_ALLOWED}.values())
+    assert all(why.strip() for why in LONG_ALLOWED.values())
 
 
 def test_the_checks_see_a_long_function_and_a_long_parameter_list():
