@@ -16,7 +16,7 @@ Sub-models (section in brackets):
   the engine coolant (C_eng_c); a transport delay V_eng / flow to the outlet.
   Motoring friction heat is an optional share, 0 in the thesis; the engine
   brake's coolant share (engine_brake.py) enters the same way, as the
-  `p_eb_coolant_W` input;
+  `U_P_EB_COOLANT_W` input;
 - radiator (5.3, Fig. 5.10): one capacity C_rad; heat to air linear in
   (T_rad - T_amb) with a conductance from ram air (vehicle speed) and fan
   speed, reduced by the lagged intercooler heat in front of it; transport

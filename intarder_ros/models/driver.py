@@ -12,7 +12,7 @@
   proportional to the excess over target + margin. By default the speed runs
   away once the retarder is cut back, as in thesis Fig. 6.1.
 - Brake gear (the automated gearbox's engine-brake strategy, doc/r13.md):
-  while the engine brake is requested or about to be used (`brake_gear`
+  while the engine brake is requested or about to be used (`U_BRAKE_GEAR`
   input), the gearbox keeps the engine in one band. It holds its gear while
   the engine runs between `brake_gear_low_rpm` and the engine's maximum
   less `overspeed_margin_rpm` (or falls back into it by the end of a shift).

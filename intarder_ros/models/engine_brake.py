@@ -29,7 +29,7 @@ friction (vehicle.py, fuel cut):
   the real brake switches cylinder groups).
 - Heat: the absorbed power T_eb * w_eng leaves as hot compressed air with
   the exhaust, a share `coolant_heat_share` through the cylinder walls into
-  the engine coolant (cooling.py, the `p_eb_coolant_W` input).
+  the engine coolant (cooling.py, the `U_P_EB_COOLANT_W` input).
 """
 from __future__ import annotations
 
