@@ -97,8 +97,6 @@ LOG_COLUMNS = (
 )
 L = {name: i for i, (name, _) in enumerate(LOG_COLUMNS)}
 N_LOG = len(LOG_COLUMNS)
-RPM = RPM_PER_RAD_S  # old name, still imported by nodes/vehicle_dynamics.py
-initial_speed_mps = vehicle.initial_speed_mps  # moved to models/vehicle.py; nodes/ still imports it from here
 
 
 @njit(cache=True)
