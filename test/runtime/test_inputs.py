@@ -92,7 +92,7 @@ def test_sim_time_garbage_is_refused_counted_and_never_used(make_node, form):
     feed(node, FAST, fast_msg(MS, 2.0, raw))
     assert a_values(node) == [1.0, 2.0]
     assert rejected(node, FAST) == 2 * len(bad)
-    level, diag = diagnostics(node)
+    diag = diagnostics(node)[1]
     assert diag[f"rejected {FAST}"] == str(2 * len(bad))
 
 
@@ -128,7 +128,7 @@ def test_sim_time_a_rejected_stamp_is_filled_only_once_its_writer_moved_on(make_
     assert len(node.out) == 2, "step 2 holds: the writer may still send a valid message for 1 ms"
     feed(node, FAST, fast_msg(2 * MS, 3.0))  # the writer moved on
     assert a_values(node) == [1.0, 1.0, 3.0]  # step 2 took the value at 0 ms
-    level, diag = diagnostics(node)
+    diag = diagnostics(node)[1]
     assert diag[f"substituted stamps {FAST}"] == "1"
     assert diag[f"rejected {FAST}"] == "1"
 
@@ -154,7 +154,7 @@ def test_real_time_garbage_and_stamps_outside_the_window_are_refused_and_never_u
     clock.advance_ms(1)
     fire(node, TICK_S)
     assert a_values(node) == [1.0, 3.0]
-    level, diag = diagnostics(node)
+    diag = diagnostics(node)[1]
     assert diag[f"rejected {FAST}"] == str(len(bad))
 
 

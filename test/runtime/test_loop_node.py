@@ -64,10 +64,27 @@ def test_a_late_tick_catches_up_and_a_longer_stall_is_skipped_and_reported(make_
     assert stamps == ([1, 2] + list(range(3, 13)) +
                       list(range(13 + skipped_ms, 13 + skipped_ms + MAX_CATCHUP)) + [13 + skipped_ms + MAX_CATCHUP])
     assert all(a == 1.0 for _, _, a, _ in node.out[1:]), "catch-up steps hold the inputs as they were"
-    level, diag = diagnostics(node)
+    diag = diagnostics(node)[1]
     assert diag[SKIPPED_KEY] == "0.750"
     assert diag["skipped steps"] == "750"
     assert diag[CATCHUP_KEY] == "2"  # the 10 ms tick and the stall
+
+
+def test_timer_jitter_around_a_period_boundary_steps_once_a_tick(make_node, clock):
+    """Ticks that come up to 0.4 ms early or late step once each, and count no catch-up: rounding to
+    the nearest period keeps jitter around a boundary from alternating 0 and 2 steps (a doubled
+    output and a skipped one every other millisecond)."""
+    node = make_node(Toy)
+    t0 = clock.now
+    feed(node, FAST, fast_msg(t0, 1.0))
+    jitter_ms = [0.0, 0.4, -0.4, 0.3, -0.3, 0.4, -0.4, 0.0]
+    for i, j in enumerate(jitter_ms, start=1):
+        clock.now = t0 + round((i + j) * MS)
+        n = len(node.out)
+        fire(node, TICK_S)
+        assert len(node.out) == n + 1, f"tick {i} ({j:+} ms) stepped {len(node.out) - n} times"
+    assert offsets_ms(node.out[1:], t0) == list(range(1, len(jitter_ms) + 1))
+    assert diagnostics(node)[1][CATCHUP_KEY] == "0"
 
 
 def test_a_follower_steps_as_far_as_its_trigger_advanced(make_node, clock):
@@ -86,7 +103,7 @@ def test_a_follower_steps_as_far_as_its_trigger_advanced(make_node, clock):
     for stamp in (clock.now, clock.now - MS):  # the same stamp again, and an older one
         feed(node, FAST, fast_msg(stamp, 1.0))
     assert len(node.out) == 1 + 1 + 10 + MAX_CATCHUP
-    level, diag = diagnostics(node)
+    diag = diagnostics(node)[1]
     assert diag[f"rejected {FAST}"] == "2"
     assert diag[SKIPPED_KEY] == "0.750"
     assert diag[CATCHUP_KEY] == "2"
@@ -159,7 +176,7 @@ def test_a_follower_judges_its_inputs_against_its_trigger(make_node, clock):
         watch(node)
     trigger_ms(1)  # the pacer is back: a burst of 201 steps
     assert len(node.out) == 1 + 399 + 201  # the first trigger (the pacer's step 0) steps nothing
-    level, diag = diagnostics(node)
+    diag = diagnostics(node)[1]
     assert diag[STALE_KEY] == "0.000"
     assert f"stale {SLOW} [s]" not in diag
     trigger_ms(39)  # the check at +620 ms: SLOW 620 ms old at the trigger
