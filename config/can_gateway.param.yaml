@@ -17,5 +17,5 @@ can_gateway:
     publish_controller_state: true # plant role: /controller/state from ERC1 (for the harness)
     vehicle_joint_states: false    # plant role: speeds from /vehicle/joint_states (1 kHz) instead of /vehicle/state
     ecu_rate_hz: 100.0             # [Hz] ecu role: rate of ecu/vehicle/joint_states
-    exit_on_bus_lost: false        # end the node (exit 3) when the bus is lost for good (intarder ecu sets it)
+    exit_on_bus_lost: false        # end the node (exit 6) when the bus is lost for good (intarder ecu sets it)
     rate_hz: 1000.0                # [Hz] plant role: rate of /retarder/command

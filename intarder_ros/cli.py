@@ -9,7 +9,9 @@ import os
 import signal
 import sys
 
-# only modules the interpreter has loaded already: a Ctrl-C while this module loads has almost no window;
+from .exit_codes import ExitCode
+
+# only modules the interpreter has loaded already (exit_codes needs only enum, which site loads): a Ctrl-C while this module loads has almost no window;
 # the command modules are imported inside main(), where Ctrl-C is handled
 
 COMMAND_MODULES = [
@@ -71,10 +73,6 @@ def build_parser():
     return parser
 
 
-INTERRUPTED = 130  # exit code after Ctrl-C (128 + SIGINT), as a shell reports it
-BAD_INPUT = 2  # a bad file, argument or value: one line naming it and the valid range
-STDOUT_CLOSED = 141  # stdout closed by the reader (`intarder params | head`): 128 + SIGPIPE, as a shell reports it
-
 # The package's own error types: each means bad input (a file, key, value or argument) and carries
 # a one-line message naming it. main() prints that line and exits 2. A class is looked up only in
 # a module already imported: an error type whose module never loaded cannot have been raised.
@@ -96,7 +94,7 @@ def input_error_types() -> tuple[type, ...]:
 
 def _bad_input(exc: Exception) -> int:
     print(f"intarder: error: {' '.join(str(exc).split())}", file=sys.stderr)
-    return BAD_INPUT
+    return ExitCode.BAD_INPUT
 
 
 def _stdout_gone() -> bool:
@@ -119,7 +117,7 @@ def _stdout_closed() -> int:
         os.close(devnull)
     except (OSError, ValueError, AttributeError):  # no real file descriptor (a test's captured stdout)
         pass
-    return STDOUT_CLOSED
+    return ExitCode.STDOUT_CLOSED
 
 
 _sigint = {"seen": False}
@@ -159,13 +157,13 @@ def _exit_quietly(signum, frame):
             stream.flush()
         except Exception:  # a closed pipe: nothing left to say
             pass
-    os._exit(INTERRUPTED)
+    os._exit(ExitCode.INTERRUPTED)
 
 
 def _interrupted() -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C while we say so
     print("interrupted", file=sys.stderr)
-    return INTERRUPTED
+    return ExitCode.INTERRUPTED
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-from intarder_ros.cli import STDOUT_CLOSED, build_parser, main
+from intarder_ros.cli import build_parser, main
+from intarder_ros.exit_codes import ExitCode
 
 
 def leaf_commands(parser=None, prefix=()):
@@ -93,7 +94,7 @@ def test_every_subcommand_ends_quietly_when_stdout_is_closed(words, folders, mon
     code = main(argv)
     monkeypatch.undo()
     err = capsys.readouterr().err
-    assert code == STDOUT_CLOSED, (argv, code, err)
+    assert code == ExitCode.STDOUT_CLOSED, (argv, code, err)
     assert "Traceback" not in err and "Broken pipe" not in err and "error" not in err, err
     if name == "sweep":  # the work is done before the summary is printed
         assert (folders / "sweep2" / "summary.json").is_file()
@@ -106,7 +107,7 @@ def test_a_real_closed_pipe_ends_quietly(argv, folders):
                              *[a.format(root=folders) for a in argv]], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     proc.stdout.close()
     err = proc.stderr.read().decode()
-    assert proc.wait(timeout=120) == STDOUT_CLOSED and err == "", err
+    assert proc.wait(timeout=120) == ExitCode.STDOUT_CLOSED and err == "", err
 
 
 def test_head_keeps_the_first_lines(folders):

@@ -5,10 +5,12 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..exit_codes import ExitCode
+
 
 def _fail(msg: str) -> int:
     print(f"intarder: error: {msg}", file=sys.stderr)
-    return 2
+    return ExitCode.BAD_INPUT
 
 
 def _fmt(x, spec: str = ".2f") -> str:
@@ -94,7 +96,7 @@ def cmd_bench_frf(args) -> int:
 
     result = run_bench(workers=args.workers, duration_s=args.duration, with_linear=not args.no_linear)
     write_bench_json(result, args.out, echo=True)
-    return 0 if result["target_met"] else 1
+    return ExitCode.OK if result["target_met"] else ExitCode.CHECK_FAILED
 
 
 def register(sub) -> None:

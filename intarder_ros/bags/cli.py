@@ -9,6 +9,8 @@ import json
 import sys
 import time
 
+from ..exit_codes import ExitCode
+
 
 def cmd_info(args) -> int:
     from intarder_ros.bags.info import bag_info, format_info
@@ -44,7 +46,7 @@ def _play_live(args) -> int:
                             cutback_degC=ecu_cutback_degC()).start()
     except LiveError as err:
         print(f"error: {err}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     try:
         print(f"serving {args.bag} on ws://{server.host}:{server.port} (Foxglove WebSocket)", file=sys.stderr, flush=True)
         t0 = time.monotonic()
@@ -178,7 +180,7 @@ def cmd_bench(args) -> int:
 
     figures = run(args.out, args.duration)
     print(json.dumps(figures, indent=2))
-    return 0 if figures["lost"] == 0 else 1
+    return ExitCode.OK if figures["lost"] == 0 else ExitCode.CHECK_FAILED
 
 
 def register_bench(bench_subparsers) -> None:

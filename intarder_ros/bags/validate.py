@@ -130,12 +130,14 @@ def cmd_validate(args) -> int:
     """`intarder validate`: 0 on success; BagError, ValidationError, ... are one line and exit 2 (intarder.cli)."""
     import sys
 
+    from ..exit_codes import ExitCode
+
     try:
         res = validate(args.bag, args.model, args.out, sets=parse_sets(args.set), config=args.config,
                        scenario=args.scenario, plots=not args.no_plots)
     except FileNotFoundError as err:
         print(f"intarder: error: {err}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     print(format_result(res))
     return 0
 

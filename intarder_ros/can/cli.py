@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 import sys
 
+from ..exit_codes import ExitCode
+
 
 def role_plan(config: str | None = None) -> dict:
     """Per role: claimed addresses, periodic TX (ID, period), on-request TX and RX, from the config and the DBC."""
@@ -35,7 +37,7 @@ def cmd_info(args) -> int:
         plan = role_plan(args.config)
     except (ConfigError, OSError) as exc:
         print(f"intarder: error: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     if args.json:
         print(json.dumps(plan, indent=2))
         return 0

@@ -32,6 +32,8 @@ import cantools
 import numpy as np
 import yaml
 
+from ..exit_codes import ExitCode
+
 PROTOCOL_PFS = {0xEE: "AddressClaim", 0xEA: "Request", 0xEC: "TP.CM", 0xEB: "TP.DT", 0xE8: "Acknowledgement"}
 HILIO_BOX_ID = 0x18FF10E0  # HILIO from the I/O box (SA 0xE0): the ECU's valve outputs
 
@@ -165,7 +167,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if Path(a.log).suffix.lower() not in (".blf", ".asc"):
         print(f"listener: error: --log {a.log}: use .blf or .asc", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     n = record(a.can, a.log, a.duration, ready=lambda: print("listener: recording", flush=True))
     print(f"listener: {n} frames in {a.log}", flush=True)
     if a.out:

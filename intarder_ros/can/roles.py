@@ -81,7 +81,7 @@ def _neg(x):
 
 
 def _flag(x):
-    return 1 if x else 0
+    return int(bool(x))
 
 
 class PlantSide(Role):

@@ -24,6 +24,7 @@ import signal
 import sys
 import threading
 
+from ..exit_codes import ExitCode
 from .bus import DEFAULT_REMOTE_PORT, DEFAULT_VIRTUAL_CHANNEL
 
 DEFAULT_HOST = "127.0.0.1"
@@ -78,7 +79,7 @@ def serve(host: str = DEFAULT_HOST, port: int = DEFAULT_REMOTE_PORT, channel: st
     except OSError as exc:
         say(f"intarder can serve: error: cannot listen on {host}:{port}: {exc.strerror or exc} "
             "(another server on that port? choose one with --port N)", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     threading.excepthook = _quiet_thread_errors
     logging.getLogger("can_remote").setLevel(logging.INFO)  # clients connecting and leaving
     url = f"ws://{host}:{server.server_port}/"
@@ -114,7 +115,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if not 0 <= a.port <= 65535:
         print(f"intarder can serve: error: --port {a.port}: valid 0 .. 65535 (0: any free port)", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     return serve(a.host, a.port, a.channel)
 
 

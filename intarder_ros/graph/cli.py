@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+from ..exit_codes import ExitCode
+
 
 def cmd_graph(args) -> int:
     from ..models.params import ParameterError
@@ -34,9 +36,9 @@ def cmd_graph(args) -> int:
             duration_s=args.duration, compose=not args.separate, rt=rt, live_port=live_port, plots=not args.no_plots))
     except (ScenarioError, ParameterError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"intarder: error: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     summary = Path(args.out) / "summary.json"
-    if summary.exists() and code in (0, 1):
+    if summary.exists() and code in (ExitCode.OK, ExitCode.CHECK_FAILED):
         s = json.loads(summary.read_text())
         print(f"{s['scenario']} on the node graph ({s['engine']}): {s['sim_time_s']:.1f} s in {s['wall_time_s']:.1f} s "
               f"({s['realtime_factor']:.2f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "

@@ -15,14 +15,16 @@ The plant runs as `intarder graph SCENARIO --can SPEC --without bremsomatic_cont
 the initial coolant temperature); the lever and the set speed follow the
 plant's scenario over the bus.
 
-Exit codes: 0 stopped (Ctrl-C, SIGTERM), 2 bad input (the spec, the scenario, a
-bus that cannot be opened: one line), 3 the bus was lost (named).
+Exit codes (exit_codes.ExitCode): 0 stopped (Ctrl-C, SIGTERM), 2 bad input (the spec, the
+scenario, a bus that cannot be opened: one line), 6 the bus was lost (named; CAN_LINK, as in
+`intarder graph --can`).
 """
 from __future__ import annotations
 
 import os
 import sys
 
+from ..exit_codes import ExitCode
 from .processes import free_domain, ros_args
 from .supervisor import CONTROLLER_CAN_REMAP
 
@@ -90,7 +92,7 @@ def run_ecu(spec: str, scenario: str | None = None, domain_id: int | None = None
         probe_bus(spec)
     except (ValueError, scenario_mod.ScenarioError, FileNotFoundError) as exc:
         say(f"intarder ecu: error: {' '.join(str(exc).split())}")
-        return 2
+        return ExitCode.BAD_INPUT
     os.environ["ROS_DOMAIN_ID"] = str(domain)  # before rclpy starts: this program's graph is its own
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     say(f"intarder ecu: EST42 emulator on CAN {spec}" + (f", scenario {scenario}" if scenario else "")

@@ -37,7 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..nodes.gateway.ecu_silence import EXIT_CAN
+from ..exit_codes import ExitCode, for_signal, signal_of
 from ..runtime import realtime_settings
 from ..sim.output import RUN_OUTPUTS, set_aside_previous
 from .processes import (
@@ -220,10 +220,10 @@ def supervise(plan: Plan, g: GraphRun, harness: Proc, say, quiet: bool) -> int:
             for p in dead:
                 say(f"[graph] {p.describe()} died (exit code {p.popen.returncode}); stopping the graph.\n"
                     f"--- last lines of {p.log} ---\n{tail(p.log)}")
-            return 3
+            return ExitCode.NODE_DIED
         if time.monotonic() - t0 > plan.budget_s:
             say(f"[graph] no result after {plan.budget_s:.0f} s: stalled; stopping the graph.\n{tail(harness.log)}")
-            return 4
+            return ExitCode.STALLED
         if time.monotonic() - last_report > 10.0 and not quiet:
             last_report = time.monotonic()
             prog = [ln for ln in tail(harness.log, 5).splitlines() if "progress:" in ln]
@@ -239,7 +239,7 @@ def collect(g: GraphRun, recorder: Proc | None, bag: str | None, code: int, say)
         rc = _stop_recorder(recorder)
         if rc != 0:
             say(f"[graph] the bag recorder ended with code {rc}:\n{tail(recorder.log)}")
-            code = code or 5
+            code = code or ExitCode.BAG_NOT_CLOSED
         else:
             say(f"[graph] bag written to {bag}")
     g.stop_all()
@@ -259,7 +259,7 @@ def run_graph(scenario_name: str, out_dir: Path, options: GraphOptions | None = 
                        + (("bag",) if bag and Path(bag).resolve().parent == plan.out_dir else ()))
     g = GraphRun(out_dir=plan.out_dir, env=ros_env(o.domain_id))
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
-    code = 0
+    code = ExitCode.OK
     handlers = {}
     if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread
         handlers = {sig: signal.signal(sig, _raise_interrupted) for sig in (signal.SIGTERM, signal.SIGHUP)}
@@ -283,10 +283,10 @@ def run_graph(scenario_name: str, out_dir: Path, options: GraphOptions | None = 
         code = supervise(plan, g, harness, say, quiet)
     except KeyboardInterrupt:
         say("[graph] interrupted; stopping the graph")
-        code = 130
+        code = ExitCode.INTERRUPTED
     except Interrupted as exc:
         say(f"[graph] {exc}; stopping the graph")
-        code = 128 + exc.signum
+        code = for_signal(exc.signum)
     finally:
         for sig, old in handlers.items():  # a second signal while stopping: default action, as before
             signal.signal(sig, old)
@@ -298,16 +298,16 @@ def _harness_code(rc: int, say, harness: Proc) -> int:
     """The run's exit code from the harness's: 0 pass, 1 an expect check failed, 2 bad input,
     4 stalled or a node hung (the harness names it); anything else (the harness was stopped
     by a signal or died) is an incomplete run: 3, never 0."""
-    if rc in (0, 1):
-        return rc
-    if rc in (2, 4, EXIT_CAN):  # EXIT_CAN: the ECU on the bus fell silent, or the bus was lost (named)
+    if rc in (ExitCode.OK, ExitCode.CHECK_FAILED):
+        return ExitCode(rc)
+    if rc in (ExitCode.BAD_INPUT, ExitCode.STALLED, ExitCode.CAN_LINK):  # the harness named what happened
         say(f"[graph] test_harness ended with code {rc}:\n{tail(harness.log)}")
         return rc
     how = f"stopped by {signal.Signals(-rc).name}" if rc < 0 else (
-        f"stopped by {signal.Signals(rc - 128).name}" if 128 < rc < 160 else f"ended with code {rc}")
+        f"stopped by {signal.Signals(signal_of(rc)).name}" if signal_of(rc) else f"ended with code {rc}")
     say(f"[graph] test_harness {how} before the run completed (summary.json, if any, says complete: false):\n"
         f"{tail(harness.log)}")
-    return 3
+    return ExitCode.NODE_DIED
 
 
 def _start_recorder(g: GraphRun, bag: Path, sim_time: bool, say) -> Proc:
@@ -343,4 +343,4 @@ def _stop_recorder(rec: Proc, timeout_s: float = 60.0) -> int:
         return rec.popen.wait(timeout=timeout_s)
     except subprocess.TimeoutExpired:
         os.killpg(rec.popen.pid, signal.SIGKILL)
-        return -9
+        return -signal.SIGKILL

@@ -71,6 +71,7 @@ from intarder_ros.bags.writer import (
 )
 
 from .. import topics as graph_topics
+from ..exit_codes import ExitCode
 from ..runtime.wall_timer import wall_timer
 
 TRANSIENT_LOCAL_TOPICS = {t.name for t in graph_topics.TOPICS} - {"/diagnostics", "/clock"}
@@ -202,10 +203,10 @@ class BagRecorder(Node):
         if self.done.done():
             return
         if self.writer.error is not None:  # reported when the bag is closed
-            self.done.set_result(1)
+            self.done.set_result(ExitCode.BAG_NOT_CLOSED)
             return
         if self._deadline is not None and time.monotonic() >= self._deadline:
-            self.done.set_result(0)
+            self.done.set_result(ExitCode.OK)
             return
         if self._pending:
             graph = dict(self.get_topic_names_and_types())
@@ -233,7 +234,7 @@ class BagRecorder(Node):
             self.writer.close()
         except BagError as err:
             print(f"bag_recorder: error: {err}", file=sys.stderr)
-            return 1
+            return ExitCode.BAG_NOT_CLOSED
         counts = self.writer.writer.counts
         summary = ", ".join(f"{t}: {n}" for t, n in sorted(counts.items())) or "no messages"
         print(
@@ -265,7 +266,7 @@ def run(args=None, parameter_overrides=None) -> int:
         code = spin_until_done(node)
     except BagError as err:
         print(f"bag_recorder: error: {err}", file=sys.stderr)
-        code = 2
+        code = ExitCode.BAD_INPUT
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -47,6 +47,7 @@ from ..can.config import ConfigError, load_role_config
 from ..can.log import CanLogRecorder, CanLogWriter
 from ..can.roles import make_role
 from ..can.status import Level
+from ..exit_codes import ExitCode
 from ..runtime import cdr, harness_inputs
 from ..runtime.graph_node import WARN, ModelNode
 from ..runtime.messages import InputError, make_named_vector
@@ -108,7 +109,7 @@ class CanGateway(EcuSide, ModelNode):
             description="plant role: take the speeds from /vehicle/joint_states (1 kHz) instead of /vehicle/state",
             **ro))
         self.declare_parameter("exit_on_bus_lost", False, ParameterDescriptor(
-            description=f"end the node (exit {ecu_silence.EXIT_BUS_LOST}) when the bus is lost for good (intarder ecu); "
+            description=f"end the node (exit {ExitCode.CAN_LINK:d}) when the bus is lost for good (intarder ecu); "
                         "else stay in the safe state and report it on /diagnostics", read_only=True))
         self.declare_parameter("ecu_rate_hz", 100.0, ParameterDescriptor(
             description="[Hz] ecu role: rate of ecu/vehicle/joint_states (ETC1 comes every 10 ms)",
@@ -419,7 +420,7 @@ class CanGateway(EcuSide, ModelNode):
         what = "retarder command forced to zero" if self.plant is not None else "the ECU stops"
         self.get_logger().error(f"CAN bus {self.spec} lost: {lost}; {what}")
         if self.get_parameter("exit_on_bus_lost").value:
-            self.exit_code = ecu_silence.EXIT_BUS_LOST
+            self.exit_code = ExitCode.CAN_LINK
             self.stop_requested = True
 
 

@@ -47,6 +47,7 @@ from intarder_ros.live.server import (
 )
 
 from .. import topics as graph_topics
+from ..exit_codes import ExitCode
 from ..runtime.wall_timer import wall_timer
 
 RECONCILE_PERIOD_S = 0.2  # how often client subscriptions are turned into ROS subscriptions
@@ -194,7 +195,7 @@ def run(args=None) -> int:
             executor.spin_until_future_complete(Future(), timeout_sec=0.5)
     except LiveError as err:
         print(f"live_view: error: {err}", file=sys.stderr, flush=True)
-        code = 2
+        code = ExitCode.BAD_INPUT
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -40,6 +40,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Joy
 
 from .. import bounds, topics
+from ..exit_codes import ExitCode, for_signal
 from ..runtime import harness_inputs
 from ..runtime.graph_node import DIAG_PREFIX, OK, WARN, ModelNode
 from ..runtime.messages import named_vector
@@ -53,7 +54,6 @@ from .gateway import ecu_silence
 from .harness.report import RunReport
 from .harness.watchdog import (
     ALL_NODES,
-    EXIT_STALLED,
     MATCHED_TOPIC,
     OPTIONAL_TIMING,
     RECORDER_LEAD_NS,
@@ -138,7 +138,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
         self.last_progress = time.monotonic()
         self.t_created = time.monotonic()
         self.t_start = None
-        self.exit_code = 0
+        self.exit_code = ExitCode.OK
         self.done = False
         self.start_delay = float(self.get_parameter("start_delay_s").value)
         if self.sim_time:
@@ -235,13 +235,13 @@ class TestHarness(RunReport, Watchdog, ModelNode):
             self.timing[st.name[len(DIAG_PREFIX):]] = counters
 
     def _on_gateway(self, vals: dict) -> None:
-        """A --can run: keep the gateway's ECU-silence record; a lost bus ends the run (EXIT_CAN, named)."""
+        """A --can run: keep the gateway's ECU-silence record; a lost bus ends the run (ExitCode.CAN_LINK, named)."""
         self.can_values = vals
         lost = vals.get(ecu_silence.BUS_LOST_KEY)
         if lost and not self.done:
             self.get_logger().error(f"CAN bus lost: {lost}; ending the run")
             self._finish(complete=False, reason=f"CAN bus lost: {lost}")
-            self.exit_code = ecu_silence.EXIT_CAN
+            self.exit_code = ExitCode.CAN_LINK
 
     def can_record(self) -> dict | None:
         """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
@@ -331,7 +331,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
                     self.get_logger().error(f"nodes did not come up: {', '.join(nodes)} (no {', '.join(missing)})")
                     self.hung = nodes
                     self._finish(complete=False, reason=f"did not come up: {', '.join(nodes)}")
-                    self.exit_code = EXIT_STALLED
+                    self.exit_code = ExitCode.STALLED
                     return
             if time.monotonic() - self.t_created < self.start_delay or unmatched:
                 return
@@ -409,7 +409,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
         if self.done:
             return
         self._finish(complete=False, reason=f"interrupted by {_signal.Signals(signum).name}")
-        self.exit_code = 128 + signum
+        self.exit_code = for_signal(signum)
 
     def _stop(self) -> None:
         self.stop_requested = True

@@ -33,6 +33,7 @@ import importlib
 import shlex
 import sys
 
+from ..exit_codes import ExitCode
 from . import intra_process
 from .runner import run_nodes
 
@@ -95,7 +96,7 @@ def main(args=None) -> int:
         fs = factories(opts.nodes, opts.node_args)
     except ValueError as exc:
         print(f"intarder_container: error: {exc}", file=sys.stderr, flush=True)
-        return 2
+        return ExitCode.BAD_INPUT
     settings = {"rt_priority": opts.rt_priority, "cpus": opts.cpus, "lock_memory": opts.lock_memory}
     if not any(settings.values()):
         settings = None  # from the environment (intarder graph --rt-priority)

@@ -15,6 +15,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 
+from ..exit_codes import ExitCode
 from ..models.params import ParameterError
 from . import intra_process, realtime_settings
 from .graph_node import ModelNode
@@ -69,7 +70,7 @@ def run_nodes(factories: list, args=None, settings: dict | None = None) -> int:
     except (ParameterError, FileNotFoundError, ValueError, ParameterException) as exc:
         name = _factory_name(building[0]) if building[0] is not None else ", ".join(n.get_name() for n in nodes)
         print(f"{name or 'node'}: error: {_one_line(exc)}", flush=True)
-        code = 2
+        code = ExitCode.BAD_INPUT
     finally:
         ModelNode.stop_hook = None
         for n in nodes:

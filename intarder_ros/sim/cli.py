@@ -5,12 +5,13 @@ import math
 import sys
 from pathlib import Path
 
+from ..exit_codes import ExitCode
 from .scenario import ScenarioError
 
 
 def _fail(msg: str) -> int:
     print(f"intarder: error: {msg}", file=sys.stderr)
-    return 2
+    return ExitCode.BAD_INPUT
 
 
 def cmd_sim(args) -> int:
@@ -60,7 +61,7 @@ def cmd_sim(args) -> int:
     failed = [e for e in s["expect"] if not e["passed"]]
     for e in failed:
         print(f"  EXPECT FAILED: {e}", file=sys.stderr)
-    return 1 if failed else 0
+    return ExitCode.CHECK_FAILED if failed else ExitCode.OK
 
 
 def cmd_scenarios(args) -> int:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..exit_codes import ExitCode
 from .errors import SweepError
 
 
@@ -39,7 +40,7 @@ def cmd_sweep(args) -> int:
                                     resume=args.resume, progress=False if args.quiet else None,
                                     chunk=args.chunk)
     except KeyboardInterrupt:
-        return 130
+        return ExitCode.INTERRUPTED
     return _report(Path(args.out), figures)
 
 
@@ -50,7 +51,7 @@ def _report(folder: Path, figures: dict | None = None) -> int:
     print(report.text_summary(folder))
     for f in files:
         print(f"  wrote {f}")
-    return 1 if report.failed_count(folder) else 0
+    return ExitCode.CHECK_FAILED if report.failed_count(folder) else ExitCode.OK
 
 
 def cmd_report(folder) -> int:

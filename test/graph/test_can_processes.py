@@ -7,7 +7,7 @@ one bus served by python-can-remote, a listener process beside them (real time, 
   goes to zero and /diagnostics says why; the ECU restarted (at 14.3 s): the plant follows it again and the
   summary records the silent span (exit 6);
 - the bus server killed: both sides name the lost bus, no traceback, the plant's command is zero,
-  the ECU program ends with 3 and the plant run with 6, its summary naming the reason;
+  the ECU program and the plant run both end with 6 (CAN_LINK), the summary naming the reason;
 - `intarder ecu` with a bad spec, a bad scenario or a port where no bus server answers: exit 2, one line.
 Timing figures (how fast the command went to zero) are printed, not asserted; the benchmark
 (`intarder bench can --processes`) writes them.
@@ -246,7 +246,7 @@ def server_killed(tmp_path_factory):
 def test_bus_server_killed_both_sides_name_it(server_killed):
     b = server_killed
     ecu_log = (b.dir / "ecu0.log").read_text()
-    assert b.ecu_code == 3 and f"CAN bus remote:{b.url} lost" in ecu_log and "Traceback" not in ecu_log
+    assert b.ecu_code == 6 and f"CAN bus remote:{b.url} lost" in ecu_log and "Traceback" not in ecu_log
     assert b.code == 6
     s = b.summary()
     assert s["complete"] is False and s["incomplete"]["reason"].startswith("CAN bus lost: remote:" + b.url)

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from intarder_ros.cli import INTERRUPTED
+from intarder_ros.exit_codes import ExitCode
 
 CHILD = """
 import sys
@@ -64,18 +64,18 @@ def test_early_ctrl_c_is_one_line_and_exit_130(tmp_path, argv, delays):
     for d in delays:
         code, err = _interrupt(argv, d, tmp_path)
         assert "Traceback" not in err and "KeyboardInterrupt" not in err, f"SIGINT after {d} s:\n{err}"
-        if code == INTERRUPTED:
+        if code == ExitCode.INTERRUPTED:
             assert err.strip().splitlines()[-1] == "interrupted", err
         else:  # the command had finished (or refused its input) before the signal came
             assert code in (0, 2), f"SIGINT after {d} s: exit {code}\n{err}"
         codes.append(code)
-    assert INTERRUPTED in codes  # the signal did land inside the command at least once
+    assert ExitCode.INTERRUPTED in codes  # the signal did land inside the command at least once
 
 
 def test_ctrl_c_after_the_command_ends_exits_quietly(tmp_path):
     """A Ctrl-C while the finished program exits: exit 130 at once, no traceback from the shutdown."""
     code, err = _interrupt(["scenarios"], None, tmp_path, child=CHILD_AFTER)
-    assert "Traceback" not in err and code == INTERRUPTED, err
+    assert "Traceback" not in err and code == ExitCode.INTERRUPTED, err
 
 
 def test_ctrl_c_inside_a_compiler_callback_comes_again_outside_it(monkeypatch):

@@ -3,15 +3,10 @@ process, another PC, a real ECU): the ECU's silent spans, the lost bus, and the 
 settings read from the bus for the ECU program (`intarder ecu`).
 
 The keys below are the gateway's /diagnostics values; the test harness reads them into
-the summary (`can`) and ends a run on a lost bus (exit code EXIT_CAN).
+the summary (`can`) and ends a run on a lost bus (exit_codes.ExitCode.CAN_LINK).
 """
 from __future__ import annotations
 
-#: the harness's (and `intarder graph`'s) exit code for a failed CAN path: the ECU on the bus fell
-#: silent during the run (the run went on in the safe state), or the bus was lost (the run ends)
-EXIT_CAN = 6
-#: `intarder ecu`'s exit code when its bus is lost (named on stderr)
-EXIT_BUS_LOST = 3
 HEARD_KEY = "ecu heard"
 SPANS_KEY = "ecu silent spans [s]"  # "start-end,start-end" in ROS time (wall clock) [s]
 SINCE_KEY = "ecu silent since [s]"  # ROS time [s] of the ongoing silence, "" when none

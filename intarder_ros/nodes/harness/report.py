@@ -10,10 +10,10 @@ import time
 
 import numpy as np
 
+from ...exit_codes import ExitCode
 from ...sim.engine import LOG_COLUMNS
 from ...sim.output import write_run
 from ...sim.summary import check_expect, figures
-from ..gateway import ecu_silence
 
 
 class RunReport:
@@ -63,13 +63,13 @@ class RunReport:
             self.get_logger().info(
                 f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
                 f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
-            self.exit_code = 1 if failed else 0
+            self.exit_code = ExitCode.CHECK_FAILED if failed else ExitCode.OK
             can = summary.get("can") or {}
             silent = can.get("ecu_silent_spans") if can.get("role") == "plant" else None
             if silent:  # an ECU in another process or on hardware was not there all the time: the verdict is void
                 self.get_logger().warning(f"the ECU on the bus was silent during the run (retarder command zero) "
-                                          f"at {silent} s: exit {ecu_silence.EXIT_CAN}")
-                self.exit_code = ecu_silence.EXIT_CAN
+                                          f"at {silent} s: exit {ExitCode.CAN_LINK:d}")
+                self.exit_code = ExitCode.CAN_LINK
         else:
             self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
                                     f"{self.sc.duration_s:.1f} s; wrote {[str(f) for f in files]} marked complete: false")

@@ -1,13 +1,14 @@
 """The test harness's watch over the graph (its Watchdog part): a stalled lockstep (sim time), a hung
 node (real time: its /diagnostics or its state stop), a second publisher on a graph topic. Each ends
 the run or is noted in the summary, named. Also the harness's shared names: the state topics it
-records and the exit code of a stalled or hung graph.
+records.
 """
 from __future__ import annotations
 
 import time
 
 from ... import topics
+from ...exit_codes import ExitCode
 from ...runtime.graph_node import ERROR, OK, WARN
 from ...runtime.loop_node import CATCHUP_KEY, SKIPPED_KEY, STALE_KEY
 from ...runtime.qos import SLOW_NS
@@ -22,9 +23,6 @@ ALL_NODES = ("vehicle_dynamics", "retarder_plant", "cooling_system", "bremsomati
 # /diagnostics values of a LoopNode (base.LoopNode.timing_values) -> summary keys (cumulative counters)
 TIMING = {SKIPPED_KEY: ("model_time_skipped_s", float), CATCHUP_KEY: ("catchup_ticks", int)}
 OPTIONAL_TIMING = {STALE_KEY: ("stale_input_s", float)}  # real time only, and only loop nodes
-# exit codes the harness gives (README table): 0 pass, 1 an expect check failed, 4 the graph stalled
-# or a node hung (named); interrupted by a signal: 128 + the signal, with a summary marked incomplete
-EXIT_STALLED = 4
 # slot n waits for the recorder to hold the 1 kHz topics up to n*0.1 s minus this: the lockstep then
 # runs at most 150 ms (slot n lets the nodes step to (n+1)*0.1 s) ahead of it, inside the 200 ms
 # (200 messages at 1 kHz) of history the publishers keep (base.LOOP_QOS)
@@ -69,7 +67,7 @@ class Watchdog:
             self.health.level = ERROR
             self.get_logger().error(f"graph stalled: {self.health.message}")
             self._finish(complete=False, reason=f"stalled: {self.health.message}")
-            self.exit_code = EXIT_STALLED
+            self.exit_code = ExitCode.STALLED
 
     def _check_hung(self) -> bool:
         """Real time: a node whose /diagnostics stop, or whose state stops advancing, is hung (not dead:
@@ -95,7 +93,7 @@ class Watchdog:
         self.get_logger().error(f"node(s) hung: {', '.join(hung)} (no /diagnostics or output for more than "
                                 f"{limit:.0f} s); ending the run")
         self._finish(complete=False, reason=f"hung: {', '.join(hung)}")
-        self.exit_code = EXIT_STALLED
+        self.exit_code = ExitCode.STALLED
         return True
 
     def _check_publishers(self) -> None:
