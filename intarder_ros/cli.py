@@ -1,7 +1,11 @@
 """The `intarder` command: one entry point, one subcommand module per area.
 
-Each module in COMMAND_MODULES has `register(subparsers)`, which adds its
-subcommand(s) and sets `func` on the parser; `func(args)` returns the exit code.
+build_parser() calls each area's `register(subparsers)` (and `register_bench(bench)`), which adds
+its subcommands and sets `func` on each parser; `func(args)` returns the exit code. A command
+is registered by the layer that owns its work: `bench can` by graph/cli.py (its --processes run
+starts graphs), `bag play` and `bag preview` by live/cli.py, `params` by readme.py (--write
+rewrites the docs), and `bag record` here, as it runs the bag_recorder node (a layer above bags/,
+with no command module of its own).
 """
 from __future__ import annotations
 
@@ -11,65 +15,78 @@ import sys
 
 from .exit_codes import ExitCode
 
-# only modules the interpreter has loaded already (exit_codes needs only enum, which site loads): a Ctrl-C while this module loads has almost no window;
-# the command modules are imported inside main(), where Ctrl-C is handled
-
-COMMAND_MODULES = [
-    "intarder_ros.sim.cli",  # sim, bench sim, params
-    "intarder_ros.analysis.cli",
-    "intarder_ros.bags.cli",
-    "intarder_ros.can.cli",
-    "intarder_ros.graph.cli",  # graph, bench graph
-    "intarder_ros.graph.ecu_program",  # ecu: the emulated ECU on its own side of a CAN bus
-    "intarder_ros.sweep.cli",  # sweep, sweeps, bench sweep
-]
+# only modules the interpreter has loaded already (exit_codes needs only enum, which site loads): a Ctrl-C
+# while this module loads has almost no window; the command modules are imported inside build_parser(),
+# called in main(), where Ctrl-C is handled
 
 
-def _run_recorder(**kwargs) -> int:
-    """`intarder bag record`: the bag_recorder node (nodes/ sits above bags/, so it is wired here)."""
+def cmd_bag_record(args) -> int:
+    """`intarder bag record`: the bag_recorder node in this process, its parameters from the flags."""
+    from rclpy.parameter import Parameter
+
     from .nodes.bag_recorder import run
 
-    return run(**kwargs)
+    overrides = [
+        Parameter("output", value=str(args.output)),
+        Parameter("duration", value=float(args.duration)),
+        Parameter("timestamp", value="header" if args.header_stamps else "receive"),
+        Parameter("compress", value=not args.no_compress),
+        Parameter("use_sim_time", value=bool(args.sim_time)),
+    ]
+    if args.topics:
+        overrides.append(Parameter("topics", value=list(args.topics)))
+    return run(parameter_overrides=overrides)
 
 
-def _rewrite_params_doc(path=None):
-    """`intarder params --write`: the docs generator (readme.py, the top layer, so it is wired here)."""
-    from .readme import update_parameter_table
-
-    return update_parameter_table(path)
-
-
-# The only arrows up: work that sits in a layer above a command's own area (test_layers). The
-# area's CLI module finds it on its parsed arguments (args.run_recorder, ...), handed in here.
-def _run_can_processes_bench(*args, **kwargs):
-    from intarder_ros.graph.bench.can_processes import run
-
-    return run(*args, **kwargs)
-
-
-UPWARD = {"run_recorder": _run_recorder, "rewrite_params_doc": _rewrite_params_doc,
-          "run_can_processes_bench": _run_can_processes_bench}
+def register_bag_record(bag_commands) -> None:
+    """`bag record`, in the `bag` command's subparsers (bags/cli.py's register returns them)."""
+    p = bag_commands.add_parser("record", help="run the bag_recorder node here, until Ctrl-C or --duration")
+    p.add_argument("output", help="bag folder to create (must not exist)")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="default: the graph's topics, /diagnostics, /clock")
+    p.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S s (wall time)")
+    p.add_argument("--sim-time", action="store_true", help="use_sim_time: stamp with /clock time")
+    p.add_argument("--header-stamps", action="store_true", help="stamp with header.stamp instead of receive time")
+    p.add_argument("--no-compress", action="store_true", help="do not zstd-compress the MCAP chunks")
+    p.set_defaults(func=cmd_bag_record)
 
 
 def build_parser():
+    """Every command, in the order of `intarder --help` (and `intarder bench --help`)."""
     import argparse
-    import importlib
+
+    from . import readme
+    from .analysis import cli as analysis_cli
+    from .bags import cli as bags_cli
+    from .can import cli as can_cli
+    from .graph import cli as graph_cli
+    from .graph import ecu_program
+    from .live import cli as live_cli
+    from .sim import cli as sim_cli
+    from .sweep import cli as sweep_cli
 
     parser = argparse.ArgumentParser(
         prog="intarder",
         description="ZF-Intarder retarder HIL/SIL emulation: simulate, run the node graph, analyse.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    bench = None
-    for name in COMMAND_MODULES:
-        mod = importlib.import_module(name)
-        if hasattr(mod, "register_bench"):
-            if bench is None:
-                bench_parser = sub.add_parser("bench", help="benchmarks that write their figures as JSON")
-                bench = bench_parser.add_subparsers(dest="bench", required=True, metavar="WHAT")
-            mod.register_bench(bench)
-        mod.register(sub)
-    parser.set_defaults(**UPWARD)
+    bench_parser = sub.add_parser("bench", help="benchmarks that write their figures as JSON")
+    bench = bench_parser.add_subparsers(dest="bench", required=True, metavar="WHAT")
+    sim_cli.register_bench(bench)  # bench sim
+    sim_cli.register(sub)  # sim, scenarios
+    readme.register(sub)  # params
+    analysis_cli.register_bench(bench)  # bench frf
+    analysis_cli.register(sub)  # frf, fit, report
+    bags_cli.register_bench(bench)  # bench bag
+    bag_commands = bags_cli.register(sub)  # bag info|export|plot, validate
+    live_cli.register_bag(bag_commands)  # bag play, bag preview
+    register_bag_record(bag_commands)  # bag record
+    can_cli.register(sub)  # can info, can serve
+    graph_cli.register_bench_can(bench)  # bench can
+    graph_cli.register_bench(bench)  # bench graph
+    graph_cli.register(sub)  # graph
+    ecu_program.register(sub)  # ecu: the emulated ECU on its own side of a CAN bus
+    sweep_cli.register_bench(bench)  # bench sweep
+    sweep_cli.register(sub)  # sweep, sweeps
     return parser
 
 

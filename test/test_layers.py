@@ -5,9 +5,9 @@ parameter files).
 Two graphs: the module-level one (what runs at import time), and the whole one, which
 also counts imports inside functions (lazy ones: they still tie the two modules
 together). In the whole graph there is no cycle either, and every arrow points to the
-same or a lower layer (LAYERS); only the top-level `cli.py` (and the docs generator
-`readme.py`) reach up, as the `intarder` entry wires a command to work that sits above
-its area (`bag record` runs a node, `params --write` rewrites the docs)."""
+same or a lower layer (LAYERS). A command is registered by the layer that owns its work
+(`bench can` by graph/, `bag play` and `bag preview` by live/, `params` by readme.py, `bag
+record` by the top-level `cli.py`), so no command module reaches up either."""
 import ast
 from pathlib import Path
 
@@ -93,11 +93,11 @@ LAYERS = {
     "models": 1,  # the physics
     "sim": 2, "topics": 2, "param_table": 2,  # the engine; the models described for the outside
     "sweep": 3, "analysis": 3, "bags": 3, "can": 3,  # what runs the engine or reads its results
-    "live": 3,  # the live view's server and channels (bags and the node use them)
-    "runtime": 4,  # the node framework and the 1 kHz loop (rclpy)
-    "nodes": 5,  # the ROS nodes (and their helpers)
-    "graph": 6,  # starting and supervising a graph run, its benchmarks
-    "cli": 7, "readme": 7,  # the `intarder` entry and the docs generator
+    "live": 4,  # the live view's server, channels and bag replay (it reads bags; the node and the graph use it)
+    "runtime": 5,  # the node framework and the 1 kHz loop (rclpy)
+    "nodes": 6,  # the ROS nodes (and their helpers)
+    "graph": 7,  # starting and supervising a graph run, its benchmarks
+    "cli": 8, "readme": 8,  # the `intarder` entry and the docs generator
 }
 
 
@@ -120,7 +120,8 @@ def test_no_import_cycles_through_lazy_imports_either():
 
 
 def test_no_arrow_back_up():
-    """bags.cli -> nodes.bag_recorder and sim.cli -> readme were such arrows (issue 20)."""
+    """bags.cli -> nodes.bag_recorder and sim.cli -> readme were such arrows (issue 20), bags.cli -> live
+    (`bag play --live`, `bag preview`) one too (issue 30)."""
     assert upward_arrows(package_graph(lazy=True)) == []
 
 
@@ -169,6 +170,10 @@ def test_the_checks_see_a_cycle_and_an_upward_arrow():
     up = import_graph({"intarder_ros.sim.cli": "def f():\n    from .. import readme\n", "intarder_ros.readme": ""},
                       lazy=True)
     assert upward_arrows(up) == ["intarder_ros.sim.cli -> intarder_ros.readme"]
+    live = import_graph({"intarder_ros.bags.cli": "def f():\n    from intarder_ros.live.replay import serve_bag\n",
+                         "intarder_ros.live.replay": "from ..bags.reader import open_bag\n",
+                         "intarder_ros.bags.reader": ""}, lazy=True)
+    assert upward_arrows(live) == ["intarder_ros.bags.cli -> intarder_ros.live.replay"]
 
 
 def test_models_never_import_ros():

@@ -1,4 +1,7 @@
-"""`intarder can info` (what each bus role claims, sends and reads) and `intarder bench can`."""
+"""`intarder can info` (what each bus role claims, sends and reads) and `intarder can serve`.
+
+`intarder bench can` is graph/cli.py's: its --processes run starts graphs (a layer above can/).
+"""
 from __future__ import annotations
 
 import json
@@ -53,33 +56,10 @@ def cmd_info(args) -> int:
     return 0
 
 
-def cmd_bench(args) -> int:
-    if args.processes:
-        return cmd_bench_processes(args)
-    from .bench import run
-
-    res = run(args.out, args.duration or 10.0)
-    c = res["cycle"]
-    print(f"wrote {args.out}: CPU {c['process_cpu_fraction_of_one_core']:.2f} core, "
-          f"{c['frames_per_s']} frames/s, decode median {res['codec_us_median']['decode_us']} us")
-    return 0
-
-
 def cmd_serve(args) -> int:
     from .serve import main
 
     return main(["--port", str(args.port), "--host", args.host, "--channel", args.channel])
-
-
-def cmd_bench_processes(args) -> int:
-    """The graph (a layer above can/) runs in this benchmark: the `intarder` entry hands its runner
-    in as args.run_can_processes_bench (graph/bench/can_processes.py)."""
-    res = args.run_can_processes_bench(args.out, args.scenario, args.duration or 60.0, virtual=not args.no_virtual)
-    for t in res["targets"]:
-        verdict = {True: "met", False: "MISSED", None: "not measured"}[t["met"]]
-        print(f"{t['figure']}: {t['value']} (target {t['target']}): {verdict}")
-    print(f"wrote {args.out}")
-    return 0
 
 
 def register(sub) -> None:
@@ -101,16 +81,3 @@ def register(sub) -> None:
                        "never beyond loopback on a vehicle or office network without a firewall")
     serve.add_argument("--channel", default=DEFAULT_VIRTUAL_CHANNEL, help="name of the served virtual channel")
     serve.set_defaults(func=cmd_serve)
-
-
-def register_bench(bench) -> None:
-    p = bench.add_parser("can", help="CAN roles on the virtual bus: cycle-time error per TX message, codec cost, CPU; "
-                         "--processes: plant and ECU programs on one bus served over WebSocket, seen by a listener")
-    p.add_argument("--out", required=True, metavar="FILE.json")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="timing run [s] (default 10; with --processes the real-time runs, default 60)")
-    p.add_argument("--processes", action="store_true", help="bus server, `intarder ecu`, the plant graph and a "
-                   "listener process in real time (doc/can.md, 'Across processes')")
-    p.add_argument("--scenario", default="mountain_sine", help="with --processes: the scenario (default mountain_sine)")
-    p.add_argument("--no-virtual", action="store_true", help="with --processes: leave out the --can virtual run")
-    p.set_defaults(func=cmd_bench)

@@ -1,4 +1,8 @@
-"""`intarder graph` and `intarder bench graph`."""
+"""`intarder graph`, `intarder bench graph` and `intarder bench can`.
+
+`bench can` is here, not in can/cli.py, as its --processes run starts graphs (bench/can_processes.py);
+without it, it times the bus roles on the virtual bus (can/bench.py).
+"""
 from __future__ import annotations
 
 import argparse
@@ -125,3 +129,40 @@ def register_bench(bench) -> None:
     p.add_argument("--cpus", metavar="LIST", help="CPU affinity for the model nodes")
     p.add_argument("--lock-memory", action="store_true", help="mlockall the model nodes")
     p.set_defaults(func=cmd_bench_graph)
+
+
+def cmd_bench_can(args) -> int:
+    if args.processes:
+        return cmd_bench_can_processes(args)
+    from ..can.bench import run
+
+    res = run(args.out, args.duration or 10.0)
+    c = res["cycle"]
+    print(f"wrote {args.out}: CPU {c['process_cpu_fraction_of_one_core']:.2f} core, "
+          f"{c['frames_per_s']} frames/s, decode median {res['codec_us_median']['decode_us']} us")
+    return ExitCode.OK
+
+
+def cmd_bench_can_processes(args) -> int:
+    """`bench can --processes`: the bus server, `intarder ecu`, the plant graph and a listener (bench/can_processes.py)."""
+    from .bench.can_processes import run
+
+    res = run(args.out, args.scenario, args.duration or 60.0, virtual=not args.no_virtual)
+    for t in res["targets"]:
+        verdict = {True: "met", False: "MISSED", None: "not measured"}[t["met"]]
+        print(f"{t['figure']}: {t['value']} (target {t['target']}): {verdict}")
+    print(f"wrote {args.out}")
+    return ExitCode.OK
+
+
+def register_bench_can(bench) -> None:
+    p = bench.add_parser("can", help="CAN roles on the virtual bus: cycle-time error per TX message, codec cost, CPU; "
+                         "--processes: plant and ECU programs on one bus served over WebSocket, seen by a listener")
+    p.add_argument("--out", required=True, metavar="FILE.json")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="timing run [s] (default 10; with --processes the real-time runs, default 60)")
+    p.add_argument("--processes", action="store_true", help="bus server, `intarder ecu`, the plant graph and a "
+                   "listener process in real time (doc/can.md, 'Across processes')")
+    p.add_argument("--scenario", default="mountain_sine", help="with --processes: the scenario (default mountain_sine)")
+    p.add_argument("--no-virtual", action="store_true", help="with --processes: leave out the --can virtual run")
+    p.set_defaults(func=cmd_bench_can)

@@ -1,4 +1,4 @@
-"""`intarder sim`, `intarder scenarios`, `intarder params`, `intarder bench sim`."""
+"""`intarder sim`, `intarder scenarios`, `intarder bench sim` (`intarder params` is readme.py's: --write rewrites the docs)."""
 from __future__ import annotations
 
 import math
@@ -77,27 +77,6 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
-def cmd_params(args) -> int:
-    """`intarder params`; with --write, the table of a Markdown file is rewritten by the docs generator,
-    which the top-level `intarder` entry hands in as args.rewrite_params_doc (readme.py is above sim/)."""
-    from ..models import parameter_set
-    from ..param_table import parameter_lines, parameter_table_markdown
-
-    ps = parameter_set.load()
-    if args.write:
-        try:
-            path = args.rewrite_params_doc(args.write if isinstance(args.write, str) else None)
-        except FileNotFoundError as exc:
-            return _fail(f"params --write: {exc}")
-        print(f"updated {path}")
-        return 0
-    if args.markdown:
-        print(parameter_table_markdown(ps))
-        return 0
-    print(parameter_lines(ps), end="")
-    return 0
-
-
 def cmd_bench_sim(args) -> int:
     from ..benchjson import write_bench_json
     from .bench import run_bench
@@ -116,12 +95,6 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_sim)
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
     p.set_defaults(func=cmd_scenarios)
-    p = sub.add_parser("params", help="list every model parameter with unit and source")
-    p.add_argument("--markdown", action="store_true", help="as the Markdown table of the README and doc/parameters.md")
-    p.add_argument("--write", nargs="?", const=True, metavar="FILE",
-                   help="with --markdown: rewrite the table between the params markers of FILE "
-                        "(default: doc/parameters.md of the source checkout)")
-    p.set_defaults(func=cmd_params)
 
 
 def register_bench(bench) -> None:
