@@ -25,8 +25,9 @@ import time
 from pathlib import Path
 
 from intarder_ros.benchjson import write_bench_json
+from intarder_ros.graph.plan import GraphOptions
 from intarder_ros.graph.processes import free_domain, node_command, ros_env
-from intarder_ros.graph.supervisor import GraphOptions, run_graph
+from intarder_ros.graph.supervisor import run_graph
 
 PROBE = """
 import subprocess, sys, time

@@ -68,8 +68,9 @@ GRAPH_BAG_RUNS = {"step": ("retarder_step_1500rpm_100pct", 10.0), "mountain": ("
 def _record_graph_bags(root) -> dict:
     import threading
 
+    from intarder_ros.graph.plan import GraphOptions
     from intarder_ros.graph.processes import free_domain
-    from intarder_ros.graph.supervisor import GraphOptions, run_graph
+    from intarder_ros.graph.supervisor import run_graph
 
     root.mkdir()
     domains = [free_domain()]  # free: not used by another process on this host (another test's graph)

@@ -153,13 +153,14 @@ def test_other_errors_are_not_hidden(monkeypatch):
 @pytest.mark.parametrize("flag, plots", [((), True), (("--no-plots",), False)])
 def test_graph_no_plots_reaches_the_harness(monkeypatch, tmp_path, flag, plots):
     """`intarder graph --no-plots`: the run's options say so, and the harness gets plots:=false."""
-    from intarder_ros.graph import supervisor
+    from intarder_ros.graph import plan as plan_mod
+    from intarder_ros.graph import processes, supervisor
 
     seen = {}
 
     def fake_run_graph(scenario, out, options):
         seen["options"] = options
-        plan = supervisor.plan_run(scenario, out, options)
+        plan = plan_mod.plan_run(scenario, out, options)
         plan.out_dir.mkdir(parents=True, exist_ok=True)  # as run_graph does before it starts anything
         started = []
 
@@ -167,7 +168,7 @@ def test_graph_no_plots_reaches_the_harness(monkeypatch, tmp_path, flag, plots):
             def start(self, name, cmd, **kw):
                 started.append((name, cmd))
 
-        supervisor.start_processes(plan, G(), ())
+        processes.start_processes(plan, G(), ())
         seen["harness"] = next(cmd for name, cmd in started if name == "test_harness")
         return 0
 

@@ -1,10 +1,12 @@
 """Starting and supervising a graph run (`intarder graph`, `intarder ecu`): what to start,
 the processes and their environments, supervising them to the end.
 
-- supervisor.py: GraphOptions, the plan of a run and its supervision (run_graph);
-- processes.py: environments, commands, starting and stopping processes, logs;
+- a run, top-down: plan.py (GraphOptions, the nodes, the CAN gateway's process, plan_run: every
+  input checked before anything starts), processes.py (environments, commands, GraphRun; start_run
+  starts the recorder, the live view, the nodes and the harness), supervisor.py (run_graph: plan,
+  start, supervise, collect; the verdict and the exit code);
 - ecu_program.py: `intarder ecu`, the emulated ECU as a program of its own on a CAN bus;
-- cli.py: the `intarder graph` and `intarder bench graph` commands;
+- cli.py: the `intarder graph`, `intarder bench graph` and `intarder bench can` commands;
 - bench/: the graph's benchmarks (`intarder bench graph`, `intarder bench can --processes`).
 
 May import: nodes/, runtime/, sim/, can/, bags/, live/ and the base modules.

@@ -17,7 +17,8 @@ def cmd_graph(args) -> int:
     from ..models.params import ParameterError
     from ..sim.output import cutback_text
     from ..sim.scenario import ScenarioError
-    from .supervisor import GraphOptions, run_graph
+    from .plan import GraphOptions
+    from .supervisor import run_graph
 
     try:
         if args.can and getattr(args, "sim_time_asked", False):

@@ -25,8 +25,8 @@ import os
 import sys
 
 from ..exit_codes import ExitCode
+from .plan import CONTROLLER_CAN_REMAP
 from .processes import free_domain, ros_args
-from .supervisor import CONTROLLER_CAN_REMAP
 
 NODES = ("can_gateway", "bremsomatic_controller")
 #: the controller reads everything from the gateway's ecu/ topics, the harness's too

@@ -1,7 +1,8 @@
 """The processes of a graph run: their environment (loopback DDS, a free ROS domain), their command
-lines (a node alone, the container), and starting and stopping them (GraphRun: every process in its
-own session, SIGTERM to each if the supervisor dies, SIGINT then SIGTERM then SIGKILL to stop).
-graph.py decides what to start and supervises the run.
+lines (a node alone, the container), starting and stopping them (GraphRun: every process in its
+own session, SIGTERM to each if the supervisor dies, SIGINT then SIGTERM then SIGKILL to stop), and
+starting a run's processes in their order (start_run: the recorder, the live view, the nodes, the
+harness). plan.py decides what to start; supervisor.py supervises the run and stops it.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from pathlib import Path
 
 from ..paths import config_dir
 from ..procfs import stopped
+from ..runtime import realtime_settings
 
 
 def domains_in_use() -> set[int]:
@@ -100,18 +102,6 @@ def container_command(node_args: dict[str, list[str]], settings: dict | None = N
     return cmd
 
 
-class Interrupted(Exception):
-    """SIGTERM or SIGHUP reached the supervisor."""
-
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-def _raise_interrupted(signum, frame):
-    raise Interrupted(signum)
-
-
 def _die_with_parent() -> None:
     """In the child before exec (Linux): SIGTERM when the supervisor dies, however it dies."""
     try:
@@ -149,6 +139,7 @@ class GraphRun:
     out_dir: Path
     procs: list = field(default_factory=list)
     env: dict = field(default_factory=dict)
+    recorder: Proc | None = None  # the bag recorder once it records (start_recorder): it is stopped last
 
     def start(self, name: str, cmd: list[str], nodes: tuple = (), env: dict | None = None) -> Proc:
         log = self.out_dir / "logs" / f"{name}.log"
@@ -189,3 +180,109 @@ def tail(path: Path, n: int = 15) -> str:
     except OSError:
         return ""
     return "\n".join(lines[-n:])
+
+
+def new_run(plan, domain_id: int | None = None) -> GraphRun:
+    """The run's folder and environment (plan: plan.Plan). A rerun into the same folder: what this run
+    will write is moved aside first, so a failed run never leaves the previous run's summary and plots
+    looking like its own."""
+    from ..sim.output import RUN_OUTPUTS, set_aside_previous  # numpy: not for every `intarder` command's start
+
+    plan.out_dir.mkdir(parents=True, exist_ok=True)
+    bag = plan.bag
+    set_aside_previous(plan.out_dir, RUN_OUTPUTS + ("logs", "checkpoints")
+                       + (("bag",) if bag and Path(bag).resolve().parent == plan.out_dir else ()))
+    return GraphRun(out_dir=plan.out_dir, env=ros_env(domain_id))
+
+
+def start_run(plan, g: GraphRun, o, say) -> Proc:
+    """Start the run's processes in order (plan: plan.Plan, o: its plan.GraphOptions): the bag recorder
+    first (it must record from the start), the live view, the nodes and last the harness; says what
+    runs. Returns the harness, whose verdict the supervisor waits for."""
+    if plan.bag:
+        g.recorder = start_recorder(g, Path(plan.bag), plan.sim_time, say)
+    if o.live_port is not None:
+        from ..nodes.live_view import start_in_graph
+
+        start_in_graph(g, o.live_port, say)
+    harness = start_processes(plan, g, o.extra_nodes)
+    if o.on_started is not None:
+        o.on_started(g)
+    say(f"[graph] {plan.sc.name}: {len(g.procs)} processes ({'composed' if plan.compose else 'one per node'}), "
+        f"{'sim time (lockstep)' if plan.sim_time else 'real time'}, "
+        f"ROS_DOMAIN_ID={g.env['ROS_DOMAIN_ID']}, logs in {plan.out_dir / 'logs'}")
+    if plan.gateway is not None:
+        say(f"[graph] CAN {o.can}: can_gateway role {plan.gateway['role']}"
+            + (f", frames to {plan.gateway['log']}" if plan.gateway["log"] else ""))
+    return harness
+
+
+def start_processes(plan, g: GraphRun, extra_nodes) -> Proc:
+    """Start the extra nodes, the model nodes (composed or one per node), then the harness; returns it."""
+    for name, cmd in extra_nodes:
+        g.start(name, cmd)
+    common = {"use_sim_time": plan.sim_time, "scenario": plan.scenario_file}
+    ckpt = plan.out_dir / "checkpoints" / "cooling_system.ckpt"
+    ckpt.parent.mkdir(exist_ok=True)
+    ckpt.unlink(missing_ok=True)  # a checkpoint is for restarts within this run only
+    # a fresh graph: every model node starts at step 0 (nothing to join; a stray publisher on a consumer
+    # topic must not move a node's start)
+    per_node = {n: {"join_running": False} for n in plan.models}
+    per_node["cooling_system"] = {**per_node.get("cooling_system", {}), "checkpoint_file": str(ckpt)}
+    gw = plan.gateway
+    loop_args = {n: ros_args(n, {**common, **per_node.get(n, {}), **plan.node_params.get(n, {})})
+                 + (gw["remap"].get(n, []) if gw is not None else []) for n in plan.models}
+    if plan.compose:
+        hosted = {"can_gateway": gw["args"], **loop_args} if gw is not None else dict(loop_args)
+        if hosted:
+            g.start("container", container_command(hosted, plan.rt, plan.in_process), nodes=tuple(hosted))
+    else:
+        if gw is not None:
+            g.start("can_gateway", gw["command"])
+        rt_env = realtime_settings.env_for(**(plan.rt or {}))
+        for n in plan.models:
+            g.start(n, [sys.executable, "-m", f"intarder_ros.nodes.{n}", "--ros-args", *loop_args[n]], env=rt_env)
+    expected = (list(plan.models) + (gw["expected_extra"] if gw else [])) or ["vehicle_dynamics"]
+    return g.start("test_harness", node_command("test_harness", {
+        **common, "output_dir": str(plan.out_dir), "expected_nodes": expected,
+        "duration_s": float(plan.duration_s or 0.0),
+        # with a bag the harness waits for the recorder: in sim time it paces the slots by the recorder's
+        # progress, in real time slot 0 waits until it has matched every publisher (test_harness)
+        "wait_for_recorder": bool(plan.bag), "plots": plan.plots,
+        **plan.node_params.get("test_harness", {})}))
+
+
+def start_recorder(g: GraphRun, bag: Path, sim_time: bool, say) -> Proc:
+    """Start the bag recorder first and wait until it subscribes (its subscriptions are
+    volatile: what is published before it is up would be missing from the bag)."""
+    from ..bags.recording import recorder_command
+
+    bag = bag.resolve()
+    if bag.exists():
+        raise ValueError(f"--bag {bag}: already exists; give a new path")
+    # in sim time the harness paces the lockstep by the recorder's progress: nothing is lost
+    # the loop topics are transient local in sim time only (base.loop_qos): a transient-local
+    # subscription would not match real time's volatile publishers
+    params = (f"transient_local:={'true' if sim_time else 'false'}",) + (("progress:=true",) if sim_time else
+                                                                         ("report_matched:=true",))
+    rec = g.start("bag_recorder", recorder_command(bag, sim_time=sim_time, header_stamps=sim_time, params=params))
+    end = time.monotonic() + 30.0
+    while time.monotonic() < end:
+        if rec.popen.poll() is not None:
+            raise RuntimeError(f"bag recorder failed (exit {rec.popen.returncode}):\n{tail(rec.log)}")
+        if "recording" in tail(rec.log, 30):
+            return rec
+        time.sleep(0.1)
+    raise RuntimeError(f"bag recorder did not start within 30 s:\n{tail(rec.log)}")
+
+
+def stop_recorder(rec: Proc, timeout_s: float = 60.0) -> int:
+    try:
+        os.killpg(rec.popen.pid, signal.SIGINT)
+    except ProcessLookupError:
+        pass
+    try:
+        return rec.popen.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(rec.popen.pid, signal.SIGKILL)
+        return -signal.SIGKILL

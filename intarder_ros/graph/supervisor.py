@@ -1,4 +1,4 @@
-"""`intarder graph`: start the nodes and supervise them.
+"""`intarder graph`: start the nodes and supervise them (run_graph: plan, start, supervise, collect).
 
 Two ways to start the same graph (same node names, parameters, topics):
 - composed (`intarder graph --compose`, the command's default): the model
@@ -26,185 +26,60 @@ Either way the supervisor
 """
 from __future__ import annotations
 
-import math
-import os
 import signal
-import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 from ..exit_codes import ExitCode, for_signal, signal_of
-from ..runtime import realtime_settings
-from ..sim.output import RUN_OUTPUTS, set_aside_previous
-from .processes import (
-    GraphRun,
-    Interrupted,
-    Proc,
-    _raise_interrupted,
-    container_command,
-    node_command,
-    ros_args,
-    ros_env,
-    tail,
-)
-
-MODEL_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller", "cooling_system")
-ALL_NODES = MODEL_NODES + ("can_gateway", "test_harness")
+from .plan import GraphOptions, Plan, plan_run
+from .processes import GraphRun, Proc, new_run, start_run, stop_recorder, tail
 
 
-# bremsomatic_controller behind the CAN bus (`--can`, both roles): its command
-# goes to the gateway's ECU side and its inputs come from it
-CONTROLLER_CAN_REMAP = {
-    "/retarder/command": "/ecu/retarder/command",
-    "/vehicle/joint_states": "/ecu/vehicle/joint_states",
-    "/cooling/state": "/ecu/cooling/state",
-}
+def run_graph(scenario_name: str, out_dir: Path, options: GraphOptions | None = None) -> int:
+    """Run a scenario on the node graph as `options` say (GraphOptions; None: its defaults); returns
+    the exit code (see module doc): plan, start, supervise, collect."""
+    o = GraphOptions() if options is None else options
+    plan = plan_run(scenario_name, out_dir, o)
+    g = new_run(plan, o.domain_id)
+    say = (lambda *a: None) if o.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
+    code = ExitCode.OK
+    handlers = _stop_signals_raise_interrupted()
+    try:
+        harness = start_run(plan, g, o, say)
+        code = supervise(plan, g, harness, say, o.quiet)
+    except KeyboardInterrupt:
+        say("[graph] interrupted; stopping the graph")
+        code = ExitCode.INTERRUPTED
+    except Interrupted as exc:
+        say(f"[graph] {exc}; stopping the graph")
+        code = for_signal(exc.signum)
+    finally:
+        for sig, old in handlers.items():  # a second signal while stopping: default action, as before
+            signal.signal(sig, old)
+        code = collect(g, plan.bag, code, say)
+    return code
 
 
-def can_gateway_plan(can: str | None, can_log: str | None, without=(), params: dict | None = None) -> dict | None:
-    """The can_gateway process of a `--can SPEC` run (None without --can).
+class Interrupted(Exception):
+    """SIGTERM or SIGHUP reached the supervisor."""
 
-    With bremsomatic_controller in the graph the gateway holds both bus roles
-    in its one process (python-can's virtual bus is in-process only) and the
-    controller is remapped onto its ecu/ topics, so every value crosses the
-    bus; without it the gateway is the plant side of a real ECU and publishes
-    /controller/state from the ECU's ERC1 for the harness.
-    """
-    if can is None:
-        if can_log:
-            raise ValueError("--can-log needs --can")
-        return None
-    from ..can.bus import parse_can_spec
-
-    interface, channel = parse_can_spec(can)
-    role = "plant" if "bremsomatic_controller" in without else "both"
-    if role == "plant" and interface == "virtual":
-        raise ValueError("--can virtual needs bremsomatic_controller (the virtual ECU): python-can's virtual bus "
-                         "is in-process only; a real ECU needs a real interface, e.g. --can socketcan:can0")
-    log = str(Path(can_log).expanduser().resolve()) if can_log else ""
-    gw = {"use_sim_time": False, "interface": interface, "role": role}
-    if channel:
-        gw["channel"] = channel
-    if log:
-        gw["can_log"] = log
-    remap = [a for src, dst in CONTROLLER_CAN_REMAP.items() for a in ("-r", f"{src}:={dst}")]
-    return {
-        "role": role,
-        "log": log,
-        "args": ros_args("can_gateway", {**gw, **(params or {})}),
-        "command": node_command("can_gateway", {**gw, **(params or {})}),
-        "remap": {"bremsomatic_controller": remap} if role == "both" else {},
-        "expected_extra": ["bremsomatic_controller"] if role == "plant" else [],
-    }
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
 
-@dataclass
-class GraphOptions:
-    """How a scenario runs on the node graph (run_graph): the CLI, the benchmarks and the tests build one."""
-    sim_time: bool = True  # the lockstep on /clock (False: real time on the wall clock)
-    compose: bool = False  # the model nodes (and the CAN gateway) in one container process, else one each
-    duration_s: float | None = None  # [s] of model time; None: the scenario's own
-    without: tuple = ()  # nodes left out (a real ECU replaces bremsomatic_controller)
-    extra_nodes: tuple = ()  # (name, command) of other processes started first
-    node_params: dict | None = None  # node name -> {parameter: value}, over its parameter file
-    budget_s: float | None = None  # [s wall] before the run counts as stalled (4); None: 120 s + the run
-    quiet: bool = False  # no progress lines on stderr
-    domain_id: int | None = None  # ROS_DOMAIN_ID; None: the environment's, else a free one
-    on_started: Callable | None = None  # called with the GraphRun once every process is started
-    can: str | None = None  # CAN bus spec (can/bus.py): the gateway runs, in real time
-    can_log: str | None = None  # file the gateway logs its frames to (.blf, .asc, ...)
-    bag: str | None = None  # a new bag folder: the recorder runs first and stops last
-    rt: dict | None = None  # real-time process settings (realtime_settings.apply: rt_priority, cpus, lock_memory)
-    in_process: bool = True  # composed: in-process delivery (False: every message through DDS, --dds-only)
-    live_port: int | None = None  # also serve the graph on a Foxglove WebSocket there (live_view.py)
-    plots: bool = True  # the harness writes overview.png and retarder.png (False: summary and signals only)
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
 
 
-@dataclass
-class Plan:
-    """What a run will start, checked before anything starts (plan_run)."""
-    sc: object  # sim.scenario.Scenario
-    scenario_file: str
-    out_dir: Path
-    sim_time: bool
-    models: list
-    gateway: dict | None
-    compose: bool
-    rt: dict | None
-    bag: str | None
-    duration_s: float | None
-    budget_s: float
-    node_params: dict
-    in_process: bool = True  # composed: in-process delivery (False: --dds-only, every message through DDS)
-    plots: bool = True  # the harness writes the run's plots
-
-
-def plan_run(scenario_name: str, out_dir: Path, o: GraphOptions) -> Plan:
-    """Check every input (scenario, folders, nodes, CAN spec) and decide the processes: a ValueError
-    (or ScenarioError) names the bad one before anything runs or moves."""
-    from ..sim import scenario as scenario_mod
-
-    sim_time, without, duration_s, budget_s = o.sim_time, tuple(o.without), o.duration_s, o.budget_s
-
-    sc = scenario_mod.load(scenario_name)
-    out_dir = Path(out_dir).resolve()
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ValueError(f"--out {out_dir}: is a file; give a folder")
-    if duration_s is not None and not (math.isfinite(duration_s) and 0.0 < duration_s <= 1e6):
-        raise ValueError(f"--duration {duration_s}: valid 0 .. 1e6 [s] (more than 0)")
-    unknown = set(without) - set(ALL_NODES)
-    if unknown:
-        raise ValueError(f"--without: unknown node(s) {sorted(unknown)}; valid: {list(MODEL_NODES)}")
-    if "test_harness" in without:
-        raise ValueError("--without test_harness: the harness is the run; it cannot be left out")
-    gateway = can_gateway_plan(o.can, o.can_log, without, (o.node_params or {}).get("can_gateway"))
-    if gateway is not None:
-        sim_time = False  # the bus has its own timing: CAN runs are real time
-    duration = duration_s or sc.duration_s
-    if budget_s is None:
-        budget_s = 120.0 + duration * (1.5 if sim_time else 1.0)
-    return Plan(sc, str(scenario_mod.scenario_path(scenario_name)), out_dir, sim_time,
-                [n for n in MODEL_NODES if n not in without], gateway, o.compose, o.rt, o.bag, duration_s, budget_s,
-                o.node_params or {}, o.in_process, o.plots)
-
-
-def start_processes(plan: Plan, g: GraphRun, extra_nodes) -> Proc:
-    """Start the extra nodes, the model nodes (composed or one per node), then the harness; returns it."""
-    for name, cmd in extra_nodes:
-        g.start(name, cmd)
-    common = {"use_sim_time": plan.sim_time, "scenario": plan.scenario_file}
-    ckpt = plan.out_dir / "checkpoints" / "cooling_system.ckpt"
-    ckpt.parent.mkdir(exist_ok=True)
-    ckpt.unlink(missing_ok=True)  # a checkpoint is for restarts within this run only
-    # a fresh graph: every model node starts at step 0 (nothing to join; a stray publisher on a consumer
-    # topic must not move a node's start)
-    per_node = {n: {"join_running": False} for n in plan.models}
-    per_node["cooling_system"] = {**per_node.get("cooling_system", {}), "checkpoint_file": str(ckpt)}
-    gw = plan.gateway
-    loop_args = {n: ros_args(n, {**common, **per_node.get(n, {}), **plan.node_params.get(n, {})})
-                 + (gw["remap"].get(n, []) if gw is not None else []) for n in plan.models}
-    if plan.compose:
-        hosted = {"can_gateway": gw["args"], **loop_args} if gw is not None else dict(loop_args)
-        if hosted:
-            g.start("container", container_command(hosted, plan.rt, plan.in_process), nodes=tuple(hosted))
-    else:
-        if gw is not None:
-            g.start("can_gateway", gw["command"])
-        rt_env = realtime_settings.env_for(**(plan.rt or {}))
-        for n in plan.models:
-            g.start(n, [sys.executable, "-m", f"intarder_ros.nodes.{n}", "--ros-args", *loop_args[n]], env=rt_env)
-    expected = (list(plan.models) + (gw["expected_extra"] if gw else [])) or ["vehicle_dynamics"]
-    return g.start("test_harness", node_command("test_harness", {
-        **common, "output_dir": str(plan.out_dir), "expected_nodes": expected,
-        "duration_s": float(plan.duration_s or 0.0),
-        # with a bag the harness waits for the recorder: in sim time it paces the slots by the recorder's
-        # progress, in real time slot 0 waits until it has matched every publisher (test_harness)
-        "wait_for_recorder": bool(plan.bag), "plots": plan.plots,
-        **plan.node_params.get("test_harness", {})}))
+def _stop_signals_raise_interrupted() -> dict:
+    """SIGTERM and SIGHUP raise Interrupted, so the graph is stopped as on Ctrl-C; the old handlers
+    (signal handlers live in the main thread: none elsewhere)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, _raise_interrupted) for sig in (signal.SIGTERM, signal.SIGHUP)}
 
 
 def supervise(plan: Plan, g: GraphRun, harness: Proc, say, quiet: bool) -> int:
@@ -231,69 +106,6 @@ def supervise(plan: Plan, g: GraphRun, harness: Proc, say, quiet: bool) -> int:
         time.sleep(0.05)
 
 
-def collect(g: GraphRun, recorder: Proc | None, bag: str | None, code: int, say) -> int:
-    """Stop everything: the nodes first (the harness writes its summary), then the recorder, which closes
-    the bag (5 if it could not); nothing is left running."""
-    if recorder is not None and recorder.popen.poll() is None:
-        g.stop_all(grace_s=5.0, keep=(recorder,))
-        rc = _stop_recorder(recorder)
-        if rc != 0:
-            say(f"[graph] the bag recorder ended with code {rc}:\n{tail(recorder.log)}")
-            code = code or ExitCode.BAG_NOT_CLOSED
-        else:
-            say(f"[graph] bag written to {bag}")
-    g.stop_all()
-    return code
-
-
-def run_graph(scenario_name: str, out_dir: Path, options: GraphOptions | None = None) -> int:
-    """Run a scenario on the node graph as `options` say (GraphOptions; None: its defaults); returns
-    the exit code (see module doc): plan, start, supervise, collect."""
-    o = GraphOptions() if options is None else options
-    plan = plan_run(scenario_name, out_dir, o)
-    bag, quiet, compose, can = o.bag, o.quiet, o.compose, o.can
-    plan.out_dir.mkdir(parents=True, exist_ok=True)
-    # a rerun into the same folder: what this run will write is moved aside first, so a failed run
-    # never leaves the previous run's summary and plots looking like its own
-    set_aside_previous(plan.out_dir, RUN_OUTPUTS + ("logs", "checkpoints")
-                       + (("bag",) if bag and Path(bag).resolve().parent == plan.out_dir else ()))
-    g = GraphRun(out_dir=plan.out_dir, env=ros_env(o.domain_id))
-    say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
-    code = ExitCode.OK
-    handlers = {}
-    if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread
-        handlers = {sig: signal.signal(sig, _raise_interrupted) for sig in (signal.SIGTERM, signal.SIGHUP)}
-    recorder = None
-    try:
-        if bag:
-            recorder = _start_recorder(g, Path(bag), plan.sim_time, say)
-        if o.live_port is not None:
-            from ..nodes.live_view import start_in_graph
-
-            start_in_graph(g, o.live_port, say)
-        harness = start_processes(plan, g, o.extra_nodes)
-        if o.on_started is not None:
-            o.on_started(g)
-        say(f"[graph] {plan.sc.name}: {len(g.procs)} processes ({'composed' if compose else 'one per node'}), "
-            f"{'sim time (lockstep)' if plan.sim_time else 'real time'}, "
-            f"ROS_DOMAIN_ID={g.env['ROS_DOMAIN_ID']}, logs in {plan.out_dir / 'logs'}")
-        if plan.gateway is not None:
-            say(f"[graph] CAN {can}: can_gateway role {plan.gateway['role']}"
-                + (f", frames to {plan.gateway['log']}" if plan.gateway["log"] else ""))
-        code = supervise(plan, g, harness, say, quiet)
-    except KeyboardInterrupt:
-        say("[graph] interrupted; stopping the graph")
-        code = ExitCode.INTERRUPTED
-    except Interrupted as exc:
-        say(f"[graph] {exc}; stopping the graph")
-        code = for_signal(exc.signum)
-    finally:
-        for sig, old in handlers.items():  # a second signal while stopping: default action, as before
-            signal.signal(sig, old)
-        code = collect(g, recorder, bag, code, say)
-    return code
-
-
 def _harness_code(rc: int, say, harness: Proc) -> int:
     """The run's exit code from the harness's: 0 pass, 1 an expect check failed, 2 bad input,
     4 stalled or a node hung (the harness names it); anything else (the harness was stopped
@@ -310,37 +122,17 @@ def _harness_code(rc: int, say, harness: Proc) -> int:
     return ExitCode.NODE_DIED
 
 
-def _start_recorder(g: GraphRun, bag: Path, sim_time: bool, say) -> Proc:
-    """Start the bag recorder first and wait until it subscribes (its subscriptions are
-    volatile: what is published before it is up would be missing from the bag)."""
-    from ..bags.recording import recorder_command
-
-    bag = bag.resolve()
-    if bag.exists():
-        raise ValueError(f"--bag {bag}: already exists; give a new path")
-    # in sim time the harness paces the lockstep by the recorder's progress: nothing is lost
-    # the loop topics are transient local in sim time only (base.loop_qos): a transient-local
-    # subscription would not match real time's volatile publishers
-    params = (f"transient_local:={'true' if sim_time else 'false'}",) + (("progress:=true",) if sim_time else
-                                                                         ("report_matched:=true",))
-    rec = g.start("bag_recorder", recorder_command(bag, sim_time=sim_time, header_stamps=sim_time, params=params))
-    end = time.monotonic() + 30.0
-    while time.monotonic() < end:
-        if rec.popen.poll() is not None:
-            raise RuntimeError(f"bag recorder failed (exit {rec.popen.returncode}):\n{tail(rec.log)}")
-        if "recording" in tail(rec.log, 30):
-            return rec
-        time.sleep(0.1)
-    raise RuntimeError(f"bag recorder did not start within 30 s:\n{tail(rec.log)}")
-
-
-def _stop_recorder(rec: Proc, timeout_s: float = 60.0) -> int:
-    try:
-        os.killpg(rec.popen.pid, signal.SIGINT)
-    except ProcessLookupError:
-        pass
-    try:
-        return rec.popen.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        os.killpg(rec.popen.pid, signal.SIGKILL)
-        return -signal.SIGKILL
+def collect(g: GraphRun, bag: str | None, code: int, say) -> int:
+    """Stop everything: the nodes first (the harness writes its summary), then the recorder, which closes
+    the bag (5 if it could not); nothing is left running."""
+    recorder = g.recorder
+    if recorder is not None and recorder.popen.poll() is None:
+        g.stop_all(grace_s=5.0, keep=(recorder,))
+        rc = stop_recorder(recorder)
+        if rc != 0:
+            say(f"[graph] the bag recorder ended with code {rc}:\n{tail(recorder.log)}")
+            code = code or ExitCode.BAG_NOT_CLOSED
+        else:
+            say(f"[graph] bag written to {bag}")
+    g.stop_all()
+    return code

@@ -4,7 +4,8 @@ import pytest
 from helpers.flood import flooded_run
 from helpers.rosutil import MOUNTAIN_S, domain
 
-from intarder_ros.graph.supervisor import GraphOptions, run_graph
+from intarder_ros.graph.plan import GraphOptions
+from intarder_ros.graph.supervisor import run_graph
 
 
 class MountainRuns:

@@ -34,7 +34,8 @@ import yaml
 from helpers.rosutil import domains, mountain_early
 
 from intarder_ros.can.dbc import load as load_codec
-from intarder_ros.graph.supervisor import CONTROLLER_CAN_REMAP, GraphOptions, can_gateway_plan, run_graph
+from intarder_ros.graph.plan import CONTROLLER_CAN_REMAP, GraphOptions, can_gateway_plan
+from intarder_ros.graph.supervisor import run_graph
 from intarder_ros.paths import config_dir
 from intarder_ros.sim.output import read_signals_csv
 

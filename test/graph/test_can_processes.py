@@ -30,7 +30,8 @@ from helpers.rosutil import domains, mountain_early, progress_s
 
 from intarder_ros.bags.reader import open_bag
 from intarder_ros.can.listener import analyse
-from intarder_ros.graph.supervisor import GraphOptions, run_graph
+from intarder_ros.graph.plan import GraphOptions
+from intarder_ros.graph.supervisor import run_graph
 from intarder_ros.sim.output import read_signals_csv
 
 pytestmark = pytest.mark.slow  # real-time graph runs across processes (each marked wallclock)

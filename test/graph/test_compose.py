@@ -24,8 +24,9 @@ import time
 import pytest
 from helpers.rosutil import MOUNTAIN_S, WALL_KEYS, domain, node_pids, numbers, summary
 
+from intarder_ros.graph.plan import GraphOptions
 from intarder_ros.graph.processes import container_command, node_command, ros_env
-from intarder_ros.graph.supervisor import GraphOptions, run_graph
+from intarder_ros.graph.supervisor import run_graph
 from intarder_ros.runtime import container
 
 SHORT_S = MOUNTAIN_S  # past mountain_sine's first cutback (about 19 s)

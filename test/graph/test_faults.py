@@ -20,9 +20,10 @@ import pytest
 from helpers.rosutil import MOUNTAIN_S, domain, early_braking, physics, summary
 
 from intarder_ros import topics
-from intarder_ros.graph import processes, supervisor
+from intarder_ros.graph import processes
+from intarder_ros.graph.plan import GraphOptions
 from intarder_ros.graph.processes import node_command, ros_env
-from intarder_ros.graph.supervisor import GraphOptions, run_graph
+from intarder_ros.graph.supervisor import run_graph
 
 STEP = "retarder_step_500rpm_20pct"  # 12 s, the fastest scenario with a retarder torque to compare
 STEP_S = 9.0  # the clean, garbage-peer and absurd-energy runs: the step's braking (1-8 s) and its end
@@ -146,7 +147,7 @@ GARBAGE_STEPS = (2_501, 4_003, 6_007, 7_501)  # while braking (1-8 s), none at a
 def _garbage_peer_run(folder: Path) -> tuple[int, list[str]]:
     sc = STEP
     cmd = [sys.executable, "-c", GARBAGE_CONTROLLER, ",".join(map(str, GARBAGE_STEPS)), "--ros-args",
-           *supervisor.ros_args("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})]
+           *processes.ros_args("bremsomatic_controller", {"use_sim_time": True, "scenario": sc})]
     code = run_graph(sc, folder, GraphOptions(plots=False, sim_time=True, quiet=True, domain_id=domain(), compose=True,
         duration_s=STEP_S, without=("bremsomatic_controller",), extra_nodes=[("garbage_controller", cmd)]))
     held = [ln.split("stamp ")[1].split(" s")[0] for ln in (folder / "logs" / "container.log").read_text().splitlines()
@@ -327,10 +328,10 @@ def test_a_node_stopped_by_sigstop_ends_on_the_first_signal_not_the_last(tmp_pat
 def test_the_supervisor_picks_a_domain_nobody_uses(monkeypatch):
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
     monkeypatch.setattr(processes, "domains_in_use", lambda: set(range(10, 99)))
-    assert supervisor.ros_env()["ROS_DOMAIN_ID"] == "99"
+    assert processes.ros_env()["ROS_DOMAIN_ID"] == "99"
     monkeypatch.setattr(processes, "domains_in_use", lambda: set(range(0, 100)))
     with pytest.raises(ValueError, match="every ROS_DOMAIN_ID in 10..99 is in use"):
-        supervisor.ros_env()
+        processes.ros_env()
     # the real scan sees this test process's own environment when it has one
     monkeypatch.setenv("ROS_DOMAIN_ID", "42")
     child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(10)"], env={**os.environ})

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from helpers.rosutil import MOUNTAIN_S, domain, mountain_early, node_pids, progress_s, spawn, stop
 
-from intarder_ros.graph.supervisor import MODEL_NODES, GraphOptions, run_graph
+from intarder_ros.graph.plan import MODEL_NODES, GraphOptions
+from intarder_ros.graph.supervisor import run_graph
 from intarder_ros.sim import engine, scenario
 from intarder_ros.sim.output import read_signals_csv
 

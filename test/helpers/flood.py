@@ -10,8 +10,9 @@ import sys
 import textwrap
 from pathlib import Path
 
+from intarder_ros.graph.plan import GraphOptions
 from intarder_ros.graph.processes import ros_env
-from intarder_ros.graph.supervisor import GraphOptions, run_graph
+from intarder_ros.graph.supervisor import run_graph
 
 FLOOD = textwrap.dedent('''
     import math, sys, time

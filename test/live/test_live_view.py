@@ -22,8 +22,9 @@ from helpers.rosutil import domain, early_braking
 from intarder_ros import topics
 from intarder_ros.bags.reader import open_bag
 from intarder_ros.bags.writer import header_stamp_ns
+from intarder_ros.graph.plan import GraphOptions
 from intarder_ros.graph.processes import ros_env
-from intarder_ros.graph.supervisor import GraphOptions, run_graph
+from intarder_ros.graph.supervisor import run_graph
 from intarder_ros.live import layout
 from intarder_ros.live.server import LiveServer, ecu_cutback_degC
 from intarder_ros.nodes import live_view

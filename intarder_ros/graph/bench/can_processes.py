@@ -220,7 +220,8 @@ def two_processes(work: Path, scenario: str, duration_s: float, url: str, domain
     """Listener, ECU program and plant graph on the bus at `url`; the plant's summary, the listener's
     verdict and the latency, the CPU of the ECU program."""
     from ...bags.recording import recorder_command
-    from ..supervisor import GraphOptions, run_graph
+    from ..plan import GraphOptions
+    from ..supervisor import run_graph
 
     spec = f"remote:{url}"
     lst = _start([sys.executable, "-m", "intarder_ros.can.listener", "--can", spec, "--log", str(work / "bus.blf")],
@@ -261,7 +262,8 @@ def _first_message_s(bag_path: Path, topic: str) -> float | None:
 
 
 def virtual_run(work: Path, scenario: str, duration_s: float, domain: int) -> dict:
-    from ..supervisor import GraphOptions, run_graph
+    from ..plan import GraphOptions
+    from ..supervisor import run_graph
 
     out = work / "virtual"
     code = run_graph(scenario, out, GraphOptions(sim_time=False, can="virtual", duration_s=duration_s,

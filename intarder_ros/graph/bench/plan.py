@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from ...benchjson import write_bench_json
-from ..supervisor import MODEL_NODES
+from ..plan import MODEL_NODES
 from .live import _with_live
 from .runs import BENCH_SCENARIO, TARGETS, floor_run, realtime_run, simtime_run
 

@@ -16,8 +16,9 @@ from pathlib import Path
 from ...procfs import cpu_s
 from ...runtime import realtime_settings
 from ...runtime.loop_node import CATCHUP_KEY, LATENCY_KEY, SKIPPED_KEY
+from ..plan import GraphOptions
 from ..processes import free_domain, ros_env
-from ..supervisor import GraphOptions, run_graph
+from ..supervisor import run_graph
 
 BENCH_SCENARIO = "bench_descent_60s"  # its expect checks hold over the benched span: a bad run exits 1
 FAST_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller")
