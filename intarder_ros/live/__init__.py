@@ -1,1 +1,3 @@
-"""The live view: the graph\x27s signals on a Foxglove WebSocket server (doc/live.md)."""
+"""The live view: the graph's signals on a Foxglove WebSocket server (doc/live.md), and the bag
+commands that use it (cli.py: `intarder bag play`, also plain, and `intarder bag preview`).
+"""
