@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-from intarder_ros.cli import STDOUT_CLOSED, build_parser, main
+from intarder_ros.cli import build_parser, main
+from intarder_ros.exit_codes import ExitCode
 
 
 def leaf_commands(parser=None, prefix=()):
@@ -93,7 +94,7 @@ def test_every_subcommand_ends_quietly_when_stdout_is_closed(words, folders, mon
     code = main(argv)
     monkeypatch.undo()
     err = capsys.readouterr().err
-    assert code == STDOUT_CLOSED, (argv, code, err)
+    assert code == ExitCode.STDOUT_CLOSED, (argv, code, err)
     assert "Traceback" not in err and "Broken pipe" not in err and "error" not in err, err
     if name == "sweep":  # the work is done before the summary is printed
         assert (folders / "sweep2" / "summary.json").is_file()
@@ -106,7 +107,7 @@ def test_a_real_closed_pipe_ends_quietly(argv, folders):
                              *[a.format(root=folders) for a in argv]], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     proc.stdout.close()
     err = proc.stderr.read().decode()
-    assert proc.wait(timeout=120) == STDOUT_CLOSED and err == "", err
+    assert proc.wait(timeout=120) == ExitCode.STDOUT_CLOSED and err == "", err
 
 
 def test_head_keeps_the_first_lines(folders):
@@ -152,13 +153,14 @@ def test_other_errors_are_not_hidden(monkeypatch):
 @pytest.mark.parametrize("flag, plots", [((), True), (("--no-plots",), False)])
 def test_graph_no_plots_reaches_the_harness(monkeypatch, tmp_path, flag, plots):
     """`intarder graph --no-plots`: the run's options say so, and the harness gets plots:=false."""
-    from intarder_ros.graph import supervisor
+    from intarder_ros.graph import plan as plan_mod
+    from intarder_ros.graph import processes, supervisor
 
     seen = {}
 
     def fake_run_graph(scenario, out, options):
         seen["options"] = options
-        plan = supervisor.plan_run(scenario, out, options)
+        plan = plan_mod.plan_run(scenario, out, options)
         plan.out_dir.mkdir(parents=True, exist_ok=True)  # as run_graph does before it starts anything
         started = []
 
@@ -166,7 +168,7 @@ def test_graph_no_plots_reaches_the_harness(monkeypatch, tmp_path, flag, plots):
             def start(self, name, cmd, **kw):
                 started.append((name, cmd))
 
-        supervisor.start_processes(plan, G(), ())
+        processes.start_processes(plan, G(), ())
         seen["harness"] = next(cmd for name, cmd in started if name == "test_harness")
         return 0
 
