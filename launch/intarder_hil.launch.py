@@ -8,7 +8,7 @@ start the gateway (can_interface:=socketcan can_channel:=can0).
 compose:=true runs the model nodes (COMPOSED, the controller if enabled) in
 one intarder_container process on one executor (the measured better mode,
 README "Real time"); each keeps its name, parameter file and topics.
-Kept declarative on purpose: test/nodes/test_launch_file.py checks that
+Kept declarative on purpose: test/graph/test_launch_file.py checks that
 its node list and parameter files match the package's executables and config.
 """
 import os

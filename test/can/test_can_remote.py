@@ -1,6 +1,6 @@
 """CAN across processes on python-can-remote: specs, the bus server (loopback by default, browsers
 refused), the roles through it, garbage from a third process, a lost bus. No ROS here; the
-programs (`intarder ecu`, the plant graph) are in test/nodes/test_can_processes.py."""
+programs (`intarder ecu`, the plant graph) are in test/graph/test_can_processes.py."""
 from __future__ import annotations
 
 import socket
