@@ -44,12 +44,10 @@ import sys
 import time
 from pathlib import Path
 
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -71,6 +69,7 @@ from intarder_ros.bags.writer import (
 )
 
 from .. import topics as graph_topics
+from ..runtime.runner import spin_plain_node
 from ..runtime.wall_timer import wall_timer
 
 TRANSIENT_LOCAL_TOPICS = {t.name for t in graph_topics.TOPICS} - {"/diagnostics", "/clock"}
@@ -244,36 +243,10 @@ class BagRecorder(Node):
         return 0
 
 
-def spin_until_done(node: BagRecorder) -> int:
-    from ..runtime.runner import make_executor  # the one executor factory of the graph's processes
-
-    # Spin in slices: EventsExecutor.spin() without a timeout hangs in rclpy 7.1 from PyPI.
-    executor = make_executor()
-    executor.add_node(node)
-    while rclpy.ok(context=node.context) and not node.done.done():
-        executor.spin_until_future_complete(node.done, timeout_sec=0.5)
-    return node.done.result() if node.done.done() else 0
-
-
 def run(args=None, parameter_overrides=None) -> int:
     """Record until Ctrl-C, SIGTERM, the duration parameter or a write error; returns the exit code."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = BagRecorder(parameter_overrides=parameter_overrides or [])
-        code = spin_until_done(node)
-    except BagError as err:
-        print(f"bag_recorder: error: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            code = max(code, node.close())
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_plain_node(lambda: BagRecorder(parameter_overrides=parameter_overrides or []), "bag_recorder",
+                           (BagError,), args)
 
 
 def main(args=None) -> int:

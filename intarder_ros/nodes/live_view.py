@@ -29,10 +29,8 @@ import time
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 
 from intarder_ros.bags.player import message_class
 from intarder_ros.bags.recording import known_types
@@ -47,6 +45,7 @@ from intarder_ros.live.server import (
 )
 
 from .. import topics as graph_topics
+from ..runtime.runner import spin_plain_node
 from ..runtime.wall_timer import wall_timer
 
 RECONCILE_PERIOD_S = 0.2  # how often client subscriptions are turned into ROS subscriptions
@@ -180,29 +179,7 @@ def start_in_graph(g, port: int, say) -> object:
 
 
 def run(args=None) -> int:
-    from ..runtime.runner import make_executor  # the one executor factory of the graph's processes
-
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = LiveView()
-        executor = make_executor()
-        executor.add_node(node)
-        # slices (EventsExecutor.spin() hangs in this rclpy); a fresh future each: it keeps its callbacks
-        while rclpy.ok(context=node.context):
-            executor.spin_until_future_complete(Future(), timeout_sec=0.5)
-    except LiveError as err:
-        print(f"live_view: error: {err}", file=sys.stderr, flush=True)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_plain_node(LiveView, "live_view", (LiveError,), args)
 
 
 def main(args=None) -> int:

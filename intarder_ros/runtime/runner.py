@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable
 
@@ -171,3 +172,38 @@ def make_executor():
         return EventsExecutor()
     except ImportError:  # older rclpy
         return rclpy.executors.SingleThreadedExecutor()
+
+
+def spin_plain_node(factory: Callable[[], Node], name: str, errors: tuple[type[Exception], ...], args=None) -> int:
+    """Jazzy-style main of a node outside the 1 kHz graph (the bag recorder, the live view: listeners in
+    a process of their own): init, build, spin until Ctrl-C/SIGTERM (rclpy's handlers shut the context
+    down) or until the node's `done` future completes, if it has one; then node.close() and a clean
+    shutdown.
+
+    Spins in 0.5 s slices: EventsExecutor.spin() without a timeout hangs in rclpy 7.1 from PyPI. A node
+    without `done` gets a fresh future each slice (a future keeps the callbacks each slice adds to it).
+    Returns 2 (as run_nodes: a node that cannot start) for one of `errors`, printed after the node's
+    `name`, else the larger of the `done` result and close()'s (None counts as 0).
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+        done = getattr(node, "done", None)  # the bag recorder's: its result is the exit code
+        while rclpy.ok(context=node.context) and not (done is not None and done.done()):
+            executor.spin_until_future_complete(Future() if done is None else done, timeout_sec=0.5)
+        code = done.result() if done is not None and done.done() else 0
+    except errors as err:
+        print(f"{name}: error: {err}", file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            code = max(code, node.close() or 0)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
