@@ -50,7 +50,7 @@ from ..sim import scenario as scenario_mod
 from ..units import KMH_PER_MPS
 from ..units import RPM_PER_RAD_S as RPM
 from .gateway import ecu_silence
-from .harness.report import RunReport
+from .harness.report import Integrity, RunReport, can_record
 from .harness.watchdog import (
     ALL_NODES,
     EXIT_STALLED,
@@ -61,11 +61,14 @@ from .harness.watchdog import (
     RECORDER_TOPIC,
     STATE_TOPICS,
     TIMING,
+    Progress,
     Watchdog,
 )
 
 
-class TestHarness(RunReport, Watchdog, ModelNode):
+class TestHarness(ModelNode):
+    """See the module docstring; the end of a run is its `report`'s, the watch over the graph its `watchdog`'s."""
+
     def __init__(self, **node_kwargs):
         super().__init__("test_harness", **node_kwargs)
         self._declare_own_parameters()
@@ -118,11 +121,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
             self.loop_subscription(JointState, t, lambda m, t=t: self._on_state(t, m), depth=10)
         self.pub_inputs = self.loop_publisher(Joy, "/harness/inputs")
         self.timing: dict[str, dict] = {}  # node -> newest cumulative timing counters
-        self.diag_seen: dict[str, float] = {}  # node -> wall time [monotonic s] of its newest /diagnostics
-        self.state_seen: dict[str, tuple[int, float]] = {}  # state topic -> (newest stamp, when it came)
-        self.extra_publishers: dict[str, list[str]] = {}  # topic -> the publishers seen when there were several
         self.out_of_range: dict[str, dict] = {}  # state topic -> first field outside its physical range, count
-        self.hung: list[str] = []
         self.can_values: dict | None = None  # the can_gateway's newest /diagnostics values (a --can run)
         self.t_start_ros_s: float | None = None  # ROS time [s] at the run's start (real time)
         self.timing_at_start: dict[str, dict] = {}
@@ -141,6 +140,12 @@ class TestHarness(RunReport, Watchdog, ModelNode):
         self.exit_code = 0
         self.done = False
         self.start_delay = float(self.get_parameter("start_delay_s").value)
+        self.report = RunReport(self.sc, self.sim_time, str(self.get_parameter("output_dir").value),
+                                bool(self.get_parameter("plots").value), self.get_logger())
+        self.watchdog = Watchdog(self, self.health, sim_time=self.sim_time,
+                                 stall_timeout_s=float(self.get_parameter("stall_timeout_s").value),
+                                 hung_timeout_s=float(self.get_parameter("hung_timeout_s").value),
+                                 start_timeout_s=float(self.get_parameter("start_timeout_s").value))
         if self.sim_time:
             self._advance_sim()
             wall_timer(self, 0.2, self._advance_sim)
@@ -148,7 +153,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
             self._wait_t0 = time.monotonic()
             self._recorder_waited = False
             wall_timer(self, 0.1, self._tick_real)
-        wall_timer(self, 1.0, self._watchdog)
+        wall_timer(self, 1.0, self._watch)
 
     # --- inputs ---------------------------------------------------------
     def _on_state(self, topic: str, msg: JointState) -> None:
@@ -159,8 +164,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
             return
         self.latest[topic] = v
         t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if t > self.state_seen.get(topic, (-1, 0.0))[0]:
-            self.state_seen[topic] = (t, time.monotonic())
+        self.watchdog.saw_state(topic, t)
         self.buffers[topic][t] = v
         if self.sim_time:
             self._advance_sim()
@@ -220,7 +224,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
                 continue
             name = st.name[len(DIAG_PREFIX):]
             if name != self.get_name():
-                self.diag_seen[name] = time.monotonic()
+                self.watchdog.saw_diagnostics(name)
             vals = {kv.key: kv.value for kv in st.values}
             if name == "can_gateway":
                 self._on_gateway(vals)
@@ -242,21 +246,6 @@ class TestHarness(RunReport, Watchdog, ModelNode):
             self.get_logger().error(f"CAN bus lost: {lost}; ending the run")
             self._finish(complete=False, reason=f"CAN bus lost: {lost}")
             self.exit_code = ecu_silence.EXIT_CAN
-
-    def can_record(self) -> dict | None:
-        """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
-        after it had been heard, their total, and a lost bus; None unless a plant-side gateway reported."""
-        v = self.can_values
-        if v is None or ecu_silence.HEARD_KEY not in v:
-            return None
-        spans, since, heard = ecu_silence.parse_spans(v)
-        now = self.get_clock().now().nanoseconds * 1e-9
-        if since is not None:
-            spans.append((since, now))
-        t0 = self.t_start_ros_s if self.t_start_ros_s is not None else now
-        run = [[round(max(a - t0, 0.0), 3), round(b - t0, 3)] for a, b in spans if b > t0]
-        return {"role": v.get("role"), "ecu_heard": heard, "ecu_silent_spans": run,
-                "ecu_silent_s": round(sum(b - a for a, b in run), 3), "bus_lost": v.get(ecu_silence.BUS_LOST_KEY)}
 
     def real_time_kept(self) -> dict:
         """Per node: what it skipped and caught up between the start and now (see the module docstring)."""
@@ -326,12 +315,7 @@ class TestHarness(RunReport, Watchdog, ModelNode):
             missing = unmatched or [t for t in self.state_topics if t not in self.latest]
             if missing:
                 self.health.level, self.health.message = WARN, "waiting for " + ", ".join(missing)
-                if time.monotonic() - self._wait_t0 > float(self.get_parameter("start_timeout_s").value):
-                    nodes = sorted({STATE_TOPICS[t][0] for t in missing})
-                    self.get_logger().error(f"nodes did not come up: {', '.join(nodes)} (no {', '.join(missing)})")
-                    self.hung = nodes
-                    self._finish(complete=False, reason=f"did not come up: {', '.join(nodes)}")
-                    self.exit_code = EXIT_STALLED
+                if self._end_stalled(self.watchdog.not_up(missing, time.monotonic() - self._wait_t0)):
                     return
             if time.monotonic() - self.t_created < self.start_delay or unmatched:
                 return
@@ -401,6 +385,47 @@ class TestHarness(RunReport, Watchdog, ModelNode):
             if bad:
                 entry = self.out_of_range.setdefault(topic, {"first_t_s": row["t"], "first": bad[0], "rows": 0})
                 entry["rows"] += 1
+
+    # --- the watchdog and the end --------------------------------------------
+    def _watch(self) -> None:
+        """Once a second (a wall timer): the watchdog's look at the graph; a stalled or hung one ends the run."""
+        if self.done:
+            return
+        at_ns, waiting = self.next_row * SLOW_NS, []
+        if self.sim_time:  # what the lockstep waits for (the watchdog says it when the wait is long)
+            waiting = [(STATE_TOPICS[tp][0], tp) for tp in self.state_topics if at_ns not in self.buffers[tp]]
+            if self._recorder_behind(self.next_slot):
+                waiting.append(("bag_recorder", f"{RECORDER_TOPIC} (recorded until {self.recorded_until_ns * 1e-9:.3f} s)"))
+        self._end_stalled(self.watchdog.check(Progress(
+            idle_s=time.monotonic() - self.last_progress, started=self.t_start is not None,
+            has_rows=bool(self.rows), at_ns=at_ns, waiting_for=waiting)))
+
+    def _end_stalled(self, reason: str | None) -> bool:
+        """The watchdog's `reason` (a stalled or hung graph, nodes that did not come up) ends the run,
+        incomplete, with EXIT_STALLED; False when there is none."""
+        if not reason:
+            return False
+        self._finish(complete=False, reason=reason)
+        self.exit_code = EXIT_STALLED
+        return True
+
+    def _finish(self, complete: bool = True, reason: str = "") -> None:
+        """The end of the run, once: the report writes what there is (harness/report.py), a complete
+        run's verdict becomes the exit code, and the node asks to stop."""
+        if self.done:
+            return
+        self.done = True
+        # one more look for second publishers: a short sim-time run (2.5 s wall) gets only two of the
+        # watchdog's once-a-second looks, and an intruder found in neither went unreported (CI)
+        self.watchdog.check_publishers()
+        wall = time.monotonic() - (self.t_start or self.t_created)
+        self.report.write(self.rows, complete, reason, wall, Integrity(
+            extra_publishers=self.watchdog.extra_publishers, out_of_range=self.out_of_range,
+            hung=self.watchdog.hung, real_time=None if self.sim_time else self.real_time_kept(),
+            can=can_record(self.can_values, self.get_clock().now().nanoseconds * 1e-9, self.t_start_ros_s)))
+        if complete:
+            self.exit_code = self.report.exit_code
+        self._stop()
 
     def on_interrupted(self, signum: int) -> None:
         """SIGINT/SIGTERM before the end: never a pass. A partial summary, exit 128 + signal."""

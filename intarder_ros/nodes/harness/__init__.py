@@ -1,5 +1,6 @@
-"""Helpers of the test harness node (nodes/test_harness.py): report.py writes the end of a run
-(summary, signals, plots, verdict), watchdog.py finds stalled, hung and doubled nodes.
+"""Helpers of the test harness node (nodes/test_harness.py), objects the harness owns and tells what
+they need: report.py writes the end of a run (summary, signals, plots, verdict), watchdog.py finds
+stalled, hung and doubled nodes.
 
 May import: runtime/, sim/, nodes/gateway/ (the ECU's silence) and the base modules.
 """

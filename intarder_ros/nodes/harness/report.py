@@ -1,12 +1,12 @@
-"""What the test harness writes at the end of a run (its RunReport part): summary.json, signals.csv
-and plots, the endurance and R13 verdicts, and the run's integrity (real time kept, stale inputs,
+"""What the test harness writes at the end of a run (RunReport, owned by the harness): summary.json,
+signals.csv and plots, the endurance and R13 verdicts, and the run's integrity (real time kept, stale inputs,
 extra publishers, states out of range, hung nodes, the CAN record). An incomplete run writes what it
 has, marked `complete: false` with the reason.
 """
 from __future__ import annotations
 
 import math
-import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,26 +16,41 @@ from ...sim.summary import check_expect, figures
 from ..gateway import ecu_silence
 
 
-class RunReport:
-    """Mixed into TestHarness: the end of a run."""
+@dataclass
+class Integrity:
+    """What the harness found about the run's integrity, handed to the report at the end."""
 
-    def _finish(self, complete: bool = True, reason: str = "") -> None:
-        """Write summary.json, signals.csv and plots. An incomplete run (interrupted, a hung or stalled
-        graph) writes what it has, marked `complete: false` with the reason and how far it got."""
-        if self.done:
+    extra_publishers: dict[str, list[str]]  # topic -> the publishers seen when there were several
+    out_of_range: dict[str, dict]  # state topic -> first field outside its physical range, count
+    hung: list[str]  # the nodes found hung (or that did not come up)
+    real_time: dict | None  # real time: per node, the model time it skipped and its catch-up ticks
+    can: dict | None  # a --can run: the ECU's silent spans and a lost bus (None otherwise)
+
+
+class RunReport:
+    """The end of a run: summary.json, signals.csv and plots in `output_dir`, warnings in `logger`,
+    and the verdict of a complete run in `exit_code`."""
+
+    def __init__(self, sc, sim_time: bool, output_dir: str, plots: bool, logger):
+        self.sc = sc  # the scenario (sim.scenario.Scenario) the run replayed
+        self.sim_time = sim_time
+        self.output_dir = output_dir
+        self.plots = plots  # write overview.png and retarder.png too
+        self.logger = logger
+        # a complete run's verdict: 0 every expect check passed, 1 one failed, EXIT_CAN the ECU was silent
+        self.exit_code = 0
+
+    def write(self, rows: list[dict], complete: bool, reason: str, wall: float, integrity: Integrity) -> None:
+        """Write summary.json, signals.csv and plots of the recorded `rows`. An incomplete run
+        (interrupted, a hung or stalled graph) writes what it has, marked `complete: false` with the
+        reason and how far it got. `wall`: the run's wall time [s]."""
+        if not rows:
+            self._write_incomplete_without_rows(reason, integrity)
             return
-        self.done = True
-        # one more look for second publishers: a short sim-time run (2.5 s wall) gets only two of the
-        # watchdog's once-a-second looks, and an intruder found in neither went unreported (CI)
-        self._check_publishers()
-        if not self.rows:
-            self._write_incomplete_without_rows(reason)
-            return
-        wall = time.monotonic() - (self.t_start or self.t_created)
         names = [n for n, _ in LOG_COLUMNS]
-        sig = {n: np.array([r.get(n, math.nan) for r in self.rows], dtype=float) for n in names}
+        sig = {n: np.array([r.get(n, math.nan) for r in rows], dtype=float) for n in names}
         units = dict(LOG_COLUMNS)
-        e_ret, e_cool, e_stored = self.rows[-1]["_energy"]
+        e_ret, e_cool, e_stored = rows[-1]["_energy"]
         nan = bool(np.isnan(sig["speed"]).any() or np.isnan(sig["retarder_outlet_temp"]).any())
         for k in ("mode", "derate"):
             sig[k] = np.nan_to_num(sig[k], nan=0.0 if k == "mode" else 1.0)
@@ -54,26 +69,23 @@ class RunReport:
         if not complete:
             summary["incomplete"] = {"reason": reason, "reached_s": float(sig["t"][-1]),
                                      "scenario_duration_s": self.sc.duration_s}
-        self._add_integrity(summary)
-        out = self.get_parameter("output_dir").value
-        files = write_run(out, summary, sig, units, f"{self.sc.name} (node graph)",
-                          plots=bool(self.get_parameter("plots").value))
+        self._add_integrity(summary, integrity)
+        files = write_run(self.output_dir, summary, sig, units, f"{self.sc.name} (node graph)", plots=self.plots)
         failed = [e for e in summary["expect"] if not e["passed"]]
         if complete:
-            self.get_logger().info(
+            self.logger.info(
                 f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
                 f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
             self.exit_code = 1 if failed else 0
             can = summary.get("can") or {}
             silent = can.get("ecu_silent_spans") if can.get("role") == "plant" else None
             if silent:  # an ECU in another process or on hardware was not there all the time: the verdict is void
-                self.get_logger().warning(f"the ECU on the bus was silent during the run (retarder command zero) "
-                                          f"at {silent} s: exit {ecu_silence.EXIT_CAN}")
+                self.logger.warning(f"the ECU on the bus was silent during the run (retarder command zero) "
+                                    f"at {silent} s: exit {ecu_silence.EXIT_CAN}")
                 self.exit_code = ecu_silence.EXIT_CAN
         else:
-            self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
-                                    f"{self.sc.duration_s:.1f} s; wrote {[str(f) for f in files]} marked complete: false")
-        self._stop()
+            self.logger.error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
+                              f"{self.sc.duration_s:.1f} s; wrote {[str(f) for f in files]} marked complete: false")
 
     def _add_endurance(self, summary: dict, sig: dict) -> None:
         """The envelope (`overspeed`, with a warning) and the R13 Type II-A verdict, as `intarder sim` gives
@@ -88,40 +100,40 @@ class RunReport:
         summary["overspeed"] = ov
         summary["overspeed_detected"] = ov is not None
         if ov:
-            self.get_logger().warning(overspeed_message(self.sc.name, ov))
+            self.logger.warning(overspeed_message(self.sc.name, ov))
         if self.sc.r13 is not None:
             summary["r13"] = r = r13_type_2a(sig, self.sc.r13, engine_max_rpm)
             summary["r13_passed"] = r["passed"]
 
-    def _add_integrity(self, summary: dict) -> None:
+    def _add_integrity(self, summary: dict, integrity: Integrity) -> None:
         """What the summary must say about the run's integrity: real time kept, stale inputs, publishers, ranges."""
         if not self.sim_time:
-            summary["real_time"] = kept = self.real_time_kept()
+            summary["real_time"] = kept = integrity.real_time
             lost = {n: v["model_time_skipped_s"] for n, v in kept.items() if v.get("model_time_skipped_s", 0) > 0}
             if lost:
-                self.get_logger().warning(
+                self.logger.warning(
                     "real time not kept: " + ", ".join(f"{n} skipped {s:.3f} s of model time" for n, s in lost.items())
                     + " (stalls longer than the catch-up; the run's physics lost that time)")
             stale = {n: v["stale_input_s"] for n, v in kept.items() if v.get("stale_input_s", 0) > 0}
             if stale:
-                self.get_logger().warning(
+                self.logger.warning(
                     "stale inputs: " + ", ".join(f"{n} stepped {s:.3f} s with a stale input" for n, s in stale.items())
                     + " (a producer stopped or fell behind; the node was in its safe state)")
-        summary["extra_publishers"] = dict(self.extra_publishers)
-        if self.extra_publishers:
-            self.get_logger().warning("more than one publisher on " + "; ".join(
-                f"{t}: {', '.join(n)}" for t, n in self.extra_publishers.items()) + ": the results may mix them")
-        summary["out_of_range"] = dict(self.out_of_range)
-        if self.out_of_range:
-            self.get_logger().warning("states outside their physical range: " + "; ".join(
-                f"{t}: {e['first']} at {e['first_t_s']:.1f} s ({e['rows']} rows)" for t, e in self.out_of_range.items()))
-        if self.hung:
-            summary["hung_nodes"] = list(self.hung)
-        can = self.can_record()
+        summary["extra_publishers"] = dict(integrity.extra_publishers)
+        if integrity.extra_publishers:
+            self.logger.warning("more than one publisher on " + "; ".join(
+                f"{t}: {', '.join(n)}" for t, n in integrity.extra_publishers.items()) + ": the results may mix them")
+        summary["out_of_range"] = dict(integrity.out_of_range)
+        if integrity.out_of_range:
+            self.logger.warning("states outside their physical range: " + "; ".join(
+                f"{t}: {e['first']} at {e['first_t_s']:.1f} s ({e['rows']} rows)" for t, e in integrity.out_of_range.items()))
+        if integrity.hung:
+            summary["hung_nodes"] = list(integrity.hung)
+        can = integrity.can
         if can is not None:
             summary["can"] = can
 
-    def _write_incomplete_without_rows(self, reason: str) -> None:
+    def _write_incomplete_without_rows(self, reason: str, integrity: Integrity) -> None:
         import json
         from pathlib import Path
 
@@ -129,9 +141,24 @@ class RunReport:
                    "engine": "node graph, " + ("sim time (lockstep)" if self.sim_time else "real time"),
                    "complete": False, "sim_time_s": 0.0,
                    "incomplete": {"reason": reason, "reached_s": 0.0, "scenario_duration_s": self.sc.duration_s}}
-        self._add_integrity(summary)
-        out = Path(self.get_parameter("output_dir").value)
+        self._add_integrity(summary, integrity)
+        out = Path(self.output_dir)
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) before the first row; wrote {out / 'summary.json'}")
-        self._stop()
+        self.logger.error(f"{self.sc.name}: INCOMPLETE ({reason}) before the first row; wrote {out / 'summary.json'}")
+
+
+def can_record(values: dict | None, now_s: float, t0_s: float | None) -> dict | None:
+    """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
+    after it had been heard, their total, and a lost bus, from the gateway's newest /diagnostics
+    `values`; None unless a plant-side gateway reported. now_s: ROS time [s] (the end of an ongoing
+    span); t0_s: the run's start in ROS time [s] (None: now)."""
+    if values is None or ecu_silence.HEARD_KEY not in values:
+        return None
+    spans, since, heard = ecu_silence.parse_spans(values)
+    if since is not None:
+        spans.append((since, now_s))
+    t0 = t0_s if t0_s is not None else now_s
+    run = [[round(max(a - t0, 0.0), 3), round(b - t0, 3)] for a, b in spans if b > t0]
+    return {"role": values.get("role"), "ecu_heard": heard, "ecu_silent_spans": run,
+            "ecu_silent_s": round(sum(b - a for a, b in run), 3), "bus_lost": values.get(ecu_silence.BUS_LOST_KEY)}

@@ -1,16 +1,18 @@
-"""The test harness's watch over the graph (its Watchdog part): a stalled lockstep (sim time), a hung
-node (real time: its /diagnostics or its state stop), a second publisher on a graph topic. Each ends
-the run or is noted in the summary, named. Also the harness's shared names: the state topics it
-records and the exit code of a stalled or hung graph.
+"""The test harness's watch over the graph (Watchdog, owned by the harness): a stalled lockstep (sim
+time), a hung node (real time: its /diagnostics or its state stop), nodes that do not come up, a second
+publisher on a graph topic. Each ends the run or is noted in the summary, named. Also the harness's
+shared names: the state topics it records and the exit code of a stalled or hung graph.
 """
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
+
+from rclpy.node import Node
 
 from ... import topics
-from ...runtime.graph_node import ERROR, OK, WARN
+from ...runtime.graph_node import ERROR, OK, WARN, Health
 from ...runtime.loop_node import CATCHUP_KEY, SKIPPED_KEY, STALE_KEY
-from ...runtime.qos import SLOW_NS
 
 STATE_TOPICS = {
     "/vehicle/state": ("vehicle_dynamics", topics.VEHICLE_STATE),
@@ -42,40 +44,85 @@ RECORDER_MATCH_WAIT_S = 20.0
 STARTUP_STALL_S = 120.0
 
 
-class Watchdog:
-    """Mixed into TestHarness: checked once a second (a wall timer)."""
+@dataclass
+class Progress:
+    """The run as the watchdog sees it at one look (the harness fills it in)."""
 
-    def _watchdog(self) -> None:
-        if self.done:
-            return
-        self._check_publishers()
-        if not self.sim_time and self.t_start is not None and self._check_hung():
-            return
-        idle = time.monotonic() - self.last_progress
+    idle_s: float  # wall time since the last slot or row [s]
+    started: bool  # the first slot has gone out
+    has_rows: bool  # a row has been recorded
+    at_ns: int  # sim time: the model time of the row the lockstep waits for [ns]
+    waiting_for: list[tuple[str, str]]  # sim time: (node, what of it) the lockstep waits for
+
+
+class Watchdog:
+    """What the harness watches the graph with. The harness tells it what comes in (saw_diagnostics,
+    saw_state) and asks it once a second (check, a wall timer) and before the start (not_up); a stalled
+    or hung graph makes those return the reason the harness ends the run with. Its findings (hung,
+    extra_publishers) go into the summary. `graph` is the node it looks at the ROS graph through and
+    logs with; `health` the node's /diagnostics state, which it sets while it waits or warns."""
+
+    def __init__(self, graph: Node, health: Health, *, sim_time: bool, stall_timeout_s: float,
+                 hung_timeout_s: float, start_timeout_s: float):
+        self.graph = graph
+        self.logger = graph.get_logger()
+        self.health = health
+        self.sim_time = sim_time
+        self.stall_timeout_s = stall_timeout_s  # [s] wall time without progress: stalled
+        self.hung_timeout_s = hung_timeout_s  # [s] real time: a node silent this long is hung
+        self.start_timeout_s = start_timeout_s  # [s] real time: the expected nodes must be up by then
+        self.diag_seen: dict[str, float] = {}  # node -> wall time [monotonic s] of its newest /diagnostics
+        self.state_seen: dict[str, tuple[int, float]] = {}  # state topic -> (newest stamp, when it came)
+        self.extra_publishers: dict[str, list[str]] = {}  # topic -> the publishers seen when there were several
+        self.hung: list[str] = []  # the nodes found hung (or that did not come up)
+
+    def saw_diagnostics(self, node: str) -> None:
+        self.diag_seen[node] = time.monotonic()
+
+    def saw_state(self, topic: str, stamp_ns: int) -> None:
+        if stamp_ns > self.state_seen.get(topic, (-1, 0.0))[0]:
+            self.state_seen[topic] = (stamp_ns, time.monotonic())
+
+    def check(self, p: Progress) -> str | None:
+        """The once-a-second look: second publishers, a hung node (real time, once started), a waiting
+        lockstep (sim time, said on /diagnostics), a stall. The reason to end the run, or None."""
+        self.check_publishers()
+        if not self.sim_time and p.started:
+            hung = self._check_hung()
+            if hung:
+                return hung
+        idle = p.idle_s
         if self.sim_time and idle > 5.0:
-            t = self.next_row * SLOW_NS
-            missing = [tp for tp in self.state_topics if t not in self.buffers[tp]]
-            nodes = [STATE_TOPICS[tp][0] for tp in missing]
-            if self._recorder_behind(self.next_slot):
-                missing.append(f"{RECORDER_TOPIC} (recorded until {self.recorded_until_ns * 1e-9:.3f} s)")
-                nodes.append("bag_recorder")
+            nodes = [n for n, _ in p.waiting_for]
+            missing = [what for _, what in p.waiting_for]
             self.health.level = WARN
             self.health.message = (f"waiting {idle:.0f} s for {', '.join(nodes)} ({', '.join(missing)}) "
-                                   f"at t = {t * 1e-9:.1f} s")
-        limit = float(self.get_parameter("stall_timeout_s").value)
-        if self.sim_time and not self.rows:  # start-up: the nodes may still be importing and compiling
+                                   f"at t = {p.at_ns * 1e-9:.1f} s")
+        limit = self.stall_timeout_s
+        if self.sim_time and not p.has_rows:  # start-up: the nodes may still be importing and compiling
             limit = max(limit, STARTUP_STALL_S)
-        if idle > limit and (self.sim_time or self.t_start):
+        if idle > limit and (self.sim_time or p.started):
             self.health.level = ERROR
-            self.get_logger().error(f"graph stalled: {self.health.message}")
-            self._finish(complete=False, reason=f"stalled: {self.health.message}")
-            self.exit_code = EXIT_STALLED
+            self.logger.error(f"graph stalled: {self.health.message}")
+            return f"stalled: {self.health.message}"
+        return None
 
-    def _check_hung(self) -> bool:
+    def not_up(self, missing: list[str], waited_s: float) -> str | None:
+        """Real time, before the start: the expected state topics still `missing` (no publisher or no
+        message) after start_timeout_s name their nodes, logged and noted as hung. The reason to end
+        the run, or None."""
+        if waited_s <= self.start_timeout_s:
+            return None
+        nodes = sorted({STATE_TOPICS[t][0] for t in missing})
+        self.logger.error(f"nodes did not come up: {', '.join(nodes)} (no {', '.join(missing)})")
+        self.hung = nodes
+        return f"did not come up: {', '.join(nodes)}"
+
+    def _check_hung(self) -> str | None:
         """Real time: a node whose /diagnostics stop, or whose state stops advancing, is hung (not dead:
-        the supervisor sees a dead one). Warn from 2 s; past hung_timeout_s end the run (exit 4, named)."""
+        the supervisor sees a dead one). Warn from 2 s; past hung_timeout_s the reason to end the run."""
         now = time.monotonic()
-        limit = float(self.get_parameter("hung_timeout_s").value)
+        limit = self.hung_timeout_s
         silent = {n: now - t for n, t in self.diag_seen.items()}
         for topic, (_, seen) in self.state_seen.items():
             node = STATE_TOPICS[topic][0]
@@ -84,32 +131,30 @@ class Watchdog:
         if not late:
             if self.health.message.startswith("hung?"):
                 self.health.level, self.health.message = OK, "running"
-            return False
+            return None
         text = ", ".join(f"{n} silent for {s:.1f} s" for n, s in sorted(late.items()))
         self.health.level, self.health.message = WARN, f"hung? {text}"
         hung = sorted(n for n, s in late.items() if s > limit)
         if not hung:
-            return False
+            return None
         self.hung = hung
         self.health.level = ERROR
-        self.get_logger().error(f"node(s) hung: {', '.join(hung)} (no /diagnostics or output for more than "
-                                f"{limit:.0f} s); ending the run")
-        self._finish(complete=False, reason=f"hung: {', '.join(hung)}")
-        self.exit_code = EXIT_STALLED
-        return True
+        self.logger.error(f"node(s) hung: {', '.join(hung)} (no /diagnostics or output for more than "
+                          f"{limit:.0f} s); ending the run")
+        return f"hung: {', '.join(hung)}"
 
-    def _check_publishers(self) -> None:
+    def check_publishers(self) -> None:
         """Every graph topic should have one publisher: a second one (another graph on this domain, a stray
         node) would mix its values into ours. Noted in the summary (`extra_publishers`) with a warning."""
         for t in topics.TOPICS:
             if t.name in ("/diagnostics", "/clock"):
                 continue
             try:
-                pubs = self.get_publishers_info_by_topic(t.name)
+                pubs = self.graph.get_publishers_info_by_topic(t.name)
             except Exception:  # a context shutting down
                 return
             if len(pubs) > 1:
                 names = sorted(f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs)
                 if self.extra_publishers.get(t.name) != names:
-                    self.get_logger().warning(f"{len(pubs)} publishers on {t.name}: {', '.join(names)}")
+                    self.logger.warning(f"{len(pubs)} publishers on {t.name}: {', '.join(names)}")
                 self.extra_publishers[t.name] = names
