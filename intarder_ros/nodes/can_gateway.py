@@ -2,15 +2,15 @@
 
 Roles (parameter `role`):
 - plant: a real (or separate virtual) retarder ECU is on the bus. The node
-  sends the vehicle frames from /vehicle/state and /cooling/state
-  (PlantSide.update) and publishes the ECU's command as /retarder/command at
+  (gateway/plant_topics.py) sends the vehicle frames from /vehicle/state and
+  /cooling/state (PlantSide.update) and publishes the ECU's command as /retarder/command at
   `rate_hz` (1 kHz, wall timer) from PlantSide.command() - or, with
   `vehicle_joint_states` (speeds from the 1 kHz vehicle topic), on each vehicle
   step, with no timer of its own (one pacing clock); ECU silence longer
   than `ecu_timeout_s` gives a zero command and an ERROR on /diagnostics,
   until frames return. It also publishes /controller/state from ERC1, so the
   test harness records the ECU's view when bremsomatic_controller is left out.
-- ecu: a virtual ECU on the bus. The emulated controller's outputs
+- ecu: a virtual ECU on the bus (gateway/ecu_topics.py). The emulated controller's outputs
   (ecu/retarder/command, /controller/state, /harness/inputs lever, and the
   retarder's actual torque from /retarder/state) go on the bus through
   EcuSide.update; what the bus says about the vehicle is published as
@@ -33,43 +33,36 @@ the node's own input checks, with every role counter as `plant.<key>` /
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import can
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from sensor_msgs.msg import JointState, Joy
+from sensor_msgs.msg import Joy
 from std_msgs.msg import UInt8MultiArray
 
-from .. import topics
 from ..can.bus import DEFAULT_BITRATE, DEFAULT_VIRTUAL_CHANNEL, open_bus
 from ..can.config import ConfigError, load_role_config
 from ..can.log import CanLogRecorder, CanLogWriter
 from ..can.roles import make_role
 from ..can.status import Level
-from ..runtime import cdr, harness_inputs
+from ..runtime import harness_inputs
 from ..runtime.graph_node import WARN, ModelNode
-from ..runtime.messages import InputError, make_named_vector
-from ..runtime.qos import INPUT_DEPTH, loop_qos
+from ..runtime.messages import InputError
 from ..runtime.runner import run
-from ..runtime.wall_timer import wall_timer
 from .gateway import ecu_silence
-from .gateway.ecu_topics import EcuSide
-from .gateway.parse import (
-    mode_of,
-    parse_cooling_state,
-    parse_engine_brake_state,
-    parse_raw,
-    parse_vehicle_joints,
-    parse_vehicle_state,
-)
+from .gateway.callbacks import SilenceWarnings, guarded, subscribe
+from .gateway.ecu_topics import EcuTopics
+from .gateway.parse import AX, parse_raw
+from .gateway.plant_topics import PlantTopics
 
 ROLES = ("plant", "ecu", "both")
 # interfaces on which a second bus object on the same channel sees every frame (the log recorder's own bus)
 SHARED_CHANNEL_INTERFACES = ("virtual", "socketcan", "remote")
 
-class CanGateway(EcuSide, ModelNode):
-    """See the module docstring."""
+
+class CanGateway(ModelNode):
+    """See the module docstring. The bus and its roles (`roles`, `plant`, `ecu`: can.roles) are the node's;
+    each role's topics are its side's (`plant_topics`, `ecu_topics`: gateway/), None without that role."""
 
     def __init__(self, **node_kwargs):
         super().__init__("can_gateway", **node_kwargs)
@@ -123,6 +116,8 @@ class CanGateway(EcuSide, ModelNode):
         self.buses: list = []
         self.recorder = None
         self.log_writer = None
+        self.plant_topics: PlantTopics | None = None
+        self.ecu_topics: EcuTopics | None = None
         self.interface = str(p["interface"]).strip().lower()
         self.role_name = str(p["role"]).strip().lower()
         self.health.values["interface"] = self.interface or "(none)"
@@ -144,26 +139,23 @@ class CanGateway(EcuSide, ModelNode):
             self.health.values["time mode"] = "real time (use_sim_time ignored)"
         self._open(channel, int(p["bitrate"]), p["config"] or None, float(p["ecu_timeout_s"]), bool(p["allow_raw"]),
                    str(p["can_log"]))
-        self._valid = None  # plant: last command validity (for warn_on_timeout)
-        self._fresh = None  # ecu: last all_fresh
-        self._warned_at = 0.0
-        self._warned: set = set()
-        self.cooling = None  # newest parsed /cooling/state
-        self._ecu_cmd = None  # ecu: last (Ip, Ib) stored in the I/O box frame
-        self.silence = ecu_silence.SilenceLog()  # plant: when the ECU's command was missing
         self.spec = f"{self.interface}:{channel}" if channel else self.interface
         self._lost_said = False
         self.plant = self.roles.get("plant")
         self.ecu = self.roles.get("ecu")
+        warnings = SilenceWarnings(self)  # one warning a second between the two sides
         if self.plant is not None:
-            self._setup_plant(bool(p["vehicle_joint_states"]),
-                              bool(p["publish_controller_state"]) and self.role_name == "plant")
+            self.plant_topics = PlantTopics(
+                self, self.plant, warnings, fast_speeds=bool(p["vehicle_joint_states"]),
+                controller_state=bool(p["publish_controller_state"]) and self.role_name == "plant",
+                rate_hz=float(self.get_parameter("rate_hz").value), ref_torque_Nm=self.ref_torque_default)
         if self.ecu is not None:
-            self._setup_ecu(float(p["ecu_rate_hz"]))
+            self.ecu_topics = EcuTopics(self, self.ecu, warnings, rate_hz=float(p["ecu_rate_hz"]),
+                                        counts_steps=self.plant is None, harness_from_bus=self.role_name == "ecu")
         if self.roles:
-            self.sub(Joy, "harness/inputs", harness_inputs.parse, self._on_harness)
+            subscribe(self, Joy, "harness/inputs", harness_inputs.parse, self._on_harness)
         if p["allow_raw"]:
-            self.create_subscription(UInt8MultiArray, "~/raw_tx", self._guard(self._on_raw), 10)
+            self.create_subscription(UInt8MultiArray, "~/raw_tx", guarded(self, self._on_raw), 10)
         self.get_logger().info(
             f"CAN {self.interface}:{channel or '-'} role {self.role_name}: " + ", ".join(
                 f"{n} claims {', '.join(f'{a:#04x}' for a in r.addresses.values())}" for n, r in self.roles.items()))
@@ -226,96 +218,19 @@ class CanGateway(EcuSide, ModelNode):
         self._close()
         return super().destroy_node()
 
-    # --- plant role: vehicle topics -> bus, ECU command -> /retarder/command ----------
-    def _setup_plant(self, fast_speeds: bool, controller_state: bool) -> None:
-        self.sub(JointState, "vehicle/state", parse_vehicle_state, self._vehicle_state(fast_speeds))
-        if fast_speeds:
-            # one pacing clock: each vehicle step (1 kHz) publishes the ECU's newest command, no timer of our own
-            self.sub(JointState, "vehicle/joint_states", parse_vehicle_joints, self._on_vehicle_joints,
-                     raw_layout=cdr.layout("/vehicle/joint_states"))
-        self.sub(JointState, "cooling/state", parse_cooling_state, self._on_cooling)
-        self.pub_cmd = self.create_publisher(JointState, "retarder/command", loop_qos(False))
-        self.cmd = cdr.layout("/retarder/command")  # 1 kHz: written as CDR bytes, no message object
-        if not fast_speeds:
-            rate = float(self.get_parameter("rate_hz").value)
-            wall_timer(self, 1.0 / rate, self._guard(self._publish_command))
-        self._setup_engine_retarder()
-        self.pub_ctrl = None
-        if controller_state:
-            self.pub_ctrl = self.create_publisher(JointState, "controller/state", loop_qos(False))
-            wall_timer(self, 0.1, self._guard(self._publish_controller_state))
-
-    def _setup_engine_retarder(self) -> None:
-        """The engine brake as the engine retarder (SA 0x0F): its state -> its ERC1 (when the
-        config sends it), a TSC1 addressed to it -> /engine_brake/request (10 Hz, fraction; 0 when
-        no fresh TSC1 asks)."""
-        self.sub(JointState, "engine_brake/state", parse_engine_brake_state,
-                 lambda kw: self.plant.update_engine_brake(**kw))
-        self.pub_eb_request = self.create_publisher(JointState, "engine_brake/request", loop_qos(False))
-        wall_timer(self, 0.1, self._guard(self._publish_engine_brake_request))
-
-    def _publish_engine_brake_request(self) -> None:
-        pct = self.plant.engine_brake_request()  # None without a fresh TSC1 to 0x0F: no request
-        value = 0.0 if pct is None else min(pct, 100.0) / 100.0
-        self.pub_eb_request.publish(make_named_vector(topics.ENGINE_BRAKE_REQUEST, [value],
-                                                      self.ros_now_ns()))
-
-    def _vehicle_state(self, fast_speeds: bool):
-        speeds = ("speed_mps", "driveshaft_rad_s", "engine_rad_s")
-
-        def cb(kw):
-            if fast_speeds:
-                kw = {k: v for k, v in kw.items() if k not in speeds}
-            self.plant.update(**kw)
-        return cb
-
-    def _on_vehicle_joints(self, kw: dict) -> None:
-        self.plant.update(**kw)
-        self._publish_command()
-
-    def _on_cooling(self, kw: dict) -> None:
-        self.cooling = kw
-        if self.plant is not None:
-            self.plant.update(ntc_ohm=kw["ntc_ohm"], coolant_degC=kw["coolant_degC"])
-
-    def _publish_command(self) -> None:
-        c = self.plant.command()
-        self.pub_cmd.publish(self.cmd.encode(self.ros_now_ns(), effort=(c.ip_A, c.ib)))
-        self.count_step()
-        if c.valid != self._valid or not c.valid:
-            self.silence.update(c.valid, self.get_clock().now().nanoseconds * 1e-9)
-        if c.valid != self._valid:
-            if self._valid is not None:
-                self._report_transition(
-                    c.valid, "plant: ECU frames back, retarder command follows the ECU again",
-                    f"plant: ECU silent (ERC1 age {_age(c.ecu_age_s)}, I/O box age {_age(c.io_age_s)}) "
-                    "or valve current not available: retarder command forced to zero")
-            self._valid = c.valid
-
     def reference_torque_Nm(self) -> float:
         ref = self.plant.command().reference_torque_Nm if self.plant is not None else None
         if ref is None and self.ecu is not None:
             ref = self.ecu.reference_torque_Nm
         return float(ref) if ref else self.ref_torque_default
 
-    def _publish_controller_state(self) -> None:
-        if self.cooling is None or not self.silence.heard:
-            return  # coolant_ecu_degC comes from /cooling/state; the harness's run starts once the ECU is heard
-        c = self.plant.command()
-        ref = float(c.reference_torque_Nm or self.ref_torque_default)
-        intended = (c.intended_braking_pct or 0.0) if c.valid else 0.0
-        avail = c.max_available_pct
-        y = {
-            "ip_A": c.ip_A, "ib": float(c.ib),
-            "torque_cmd_Nm": intended * ref / 100.0,
-            "torque_limit_Nm": (avail or 0.0) * ref / 100.0,
-            # SPN 1717 / 100 %: the ECU's available torque; includes its power limit (a proxy of the derate)
-            "derate": min(max(avail / 100.0, 0.0), 1.0) if avail is not None else 1.0,
-            "coolant_ecu_degC": self.cooling["sensor_degC"],  # what the I/O box presents at the sensor pin
-            "mode": mode_of(c.torque_mode, intended) if c.valid else 0.0,
-        }
-        self.pub_ctrl.publish(make_named_vector(topics.CONTROLLER_STATE, [y[n] for n in topics.CONTROLLER_STATE],
-                                                self.ros_now_ns()))
+    def _on_harness(self, h) -> None:
+        """The driver's settings: to the bus as a HIL host would set them (plant), into ERC1's driver
+        demand (ecu)."""
+        if self.plant is not None:
+            self.plant.update(lever_pct=h[AX["lever_pct"]], set_speed_mps=h[AX["bremsomatic_set_mps"]])
+        if self.ecu is not None:
+            self.ecu.update(driver_demand_pct=max(h[AX["lever_pct"]], h[AX["demand_pct"]]))
 
     # --- raw frames (allow_raw only) ------------------------------------------------
     def _on_raw(self, msg: UInt8MultiArray) -> None:
@@ -329,55 +244,9 @@ class CanGateway(EcuSide, ModelNode):
         if not role.send_raw(can_id, data):
             self.health.reject(topic, f"frame {can_id:#x} not sent (see the role's tx_refused / tx_errors)")
 
-    # --- helpers ---------------------------------------------------------------------
-    def _guard(self, callback):
-        """A callback that stays quiet while the context shuts down: on Ctrl-C rclpy's handler shuts the
-        context down and Python raises KeyboardInterrupt wherever the main thread is, often in a callback
-        (the executor would log it as FATAL); a publish racing the shutdown fails. The spin loop in
-        base.run() ends either way, since rclpy.ok() is false."""
-        def cb(*args):
-            if not self.context.ok():
-                return
-            try:
-                callback(*args)
-            except (Exception, KeyboardInterrupt):
-                if self.context.ok():
-                    raise  # a real error (or an interrupt without rclpy's handler): the executor reports it
-        return cb
-
-    def sub(self, msg_type, name: str, parse, apply, raw_layout=None) -> None:
-        """Subscribe `name`; parse each message, count a rejected one (Health.reject), else apply it.
-        With raw_layout (a cdr.JointStateLayout) the subscription takes CDR bytes (the 1 kHz topics)."""
-        topic = self.resolve_topic_name(name)
-
-        def cb(msg):
-            try:
-                value = parse(msg if raw_layout is None else raw_layout.decode(msg))
-            except (InputError, ValueError, IndexError, TypeError) as exc:
-                self.health.reject(topic, str(exc))
-                return
-            apply(value)
-
-        self.create_subscription(msg_type, name, self._guard(cb), loop_qos(False, INPUT_DEPTH),
-                                 raw=raw_layout is not None)
-
-    def _report_transition(self, good: bool, good_text: str, bad_text: str) -> None:
-        """Log a silence (warning, at most once a second) and the recovery after it (info)."""
-        if not self.get_parameter("warn_on_timeout").value:
-            return
-        key = good_text
-        if good:
-            if key in self._warned:
-                self._warned.discard(key)
-                self.get_logger().info(good_text)
-        elif time.monotonic() - self._warned_at >= 1.0:
-            self._warned_at = time.monotonic()
-            self._warned.add(key)
-            self.get_logger().warning(bad_text)
-
     def _publish_diagnostics(self) -> None:
         # the base's 1 Hz timer, guarded like ours: a tick racing Ctrl-C / SIGTERM must not end in a traceback
-        self._guard(super()._publish_diagnostics)()
+        guarded(self, super()._publish_diagnostics)()
 
     def update_diagnostics(self) -> None:
         if not self.roles:
@@ -394,7 +263,7 @@ class CanGateway(EcuSide, ModelNode):
                 self.health.values[f"{name}.{k}"] = v
         self._check_bus_lost()
         if self.plant is not None:
-            self.health.values.update(self.silence.values(self.get_clock().now().nanoseconds * 1e-9))
+            self.health.values.update(self.plant_topics.silence.values(self.get_clock().now().nanoseconds * 1e-9))
             c = self.plant.command()
             self.health.values["command Ip [A]"] = f"{c.ip_A:.3f}"
             self.health.values["command Ib"] = str(c.ib)
@@ -421,10 +290,6 @@ class CanGateway(EcuSide, ModelNode):
         if self.get_parameter("exit_on_bus_lost").value:
             self.exit_code = ecu_silence.EXIT_BUS_LOST
             self.stop_requested = True
-
-
-def _age(a) -> str:
-    return "never" if a is None else f"{a:.2f} s"
 
 
 def main(args=None):

@@ -1,5 +1,6 @@
-"""Helpers of the CAN gateway node (nodes/can_gateway.py): parse.py checks its ROS inputs,
-ecu_topics.py is its ECU role's side of the topics, ecu_silence.py when the ECU's command was missing.
+"""Helpers of the CAN gateway node (nodes/can_gateway.py): plant_topics.py and ecu_topics.py are the
+plant and the ECU role's sides of the topics (objects the gateway owns), callbacks.py what both do with
+their callbacks, parse.py checks the ROS inputs, ecu_silence.py when the ECU's command was missing.
 
 May import: runtime/, can/ and the base modules.
 """
