@@ -61,7 +61,7 @@ from .harness.watchdog import (
     RECORDER_TOPIC,
     STATE_TOPICS,
     TIMING,
-    Progress,
+    RunProgress,
     Watchdog,
 )
 
@@ -396,7 +396,7 @@ class TestHarness(ModelNode):
             waiting = [(STATE_TOPICS[tp][0], tp) for tp in self.state_topics if at_ns not in self.buffers[tp]]
             if self._recorder_behind(self.next_slot):
                 waiting.append(("bag_recorder", f"{RECORDER_TOPIC} (recorded until {self.recorded_until_ns * 1e-9:.3f} s)"))
-        self._end_stalled(self.watchdog.check(Progress(
+        self._end_stalled(self.watchdog.check(RunProgress(
             idle_s=time.monotonic() - self.last_progress, started=self.t_start is not None,
             has_rows=bool(self.rows), at_ns=at_ns, waiting_for=waiting)))
 

@@ -45,7 +45,7 @@ STARTUP_STALL_S = 120.0
 
 
 @dataclass
-class Progress:
+class RunProgress:
     """The run as the watchdog sees it at one look (the harness fills it in)."""
 
     idle_s: float  # wall time since the last slot or row [s]
@@ -83,7 +83,7 @@ class Watchdog:
         if stamp_ns > self.state_seen.get(topic, (-1, 0.0))[0]:
             self.state_seen[topic] = (stamp_ns, time.monotonic())
 
-    def check(self, p: Progress) -> str | None:
+    def check(self, p: RunProgress) -> str | None:
         """The once-a-second look: second publishers, a hung node (real time, once started), a waiting
         lockstep (sim time, said on /diagnostics), a stall. The reason to end the run, or None."""
         self.check_publishers()
