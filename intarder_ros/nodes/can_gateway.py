@@ -47,7 +47,7 @@ from ..can.roles import make_role
 from ..can.status import Level
 from ..exit_codes import ExitCode
 from ..runtime import harness_inputs
-from ..runtime.graph_node import WARN, ModelNode
+from ..runtime.graph_node import WARN, Condition, GraphNode
 from ..runtime.messages import InputError
 from ..runtime.runner import run
 from .gateway import ecu_silence
@@ -61,7 +61,7 @@ ROLES = ("plant", "ecu", "both")
 SHARED_CHANNEL_INTERFACES = ("virtual", "socketcan", "remote")
 
 
-class CanGateway(ModelNode):
+class CanGateway(GraphNode):
     """See the module docstring. The bus and its roles (`roles`, `plant`, `ecu`: can.roles) are the node's;
     each role's topics are its side's (`plant_topics`, `ecu_topics`: gateway/), None without that role."""
 
@@ -123,7 +123,7 @@ class CanGateway(ModelNode):
         self.role_name = str(p["role"]).strip().lower()
         self.health.values["interface"] = self.interface or "(none)"
         if not self.interface:
-            self.health.level, self.health.message = WARN, "no bus configured"
+            self.health.set(Condition.NODE, WARN, "no bus configured")
             self.get_logger().warning("no CAN interface configured (parameter 'interface'): doing nothing")
             return
         if self.role_name not in ROLES:
@@ -275,8 +275,8 @@ class CanGateway(ModelNode):
         if self.sim_time and level == Level.OK:
             level = Level.WARN
             messages.append("use_sim_time ignored: CAN runs in real time")
-        self.health.level = bytes([int(level)])
-        self.health.message = "; ".join(messages) if level != Level.OK else "ok"
+        self.health.set(Condition.OK if level == Level.OK else Condition.NODE, bytes([int(level)]),
+                        "; ".join(messages) if level != Level.OK else "ok")
 
     def _check_bus_lost(self) -> None:
         """A bus gone for good (a remote server stopped, the adapter unplugged): one line naming it; the

@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState, Joy, Temperature
 from .. import topics
 from ..models import cooling
 from ..runtime import harness_inputs
-from ..runtime.graph_node import WARN
+from ..runtime.graph_node import WARN, Condition
 from ..runtime.loop_node import LoopNode, slot_resume
 from ..runtime.messages import make_named_vector, named_vector, set_stamp
 from ..runtime.qos import SLOW_NS
@@ -173,7 +173,7 @@ class CoolingSystem(LoopNode):
         try:
             write_checkpoint(path, now, prev)
         except OSError as exc:
-            self.health.level, self.health.message = WARN, f"checkpoint not written: {exc}"
+            self.health.set(Condition.NODE, WARN, f"checkpoint not written: {exc}")
         self._last_saved = now
 
     def rejoining(self):

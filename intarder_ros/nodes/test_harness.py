@@ -42,7 +42,7 @@ from sensor_msgs.msg import JointState, Joy
 from .. import bounds, topics
 from ..exit_codes import ExitCode, for_signal
 from ..runtime import harness_inputs
-from ..runtime.graph_node import DIAG_PREFIX, OK, WARN, ModelNode
+from ..runtime.graph_node import DIAG_PREFIX, OK, WARN, Condition, GraphNode
 from ..runtime.messages import named_vector
 from ..runtime.qos import SLOW_NS
 from ..runtime.runner import run
@@ -66,7 +66,7 @@ from .harness.watchdog import (
 )
 
 
-class TestHarness(ModelNode):
+class TestHarness(GraphNode):
     """See the module docstring; the end of a run is its `report`'s, the watch over the graph its `watchdog`'s."""
 
     def __init__(self, **node_kwargs):
@@ -314,19 +314,19 @@ class TestHarness(ModelNode):
             unmatched = [t for t in self.state_topics if self.count_publishers(t) == 0]
             missing = unmatched or [t for t in self.state_topics if t not in self.latest]
             if missing:
-                self.health.level, self.health.message = WARN, "waiting for " + ", ".join(missing)
+                self.health.set(Condition.WAITING_FOR_NODES, WARN, "waiting for " + ", ".join(missing))
                 if self._end_stalled(self.watchdog.not_up(missing, time.monotonic() - self._wait_t0)):
                     return
             if time.monotonic() - self.t_created < self.start_delay or unmatched:
                 return
             behind = self._recorder_unmatched()
             if behind:
-                self.health.level, self.health.message = WARN, "waiting for the bag recorder: " + ", ".join(behind)
+                self.health.set(Condition.WAITING_FOR_NODES, WARN, "waiting for the bag recorder: " + ", ".join(behind))
                 return
             if missing:
                 self._publish_slot(0, self.ros_now_ns(), 0.0)
                 return
-            self.health.level, self.health.message = OK, "running"
+            self.health.set(Condition.OK, OK, "running")
             self.t_start = time.monotonic()
             self.t_start_ros_s = self.get_clock().now().nanoseconds * 1e-9
             self.timing_at_start = {n: dict(c) for n, c in self.timing.items()}

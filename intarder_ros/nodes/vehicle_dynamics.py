@@ -21,7 +21,7 @@ from ..models import blending, driver, engine_brake, vehicle
 from ..models.params import replace
 from ..models.vehicle import initial_speed_mps
 from ..runtime import cdr, harness_inputs
-from ..runtime.graph_node import WARN
+from ..runtime.graph_node import WARN, Condition
 from ..runtime.loop_node import LoopNode, fast_resume
 from ..runtime.messages import joint_values, make_named_vector, named_vector
 from ..runtime.qos import FAST_NS
@@ -144,10 +144,10 @@ class VehicleDynamics(LoopNode):
         """The run left the envelope: warn once, and WARN on /diagnostics from then on."""
         self.overspeed_at = k * self.dt
         y = self.y
-        self.health.level = WARN
-        self.health.message = (f"overspeed from t = {self.overspeed_at:.1f} s: engine {y[vehicle.Y_W_ENG] * RPM:.0f} rpm "
-                               f"(max {self.w_eng_max * RPM:.0f}), vehicle {y[vehicle.Y_V] * KMH_PER_MPS:.1f} km/h "
-                               f"(limit {self.v_max * KMH_PER_MPS:.0f})")
+        self.health.set(Condition.NODE, WARN,
+                        f"overspeed from t = {self.overspeed_at:.1f} s: engine {y[vehicle.Y_W_ENG] * RPM:.0f} rpm "
+                        f"(max {self.w_eng_max * RPM:.0f}), vehicle {y[vehicle.Y_V] * KMH_PER_MPS:.1f} km/h "
+                        f"(limit {self.v_max * KMH_PER_MPS:.0f})")
         self.get_logger().warning(f"the run left the envelope: {self.health.message}")
 
     def publish(self, k, t_ns):

@@ -51,7 +51,10 @@ class Condition(Enum):
     JOINING = "joining a running graph"  # sim time: waiting for the consumers' history
     PACER_SILENT = "pacing node silent"  # real time, a follower: its trigger input stopped
     MORE_THAN_ONE_PUBLISHER = "more than one publisher"  # an input topic has a second writer
-    NODE = "the node's own"  # set by the node itself (an overspeed, a checkpoint not written, ...)
+    WAITING_FOR_NODES = "waiting for nodes"  # the harness: a state topic, the recorder or a lockstep peer
+    HUNG_SUSPECT = "hung?"  # the harness, real time: a node silent for 2 s (hung past hung_timeout_s)
+    STALLED = "stalled"  # the harness: the lockstep or a node stopped; the run ends
+    NODE = "the node's own"  # set by the node itself (an overspeed, a checkpoint not written, the bus, ...)
 
 
 class Health:
@@ -63,13 +66,14 @@ class Health:
         self.rejected: dict[str, int] = {}
         self.last_reason: dict[str, str] = {}
         self._last_log = 0.0
-        self.level = OK
+        self._level = OK
         self.condition = Condition.OK
         self._message = "ok"
         self.values: dict[str, str] = {}
 
     def set(self, condition: Condition, level: bytes, message: str) -> None:
-        self.condition, self.level, self._message = condition, level, message
+        """The one way to change the health: the state for the logic, the level and text for people."""
+        self.condition, self._level, self._message = condition, level, message
 
     def clear(self, *conditions: Condition) -> None:
         """Back to ok if the health is one of `conditions` (what the caller set and now finds gone)."""
@@ -77,14 +81,12 @@ class Health:
             self.set(Condition.OK, OK, "ok")
 
     @property
+    def level(self) -> bytes:
+        return self._level
+
+    @property
     def message(self) -> str:
         return self._message
-
-    @message.setter
-    def message(self, text: str) -> None:
-        """A message set directly is the node's own condition (Condition.NODE): the loop leaves it alone."""
-        self._message = text
-        self.condition = Condition.OK if text == "ok" else Condition.NODE
 
     def reject(self, topic: str, reason: str) -> None:
         self.rejected[topic] = self.rejected.get(topic, 0) + 1

@@ -60,16 +60,19 @@ def test_health_is_a_state_the_loop_clears_only_where_it_set_it():
     assert h.condition is Condition.STALE_INPUT and h.level == ERROR
     h.clear(Condition.WAITING_FOR_INPUTS, Condition.STALE_INPUT)
     assert (h.condition, h.level, h.message) == (Condition.OK, OK, "ok")
-    # a message a node sets itself (an overspeed) is its own: the loop's clearing leaves it
-    h.level, h.message = WARN, "waiting for inputs: worded like the loop's, but the node's own"
-    assert h.condition is Condition.NODE
+    # a message a node sets itself (an overspeed) is its own: the loop's clearing leaves it, whatever its words
+    h.set(Condition.NODE, WARN, "waiting for inputs: worded like the loop's, but the node's own")
     h.clear(Condition.WAITING_FOR_INPUTS, Condition.STALE_INPUT, Condition.PACER_SILENT)
     assert h.level == WARN and h.condition is Condition.NODE
+    with pytest.raises(AttributeError):  # set() is the one way in: no message without its state
+        h.message = "ok"
 
 
-def test_the_runtime_decides_nothing_by_a_message_text():
-    """`health.message.startswith(...)` decided what the loop cleared: rewording a log line changed behaviour."""
-    found = [f"{p.name}:{n.lineno}" for p in sorted(RUNTIME.glob("*.py"))
+def test_no_node_decides_anything_by_a_health_message():
+    """`health.message.startswith(...)` decided what the loop (and the harness's watchdog) cleared:
+    rewording a log line changed behaviour."""
+    files = sorted(RUNTIME.glob("*.py")) + sorted((RUNTIME.parent / "nodes").rglob("*.py"))
+    found = [f"{p.name}:{n.lineno}" for p in files
              for n in ast.walk(ast.parse(p.read_text()))
              if isinstance(n, ast.Attribute) and n.attr == "message" and "health" in ast.unparse(n.value)
              and isinstance(getattr(n, "ctx", None), ast.Load) and _in_a_test(p, n)]
@@ -83,7 +86,8 @@ def _in_a_test(path: Path, node: ast.Attribute) -> bool:
         if isinstance(parent, (ast.Compare, ast.If, ast.IfExp)) or (
                 isinstance(parent, ast.Call) and isinstance(parent.func, ast.Attribute)
                 and parent.func.attr in ("startswith", "endswith", "find", "index")):
-            target = parent.func.value if isinstance(parent, ast.Call) else parent
+            target = (parent.func.value if isinstance(parent, ast.Call) else
+                      parent.test if isinstance(parent, (ast.If, ast.IfExp)) else parent)
             if any(c is node or (isinstance(c, ast.Attribute) and ast.dump(c) == ast.dump(node))
                    for c in ast.walk(target)):
                 return True

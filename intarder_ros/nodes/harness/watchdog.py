@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from rclpy.node import Node
 
 from ... import topics
-from ...runtime.graph_node import ERROR, OK, WARN, Health
+from ...runtime.graph_node import ERROR, OK, WARN, Condition, Health
 from ...runtime.loop_node import CATCHUP_KEY, SKIPPED_KEY, STALE_KEY
 
 STATE_TOPICS = {
@@ -92,14 +92,14 @@ class Watchdog:
         if self.sim_time and idle > 5.0:
             nodes = [n for n, _ in p.waiting_for]
             missing = [what for _, what in p.waiting_for]
-            self.health.level = WARN
-            self.health.message = (f"waiting {idle:.0f} s for {', '.join(nodes)} ({', '.join(missing)}) "
-                                   f"at t = {p.at_ns * 1e-9:.1f} s")
+            self.health.set(Condition.WAITING_FOR_NODES, WARN,
+                            f"waiting {idle:.0f} s for {', '.join(nodes)} ({', '.join(missing)}) "
+                            f"at t = {p.at_ns * 1e-9:.1f} s")
         limit = self.stall_timeout_s
         if self.sim_time and not p.has_rows:  # start-up: the nodes may still be importing and compiling
             limit = max(limit, STARTUP_STALL_S)
         if idle > limit and (self.sim_time or p.started):
-            self.health.level = ERROR
+            self.health.set(Condition.STALLED, ERROR, self.health.message)
             self.logger.error(f"graph stalled: {self.health.message}")
             return f"stalled: {self.health.message}"
         return None
@@ -126,16 +126,16 @@ class Watchdog:
             silent[node] = max(silent.get(node, 0.0), now - seen)
         late = {n: s for n, s in silent.items() if s > 2.0}
         if not late:
-            if self.health.message.startswith("hung?"):
-                self.health.level, self.health.message = OK, "running"
+            if self.health.condition is Condition.HUNG_SUSPECT:
+                self.health.set(Condition.OK, OK, "running")
             return None
         text = ", ".join(f"{n} silent for {s:.1f} s" for n, s in sorted(late.items()))
-        self.health.level, self.health.message = WARN, f"hung? {text}"
+        self.health.set(Condition.HUNG_SUSPECT, WARN, f"hung? {text}")
         hung = sorted(n for n, s in late.items() if s > limit)
         if not hung:
             return None
         self.hung = hung
-        self.health.level = ERROR
+        self.health.set(Condition.STALLED, ERROR, self.health.message)
         self.logger.error(f"node(s) hung: {', '.join(hung)} (no /diagnostics or output for more than "
                           f"{limit:.0f} s); ending the run")
         return f"hung: {', '.join(hung)}"
