@@ -220,4 +220,4 @@ def test_listener_is_independent_of_the_roles_code():
     names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     names |= {("." * n.level) + (n.module or "") for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     assert names <= {"argparse", "json", "signal", "sys", "time", "pathlib", "can", "cantools", "numpy", "yaml",
-                     "__future__", "..paths"}, names
+                     "__future__", "..paths", "..exit_codes"}, names
