@@ -144,8 +144,10 @@ def test_runtime_never_imports_a_node_even_lazily():
     assert not {m: d for m, d in up.items() if d}
 
 
-def test_every_folder_of_the_node_graph_says_what_it_holds_and_may_import():
-    for folder in ("runtime", "nodes", "nodes/gateway", "nodes/harness", "graph", "graph/bench"):
+def test_every_folder_says_what_it_holds_and_may_import():
+    folders = sorted(p.parent.relative_to(PKG).as_posix() for p in PKG.rglob("__init__.py") if p.parent != PKG)
+    assert {"runtime", "nodes", "nodes/gateway", "nodes/harness", "graph", "graph/bench"} <= set(folders)
+    for folder in folders:
         doc = ast.get_docstring(ast.parse((PKG / folder / "__init__.py").read_text())) or ""
         assert "May import" in doc, folder
 

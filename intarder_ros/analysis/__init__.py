@@ -8,4 +8,6 @@
 - :mod:`.report`: a one-page Markdown report of a run folder;
 - :mod:`.cli`: the `intarder frf | fit | report` and `intarder bench frf`
   commands.
+
+May import: sim/, models/, bags/ (readers) and the base modules (units, paths, yamlfile, bounds).
 """

@@ -10,6 +10,8 @@ Modules: `writer` (BagWriter, BackgroundWriter, record_messages),
 `reader` (open_bag), `info`, `export` (CSV), `plots`, `units`,
 `timeline` (the player's ROS-free timing), `player` (rclpy publishing),
 `cli` (the `intarder bag` command).
+
+May import: sim/, models/, topics and the base modules; rclpy only in the player and the recorder's helpers.
 """
 from intarder_ros.bags.errors import BagError
 

@@ -11,6 +11,8 @@ Public API
 - :func:`open_bus`, :func:`parse_can_spec` (bus.py): `--can socketcan:can0`.
 - :class:`CanLogRecorder`, :class:`CanLogWriter` (log.py): `--can-log FILE`.
 - :mod:`intarder_ros.can.j1939`: IDs, TSC1 counter/checksum, NAME.
+
+May import: the base modules only (units, paths, exit_codes, benchjson); never rclpy.
 """
 from .bus import open_bus, parse_can_spec
 from .config import ConfigError, RoleConfig, load_role_config

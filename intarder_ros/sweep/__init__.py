@@ -9,4 +9,6 @@
 - report.py: summary, plots, sensitivity indices; cluster.py: `--cluster` checked
   and connected, a loopback Dask cluster for tests and the benchmark; errors.py:
   SweepError; bench.py: `intarder bench sweep`.
+
+May import: sim/, models/ and the base modules (and Dask, pandas, SALib).
 """
