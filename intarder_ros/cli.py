@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "intarder_ros.graph.cli",  # graph, bench graph
     "intarder_ros.graph.ecu_program",  # ecu: the emulated ECU on its own side of a CAN bus
     "intarder_ros.sweep.cli",  # sweep, sweeps, bench sweep
+    "intarder_ros.compare.cli",  # compare, bench compare
 ]
 
 

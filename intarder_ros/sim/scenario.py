@@ -79,6 +79,16 @@ class R13Test:
 
 
 @dataclass(frozen=True)
+class Reference:
+    """`reference:` (doc/compare.md): a run folder or bag to compare the run with at its end, and the
+    tolerances file (None: config/compare/default.yaml); allow_different: a run of another scenario
+    or length is compared over the common span, with a warning, instead of being an error."""
+    run: str  # resolved path of the reference (a run folder, reference folder or bag)
+    tolerances: str | None = None  # resolved path
+    allow_different: bool = False
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     duration_s: float
@@ -97,6 +107,7 @@ class Scenario:
     bremsomatic_engine_brake: bool = False
     max_speed_kmh: float = DEFAULT_MAX_SPEED_KMH  # vehicle speed envelope for `overspeed`
     r13: R13Test | None = None
+    reference: Reference | None = None  # judge the run by its signals against a reference (compare/)
 
 
 # user key -> (internal key, kind, lo, hi, unit)
@@ -294,7 +305,7 @@ def _text_hint(value) -> str:
 
 
 TOP_KEYS = {"name", "description", "duration_s", "vehicle", "ambient", "initial", "road", "dyno",
-            "commands", "expect", "brakes", "limits", "r13"}
+            "commands", "expect", "brakes", "limits", "r13", "reference"}
 
 
 def _brakes(value) -> tuple[str, bool]:
@@ -327,6 +338,38 @@ def _r13(value) -> R13Test | None:
         distance_m=_num(r.get("distance_m", d.distance_m), "r13.distance_m", 1.0, 1e6, "m"),
         start_distance_m=_num(r.get("start_distance_m", d.start_distance_m), "r13.start_distance_m", 0.0, 1e6, "m"),
     )
+
+
+def _found(value, key: str, base: Path, folder: str, is_ok) -> str:
+    """A path relative to the scenario's folder (or absolute), else a name in config/<folder>/."""
+    from ..paths import config_dir
+
+    if not isinstance(value, str) or not value:
+        raise ScenarioError(f"{key}: expected a path or a name in config/{folder}, got {_short(value)}")
+    for cand in (base / value, config_dir() / folder / value, config_dir() / folder / f"{value}.yaml"):
+        if is_ok(cand):
+            return str(cand.resolve())
+    known = sorted(p.stem for p in (config_dir() / folder).glob("*")) if (config_dir() / folder).is_dir() else []
+    raise ScenarioError(f"{key} = {value!r}: not found (relative to {base}, or one of config/{folder}: {known})")
+
+
+def _reference(value, source: str) -> Reference | None:
+    """`reference: NAME_OR_PATH` or `{run: ..., tolerances: ..., allow_different: false}`; compare/ reads them."""
+    if value is None:
+        return None
+    spec = _mapping({"run": value} if isinstance(value, str) else value, "reference",
+                    {"run", "tolerances", "allow_different"}, {"run"})
+    base = Path(source).parent if source and not source.startswith("<") else Path.cwd()
+    run = _found(spec["run"], "reference.run", base, "references",
+                 lambda p: p.is_dir() and ((p / "signals.csv").is_file() or (p / "metadata.yaml").is_file())
+                 or p.suffix in (".mcap", ".db3") and p.is_file())
+    tol = spec.get("tolerances")
+    tol = None if tol is None else _found(tol, "reference.tolerances", base, "compare",
+                                          lambda p: p.is_file() and p.suffix in (".yaml", ".yml"))
+    allow = spec.get("allow_different", False)
+    if not isinstance(allow, bool):
+        raise ScenarioError(f"reference.allow_different = {allow!r}: valid: true, false")
+    return Reference(run, tol, allow)
 
 
 def parse(doc: Any, source: str = "<scenario>") -> Scenario:
@@ -367,7 +410,8 @@ def parse(doc: Any, source: str = "<scenario>") -> Scenario:
                     initial_speed_mps=v0, initial_coolant_degC=t0, road=_road(doc["road"]),
                     dyno_rpm=dyno_rpm, commands=commands, expect=expect, source=source, raw=doc,
                     lever_mapping=mapping, bremsomatic_engine_brake=bremso_eb,
-                    max_speed_kmh=_limits(doc.get("limits")), r13=_r13(doc.get("r13")))
+                    max_speed_kmh=_limits(doc.get("limits")), r13=_r13(doc.get("r13")),
+                    reference=_reference(doc.get("reference"), source))
 
 
 def load(name_or_path: str | Path) -> Scenario:
