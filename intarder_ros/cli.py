@@ -46,8 +46,15 @@ def _run_can_processes_bench(*args, **kwargs):
     return run(*args, **kwargs)
 
 
+def _judge_reference(*args, **kwargs):
+    """`intarder sim` of a scenario with `reference:`: the comparison (compare/) sits above sim/."""
+    from .compare.judge import judge_reference
+
+    return judge_reference(*args, **kwargs)
+
+
 UPWARD = {"run_recorder": _run_recorder, "rewrite_params_doc": _rewrite_params_doc,
-          "run_can_processes_bench": _run_can_processes_bench}
+          "run_can_processes_bench": _run_can_processes_bench, "judge_reference": _judge_reference}
 
 
 def build_parser():

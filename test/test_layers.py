@@ -93,6 +93,7 @@ LAYERS = {
     "models": 1,  # the physics
     "sim": 2, "topics": 2, "param_table": 2,  # the engine; the models described for the outside
     "sweep": 3, "analysis": 3, "bags": 3, "can": 3,  # what runs the engine or reads its results
+    "compare": 3,  # a run against a reference run (reads run folders and bags)
     "live": 3,  # the live view's server and channels (bags and the node use them)
     "runtime": 4,  # the node framework and the 1 kHz loop (rclpy)
     "nodes": 5,  # the ROS nodes (and their helpers)

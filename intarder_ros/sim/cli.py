@@ -41,6 +41,10 @@ def cmd_sim(args) -> int:
     with warnings.catch_warnings():  # printed below, once, with the run's other figures
         warnings.simplefilter("ignore", OverspeedWarning)
         res = engine.run(sc, params=params, log_hz=args.log_hz, progress=None if not args.quiet else False)
+    ref, ref_code = None, 0
+    if sc.reference is not None:  # judged by its signals (compare/, wired by the `intarder` entry), like an expect
+        ref, ref_code = args.judge_reference(sc, res.summary, res.signals, res.units, out, params=params)
+        res.summary["reference"] = ref
     files = write_run(out, res.summary, res.signals, res.units, f"{sc.name} (in-process engine)")
     s = res.summary
     print(f"{sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
@@ -60,7 +64,9 @@ def cmd_sim(args) -> int:
     failed = [e for e in s["expect"] if not e["passed"]]
     for e in failed:
         print(f"  EXPECT FAILED: {e}", file=sys.stderr)
-    return 1 if failed else 0
+    if ref is not None:
+        print(f"  {ref['message']}", file=sys.stderr if ref_code else sys.stdout)
+    return max(1 if failed else 0, int(ref_code))
 
 
 def cmd_scenarios(args) -> int:

@@ -58,8 +58,9 @@ def write_run(out_dir: Path, summary: dict, sig, units, title: str, *, plots: bo
     return [write_summary(summary, out_dir)] + files
 
 
-# what `intarder sim` writes into --out (write_run); the node graph adds bag/, logs/, checkpoints/
-RUN_OUTPUTS = ("summary.json", "signals.csv", "overview.png", "retarder.png")
+# what `intarder sim` writes into --out (write_run, and compare/ for a scenario's `reference:`); the node
+# graph adds bag/, logs/, checkpoints/
+RUN_OUTPUTS = ("summary.json", "signals.csv", "overview.png", "retarder.png", "compare")
 PREVIOUS_DIR = "previous_run"
 PREVIOUS_NOTE = "MOVED_ASIDE.txt"
 

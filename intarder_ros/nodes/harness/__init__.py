@@ -1,5 +1,6 @@
 """Helpers of the test harness node (nodes/test_harness.py): report.py writes the end of a run
-(summary, signals, plots, verdict), watchdog.py finds stalled, hung and doubled nodes.
+(summary, signals, plots, verdict; a scenario's `reference:` judged by compare/), watchdog.py finds stalled,
+hung and doubled nodes.
 
-May import: runtime/, sim/, nodes/gateway/ (the ECU's silence) and the base modules.
+May import: runtime/, sim/, compare/ (a reference run), nodes/gateway/ (the ECU's silence) and the base modules.
 """

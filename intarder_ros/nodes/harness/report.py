@@ -56,6 +56,7 @@ class RunReport:
                                      "scenario_duration_s": self.sc.duration_s}
         self._add_integrity(summary)
         out = self.get_parameter("output_dir").value
+        ref_code = self._judge_reference(summary, sig, units, out) if complete else 0
         files = write_run(out, summary, sig, units, f"{self.sc.name} (node graph)",
                           plots=bool(self.get_parameter("plots").value))
         failed = [e for e in summary["expect"] if not e["passed"]]
@@ -63,7 +64,7 @@ class RunReport:
             self.get_logger().info(
                 f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
                 f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
-            self.exit_code = 1 if failed else 0
+            self.exit_code = max(1 if failed else 0, ref_code)
             can = summary.get("can") or {}
             silent = can.get("ecu_silent_spans") if can.get("role") == "plant" else None
             if silent:  # an ECU in another process or on hardware was not there all the time: the verdict is void
@@ -74,6 +75,18 @@ class RunReport:
             self.get_logger().error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
                                     f"{self.sc.duration_s:.1f} s; wrote {[str(f) for f in files]} marked complete: false")
         self._stop()
+
+    def _judge_reference(self, summary: dict, sig: dict, units: dict, out) -> int:
+        """A scenario's `reference:`: the run judged by its signals against a reference run (compare/), like
+        an expect check. summary["reference"] gets the verdict; returns its exit code (0; 1 outside the
+        tolerances; 2 the two cannot be compared)."""
+        if self.sc.reference is None:
+            return 0
+        from ...compare.judge import judge_reference
+
+        summary["reference"], code = judge_reference(self.sc, summary, sig, units, out)
+        (self.get_logger().warning if code else self.get_logger().info)(summary["reference"]["message"])
+        return int(code)
 
     def _add_endurance(self, summary: dict, sig: dict) -> None:
         """The envelope (`overspeed`, with a warning) and the R13 Type II-A verdict, as `intarder sim` gives
