@@ -18,7 +18,12 @@ def _record(args) -> int:
     if args.reference or args.run:
         return _fail("--record-reference RUN --out DIR: give the run to store as the option's value, "
                      "and no REFERENCE or RUN")
-    path = record(args.record_reference, args.out, scenario=args.scenario, config=args.config, signals=args.signals)
+    keep = args.signals
+    if not keep and args.tolerances:  # only what the tolerances compare: a smaller reference to ship
+        from .tolerances import load
+
+        keep = list(load(args.tolerances).signals)
+    path = record(args.record_reference, args.out, scenario=args.scenario, config=args.config, signals=keep)
     print(f"recorded {args.record_reference} as a reference in {args.out}")
     print(f"  wrote {path}")
     return ExitCode.OK
@@ -62,7 +67,7 @@ def register(sub) -> None:
                    help="folder for compare.json, compare.md and a plot per signal outside its tube "
                         "(with --record-reference: the reference folder to write)")
     p.add_argument("--tolerances", metavar="FILE", help="tolerances file (YAML) or a name in config/compare "
-                   "(default: config/compare/default.yaml)")
+                   "(default: config/compare/default.yaml); with --record-reference: store only its signals")
     p.add_argument("--signals", nargs="+", metavar="NAME", help="compare only these signals (each needs a "
                    "tolerance); with --record-reference: store only these")
     p.add_argument("--allow-different", action="store_true",
