@@ -31,8 +31,12 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.dbc")),
         ("share/" + package_name + "/config/scenarios", glob("config/scenarios/*.yaml")),
         ("share/" + package_name + "/config/sweeps", glob("config/sweeps/*.yaml")),
+        ("share/" + package_name + "/config/compare", glob("config/compare/*.yaml")),
         ("share/" + package_name + "/config/foxglove", glob("config/foxglove/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+    ] + [  # the shipped reference runs (doc/compare.md), a folder each
+        ("share/" + package_name + "/" + folder.rstrip("/"), glob(folder + "*"))
+        for folder in sorted(glob("config/references/*/"))
     ],
     install_requires=[
         "setuptools",
