@@ -8,6 +8,9 @@ during the 0.1 s that ended at t, as the harness's own rows hold them). Where th
 topics, the signals they carry (speeds, distance, torque, valve currents) come from them instead and
 the grid is 1 ms; else it is the 0.1 s of the states. Each value is the latest at or before the
 grid time (a sampled signal holds). Time 0 is the harness's first input slot (else the earliest stamp).
+The grid starts at the first slot, 0.1 s: the states stamped 0 are the models' outputs before their
+first step (the harness's row 0), and held they would stand for the whole first slot, where the
+engine's log (from its first step, 1 ms or 10 ms) already shows the ECU's first cycle.
 The bag holds no per-brake energies and no `retarder_lever`: those signals are left out.
 
 =====================  ====================================================  ==============
@@ -118,10 +121,11 @@ def _grid(tables: dict, chosen: dict) -> tuple[np.ndarray, float]:
         else min(float(_stamps(tb)[0]) for tb in used.values())
     end = min(float(_stamps(tb)[-1]) for tb in used.values()) - t0
     dt = 1e-3 if any(topic in FAST_TOPICS for topic in used) else SLOW_DT_S
+    first = int(round(SLOW_DT_S / dt)) if any(topic not in FAST_TOPICS for topic in used) else 0
     n = int(math.floor(end / dt + 1e-6))
-    if n < 1:
+    if n <= first:
         raise CompareError(f"the bag's topics span {end:.3f} s: too short to compare")
-    return np.arange(n + 1) * dt, t0
+    return np.arange(first, n + 1) * dt, t0
 
 
 def read_bag(path: Path) -> tuple[dict, dict, dict]:

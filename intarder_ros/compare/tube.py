@@ -9,7 +9,8 @@ The tube around the reference r(t), with the band b = max(abs, rel * |r|) and th
 so a run that is right but up to dt_s early or late stays inside (the shift is resolved to the grid:
 a dt_s below one grid step allows none), and the band is the widest it is over that window. A sample
 of the run is outside when it is above upper, below lower, or not a number where the reference is
-one. Per signal: the largest deviation |run - r| at the same time and when, the RMS of run - r, the
+one. The first and last dt_s of the span are not judged: their window reaches past the span, where a
+run one slot late (the engine's cooling rows against the graph's) has no reference value to match. Per signal: the largest deviation |run - r| at the same time and when, the RMS of run - r, the
 time outside the tube and the first time outside, the largest excess beyond the tube, and the tube
 use: the run's distance from the nearest reference value within the shift, as a fraction of the band
 (0: on the reference; 1: on the tube's edge; above 1: outside).
@@ -77,7 +78,7 @@ class Tube:
     ref_lo: np.ndarray  # the smallest reference value within +-dt_s
     ref_hi: np.ndarray  # the largest
     band: np.ndarray  # the widest band within +-dt_s
-    valid: np.ndarray  # the reference is a number here
+    valid: np.ndarray  # judged here: the reference is a number, and the window inside the span
 
     @property
     def lower(self) -> np.ndarray:
@@ -94,12 +95,14 @@ def tube(ref: np.ndarray, tol, dt_grid_s: float) -> Tube:
     band = np.maximum(tol.abs, tol.rel * np.abs(ref)) if tol.rel > 0 else np.full(ref.shape, tol.abs)
     lo = hi = ref
     w = int(math.floor(tol.dt_s / dt_grid_s + 1e-6)) if dt_grid_s > 0 else 0
-    if w > 0:
+    if 0 < 2 * w < valid.size:
+        valid[:w] = valid[-w:] = False  # the window would reach past the span
         size = 2 * w + 1
-        hi = maximum_filter1d(np.where(valid, ref, -np.inf), size, mode="nearest")
-        lo = minimum_filter1d(np.where(valid, ref, np.inf), size, mode="nearest")
+        known = np.isfinite(ref)
+        hi = maximum_filter1d(np.where(known, ref, -np.inf), size, mode="nearest")
+        lo = minimum_filter1d(np.where(known, ref, np.inf), size, mode="nearest")
         if tol.rel > 0:
-            band = maximum_filter1d(np.where(valid, band, 0.0), size, mode="nearest")
+            band = maximum_filter1d(np.where(known, band, 0.0), size, mode="nearest")
     return Tube(lo, hi, band, valid)
 
 
