@@ -2,7 +2,8 @@
 summary figures and the event times (tube.py, figures.py).
 
 Pairing rules (CompareError, exit 2, unless `allow_different` for the first two, which then warn and
-compare the span both runs cover):
+compare the span both runs cover; the summary figures of runs of different lengths are not compared,
+each is the figure of its whole run):
 - both runs name a scenario and the names differ;
 - the runs' lengths differ by more than one grid step;
 - a signal of the tolerances file is in the reference and not in the run (a missing signal);
@@ -41,6 +42,11 @@ class Comparison:
         return all(e["passed"] for part in (self.signals, self.figures, self.events) for e in part)
 
 
+def _same_length(ref: Run, run: Run) -> bool:
+    t_ref, t_run = ref.signals["t"], run.signals["t"]
+    return abs(float(t_ref[-1]) - float(t_run[-1])) <= max(step_s(t_ref), step_s(t_run)) + 1e-6
+
+
 def _pairing(ref: Run, run: Run, allow_different: bool) -> list[str]:
     warnings = []
     if ref.scenario and run.scenario and ref.scenario != run.scenario:
@@ -49,15 +55,15 @@ def _pairing(ref: Run, run: Run, allow_different: bool) -> list[str]:
         if not allow_different:
             raise CompareError(f"{msg}; give --allow-different to compare them anyway")
         warnings.append(msg)
-    t_ref, t_run = ref.signals["t"], run.signals["t"]
-    span_ref, span_run = float(t_ref[-1]), float(t_run[-1])
-    if abs(span_ref - span_run) > max(step_s(t_ref), step_s(t_run)) + 1e-6:
+    span_ref, span_run = float(ref.signals["t"][-1]), float(run.signals["t"][-1])
+    if not _same_length(ref, run):
         msg = (f"the runs differ in length: {span_ref:g} s (reference {ref.label}) and {span_run:g} s "
                f"(run {run.label})")
         if not allow_different:
             raise CompareError(f"{msg}; give --allow-different to compare the {min(span_ref, span_run):g} s "
                                f"both cover")
-        warnings.append(msg + f": compared over the {min(span_ref, span_run):g} s both cover")
+        warnings.append(msg + f": compared over the {min(span_ref, span_run):g} s both cover, without the "
+                               f"summary figures (each is its whole run's)")
     if ref.provenance and run.provenance:
         warnings += provenance_warnings(ref.provenance, run.provenance)
     return warnings
@@ -99,5 +105,6 @@ def compare_runs(ref: Run, run: Run, tolerances, *, allow_different: bool = Fals
         raise CompareError(f"{run.file}: {exc}") from None
     signals = [judge_signal(grid.t, on_ref(ref.signals[n]), on_run(run.signals[n]), tolerances.signals[n], grid.dt_s)
                for n in names]
-    return Comparison(ref, run, tolerances, grid, signals, compare_figures(ref, run, tolerances),
-                      compare_events(ref, run, tolerances, grid), skipped, warnings)
+    figures = compare_figures(ref, run, tolerances) if _same_length(ref, run) else []
+    return Comparison(ref, run, tolerances, grid, signals, figures, compare_events(ref, run, tolerances, grid),
+                      skipped, warnings)
