@@ -4,8 +4,8 @@ A figure passes when |run - reference| <= max(abs, rel * |reference|); true/fals
 equal; a figure that is null in both (no oscillation, no cutback) passes, null in one fails. An event
 passes when the run has as many of it as the reference and each lies within +-dt_s of the
 reference's: `cutback_first_s` from summary.json, `gear_shifts` (every change of `gear`) and
-`braking_starts` (every time `mode` leaves 0) from the signals, on each run's own samples inside the
-span the two runs share.
+`braking_starts` (every time `mode` leaves 0) from the signals, between two of each run's own samples
+inside the span the two runs share.
 """
 from __future__ import annotations
 
@@ -59,15 +59,14 @@ def event_times(run, name: str, start_s: float, end_s: float) -> list[float] | N
     if not run.has(sig):
         return None
     t, x = run.signals["t"], run.signals[sig]
-    ok = np.isfinite(x)
-    t, x = t[ok], x[ok]
+    ok = np.isfinite(x) & (t >= start_s - 1e-9) & (t <= end_s + 1e-9)  # a change from a sample before the span
+    t, x = t[ok], x[ok]  # is none: the graph's row 0 (the state before the first step) against the engine's log
     if name == "gear_shifts":
         k = np.flatnonzero(np.diff(x) != 0.0) + 1
     else:
         active = x > 0.5
         k = np.flatnonzero(active[1:] & ~active[:-1]) + 1
-    times = t[k]
-    return [float(v) for v in times[(times >= start_s) & (times <= end_s)]]
+    return [float(v) for v in t[k]]
 
 
 def judge_event(key: str, ref_times, run_times, tol) -> dict:

@@ -118,6 +118,23 @@ def test_the_band_is_the_larger_of_abs_and_rel():
     assert judge_signal(t, np.full(t.size, 100.0), nan, tol, 0.01)["time_outside_s"] == pytest.approx(0.01)
 
 
+def test_events_count_only_changes_inside_the_common_span():
+    """A graph run's row 0 is the state before the first step (mode 0, then 2 with a Bremsomatic command at
+    0 s); the engine's log starts after it: no braking start in either (found on bremsomatic_regression)."""
+    from intarder_ros.compare.figures import event_times
+    from intarder_ros.compare.runs import memory_run
+    from intarder_ros.compare.tube import common_grid
+
+    t_graph, t_engine = np.arange(0.0, 5.05, 0.1), np.arange(1, 501) * 0.01
+    graph = memory_run("graph", {}, {"t": t_graph, "mode": np.where(t_graph > 0, 2.0, 0.0)}, {"mode": "-"})
+    eng = memory_run("engine", {}, {"t": t_engine, "mode": np.where(t_engine > 3.0, 0.0, 2.0)}, {"mode": "-"})
+    grid = common_grid(t_engine, t_graph)
+    assert event_times(graph, "braking_starts", grid.start_s, grid.end_s) == []
+    assert event_times(eng, "braking_starts", grid.start_s, grid.end_s) == []
+    eng.signals["mode"][np.flatnonzero(t_engine > 4.0)] = 1.0
+    assert event_times(eng, "braking_starts", grid.start_s, grid.end_s) == [pytest.approx(4.01)]
+
+
 def _edit_csv(src, dst, edit):
     dst.mkdir()
     (dst / "summary.json").write_text((src / "summary.json").read_text())

@@ -1,17 +1,21 @@
 """`intarder compare` on node-graph runs (issue 35), on the shared sim-time runs (no run of its own):
 a graph run passes against the in-process engine's run of the same scenario under the shipped
 defaults, composed (test/conftest.graph_bags) and separate (conftest.mountain_runs); a bag against a
-folder, a folder against a bag, a bag against a bag; the test harness's hook for a scenario's `reference:`."""
+folder, a folder against a bag, a bag against a bag; the test harness's hook for a scenario's `reference:`
+(on a shared run's data, and in one short graph run of its own)."""
 import dataclasses
 import json
 from types import SimpleNamespace
 
 import pytest
-from helpers.rosutil import MOUNTAIN_S
+import yaml
+from helpers.rosutil import MOUNTAIN_S, domain
 
 from intarder_ros.cli import main
+from intarder_ros.graph.supervisor import GraphOptions, run_graph
 from intarder_ros.models import parameter_set
 from intarder_ros.nodes.harness.report import RunReport
+from intarder_ros.paths import scenario_path
 from intarder_ros.sim import engine, scenario
 from intarder_ros.sim.output import read_signals_csv, write_run
 from intarder_ros.sim.scenario import Reference
@@ -85,3 +89,18 @@ def test_the_harness_judges_a_scenario_reference(mountain_runs, engine_runs, tmp
         assert entry["passed"] is (want == 0) and logged == [entry["message"]]
         assert (tmp_path / ref.name / "compare" / "compare.md").is_file()
     assert "torque_ds" in entry["failed_signals"] and entry["warnings"] == []
+
+
+def test_intarder_graph_judges_a_scenario_by_its_reference(tmp_path):
+    """A graph run of a scenario that names a reference (the engine's run of it): compared at the end, the
+    verdict in summary.json `reference` and the report in compare/; exit 0 as for passed expect checks."""
+    sc = scenario.load("retarder_step_500rpm_20pct")  # 12 s on the dyno
+    res = engine.run(sc, progress=False)
+    write_run(tmp_path / "engine", res.summary, res.signals, res.units, sc.name, plots=False)
+    doc = yaml.safe_load(scenario_path(sc.name).read_text())
+    (tmp_path / "step.yaml").write_text(yaml.safe_dump({**doc, "reference": {"run": "engine"}}))
+    code = run_graph(str(tmp_path / "step.yaml"), tmp_path / "graph",
+                     GraphOptions(sim_time=True, quiet=True, plots=False, domain_id=domain()))
+    entry = json.loads((tmp_path / "graph" / "summary.json").read_text())["reference"]
+    assert code == 0 and entry["passed"], entry
+    assert (tmp_path / "graph" / "compare" / "compare.md").read_text().startswith("# Comparison: PASS")
