@@ -1,7 +1,7 @@
 """`intarder bench compare`: the comparison of two 400 s runs at 1 kHz with 30 signals (issue 35 targets:
 at most 2 s and 1 GiB).
 
-The two runs are the in-process engine's mountain_sine at a 1 kHz log (400,001 rows, 45 columns in
+The two runs are the in-process engine's mountain_sine at a 1 kHz log (400,000 rows, 46 columns in
 signals.csv) and the same with the ECU's torque-to-current gain 10 % higher, compared under the first
 30 signals of config/compare/default.yaml. Each comparison runs in a fresh process (the interpreter's
 start and imports are its own figure, apart from the comparison), `repeats` times, in turn:
@@ -31,7 +31,7 @@ LOG_HZ = 1000.0
 CHILD = """
 import json, resource, sys, time
 t0 = time.perf_counter()
-from intarder_ros.compare.comparison import compare_runs
+from intarder_ros.compare.comparison import compare_runs, needed_signals
 from intarder_ros.compare.plots import plot_failures
 from intarder_ros.compare.report import write
 from intarder_ros.compare.runs import load_run
@@ -40,7 +40,7 @@ import pandas, scipy.ndimage  # noqa: F401 (their import is not the comparison's
 t1 = time.perf_counter()
 ref_path, run_path, tol_path, out = sys.argv[1:5]
 tol = load(tol_path)
-ref, run = load_run(ref_path), load_run(run_path)
+ref, run = load_run(ref_path, needed_signals(tol)), load_run(run_path, needed_signals(tol))
 t2 = time.perf_counter()
 c = compare_runs(ref, run, tol)
 t3 = time.perf_counter()

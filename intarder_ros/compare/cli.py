@@ -30,7 +30,7 @@ def _record(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .comparison import compare_runs
+    from .comparison import compare_runs, needed_signals
     from .judge import write_all
     from .report import verdict_line
     from .runs import load_run
@@ -44,7 +44,7 @@ def cmd_compare(args) -> int:
         tol = load(args.tolerances)
         if args.signals:
             tol = tol.only(args.signals)
-        ref, run = load_run(args.reference), load_run(args.run)
+        ref, run = (load_run(p, needed_signals(tol)) for p in (args.reference, args.run))
         c = compare_runs(ref, run, tol, allow_different=args.allow_different)
         files = write_all(c, args.out, plots=not args.no_plots)
     except CompareError as exc:

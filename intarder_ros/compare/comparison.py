@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .errors import CompareError
-from .figures import compare_events, compare_figures
+from .figures import SIGNAL_EVENTS, compare_events, compare_figures
 from .reference import provenance_warnings
 from .runs import Run
 from .tube import Grid, Resampler, common_grid, judge_signal, step_s
@@ -40,6 +40,11 @@ class Comparison:
     @property
     def passed(self) -> bool:
         return all(e["passed"] for part in (self.signals, self.figures, self.events) for e in part)
+
+
+def needed_signals(tolerances) -> set[str]:
+    """What a comparison under `tolerances` reads of a run: its signals and those of the signal events."""
+    return set(tolerances.signals) | set(SIGNAL_EVENTS.values())
 
 
 def _same_length(ref: Run, run: Run) -> bool:

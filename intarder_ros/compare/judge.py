@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from ..exit_codes import ExitCode
-from .comparison import Comparison, compare_runs
+from .comparison import Comparison, compare_runs, needed_signals
 from .errors import CompareError
 from .reference import provenance
 from .report import summary_entry, verdict_line, write
@@ -60,7 +60,7 @@ def judge_reference(sc, summary: dict, sig: dict, units: dict, out_dir, *, param
     out = Path(out_dir) / "compare"
     try:
         tol = load(spec.tolerances)
-        ref = load_run(spec.run)
+        ref = load_run(spec.run, needed_signals(tol))
         run = memory_run(str(out_dir), summary, sig, units, provenance(sc, params))
         c = compare_runs(ref, run, tol, allow_different=spec.allow_different)
         write_all(c, out)

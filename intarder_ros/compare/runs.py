@@ -2,8 +2,9 @@
 signals.csv), a reference folder (the same plus reference.json, compare/reference.py), or a bag.
 
 signals.csv is read with pandas' C parser: the same file as sim.output.read_signals_csv reads (header
-`name [unit]`), about three times sooner than numpy's loadtxt, which for two 400 s runs at 1 kHz
-alone took most of the comparison's 2 s budget (issue 35).
+`name [unit]`), about twice as soon as numpy's loadtxt, which for two 400 s runs at 1 kHz took most of
+the comparison's 2 s budget (issue 35); only the columns the comparison needs (pandas' parser holds
+about 2.5 times the columns' size while it reads: 376 MiB for all 46 columns of such a file).
 """
 from __future__ import annotations
 
@@ -42,20 +43,23 @@ class Run:
         return self.summary.get("scenario") or (self.provenance.get("scenario") or {}).get("name")
 
 
-def read_csv(path: Path) -> tuple[dict, dict]:
-    """(signals, units) of a signals.csv; CompareError naming the file if it is not one."""
+def read_csv(path: Path, signals=None) -> tuple[dict, dict]:
+    """(signals, units) of a signals.csv (only `t` and the named signals, if given); CompareError naming
+    the file if it is not one."""
     import pandas as pd
 
     try:
         with open(path, encoding="utf-8") as fh:
             header = fh.readline().strip().split(",")
-        frame = pd.read_csv(path, engine="c", dtype=np.float64, na_values=["nan"])
+        names = [label.partition(" [")[0] for label in header]
+        use = [i for i, n in enumerate(names) if signals is None or n == "t" or n in signals]
+        frame = pd.read_csv(path, engine="c", dtype=np.float64, na_values=["nan"], usecols=use)
     except (OSError, UnicodeDecodeError, ValueError, pd.errors.ParserError) as exc:
         raise CompareError(f"{path}: not a signals.csv (`name [unit]` columns of numbers): "
                            f"{' '.join(str(exc).split())}") from None
     sig, units = {}, {}
-    for label, column in zip(header, frame.columns):
-        name, _, unit = label.partition(" [")
+    for i, column in zip(use, frame.columns):
+        name, _, unit = header[i].partition(" [")
         sig[name] = frame[column].to_numpy(dtype=np.float64, copy=False)
         units[name] = unit.rstrip("]")
     if "t" not in sig or sig["t"].size < 2:
@@ -78,8 +82,9 @@ def is_bag(path: Path) -> bool:
                                or any(path.glob("*.db3")))) or (path.is_file() and path.suffix in (".mcap", ".db3"))
 
 
-def load_run(path: str | Path) -> Run:
-    """A run folder, a reference folder or a bag; CompareError (one line naming it) for anything else."""
+def load_run(path: str | Path, signals=None) -> Run:
+    """A run folder, a reference folder or a bag; CompareError (one line naming it) for anything else.
+    signals: read only these (and `t`) from a signals.csv (None: all)."""
     p = Path(path)
     if p.is_file() and p.name == "signals.csv":
         p = p.parent
@@ -87,7 +92,7 @@ def load_run(path: str | Path) -> Run:
         if not (p / "summary.json").is_file():
             raise CompareError(f"{p}: has signals.csv but no summary.json: not a complete run folder "
                                f"(a run writes summary.json last)")
-        sig, units = read_csv(p / "signals.csv")
+        sig, units = read_csv(p / "signals.csv", signals)
         ref = p / REFERENCE_FILE
         provenance = _json(ref) if ref.is_file() else {}
         return Run(str(path), "reference" if provenance else "folder", sig, units, _json(p / "summary.json"),
