@@ -90,19 +90,20 @@ class Tube:
 
 
 def tube(ref: np.ndarray, tol, dt_grid_s: float) -> Tube:
-    """The tube around `ref` on a grid of step dt_grid_s (tol: tolerances.SignalTolerance)."""
+    """The tube around `ref` on a grid of step dt_grid_s (tol: tolerances.SignalTolerance); its band is a
+    number when it is the same everywhere (no relative part)."""
     valid = np.isfinite(ref)
-    band = np.maximum(tol.abs, tol.rel * np.abs(ref)) if tol.rel > 0 else np.full(ref.shape, tol.abs)
+    band = np.maximum(tol.abs, tol.rel * np.abs(ref)) if tol.rel > 0 else float(tol.abs)
     lo = hi = ref
     w = int(math.floor(tol.dt_s / dt_grid_s + 1e-6)) if dt_grid_s > 0 else 0
     if 0 < 2 * w < valid.size:
+        known = valid.copy()
         valid[:w] = valid[-w:] = False  # the window would reach past the span
         size = 2 * w + 1
-        known = np.isfinite(ref)
-        hi = maximum_filter1d(np.where(known, ref, -np.inf), size, mode="nearest")
-        lo = minimum_filter1d(np.where(known, ref, np.inf), size, mode="nearest")
-        if tol.rel > 0:
-            band = maximum_filter1d(np.where(known, band, 0.0), size, mode="nearest")
+        hi = maximum_filter1d(ref if known.all() else np.where(known, ref, -np.inf), size, mode="nearest")
+        lo = minimum_filter1d(ref if known.all() else np.where(known, ref, np.inf), size, mode="nearest")
+        if tol.rel > 0:  # the widest band over the window: at its largest |r|, the larger of |max r|, |min r|
+            band = np.maximum(tol.abs, tol.rel * np.maximum(np.abs(hi), np.abs(lo)))
     return Tube(lo, hi, band, valid)
 
 
@@ -110,28 +111,39 @@ def _num(x) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
 
 
+def _use(dist: np.ndarray, band) -> float:
+    """The largest dist / band (inf where the band is 0 and dist is not)."""
+    if np.isscalar(band):
+        top = float(dist.max())
+        return top / band if band > 0 else (math.inf if top > 0 else 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return float(np.where(band > 0, dist / band, np.where(dist > 0, np.inf, 0.0)).max())
+
+
 def judge_signal(t: np.ndarray, ref: np.ndarray, run: np.ndarray, tol, dt_grid_s: float) -> dict:
     """The figures of one signal in its tube (module docstring); `passed` when no sample is outside."""
     tb = tube(ref, tol, dt_grid_s)
-    valid = tb.valid
-    both = valid & np.isfinite(run)
-    dist = np.where(both, np.maximum(np.maximum(run - tb.ref_hi, tb.ref_lo - run), 0.0), 0.0)
-    outside = valid & ~(both & (dist <= tb.band))
-    diff = np.where(both, run - ref, 0.0)
-    k = int(np.argmax(np.abs(diff))) if both.any() else 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        use = np.where(tb.band > 0, dist / tb.band, np.where(dist > 0, np.inf, 0.0))
-    excess = np.where(outside & both, dist - tb.band, 0.0)
-    n_out = int(outside.sum())
+    valid, missing = tb.valid, tb.valid & ~np.isfinite(run)
+    both = valid & ~missing
+    dist = run - tb.ref_hi  # the distance to the reference's range within the shift (0 inside it)
+    np.maximum(dist, tb.ref_lo - run, out=dist)
+    np.maximum(dist, 0.0, out=dist)
+    diff = run - ref
+    if not both.all():
+        dist[~both] = 0.0
+        diff[~both] = 0.0
+    outside = (dist > tb.band) | missing
+    n_out, n_both = int(outside.sum()), int(both.sum())
+    k = int(np.argmax(np.abs(diff)))
     return {
         "signal": tol.name, "unit": tol.unit, "passed": n_out == 0,
         "tolerance": {"abs": tol.abs, "rel": tol.rel, "dt_s": tol.dt_s},
         "max_deviation": float(abs(diff[k])), "max_deviation_t_s": float(t[k]),
-        "rms": float(np.sqrt(np.mean(diff[both] ** 2))) if both.any() else 0.0,
+        "rms": math.sqrt(float(np.dot(diff, diff)) / n_both) if n_both else 0.0,
         "time_outside_s": round(n_out * dt_grid_s, 9),
         "first_outside_s": float(t[int(np.argmax(outside))]) if n_out else None,
-        "max_excess": float(excess.max()) if n_out else 0.0,
-        "tube_use": _num(float(use.max())) if both.any() else 0.0,
-        "not_a_number_s": round(int((valid & ~np.isfinite(run)).sum()) * dt_grid_s, 9),
+        "max_excess": max(0.0, float((dist - tb.band).max())) if n_out else 0.0,
+        "tube_use": _num(_use(dist, tb.band)) if n_both else 0.0,
+        "not_a_number_s": round(int(missing.sum()) * dt_grid_s, 9),
         "samples": int(valid.sum()),
     }
