@@ -105,6 +105,7 @@ def _stats(values: list) -> dict:
 
 def run_bench(duration_s: float = 400.0, repeats: int = 3) -> dict:
     """Run the benchmark; returns its figures (module docstring)."""
+    load_at_start = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench_compare_") as tmp:
         root = Path(tmp)
         t0 = time.perf_counter()
@@ -126,7 +127,7 @@ def run_bench(duration_s: float = 400.0, repeats: int = 3) -> dict:
     worst_mib = max(per_case[n]["max_rss_mib"]["worst"] for n in per_case)
     return {
         "benchmark": "intarder bench compare", "host": platform.node(), "python": platform.python_version(),
-        "cpus": os.cpu_count(), "load_1min_at_start": os.getloadavg()[0],
+        "cpus": os.cpu_count(), "load_1min_at_start": load_at_start, "load_1min_at_end": os.getloadavg()[0],
         "runs": {"scenario": "mountain_sine", "duration_s": duration_s, "log_hz": LOG_HZ,
                  "rows": results["self"][0]["rows"], "signals_csv_mib": round(csv_mib, 1), "signals_compared": SIGNALS,
                  "grid_samples": results["self"][0]["grid_samples"], "made_in_s": round(setup_s, 1)},
