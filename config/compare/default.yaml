@@ -9,7 +9,7 @@
 # The engine-brake and per-brake energy columns are not here: a graph run does not log them (the
 # energies are judged by the summary figures below).
 signals:
-  speed:                {unit: km/h, abs: 0.5,  rel: 0.0,   dt_s: 0.2}  # half a km/h: a Bremsomatic limit cycle is 1-3 km/h peak to peak; the graph differs by 0.005
+  speed:                {unit: km/h, abs: 0.5,  rel: 0.0,   dt_s: 0.2}  # half a km/h: a Bremsomatic limit cycle is 1-3 km/h peak to peak; the graph differs by 1e-4
   distance:             {unit: m,    abs: 2.0,  rel: 0.005, dt_s: 0.2}  # the integral of speed: a constant 0.5 km/h error grows 0.14 m/s, so 0.5 % of the way
   gear:                 {unit: "-",  abs: 0.0,  rel: 0.0,   dt_s: 0.5}  # an integer: the same gear, a shift up to 0.5 s early or late (the driver's shift timing)
   engine_speed:         {unit: rpm,  abs: 25.0, rel: 0.0,   dt_s: 0.5}  # the speed's 0.5 km/h at the engine in 7th gear (48 rpm per km/h); it jumps at a shift: the gear's 0.5 s
@@ -41,14 +41,15 @@ signals:
   driveshaft_speed:     {unit: rpm,  abs: 7.0,  rel: 0.0,   dt_s: 0.2}  # the speed's 0.5 km/h at the driveshaft (14.2 rpm per km/h)
   grade:                {unit: "%",  abs: 0.01, rel: 0.0,   dt_s: 0.1}  # the road: the scenario's, to float32 rounding (5e-6 % on the graph)
 
-# figures: KEY: {abs, rel} of summary.json; within max(abs, rel * |reference|)
+# figures: KEY: {abs, rel} of summary.json; within max(abs, rel * |reference|). The maxima, minima, means and
+# last values of one signal are taken from both runs' signals on the common grid (the same instants).
 figures:
   max_speed_kmh:                 {abs: 0.5}  # as the speed signal
-  mean_speed_kmh:                {abs: 0.3}  # a mean over the run: tighter than a sample; a 10 Hz and a 100 Hz log differ by 0.005
+  mean_speed_kmh:                {abs: 0.3}  # a mean over the run: tighter than one sample's 0.5 km/h
   min_speed_kmh:                 {abs: 0.5}  # as the speed signal
   final_speed_kmh:               {abs: 0.5}  # as the speed signal
   max_retarder_outlet_temp_degC: {abs: 1.0}  # as the outlet temperature signal
-  max_torque_ds_Nm:              {abs: 50.0, rel: 0.02}  # the peak: a 10 Hz log can miss 20 Nm of a 1 kHz one
+  max_torque_ds_Nm:              {abs: 50.0, rel: 0.02}  # the peak: as the torque signal, a little tighter
   braking_count:                 {abs: 0}  # as many braking episodes
   full_torque_first_s:           {abs: 1.0}  # how long full torque held before the cutback: 1 s of a 10-100 s span
   full_torque_second_s:          {abs: 1.0}  # as the first

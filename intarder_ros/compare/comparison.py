@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .errors import CompareError
-from .figures import SIGNAL_EVENTS, compare_events, compare_figures
+from .figures import GRID_FIGURES, SIGNAL_EVENTS, compare_events, compare_figures
 from .reference import provenance_warnings
 from .runs import Run
 from .tube import Grid, Resampler, common_grid, judge_signal, step_s
@@ -43,8 +43,10 @@ class Comparison:
 
 
 def needed_signals(tolerances) -> set[str]:
-    """What a comparison under `tolerances` reads of a run: its signals and those of the signal events."""
-    return set(tolerances.signals) | set(SIGNAL_EVENTS.values())
+    """What a comparison under `tolerances` reads of a run: its signals, those of the signal events and
+    of the figures taken on the grid."""
+    return set(tolerances.signals) | set(SIGNAL_EVENTS.values()) | {GRID_FIGURES[k][0] for k in tolerances.figures
+                                                                     if k in GRID_FIGURES}
 
 
 def _same_length(ref: Run, run: Run) -> bool:
@@ -108,8 +110,11 @@ def compare_runs(ref: Run, run: Run, tolerances, *, allow_different: bool = Fals
         on_run = Resampler(run.signals["t"], grid.t)
     except CompareError as exc:
         raise CompareError(f"{run.file}: {exc}") from None
-    signals = [judge_signal(grid.t, on_ref(ref.signals[n]), on_run(run.signals[n]), tolerances.signals[n], grid.dt_s)
-               for n in names]
-    figures = compare_figures(ref, run, tolerances) if _same_length(ref, run) else []
+
+    def on_grid(name: str):
+        return on_ref(ref.signals[name]), on_run(run.signals[name])
+
+    signals = [judge_signal(grid.t, *on_grid(n), tolerances.signals[n], grid.dt_s) for n in names]
+    figures = compare_figures(ref, run, tolerances, on_grid) if _same_length(ref, run) else []
     return Comparison(ref, run, tolerances, grid, signals, figures, compare_events(ref, run, tolerances, grid),
                       skipped, warnings)

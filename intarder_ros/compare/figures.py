@@ -1,7 +1,11 @@
 """Summary figures and event times of two runs, each within its tolerance (tolerances.py).
 
 A figure passes when |run - reference| <= max(abs, rel * |reference|); true/false figures must be
-equal; a figure that is null in both (no oscillation, no cutback) passes, null in one fails. An event
+equal; a figure that is null in both (no oscillation, no cutback) passes, null in one fails. The
+figures that are statistics of one signal's samples (GRID_FIGURES: maxima, minima, means, the last
+value) are taken from both runs' signals on the common grid, where both carry the signal: a 10 Hz
+graph log misses the 1500 rpm bench step's torque peak by 374 Nm against a 1 kHz engine log, and on
+the grid both see the same instants. The others come from summary.json. An event
 passes when the run has as many of it as the reference and each lies within +-dt_s of the
 reference's: `cutback_first_s` from summary.json, `gear_shifts` (every change of `gear`) and
 `braking_starts` (every time `mode` leaves 0) from the signals, between two of each run's own samples
@@ -16,6 +20,12 @@ import numpy as np
 from .errors import CompareError
 
 SIGNAL_EVENTS = {"gear_shifts": "gear", "braking_starts": "mode"}
+# summary figure -> (signal, statistic): computed on the common grid (module docstring)
+GRID_FIGURES = {
+    "max_speed_kmh": ("speed", np.max), "mean_speed_kmh": ("speed", np.mean), "min_speed_kmh": ("speed", np.min),
+    "final_speed_kmh": ("speed", lambda x: x[-1]), "max_retarder_outlet_temp_degC": ("retarder_outlet_temp", np.max),
+    "max_torque_ds_Nm": ("torque_ds", np.max), "max_engine_speed_rpm": ("engine_speed", np.max),
+}
 
 
 def _is_number(x) -> bool:
@@ -37,11 +47,28 @@ def judge_figure(key: str, ref, run, tol) -> dict:
     return out
 
 
-def compare_figures(ref, run, tolerances) -> list[dict]:
-    """One entry per figure of the tolerances; CompareError for a figure the reference's summary has
-    and the run's lacks (a summary of another kind or version)."""
+def _on_grid(key: str, ref, run, on_grid):
+    """(reference, run) values of a GRID_FIGURES figure on the common grid; None where it is not one, or a
+    run lacks its signal. on_grid(name) -> (reference samples, run samples)."""
+    if key not in GRID_FIGURES or on_grid is None:
+        return None
+    name, stat = GRID_FIGURES[key]
+    if not (ref.has(name) and run.has(name)):
+        return None
+    a, b = on_grid(name)
+    ok = np.isfinite(a) & np.isfinite(b)
+    return (float(stat(a[ok])), float(stat(b[ok]))) if ok.any() else None
+
+
+def compare_figures(ref, run, tolerances, on_grid=None) -> list[dict]:
+    """One entry per figure of the tolerances (on_grid: see _on_grid); CompareError for a figure the
+    reference's summary has and the run's lacks (a summary of another kind or version)."""
     out = []
     for key, tol in tolerances.figures.items():
+        grid = _on_grid(key, ref, run, on_grid)
+        if grid is not None:
+            out.append(judge_figure(key, *grid, tol) | {"on": "the common grid"})
+            continue
         if key not in ref.summary:
             out.append({"figure": key, "passed": True, "skipped": True,
                         "note": f"not in the reference's summary ({ref.label})"})

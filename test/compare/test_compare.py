@@ -135,6 +135,21 @@ def test_events_count_only_changes_inside_the_common_span():
     assert event_times(eng, "braking_starts", grid.start_s, grid.end_s) == [pytest.approx(4.01)]
 
 
+def test_a_10_hz_log_passes_against_a_1_khz_log_of_the_same_run():
+    """On the common grid both see the same instants: also the peak figures (the 1500 rpm step's torque
+    overshoot, which its 10 Hz summary misses by about 370 Nm)."""
+    from intarder_ros.compare.comparison import compare_runs
+    from intarder_ros.compare.runs import memory_run
+    from intarder_ros.compare.tolerances import load
+
+    sc = scenario.load("retarder_step_1500rpm_100pct")
+    fine, coarse = (engine.run(sc, log_hz=hz, progress=False) for hz in (1000.0, 10.0))
+    assert fine.summary["max_torque_ds_Nm"] - coarse.summary["max_torque_ds_Nm"] > 300.0
+    c = compare_runs(*(memory_run(str(r.log_hz), r.summary, r.signals, r.units) for r in (fine, coarse)), load())
+    assert c.passed and c.grid.dt_s == pytest.approx(0.1)
+    assert next(f for f in c.figures if f["figure"] == "max_torque_ds_Nm")["on"] == "the common grid"
+
+
 def _edit_csv(src, dst, edit):
     dst.mkdir()
     (dst / "summary.json").write_text((src / "summary.json").read_text())
