@@ -4,8 +4,9 @@ build_parser() calls each area's `register(subparsers)` (and `register_bench(ben
 its subcommands and sets `func` on each parser; `func(args)` returns the exit code. A command
 is registered by the layer that owns its work: `bench can` by graph/cli.py (its --processes run
 starts graphs), `bag play` and `bag preview` by live/cli.py, `params` by readme.py (--write
-rewrites the docs), and `bag record` here, as it runs the bag_recorder node (a layer above bags/,
-with no command module of its own).
+rewrites the docs), and here `bag record`, as it runs the bag_recorder node (a layer above bags/,
+with no command module of its own), and `sim`'s run (sim/cli.py) with its scenario's `reference:`
+judged (compare/, a layer above sim/).
 """
 from __future__ import annotations
 
@@ -38,6 +39,26 @@ def cmd_bag_record(args) -> int:
     return run(parameter_overrides=overrides)
 
 
+def cmd_sim(args) -> int:
+    """`intarder sim`: the run (sim/cli.py), then, for a scenario that names a `reference:`, its
+    signals judged against that run (compare/, a layer above sim/) like an expect check: the verdict
+    goes into summary.json (`reference`) and the exit code (doc/compare.md)."""
+    from .compare.judge import judge_reference
+    from .sim import cli as sim_cli
+
+    run = sim_cli.simulate(args)
+    if not isinstance(run, sim_cli.SimRun):
+        return run  # bad input: the exit code
+    ref, ref_code = judge_reference(run.scenario, run.result.summary, run.result.signals, run.result.units,
+                                    run.out, params=run.params)
+    if ref is not None:
+        run.result.summary["reference"] = ref
+    code = sim_cli.report(run)
+    if ref is not None:
+        print(f"  {ref['message']}", file=sys.stderr if ref_code else sys.stdout)
+    return max(code, ExitCode(ref_code))
+
+
 def register_bag_record(bag_commands) -> None:
     """`bag record`, in the `bag` command's subparsers (bags/cli.py's register returns them)."""
     p = bag_commands.add_parser("record", help="run the bag_recorder node here, until Ctrl-C or --duration")
@@ -58,6 +79,7 @@ def build_parser():
     from .analysis import cli as analysis_cli
     from .bags import cli as bags_cli
     from .can import cli as can_cli
+    from .compare import cli as compare_cli
     from .graph import cli as graph_cli
     from .graph import ecu_program
     from .live import cli as live_cli
@@ -72,7 +94,7 @@ def build_parser():
     bench_parser = sub.add_parser("bench", help="benchmarks that write their figures as JSON")
     bench = bench_parser.add_subparsers(dest="bench", required=True, metavar="WHAT")
     sim_cli.register_bench(bench)  # bench sim
-    sim_cli.register(sub)  # sim, scenarios
+    sim_cli.register(sub).set_defaults(func=cmd_sim)  # sim (its reference judged here), scenarios
     readme.register(sub)  # params
     analysis_cli.register_bench(bench)  # bench frf
     analysis_cli.register(sub)  # frf, fit, report
@@ -87,6 +109,8 @@ def build_parser():
     ecu_program.register(sub)  # ecu: the emulated ECU on its own side of a CAN bus
     sweep_cli.register_bench(bench)  # bench sweep
     sweep_cli.register(sub)  # sweep, sweeps
+    compare_cli.register_bench(bench)  # bench compare
+    compare_cli.register(sub)  # compare
     return parser
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..exit_codes import ExitCode
@@ -14,9 +15,21 @@ def _fail(msg: str) -> int:
     return ExitCode.BAD_INPUT
 
 
-def cmd_sim(args) -> int:
+@dataclass
+class SimRun:
+    """A finished in-process run, not yet written: what `report` writes and says."""
+
+    scenario: object  # scenario.Scenario
+    result: object  # engine.RunResult
+    out: Path
+    params: object  # the ModelSet of --config, or None (the package's parameter files)
+
+
+def simulate(args) -> SimRun | int:
+    """`intarder sim`'s run: the checked inputs, the engine run; a SimRun, or the exit code of bad input.
+    The `intarder` entry (cli.cmd_sim) judges a scenario's `reference:` between this and `report`."""
     from . import engine, scenario
-    from .output import cutback_text, set_aside_previous, write_run
+    from .output import set_aside_previous
 
     try:
         sc = scenario.load(args.scenario)
@@ -42,6 +55,14 @@ def cmd_sim(args) -> int:
     with warnings.catch_warnings():  # printed below, once, with the run's other figures
         warnings.simplefilter("ignore", OverspeedWarning)
         res = engine.run(sc, params=params, log_hz=args.log_hz, progress=None if not args.quiet else False)
+    return SimRun(sc, res, out, params)
+
+
+def report(run: SimRun) -> int:
+    """Write the run's outputs and say its figures; the exit code of its expect checks."""
+    from .output import cutback_text, write_run
+
+    sc, res, out = run.scenario, run.result, run.out
     files = write_run(out, res.summary, res.signals, res.units, f"{sc.name} (in-process engine)")
     s = res.summary
     print(f"{sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
@@ -85,16 +106,18 @@ def cmd_bench_sim(args) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register(sub):
+    """`sim` and `scenarios`; returns the `sim` parser (cli.py sets what it runs)."""
     p = sub.add_parser("sim", help="run a scenario in-process (fast engine): summary.json, signals.csv, plots")
     p.add_argument("scenario", help="scenario name (config/scenarios) or YAML path")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--log-hz", type=float, default=100.0, help="signals.csv rate, divides 1000 (default 100)")
     p.add_argument("--config", help="folder with alternative <node>.param.yaml files")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_sim)
+    sim = p  # its func is the `intarder` entry's (cli.cmd_sim: simulate, the reference judged, report)
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
     p.set_defaults(func=cmd_scenarios)
+    return sim
 
 
 def register_bench(bench) -> None:

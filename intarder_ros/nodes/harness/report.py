@@ -71,13 +71,14 @@ class RunReport:
             summary["incomplete"] = {"reason": reason, "reached_s": float(sig["t"][-1]),
                                      "scenario_duration_s": self.sc.duration_s}
         self._add_integrity(summary, integrity)
+        ref_code = self._judge_reference(summary, sig, units) if complete else ExitCode.OK
         files = write_run(self.output_dir, summary, sig, units, f"{self.sc.name} (node graph)", plots=self.plots)
         failed = [e for e in summary["expect"] if not e["passed"]]
         if complete:
             self.logger.info(
                 f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
                 f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
-            self.exit_code = ExitCode.CHECK_FAILED if failed else ExitCode.OK
+            self.exit_code = max(ExitCode.CHECK_FAILED if failed else ExitCode.OK, ref_code)
             can = summary.get("can") or {}
             silent = can.get("ecu_silent_spans") if can.get("role") == "plant" else None
             if silent:  # an ECU in another process or on hardware was not there all the time: the verdict is void
@@ -87,6 +88,18 @@ class RunReport:
         else:
             self.logger.error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
                               f"{self.sc.duration_s:.1f} s; wrote {[str(f) for f in files]} marked complete: false")
+
+    def _judge_reference(self, summary: dict, sig: dict, units: dict) -> ExitCode:
+        """A scenario's `reference:`: the run judged by its signals against a reference run (compare/), like
+        an expect check. summary["reference"] gets the verdict; returns its exit code (OK; CHECK_FAILED
+        outside the tolerances; BAD_INPUT when the two cannot be compared)."""
+        if self.sc.reference is None:
+            return ExitCode.OK
+        from ...compare.judge import judge_reference
+
+        summary["reference"], code = judge_reference(self.sc, summary, sig, units, self.output_dir)
+        (self.logger.warning if code else self.logger.info)(summary["reference"]["message"])
+        return ExitCode(code)
 
     def _add_endurance(self, summary: dict, sig: dict) -> None:
         """The envelope (`overspeed`, with a warning) and the R13 Type II-A verdict, as `intarder sim` gives
