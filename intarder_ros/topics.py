@@ -62,6 +62,18 @@ HARNESS_AXES = (
     "ambient_degC",
 )
 AX = {n: i for i, n in enumerate(HARNESS_AXES)}
+# valid range per axis (SI, degC): what the nodes accept on /harness/inputs (runtime/harness_inputs.py) and
+# the FMUs on their harness inputs (fmi/variables.py)
+HARNESS_RANGES = {
+    "grade_rad": (-0.35, 0.35),
+    "driver_speed_mps": (0.0, 40.0),
+    "lever_pct": (0.0, 100.0),
+    "demand_pct": (0.0, 100.0),
+    "bremsomatic_set_mps": (0.0, 40.0),
+    "controller_linear": (0.0, 1.0),
+    "service_brake": (0.0, 1.0),
+    "ambient_degC": (-50.0, 60.0),
+}
 
 FAST = 1000.0
 SLOW = 10.0

@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 
 class ParameterError(ValueError):
@@ -191,6 +190,8 @@ def read_param_file(path: Path) -> dict:
 
     Returns the `ros__parameters` mapping of its single node.
     """
+    import yaml  # here, not at the top: the models' kernels need no YAML (an FMU bundles them without it)
+
     try:
         with open(path, encoding="utf-8") as fh:
             doc = yaml.safe_load(fh)

@@ -10,17 +10,7 @@ from .. import topics
 from .messages import InputError, set_stamp
 
 AX = topics.AX
-# valid range per axis (SI, degC)
-RANGES = {
-    "grade_rad": (-0.35, 0.35),
-    "driver_speed_mps": (0.0, 40.0),
-    "lever_pct": (0.0, 100.0),
-    "demand_pct": (0.0, 100.0),
-    "bremsomatic_set_mps": (0.0, 40.0),
-    "controller_linear": (0.0, 1.0),
-    "service_brake": (0.0, 1.0),
-    "ambient_degC": (-50.0, 60.0),
-}
+RANGES = topics.HARNESS_RANGES  # valid range per axis (SI, degC); the FMUs' inputs take them too
 
 
 def parse(msg: Joy) -> np.ndarray:
