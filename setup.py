@@ -25,6 +25,8 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
+    # the FMU's loader, compiled into every FMU `intarder fmu build` writes
+    package_data={package_name + ".fmi": ["loader.c"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -63,6 +65,9 @@ setup(
         # on a real ROS install rclpy and the messages come from the system.
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "test": ["pytest", "pytest-xdist>=3.2", "colcon-core", "colcon-ros"],
+        # FMI both ways (doc/fmi.md): `intarder fmu build` packs the models with pythonfmu; the fmu_node
+        # and `intarder graph --fmu` step FMUs through fmpy
+        "fmi": ["pythonfmu>=0.7,<0.8", "fmpy>=0.3.20"],
     },
     zip_safe=True,
     maintainer="intarder_ros maintainers",

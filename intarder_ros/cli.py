@@ -58,6 +58,7 @@ def build_parser():
     from .analysis import cli as analysis_cli
     from .bags import cli as bags_cli
     from .can import cli as can_cli
+    from .fmi import cli as fmi_cli
     from .graph import cli as graph_cli
     from .graph import ecu_program
     from .live import cli as live_cli
@@ -87,6 +88,7 @@ def build_parser():
     ecu_program.register(sub)  # ecu: the emulated ECU on its own side of a CAN bus
     sweep_cli.register_bench(bench)  # bench sweep
     sweep_cli.register(sub)  # sweep, sweeps
+    fmi_cli.register(sub)  # fmu build|list|info
     return parser
 
 
@@ -101,6 +103,7 @@ INPUT_ERRORS = (
     ("intarder_ros.bags.validate_spec", "ValidationError"),
     ("intarder_ros.can.config", "ConfigError"),
     ("intarder_ros.can.dbc", "CodecError"),
+    ("intarder_ros.fmi.errors", "FmuError"),
 )
 
 

@@ -15,7 +15,7 @@ if [ ! -f "$stamp" ] || [ "$root/setup.py" -nt "$stamp" ] || [ "$(cat "$stamp")"
   "$venv/bin/python" -m pip install -q --upgrade pip >&2
   # --no-compile: a module is compiled when it is first imported, and kept (below); compiling every
   # installed module up front took half of the install's minute (54 s with, 29 s without, measured here)
-  "$venv/bin/python" -m pip install -q --no-compile -e "$root[ros,test]" >&2
+  "$venv/bin/python" -m pip install -q --no-compile -e "$root[ros,test,fmi]" >&2
   echo "$root" > "$stamp"
 fi
 # shellcheck disable=SC1091

@@ -6,7 +6,8 @@ FMU's resources/variables.json (read by slave.py) are both written from.
   start = the package's config/<node>.param.yaml value, min and max = its valid range, unit and
   source from the parameter table (`intarder params`); then the plant's own settings (plants.Setting);
   all `fixed`: set before initialisation, checked at fmi2ExitInitializationMode;
-- inputs: named as on the topics (plants.py), `discrete` (the model holds them over a step), min and
+- inputs: named as on the topics (plants.py), `continuous` (a step holds them; `discrete` would make
+  fmpy's simulate_fmu, which walks its input events from the first at every step, quadratic), min and
   max = what the node that reads that topic accepts (INPUT_RANGES, the harness axes' ranges of
   topics.HARNESS_RANGES);
 - outputs: named as on the topics, `calculated` at initialisation (the model's initial outputs).
@@ -110,7 +111,7 @@ def _input(name: str, params) -> dict:
     topic, field = topic_of(name)
     lo, hi = topics.HARNESS_RANGES[field] if topic == "/harness/inputs" else INPUT_RANGES[name]
     start = _ntc_start(params) if name == "cooling.state.ntc_ohm" else INPUT_STARTS.get(name, 0.0)
-    return dict(name=name, causality="input", variability="discrete", start=float(start),
+    return dict(name=name, causality="input", variability="continuous", start=float(start),
                 min=float(lo), max=float(hi), unit=topic_unit(name), description=_topic_description(name, "input"))
 
 
