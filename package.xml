@@ -33,6 +33,9 @@
   <!-- live_view: Foxglove WebSocket server -->
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <exec_depend>python3-websockets</exec_depend>
+  <!-- FMI (doc/fmi.md): intarder fmu build packs with pythonfmu, the fmu_node steps FMUs with fmpy -->
+  <exec_depend>python3-pythonfmu-pip</exec_depend>
+  <exec_depend>python3-fmpy-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
