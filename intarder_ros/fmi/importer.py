@@ -121,7 +121,8 @@ class Fmu:
         arr, n = refs
         self._call("fmi2SetReal", lambda: self.slave.fmi2SetReal(self.slave.component, arr, n, (c_double * n)(*values)))
 
-    def get_real(self, refs: tuple, out: "c_double * n" = None):
+    def get_real(self, refs: tuple, out=None):
+        """The values of `refs` (into `out`, a ctypes double array of their length, if given)."""
         arr, n = refs
         buf = out if out is not None else (c_double * n)()
         self._call("fmi2GetReal", lambda: self.slave.fmi2GetReal(self.slave.component, arr, n, buf))

@@ -24,18 +24,31 @@ def read(path) -> object:
         names = set(z.namelist())
     if "modelDescription.xml" not in names:
         raise FmuError(f"{p}: not an FMU (a zip file without modelDescription.xml)")
+    version = _fmi_version(p)
+    if version != "2.0":
+        raise FmuError(f"{p}: FMI version {version}: the fmu_node runs FMI 2.0 co-simulation FMUs only")
     try:
         md = read_model_description(str(p), validate=False)
     except Exception as exc:  # fmpy raises what its XML parser raises
         raise FmuError(f"{p}: not an FMU: modelDescription.xml: {' '.join(str(exc).split())}") from None
-    if md.fmiVersion != "2.0":
-        raise FmuError(f"{p}: FMI version {md.fmiVersion}: the fmu_node runs FMI 2.0 co-simulation FMUs only")
     if md.coSimulation is None:
         raise FmuError(f"{p}: a model-exchange-only FMU: the fmu_node runs FMI 2.0 co-simulation FMUs only")
     binary = f"{BINARY_DIR}/{md.coSimulation.modelIdentifier}.so"
     if binary not in names:
         raise FmuError(f"{p}: no Linux binary {binary} in the FMU")
     return md
+
+
+def _fmi_version(p: Path) -> str:
+    """The fmiVersion attribute of the FMU's modelDescription.xml (before fmpy reads it as that version)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(p) as z, z.open("modelDescription.xml") as f:
+            root = ET.parse(f).getroot()
+    except ET.ParseError as exc:
+        raise FmuError(f"{p}: not an FMU: modelDescription.xml is not XML ({exc})") from None
+    return root.get("fmiVersion") or "(none given)"
 
 
 def variables_text(md) -> str:
