@@ -19,6 +19,7 @@ NODES = [
     "test_harness",
     "bag_recorder",
     "live_view",
+    "fmu_node",
 ]
 
 setup(
@@ -34,6 +35,7 @@ setup(
         ("share/" + package_name + "/config/scenarios", glob("config/scenarios/*.yaml")),
         ("share/" + package_name + "/config/sweeps", glob("config/sweeps/*.yaml")),
         ("share/" + package_name + "/config/foxglove", glob("config/foxglove/*.json")),
+        ("share/" + package_name + "/config/fmu", glob("config/fmu/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=[

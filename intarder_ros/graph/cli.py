@@ -14,6 +14,7 @@ from ..exit_codes import ExitCode
 
 
 def cmd_graph(args) -> int:
+    from ..fmi.errors import FmuError
     from ..models.params import ParameterError
     from ..sim.output import cutback_text
     from ..sim.scenario import ScenarioError
@@ -38,8 +39,9 @@ def cmd_graph(args) -> int:
                 raise ValueError(f"--live-port {live_port}: valid 1 .. 65535")
         code = run_graph(args.scenario, Path(args.out), GraphOptions(sim_time=not args.realtime,
             without=tuple(args.without or ()), can=args.can, can_log=args.can_log, bag=args.bag,
-            duration_s=args.duration, compose=not args.separate, rt=rt, live_port=live_port, plots=not args.no_plots))
-    except (ScenarioError, ParameterError, FileNotFoundError, ValueError, RuntimeError) as exc:
+            duration_s=args.duration, compose=not args.separate, rt=rt, live_port=live_port, plots=not args.no_plots,
+            fmu=fmu_option(args.fmu)))
+    except (ScenarioError, ParameterError, FmuError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"intarder: error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     summary = Path(args.out) / "summary.json"
@@ -55,6 +57,19 @@ def cmd_graph(args) -> int:
         if log is not None and log.parent != Path(args.out).resolve():
             print(f"  wrote {log}")
     return code
+
+
+def fmu_option(values) -> dict:
+    """`--fmu NAME=FILE ...` as {NAME: FILE} (ValueError for an entry without '=' or a name given twice)."""
+    out: dict = {}
+    for v in values or ():
+        name, sep, path = v.partition("=")
+        if not sep or not name or not path:
+            raise ValueError(f"--fmu {v}: expected NAME=FILE.fmu (a model node and an FMU) or NAME=MAPPING.yaml")
+        if name in out:
+            raise ValueError(f"--fmu {v}: {name} given twice")
+        out[name] = path
+    return out
 
 
 class _SimTimeAsked(argparse.Action):
@@ -81,6 +96,9 @@ def register(sub) -> None:
     p.add_argument("--can-log", metavar="FILE", help="with --can: write every frame to FILE "
                    "(.log candump, .asc, .blf by suffix)")
     p.add_argument("--bag", metavar="PATH", help="record every graph topic into a rosbag2 (MCAP) bag at PATH")
+    p.add_argument("--fmu", action="append", metavar="NAME=FILE", help="step an FMU in the fmu_node in place of the "
+                   "model node NAME (FILE.fmu, with its shipped mapping config/fmu/NAME.yaml), or a mapping FILE.yaml "
+                   "(a node NAME of its own); repeatable (doc/fmi.md)")
     p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario")
     p.add_argument("--no-plots", action="store_true", help="no overview.png and retarder.png (batch runs)")
     p.add_argument("--live", action="store_true", help="serve the graph's topics to the Foxglove app on "

@@ -84,6 +84,7 @@ class GraphOptions:
     in_process: bool = True  # composed: in-process delivery (False: every message through DDS, --dds-only)
     live_port: int | None = None  # also serve the graph on a Foxglove WebSocket there (live_view.py)
     plots: bool = True  # the harness writes overview.png and retarder.png (False: summary and signals only)
+    fmu: dict | None = None  # node name -> an FMU (the shipped mapping of that node) or a mapping file (fmu_plan)
 
 
 @dataclass
@@ -103,6 +104,38 @@ class Plan:
     node_params: dict
     in_process: bool = True  # composed: in-process delivery (False: --dds-only, every message through DDS)
     plots: bool = True  # the harness writes the run's plots
+    fmu: dict | None = None  # node name -> (mapping file, FMU file): an fmu_node in its place, or beside the graph
+
+
+def fmu_plan(fmu: dict | None, without=()) -> dict:
+    """The fmu_nodes of a run (`--fmu NAME=FILE`): name -> (mapping file, FMU file), each checked (the FMU
+    is FMI 2.0 co-simulation, the mapping names only variables it has: FmuError). FILE.fmu: the shipped
+    mapping for NAME (config/fmu/NAME.yaml) with that FMU; FILE.yaml: a mapping naming its own FMU. NAME
+    one of MODEL_NODES replaces that node (same name, topics, rates); any other name adds a node."""
+    from ..fmi import info, mapping
+    from ..fmi.errors import FmuError
+    from ..paths import config_dir
+
+    out = {}
+    for name, given in (fmu or {}).items():
+        if not str(name).isidentifier() or name in ("can_gateway", "test_harness"):
+            raise FmuError(f"--fmu {name}={given}: NAME is a model node to replace ({', '.join(MODEL_NODES)}) or a new "
+                           "node's name")
+        if name in without:
+            raise FmuError(f"--fmu {name}={given}: {name} is also left out (--without)")
+        path = Path(given).expanduser()
+        if path.suffix == ".fmu":
+            shipped = config_dir() / "fmu" / f"{name}.yaml"
+            if not shipped.is_file():
+                have = sorted(p.stem for p in (config_dir() / "fmu").glob("*.yaml"))
+                raise FmuError(f"--fmu {name}={given}: no shipped mapping for {name} (config/fmu/ has {', '.join(have)}); "
+                               f"give {name}=MAPPING.yaml")
+            m = mapping.load(shipped, path.resolve())
+        else:
+            m = mapping.load(path.resolve())
+        mapping.check(m, info.read(m.fmu))
+        out[name] = (str(m.path), str(m.fmu))
+    return out
 
 
 def plan_run(scenario_name: str, out_dir: Path, o: GraphOptions) -> Plan:
@@ -129,6 +162,7 @@ def plan_run(scenario_name: str, out_dir: Path, o: GraphOptions) -> Plan:
     duration = duration_s or sc.duration_s
     if budget_s is None:
         budget_s = 120.0 + duration * (1.5 if sim_time else 1.0)
+    fmu = fmu_plan(o.fmu, without)
     return Plan(sc, str(scenario_mod.scenario_path(scenario_name)), out_dir, sim_time,
                 [n for n in MODEL_NODES if n not in without], gateway, o.compose, o.rt, o.bag, duration_s, budget_s,
-                o.node_params or {}, o.in_process, o.plots)
+                o.node_params or {}, o.in_process, o.plots, fmu)

@@ -85,13 +85,13 @@ def node_command(name: str, params: dict, params_file: bool = True) -> list[str]
 def container_command(node_args: dict[str, list[str]], settings: dict | None = None,
                       in_process: bool = True) -> list[str]:
     """The container process (intarder_ros.runtime.container) hosting the nodes of `node_args`
-    (name -> that node's own ROS arguments), in that order; in_process False: `--dds-only`."""
+    (name, or KIND:NAME, -> that node's own ROS arguments), in that order; in_process False: `--dds-only`."""
     cmd = [sys.executable, "-m", "intarder_ros.runtime.container", "--nodes", *node_args]
     if not in_process:
         cmd.append("--dds-only")
-    for name, args in node_args.items():
+    for entry, args in node_args.items():  # an entry KIND:NAME takes its arguments by NAME
         if args:
-            cmd += ["--node-args", name, shlex.join(args)]
+            cmd += ["--node-args", entry.rpartition(":")[2], shlex.join(args)]
     s = settings or {}
     if s.get("rt_priority"):
         cmd += ["--rt-priority", str(int(s["rt_priority"]))]
@@ -232,16 +232,24 @@ def start_processes(plan, g: GraphRun, extra_nodes) -> Proc:
     gw = plan.gateway
     loop_args = {n: ros_args(n, {**common, **per_node.get(n, {}), **plan.node_params.get(n, {})})
                  + (gw["remap"].get(n, []) if gw is not None else []) for n in plan.models}
+    fmu = plan.fmu or {}
+    for n, (mapping, path) in fmu.items():  # an fmu_node in the node's place (or beside the graph)
+        loop_args[n] = ros_args("fmu_node", {**common, "join_running": False, "mapping": mapping, "fmu": path,
+                                             **plan.node_params.get(n, {})}, params_file=False) \
+            + (gw["remap"].get(n, []) if gw is not None else [])
     if plan.compose:
-        hosted = {"can_gateway": gw["args"], **loop_args} if gw is not None else dict(loop_args)
+        hosted = {(f"fmu_node:{n}" if n in fmu else n): a for n, a in loop_args.items()}
+        hosted = {"can_gateway": gw["args"], **hosted} if gw is not None else hosted
         if hosted:
-            g.start("container", container_command(hosted, plan.rt, plan.in_process), nodes=tuple(hosted))
+            g.start("container", container_command(hosted, plan.rt, plan.in_process),
+                    nodes=tuple(e.rpartition(":")[2] for e in hosted))
     else:
         if gw is not None:
             g.start("can_gateway", gw["command"])
         rt_env = realtime_settings.env_for(**(plan.rt or {}))
-        for n in plan.models:
-            g.start(n, [sys.executable, "-m", f"intarder_ros.nodes.{n}", "--ros-args", *loop_args[n]], env=rt_env)
+        for n, a in loop_args.items():
+            module, own = ("fmu_node", ["-r", f"__node:={n}"]) if n in fmu else (n, [])
+            g.start(n, [sys.executable, "-m", f"intarder_ros.nodes.{module}", "--ros-args", *a, *own], env=rt_env)
     expected = (list(plan.models) + (gw["expected_extra"] if gw else [])) or ["vehicle_dynamics"]
     return g.start("test_harness", node_command("test_harness", {
         **common, "output_dir": str(plan.out_dir), "expected_nodes": expected,

@@ -14,7 +14,8 @@ between two composed nodes is handed over in the process without DDS
 well when something outside the process subscribes).
 
 Arguments:
-- `--nodes NAME ...`: which nodes (any of NODES), built in that order;
+- `--nodes NAME ...`: which nodes (any of NODES), built in that order; `KIND:NAME` builds a node of
+  KIND named NAME (`fmu_node:cooling_system`: an FMU in place of cooling_system, its ROS name remapped);
 - `--node-args NAME 'ARGS'` (repeatable): ROS arguments for that node only,
   e.g. `--node-args retarder_plant '--params-file f.yaml -p rate_hz:=1000.0 -r a:=b'`;
   they take precedence over the process-wide `--ros-args` (which every node sees);
@@ -46,6 +47,7 @@ NODES = {
     "cooling_system": "CoolingSystem",
     "can_gateway": "CanGateway",
     "test_harness": "TestHarness",
+    "fmu_node": "FmuNode",
 }
 
 
@@ -67,22 +69,31 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _entry(entry: str) -> tuple[str, str]:
+    """(kind, name) of a --nodes entry: NAME, or KIND:NAME for a node of KIND named NAME."""
+    kind, _, name = entry.partition(":")
+    return (kind, name or kind)
+
+
 def factories(nodes: list[str], node_args: list) -> list:
     """One factory per node: its class with its own --ros-args (rclpy's Node cli_args)."""
-    unknown = [n for n in nodes if n not in NODES]
+    entries = [_entry(n) for n in nodes]
+    unknown = [n for n, (kind, name) in zip(nodes, entries) if kind not in NODES or not name.isidentifier()]
     if unknown:
-        raise ValueError(f"--nodes: unknown node(s) {unknown}; valid: {list(NODES)}")
-    if len(set(nodes)) != len(nodes):
+        raise ValueError(f"--nodes: unknown node(s) {unknown}; valid: {list(NODES)}, or KIND:NAME")
+    names = [name for _, name in entries]
+    if len(set(names)) != len(names):
         raise ValueError(f"--nodes: a node named twice in {nodes}")
     own: dict[str, list[str]] = {}
     for name, args in node_args:
-        if name not in nodes:
-            raise ValueError(f"--node-args {name}: not one of --nodes {nodes}")
+        if name not in names:
+            raise ValueError(f"--node-args {name}: not one of --nodes {names}")
         own.setdefault(name, []).extend(shlex.split(args))
     out = []
-    for name in nodes:
-        kwargs = {"cli_args": ["--ros-args", *own[name]]} if own.get(name) else {}
-        f = functools.partial(node_class(name), **kwargs)
+    for kind, name in entries:
+        args = (["-r", f"__node:={name}"] if name != kind else []) + own.get(name, [])
+        kwargs = {"cli_args": ["--ros-args", *args]} if args else {}
+        f = functools.partial(node_class(kind), **kwargs)
         f.node_name = name  # what runner.run_nodes names in a start-up error
         out.append(f)
     return out

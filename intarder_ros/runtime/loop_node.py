@@ -136,13 +136,15 @@ class LoopNode(ModelNode):
             self.inputs.on_new(self.advance)
             wall_timer(self, 0.1, self.advance)  # re-check after the consumer wait
         elif self.follows is None:
-            rate = float(self.get_parameter("rate_hz").value)
-            wall_timer(self, 1.0 / rate, self.tick)
+            wall_timer(self, 1.0 / self.step_rate_hz(), self.tick)
         if not self.sim_time:
             self._required_topics = set(self.required(1))
             wall_timer(self, STALE_CHECK_S, self._watch_inputs)
         self.health.values["pacing"] = "sim-time lockstep" if self.sim_time else (
             f"follows {self.follows}" if self.follows else "wall timer")
+
+    def step_rate_hz(self) -> float:  # real time, a timer-paced node: its timer's rate (fmu_node: its step's)
+        return float(self.get_parameter("rate_hz").value)
 
     def slot_due(self, k: int) -> bool:
         """Whether the output of step k starts a new 10 Hz slot (publish the slow topics)."""

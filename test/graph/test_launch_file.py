@@ -20,7 +20,8 @@ def test_launch_nodes_match_executables_and_config():
     tree = ast.parse((ROOT / "launch" / "intarder_hil.launch.py").read_text())
     launch_nodes = [n for n, _ in _literal(tree, "NODES")]
     setup_nodes = _literal(ast.parse((ROOT / "setup.py").read_text()), "NODES")
-    model_and_bus = set(setup_nodes) - {"bag_recorder", "live_view"}  # listeners, not in the HIL launch
+    # listeners, and the fmu_node (started with a mapping: intarder graph --fmu), not in the HIL launch
+    model_and_bus = set(setup_nodes) - {"bag_recorder", "live_view", "fmu_node"}
     assert set(launch_nodes) == model_and_bus
     for name in launch_nodes:
         assert (ROOT / "config" / f"{name}.param.yaml").is_file(), name
