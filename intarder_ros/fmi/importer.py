@@ -3,7 +3,8 @@
 - The FMU is extracted once into a cache folder named by its content hash (INTARDER_FMU_CACHE, else
   ~/.cache/intarder_ros/fmu/<hash>/) and reused: a Python FMU compiles its code there once (ours: numba's
   cache beside the kernels), not at every start.
-- The FMU's log messages are collected (the last ones name what went wrong); a call that returns
+- The FMU's log messages are collected, with its debug logging on (pythonfmu's library drops every
+  message, its errors too, without it); the last warning or error names what went wrong; a call that returns
   fmi2Error or fmi2Fatal (or fmi2Discard: a step not done) raises FmuCallError with the call, the
   status, the model time and those messages, in one line.
 """
@@ -70,7 +71,7 @@ def extracted(path) -> Path:
 class Fmu:
     """One instance of an FMI 2.0 co-simulation FMU: instantiate, set starts, initialise, step, read."""
 
-    def __init__(self, path, instance_name: str = "intarder", logging_on: bool = False):
+    def __init__(self, path, instance_name: str = "intarder", logging_on: bool = True):
         fmi2, add_logger_proxy = _fmpy()
         self.path = Path(path)
         self.md = read(self.path)
@@ -78,6 +79,8 @@ class Fmu:
         self.variable = {v.name: v for v in self.md.modelVariables}
         self.messages: list[tuple[int, str]] = []
         self.time = 0.0
+        self.alive = False
+        self.fatal = False  # after fmi2Fatal no call may follow, not even fmi2FreeInstance (FMI 2.0, 2.1.3)
         folder = extracted(self.path)
         self.slave = fmi2.FMU2Slave(guid=self.md.guid, unzipDirectory=str(folder),
                                modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
@@ -105,9 +108,11 @@ class Fmu:
         try:
             return f()
         except FMICallException as exc:
+            self.fatal = self.fatal or exc.status >= 4
             raise FmuCallError(f"{self.path.name}: {what} returned {STATUS.get(exc.status, exc.status)} at t = "
                                f"{self.time:g} s: {self.last_error()}", exc.status) from None
         except Exception as exc:  # instantiate: "Failed to instantiate model"
+            self.fatal = True
             raise FmuCallError(f"{self.path.name}: {what} failed: {self.last_error()} ({exc})", 4) from None
 
     def refs(self, names) -> tuple:
@@ -144,7 +149,10 @@ class Fmu:
         self.time = t + h
 
     def close(self) -> None:
-        if not self.alive:
+        """fmi2Terminate and fmi2FreeInstance; after fmi2Fatal nothing (pythonfmu's library has freed the
+        instance's Python object then: a call would use it)."""
+        if not self.alive or self.fatal:
+            self.alive = False
             return
         self.alive = False
         try:

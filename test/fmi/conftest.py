@@ -19,3 +19,6 @@ def fmus(run_once):
     folder, paths = run_once("fmus", make)
     os.environ["INTARDER_FMU_CACHE"] = str(folder / "cache")
     return {m: folder / f"{m}.fmu" for m in paths}
+
+
+from graph.conftest import mountain_runs  # noqa: E402,F401  (the native sim-time runs the FMU runs are compared with)
