@@ -93,6 +93,7 @@ LAYERS = {
     "models": 1,  # the physics
     "sim": 2, "topics": 2, "param_table": 2,  # the engine; the models described for the outside
     "sweep": 3, "analysis": 3, "bags": 3, "can": 3,  # what runs the engine or reads its results
+    "fmi": 3,  # the models as FMUs, and the FMU importer (it names its variables by the topics, with bags/ units)
     "live": 4,  # the live view's server, channels and bag replay (it reads bags; the node and the graph use it)
     "runtime": 5,  # the node framework and the 1 kHz loop (rclpy)
     "nodes": 6,  # the ROS nodes (and their helpers)
