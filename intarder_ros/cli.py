@@ -84,6 +84,7 @@ def build_parser():
     can_cli.register(sub)  # can info, can serve
     graph_cli.register_bench_can(bench)  # bench can
     graph_cli.register_bench(bench)  # bench graph
+    graph_cli.register_bench_fmu(bench)  # bench fmu
     graph_cli.register(sub)  # graph
     ecu_program.register(sub)  # ecu: the emulated ECU on its own side of a CAN bus
     sweep_cli.register_bench(bench)  # bench sweep

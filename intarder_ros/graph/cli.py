@@ -150,6 +150,30 @@ def register_bench(bench) -> None:
     p.set_defaults(func=cmd_bench_graph)
 
 
+def cmd_bench_fmu(args) -> int:
+    from ..benchjson import write_bench_json
+    from .bench.fmu import fmu_cost
+
+    result = fmu_cost(args.duration, args.steps, graph=not args.no_graph, say=lambda *a: print(*a, file=sys.stderr))
+    g = result.get("graph")
+    if g is not None:
+        verdict = "met" if g["met"] else "MISSED"
+        print(f"graph CPU with the cooling FMU / native: {g['graph_cpu_ratio_fmu_to_native']} (target <= 1.5): {verdict}")
+    write_bench_json(result, args.out)
+    print(f"wrote {args.out}")
+    return ExitCode.OK
+
+
+def register_bench_fmu(bench) -> None:
+    p = bench.add_parser("fmu", help="FMUs: doStep cost per model; the composed real-time graph with the cooling FMU "
+                         "against the native graph, same sitting (CPU, deadline misses)")
+    p.add_argument("--out", required=True, metavar="FILE.json")
+    p.add_argument("--duration", type=float, default=30.0, help="each real-time graph run [s]")
+    p.add_argument("--steps", type=int, default=5000, help="doStep calls per model")
+    p.add_argument("--no-graph", action="store_true", help="only the doStep costs")
+    p.set_defaults(func=cmd_bench_fmu)
+
+
 def cmd_bench_can(args) -> int:
     if args.processes:
         return cmd_bench_can_processes(args)

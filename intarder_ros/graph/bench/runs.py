@@ -196,7 +196,7 @@ def floor_run(duration_s: float, out_dir: Path, rt: dict | None = None) -> dict:
 
 
 def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = False, rt: dict | None = None,
-                 scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True) -> dict:
+                 scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True, fmu: dict | None = None) -> dict:
     # one domain for the graph and this process's listener (rclpy.init reads it): without ROS_DOMAIN_ID
     # the graph went to 42 and the listener to 0, and every timing figure came out None
     dom = int(os.environ.setdefault("ROS_DOMAIN_ID", str(free_domain())))
@@ -206,7 +206,7 @@ def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = Fa
     try:
         code = run_graph(scenario, out_dir, GraphOptions(sim_time=False, duration_s=duration_s,
             on_started=cpu.started, quiet=True, domain_id=dom, compose=compose,
-            rt=rt, bag=str(out_dir / "bag") if bag else None, in_process=in_process))
+            rt=rt, bag=str(out_dir / "bag") if bag else None, in_process=in_process, fmu=fmu))
     finally:
         if load is not None:
             load.stop()
