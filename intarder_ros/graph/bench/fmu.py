@@ -27,7 +27,7 @@ def _graph_figures(run: dict) -> dict:
     return {"exit_code": run["exit_code"], "graph_cpu_cores": run["total_cpu_cores"],
             "container_cpu_cores": run["container_cpu_cores"], "worst_fast_miss_fraction": run["worst_fast_miss_fraction"],
             "worst_fast_period_p99_ms": run["worst_fast_period_p99_ms"],
-            "cooling_cpu_in_steps_cores": cool.get("cpu_in_steps_cores"),
+            "cooling_cpu_in_steps_cores": cool.get("cpu_in_steps_cores"), "cooling_fmu_dostep_ms": cool.get("fmu_dostep_ms"),
             "model_time_skipped_s": run["model_time_skipped_s"]}
 
 

@@ -173,6 +173,8 @@ def _node_figures(diag: dict, first: dict, processes: dict) -> dict:
             "loop_thread_cores": _f(d, "cpu loop thread [cores]"),
             "allocated_blocks": {"first": _f(first.get(name, {}), "allocated blocks"), "last": _f(d, "allocated blocks")},
             "rt_granted": {k: v for k, v in d.items() if k.startswith("rt ")},
+            "steps": _f(d, "steps"),
+            "fmu_dostep_ms": {k: _f(d, f"fmu doStep {k} [ms]") for k in ("p50", "p99", "max")} if "fmu" in d else None,
         }
     return nodes
 
