@@ -13,9 +13,9 @@ pytestmark = pytest.mark.wallclock  # a real-time graph run
 
 
 def test_the_fmu_node_paces_itself_in_real_time_and_shows_its_step_cost(fmus, tmp_path):
-    r = realtime_run(6.0, tmp_path / "rt", compose=True, scenario="bench_descent_60s",
+    r = realtime_run(4.0, tmp_path / "rt", compose=True, scenario="bench_descent_60s",
                      fmu={"cooling_system": str(fmus["cooling"])})
-    assert r["exit_code"] in (ExitCode.OK, ExitCode.CHECK_FAILED)  # 1: the 60 s scenario's checks, cut at 6 s
+    assert r["exit_code"] in (ExitCode.OK, ExitCode.CHECK_FAILED)  # 1: the 60 s scenario's checks, cut at 4 s
     assert summary(tmp_path / "rt")["complete"] is True
     cooling = r["nodes"]["cooling_system"]
     assert cooling["pacing"] == "wall timer" and cooling["steps"] >= 1

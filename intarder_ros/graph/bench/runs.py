@@ -198,7 +198,8 @@ def floor_run(duration_s: float, out_dir: Path, rt: dict | None = None) -> dict:
 
 
 def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = False, rt: dict | None = None,
-                 scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True, fmu: dict | None = None) -> dict:
+                 scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True, *,
+                 fmu: dict | None = None) -> dict:
     # one domain for the graph and this process's listener (rclpy.init reads it): without ROS_DOMAIN_ID
     # the graph went to 42 and the listener to 0, and every timing figure came out None
     dom = int(os.environ.setdefault("ROS_DOMAIN_ID", str(free_domain())))
