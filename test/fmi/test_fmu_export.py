@@ -154,3 +154,18 @@ def test_bad_inputs_and_steps_are_refused_with_fmi2error_and_a_message(fmus):
         assert list(g.get_real(g.refs(["retarder.joint_states.driveshaft.effort"]))) == three != [0.0]
     finally:
         g.close()
+
+
+def test_fmu_list_and_info_show_the_models_and_any_fmus_variables_with_units(fmus, capsys):
+    from intarder_ros import cli
+
+    assert cli.main(["fmu", "list"]) == 0
+    listed = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in listed] == list(PLANTS)
+    assert cli.main(["fmu", "info", str(fmus["cooling"])]) == 0
+    text = capsys.readouterr().out
+    assert "FMI 2.0 co-simulation" in text and "GUID {" in text
+    row = next(ln for ln in text.splitlines() if ln.startswith("cooling.state.retarder_outlet_degC "))
+    assert row.split()[1:5] == ["output", "continuous", "Real", "degC"]
+    row = next(ln for ln in text.splitlines() if ln.startswith("cooling_system.model.substeps "))
+    assert "parameter" in row and "1.0 .. 100.0" in row
