@@ -19,12 +19,15 @@ NODES = [
     "test_harness",
     "bag_recorder",
     "live_view",
+    "fmu_node",
 ]
 
 setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
+    # the FMU's loader, compiled into every FMU `intarder fmu build` writes
+    package_data={package_name + ".fmi": ["loader.c"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -33,6 +36,7 @@ setup(
         ("share/" + package_name + "/config/sweeps", glob("config/sweeps/*.yaml")),
         ("share/" + package_name + "/config/compare", glob("config/compare/*.yaml")),
         ("share/" + package_name + "/config/foxglove", glob("config/foxglove/*.json")),
+        ("share/" + package_name + "/config/fmu", glob("config/fmu/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ] + [  # the shipped reference runs (doc/compare.md), a folder each
         ("share/" + package_name + "/" + folder.rstrip("/"), glob(folder + "*"))
@@ -67,6 +71,9 @@ setup(
         # on a real ROS install rclpy and the messages come from the system.
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "test": ["pytest", "pytest-xdist>=3.2", "colcon-core", "colcon-ros"],
+        # FMI both ways (doc/fmi.md): `intarder fmu build` packs the models with pythonfmu; the fmu_node
+        # and `intarder graph --fmu` step FMUs through fmpy
+        "fmi": ["pythonfmu>=0.7,<0.8", "fmpy>=0.3.20"],
     },
     zip_safe=True,
     maintainer="intarder_ros maintainers",

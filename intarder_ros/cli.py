@@ -80,6 +80,7 @@ def build_parser():
     from .bags import cli as bags_cli
     from .can import cli as can_cli
     from .compare import cli as compare_cli
+    from .fmi import cli as fmi_cli
     from .graph import cli as graph_cli
     from .graph import ecu_program
     from .live import cli as live_cli
@@ -105,12 +106,14 @@ def build_parser():
     can_cli.register(sub)  # can info, can serve
     graph_cli.register_bench_can(bench)  # bench can
     graph_cli.register_bench(bench)  # bench graph
+    graph_cli.register_bench_fmu(bench)  # bench fmu
     graph_cli.register(sub)  # graph
     ecu_program.register(sub)  # ecu: the emulated ECU on its own side of a CAN bus
     sweep_cli.register_bench(bench)  # bench sweep
     sweep_cli.register(sub)  # sweep, sweeps
     compare_cli.register_bench(bench)  # bench compare
     compare_cli.register(sub)  # compare
+    fmi_cli.register(sub)  # fmu build|list|info
     return parser
 
 
@@ -125,6 +128,7 @@ INPUT_ERRORS = (
     ("intarder_ros.bags.validate_spec", "ValidationError"),
     ("intarder_ros.can.config", "ConfigError"),
     ("intarder_ros.can.dbc", "CodecError"),
+    ("intarder_ros.fmi.errors", "FmuError"),
 )
 
 

@@ -173,6 +173,8 @@ def _node_figures(diag: dict, first: dict, processes: dict) -> dict:
             "loop_thread_cores": _f(d, "cpu loop thread [cores]"),
             "allocated_blocks": {"first": _f(first.get(name, {}), "allocated blocks"), "last": _f(d, "allocated blocks")},
             "rt_granted": {k: v for k, v in d.items() if k.startswith("rt ")},
+            "steps": _f(d, "steps"),
+            "fmu_dostep_ms": {k: _f(d, f"fmu doStep {k} [ms]") for k in ("p50", "p99", "max")} if "fmu" in d else None,
         }
     return nodes
 
@@ -196,7 +198,8 @@ def floor_run(duration_s: float, out_dir: Path, rt: dict | None = None) -> dict:
 
 
 def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = False, rt: dict | None = None,
-                 scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True) -> dict:
+                 scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True, *,
+                 fmu: dict | None = None) -> dict:
     # one domain for the graph and this process's listener (rclpy.init reads it): without ROS_DOMAIN_ID
     # the graph went to 42 and the listener to 0, and every timing figure came out None
     dom = int(os.environ.setdefault("ROS_DOMAIN_ID", str(free_domain())))
@@ -206,7 +209,7 @@ def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = Fa
     try:
         code = run_graph(scenario, out_dir, GraphOptions(sim_time=False, duration_s=duration_s,
             on_started=cpu.started, quiet=True, domain_id=dom, compose=compose,
-            rt=rt, bag=str(out_dir / "bag") if bag else None, in_process=in_process))
+            rt=rt, bag=str(out_dir / "bag") if bag else None, in_process=in_process, fmu=fmu))
     finally:
         if load is not None:
             load.stop()
