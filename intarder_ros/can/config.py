@@ -47,6 +47,9 @@ class RxEntry:
     address: int | None = None  # sender's SA; None: the DBC node's NmStationAddress
     watch: bool = True  # silence longer than the timeout is a fault
     period_ms: int | None = None  # sender's period if slower than the DBC's
+    not_available: str = "hold"  # what a held signal does while the sender says "not available": hold | safe
+    not_available_s: float | None = None  # [s] safe: after this long without a valid value; None: the timeout
+    safe_values: dict = field(default_factory=dict)  # safe: signal -> value [DBC unit]; unlisted: not available
 
 
 @dataclass
@@ -63,6 +66,7 @@ class RoleConfig:
     warn_hold_s: float = 5.0
     warn_on_unknown_id: bool = True
     raw_passthrough: bool = False
+    answers_per_s: float = 20.0  # [1/s] the most one-off answers (NACK, address claim, RC) the role sends
 
     def node_by_address(self) -> dict[int, Node]:
         return {n.address: n for n in self.nodes.values()}
@@ -119,6 +123,9 @@ class RoleConfig:
             rx_seen.add(e.message)
             if e.sender is not None and e.sender in self.nodes:
                 raise ConfigError(f"{where}: rx {e.message} from our own node {e.sender}")
+            _check_not_available(where, e, codec)
+        if not 0.1 <= self.answers_per_s <= 1000.0:
+            raise ConfigError(f"{where}: answers_per_s {self.answers_per_s} outside 0.1..1000 per second")
         if self.requester is not None and self.requester not in self.nodes:
             raise ConfigError(f"{where}: requester {self.requester!r} is not a node of this role")
         if self.rc:
@@ -126,6 +133,32 @@ class RoleConfig:
                 codec.encode("RC", self.rc)
             except Exception as exc:
                 raise ConfigError(f"{where}: rc: {exc}") from None
+
+
+def _check_not_available(where: str, e: RxEntry, codec) -> None:
+    """ConfigError unless an rx entry's not-available handling is one the role can apply."""
+    from .dbc import CodecError
+    from .rx import POLICIES
+
+    if e.not_available not in POLICIES:
+        raise ConfigError(f"{where}: rx {e.message} not_available {e.not_available!r}: use one of {POLICIES}")
+    if e.not_available_s is not None and not 0.01 <= e.not_available_s <= 60.0:
+        raise ConfigError(f"{where}: rx {e.message} not_available_s {e.not_available_s} outside 0.01..60 s")
+    if e.safe_values and e.not_available != "safe":
+        raise ConfigError(f"{where}: rx {e.message} safe_values need not_available: safe")
+    for signal, value in e.safe_values.items():
+        try:
+            codec.check(e.message, signal, value)
+        except (KeyError, CodecError) as exc:
+            raise ConfigError(f"{where}: rx {e.message} safe_values {signal}: {exc}") from None
+
+
+def _rx_entry(e: Mapping) -> RxEntry:
+    na_s = e.get("not_available_s")
+    return RxEntry(e["message"], e.get("sender"), e.get("address"), bool(e.get("watch", True)), e.get("period_ms"),
+                   not_available=str(e.get("not_available", "hold")),
+                   not_available_s=None if na_s is None else float(na_s),
+                   safe_values=dict(e.get("safe_values") or {}))
 
 
 def default_config_path() -> Path:
@@ -164,8 +197,7 @@ def load_role_config(role: str, source: str | Path | Mapping | None = None,
             nodes[name] = Node(name, address, Name(**spec))
         tx = [TxEntry(e["message"], e["sender"], e.get("period_ms")) for e in r.get("tx") or []]
         on_request = [TxEntry(e["message"], e["sender"]) for e in r.get("on_request") or []]
-        rx = [RxEntry(e["message"], e.get("sender"), e.get("address"), bool(e.get("watch", True)),
-                      e.get("period_ms")) for e in r.get("rx") or []]
+        rx = [_rx_entry(e) for e in r.get("rx") or []]
         cfg = RoleConfig(
             role=role, nodes=nodes, tx=tx, rx=rx, on_request=on_request,
             requester=r.get("requester"), rc=dict(r.get("rc") or {}),
@@ -174,6 +206,7 @@ def load_role_config(role: str, source: str | Path | Mapping | None = None,
             warn_hold_s=float(data.get("warn_hold_s", 5.0)),
             warn_on_unknown_id=bool(data.get("warn_on_unknown_id", True)),
             raw_passthrough=bool(data.get("raw_passthrough", False)),
+            answers_per_s=float(data.get("answers_per_s", 20.0)),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"can_gateway role {role!r}: malformed entry: {exc!r}") from None

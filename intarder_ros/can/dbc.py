@@ -11,6 +11,12 @@ J1939 rules applied on top of cantools (with `strict=True` on encode):
 - every other decoded value must lie in the DBC's [minimum, maximum];
 - on encode, ``None`` means "not available": the field is sent as all ones.
 
+:meth:`Codec.decode_marked` (what the bus roles use) tells the two apart and also
+reads the value tables of the discrete fields (a 2-bit switch's 2 "Error" and 3
+"NotAvailable", a torque mode's 15 "NotAvailable"): such a signal comes back as
+:data:`NOT_AVAILABLE` or :data:`ERROR`, never as a number (J1939-71: a receiver
+treats them as "no information").
+
 Every failure is a :class:`CodecError` with a short `reason` ("unknown_id",
 "dlc", "range", "nan", "reserved", "encode") that callers count; nothing else
 escapes from :meth:`Codec.decode`.
@@ -20,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from enum import Enum
 from functools import lru_cache
 from pathlib import Path
 
@@ -37,6 +44,21 @@ class CodecError(ValueError):
     def __init__(self, reason: str, message: str):
         super().__init__(message)
         self.reason = reason
+
+
+class Mark(Enum):
+    """What a J1939 signal says instead of a number (decode_marked)."""
+
+    NOT_AVAILABLE = "not available"  # 0xFF.., 2-bit 11, or the value table's NotAvailable
+    ERROR = "error"  # 0xFE.. (error indicator), 2-bit 10, or the value table's Error
+
+    def __repr__(self) -> str:
+        return self.name
+
+
+NOT_AVAILABLE = Mark.NOT_AVAILABLE
+ERROR = Mark.ERROR
+_MARK_NAMES = {"NotAvailable": NOT_AVAILABLE, "Error": ERROR, "ErrorIndicator": ERROR}
 
 
 @dataclass(frozen=True)
@@ -62,14 +84,30 @@ class _Sig:
     j1939_param: bool  # error/not-available ranges apply
     all_ones: int
     max_valid_raw: int  # for j1939 params: 0xFA followed by 0xFF bytes
+    marks: tuple = ()  # discrete fields: ((raw, Mark), ...) from the value table
 
-    def classify(self, raw: int):
-        """Physical value, None (error / not available), or raise CodecError."""
+    def mark(self, raw: int):
+        """Physical value, a Mark (error / not available; discrete fields by their value table), or
+        raise CodecError."""
         if self.j1939_param and raw > self.max_valid_raw:
             top = raw >> (self.length - 8)
             if top in (0xFE, 0xFF):
-                return None
+                return NOT_AVAILABLE if top == 0xFF else ERROR
             raise CodecError("reserved", f"{self.name}: reserved raw value {raw:#x}")
+        for r, m in self.marks:
+            if raw == r:
+                return m
+        return self._value(raw)
+
+    def classify(self, raw: int):
+        """Physical value, None (error / not available of a J1939 parameter; discrete fields keep
+        their raw value), or raise CodecError."""
+        if self.j1939_param and raw > self.max_valid_raw:
+            self.mark(raw)  # raises CodecError for a reserved value
+            return None
+        return self._value(raw)
+
+    def _value(self, raw: int):
         value = raw * self.scale + self.offset
         tol = abs(self.scale) * 1e-6
         if value < self.minimum - tol or value > self.maximum + tol:
@@ -211,6 +249,19 @@ class Codec:
             raise CodecError("decode", f"{name}: {exc}") from None
         return {s.name: s.classify(raw[s.name]) for s in self._sigs[name]}
 
+    def decode_marked(self, name: str, data: bytes) -> dict:
+        """Like decode_payload, but a signal that is "not available" or "error" (J1939 ranges by bit
+        length, the value tables of discrete fields) is NOT_AVAILABLE or ERROR instead of None or a raw
+        number; CodecError ("dlc", "decode", "reserved", "range") for a frame to refuse."""
+        msg = self.message(name)
+        if len(data) != msg.length:
+            raise CodecError("dlc", f"{name}: {len(data)} data bytes, expected {msg.length}")
+        try:
+            raw = msg.decode(bytes(data), decode_choices=False, scaling=False, allow_truncated=False)
+        except Exception as exc:  # cantools DecodeError, bitstruct errors
+            raise CodecError("decode", f"{name}: {exc}") from None
+        return {s.name: s.mark(raw[s.name]) for s in self._sigs[name]}
+
     # --- documentation ----------------------------------------------------------
     def markdown_table(self) -> str:
         """The DBC as a Markdown table (one row per signal), for doc/can.md."""
@@ -251,6 +302,8 @@ def _make_sig(s) -> _Sig:
     choices = s.choices or {}
     j1939_param = s.length >= 8 and str(choices.get(all_ones, "")) == "NotAvailable"
     max_valid = (0xFA << (s.length - 8)) | ((1 << (s.length - 8)) - 1) if s.length >= 8 else all_ones
+    marks = () if j1939_param else tuple((int(raw), _MARK_NAMES[str(n)]) for raw, n in choices.items()
+                                         if str(n) in _MARK_NAMES)
     return _Sig(
         name=s.name,
         scale=float(s.scale),
@@ -261,6 +314,7 @@ def _make_sig(s) -> _Sig:
         j1939_param=j1939_param,
         all_ones=all_ones,
         max_valid_raw=max_valid,
+        marks=marks,
     )
 
 

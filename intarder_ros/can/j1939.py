@@ -106,12 +106,15 @@ def tsc1_sequence(data: bytes, can_id: int) -> list[bytes]:
 
 
 def tsc1_check(data: bytes, can_id: int) -> tuple[bool, int | None]:
-    """Verify a received TSC1 frame's checksum: (ok, counter or None if not available)."""
+    """Verify a received TSC1 frame's checksum: (ok, counter or None if not available). A reserved counter
+    (8..14) is never ok; a checksum of 15 ("not available": the sender has no SPN 4207) is accepted."""
     counter = data[7] & 0x0F
     checksum = data[7] >> 4
+    if TSC1_COUNTER_MODULO <= counter < TSC1_NOT_AVAILABLE:  # 8..14 reserved: never a valid frame
+        return False, None
     if checksum == TSC1_NOT_AVAILABLE:  # sender does not support SPN 4207
         return True, None if counter == TSC1_NOT_AVAILABLE else counter
-    if counter >= TSC1_COUNTER_MODULO:
+    if counter == TSC1_NOT_AVAILABLE:
         return False, None
     return checksum == tsc1_checksum(data, counter, can_id), counter
 

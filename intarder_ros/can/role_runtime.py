@@ -25,12 +25,14 @@ from .bus import is_bus_lost
 from .config import ConfigError, RoleConfig, load_role_config
 from .dbc import Codec, CodecError
 from .dbc import load as load_codec
-from .status import CALLER_REJECTS, MALFORMED, STAT_KEYS, Level, Status
+from .rx import NotAvailablePolicy, RxSlot
+from .status import CALLER_REJECTS, FOREIGN, HELD, MALFORMED, STAT_KEYS, Level, Status
 from .tp import MISSING as TP_MISSING
-from .tp import TP_PGNS, Transport
+from .tp import TpReceiver, Transport
 
 log = logging.getLogger(__name__)
 
+RX_COUNTS_PREFIX = "rx "  # status value key of a message's counts: "rx ERC1" -> "valid=... late=..."
 CLAIM_WAIT_S = 0.25  # J1939-81: wait after Address Claimed before other traffic
 TX_ERROR_HOLD_S = 1.0  # a send error or bus-off keeps the status at ERROR this long
 SERVICE_PERIOD_S = 0.005
@@ -72,17 +74,22 @@ class _TxSlot:
         self.is_tsc1 = message == "TSC1"
 
 
-class _RxSlot:
-    def __init__(self, message: str, sa: int | None, watch: bool, timeout_s: float):
-        self.message = message
-        self.sa = sa
-        self.watch = watch
-        self.timeout_s = timeout_s
-        self.last_rx: float | None = None
-        self.values: dict | None = None
-        self.stale = True
-        # (source address, destination) -> the last message counter of that sender's stream (TSC1)
-        self.last_counter: dict[tuple[int, int], int | None] = {}
+class _AnswerBudget:
+    """A token bucket: at most `rate` one-off answers a second (and as many at once), so that no
+    flood of requests puts more than that on the bus."""
+
+    def __init__(self, rate: float, clock: Callable[[], float]):
+        self.rate, self.clock = rate, clock
+        self.tokens, self.at = rate, clock()
+
+    def take(self) -> bool:
+        now = self.clock()
+        self.tokens = min(self.rate, self.tokens + (now - self.at) * self.rate)
+        self.at = now
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
 
 
 class _NodeState:
@@ -149,19 +156,16 @@ class Role:
             period_ms = e.period_ms or self.codec.message(e.message).cycle_time
             self._tx[e.message] = _TxSlot(e.message, e.sender, sa, self.codec.frame_id(e.message, sa=sa),
                                           period_ms / 1000.0)
-        self._rx: dict[int, _RxSlot] = {}
-        for e in cfg.rx:
-            sa = e.address if e.address is not None else (
-                self.codec.node_address(e.sender) if e.sender is not None else None)
-            period_ms = e.period_ms or self.codec.message(e.message).cycle_time or 1000
-            timeout = max(cfg.timeout_s, 3.0 * period_ms / 1000.0)
-            self._rx[self.codec.pgn(e.message)] = _RxSlot(e.message, sa, e.watch, timeout)
+        self._rx: dict[int, RxSlot] = {self.codec.pgn(e.message): self._rx_slot_of(e) for e in cfg.rx}
         self._on_request_pgns = {self.codec.pgn(e.message): (e.message, cfg.nodes[e.sender].address)
                                  for e in cfg.on_request}
         self._started_at: float | None = None
         self._running = False
         self._notifier: can.Notifier | None = None
         self._tp: Transport | None = None
+        self._tp_rx = TpReceiver(self._tp_accepts, self._nodes, self._send_protocol, self._on_tp_message,
+                                 self._count)
+        self._answers = _AnswerBudget(cfg.answers_per_s, clock)
         self._service: threading.Thread | None = None
         self._stop_evt = threading.Event()
         self._bus_off_frame = False
@@ -171,6 +175,17 @@ class Role:
             logging.getLogger("can.bcm").addFilter(_BCM_FILTER)
         self._init_values()
 
+    def _rx_slot_of(self, e) -> RxSlot:
+        """The RX slot of a config rx entry: expected sender, silence timeout (3 periods at least),
+        not-available handling (default: after the silence timeout)."""
+        sa = e.address if e.address is not None else (
+            self.codec.node_address(e.sender) if e.sender is not None else None)
+        period_ms = e.period_ms or self.codec.message(e.message).cycle_time
+        timeout = max(self.config.timeout_s, 3.0 * (period_ms or 1000) / 1000.0)
+        policy = NotAvailablePolicy(e.not_available, e.not_available_s if e.not_available_s is not None else timeout,
+                                    dict(e.safe_values))
+        return RxSlot(e.message, sa, e.watch, timeout, period_ms / 1000.0 if period_ms else None, policy)
+
     # --- lifecycle -------------------------------------------------------------
     def start(self):
         """Claim the addresses, then start receiving and the periodic transmit."""
@@ -179,7 +194,7 @@ class Role:
         self._stop_evt.clear()
         self._started_at = self._clock()
         try:
-            self._tp = Transport(self._send_protocol, self._on_tp_message, self._tp_local_address())
+            self._tp = Transport(self._send_protocol)
         except ImportError as exc:  # runs without multi-packet messages
             self._tp = None
             log.warning("%s", exc)
@@ -439,36 +454,50 @@ class Role:
                 self.stats["rx_ignored"] += 1
             return
         if j1939.is_pdu1(fid.pgn) and fid.da != j1939.ADDRESS_GLOBAL and fid.da not in self._nodes:
-            return  # addressed to someone else
+            self.stats["rx_not_for_us"] += 1
+            return
         if slot.sa is not None and fid.sa != slot.sa:
+            slot.counts["foreign"] += 1
             self._count("rx_unexpected_sa", f"{slot.message} from SA {fid.sa:#x}, expected {slot.sa:#x}")
             return
-        try:
-            values = self.codec.decode_payload(slot.message, msg.data)
-        except CodecError as exc:
-            self._count(f"rx_{exc.reason}", str(exc))
+        marked = self._decode(slot, fid, msg)
+        if marked is None:
             return
+        now = self._clock()
+        with self._lock:
+            kind, frame, held = slot.accept(marked, now)
+            self.stats["rx_frames"] += 1
+            if held:
+                self._count(f"rx_{kind}", f"{slot.message} from {fid.sa:#x}: {', '.join(held)} held")
+            self._on_frame(slot.message, frame, fid)
+
+    def _decode(self, slot: RxSlot, fid: j1939.FrameId, msg: can.Message) -> dict | None:
+        """The frame's signals with marks for not available / error (codec.decode_marked); None for a frame
+        to refuse (wrong DLC, undecodable, a bad TSC1 checksum or counter), counted."""
+        try:
+            marked = self.codec.decode_marked(slot.message, msg.data)
+        except CodecError as exc:
+            slot.counts["wrong_dlc" if exc.reason == "dlc" else "undecodable"] += 1
+            self._count(f"rx_{exc.reason}", str(exc))
+            return None
         if slot.message == "TSC1":
             ok, counter = j1939.tsc1_check(msg.data, msg.arbitration_id)
             if not ok:
-                self._count("rx_checksum", f"TSC1 from {fid.sa:#x}: bad checksum")
-                return
+                slot.counts["undecodable"] += 1
+                self._count("rx_checksum", f"TSC1 from {fid.sa:#x}: bad checksum or reserved counter")
+                return None
             # each sender counts on its own, per destination (two valid senders interleave their 0..7 sequences)
             stream = (fid.sa, fid.da)
             if counter is not None and counter == slot.last_counter.get(stream):
+                slot.counts["undecodable"] += 1
                 self._count("rx_counter", f"TSC1 from {fid.sa:#x}: counter {counter} repeated")
-                return
+                return None
             slot.last_counter[stream] = counter
-        now = self._clock()
-        with self._lock:
-            slot.values = values
-            slot.last_rx = now
-            slot.stale = False
-            self.stats["rx_frames"] += 1
-            self._on_frame(slot.message, values, fid)
+        return marked
 
     def _on_frame(self, message: str, values: dict, fid: j1939.FrameId) -> None:
-        """Role hook: a valid frame of an RX message arrived (called under the lock)."""
+        """Role hook: an accepted frame of an RX message arrived (called under the lock). `values` are the
+        frame's own (None: not available or error); the slot holds the last valid ones."""
 
     def _on_error_frame(self, msg: can.Message) -> None:
         cls = msg.arbitration_id
@@ -486,14 +515,26 @@ class Role:
             self._on_address_claim(fid.sa, bytes(msg.data))
             return
         if fid.da != j1939.ADDRESS_GLOBAL and fid.da not in self._nodes:
-            return  # a session or request between other nodes
+            self.stats["rx_not_for_us"] += 1  # a session or request between other nodes
+            return
         if fid.pgn == j1939.PGN_REQUEST:
             self._on_request(fid, bytes(msg.data))
-        elif fid.pgn in TP_PGNS and self._tp is not None:
-            try:
-                self._tp.feed(msg.arbitration_id, bytes(msg.data), msg.timestamp)
-            except Exception as exc:  # can-j1939 raises on malformed TP.CM
-                self._count("rx_tp_errors", f"TP frame {msg.arbitration_id:#x}: {exc!r}")
+        elif fid.pgn in (j1939.PGN_TP_CM, j1939.PGN_TP_DT):
+            if len(msg.data) != 8:
+                self._count("rx_tp_errors", f"TP frame {msg.arbitration_id:#x} with {len(msg.data)} bytes")
+                return
+            with self._lock:
+                feed = self._tp_rx.on_cm if fid.pgn == j1939.PGN_TP_CM else self._tp_rx.on_dt
+                feed(fid.sa, fid.da, bytes(msg.data), self._clock())
+        else:  # an acknowledgement: we send nothing that waits for one
+            self.stats["rx_ignored"] += 1
+
+    def _answer_allowed(self, what: str) -> bool:
+        """Take one answer from the budget (answers_per_s); a request beyond it is counted, not answered."""
+        if self._answers.take():
+            return True
+        self._count("requests_dropped", f"{what}: more than {self.config.answers_per_s:g} answers a second")
+        return False
 
     def _on_address_claim(self, sa: int, data: bytes) -> None:
         ns = self._nodes.get(sa)
@@ -506,7 +547,8 @@ class Role:
         ours = ns.node.j1939_name.value
         if ours < theirs:  # we win (lower NAME): repeat our claim
             self._count("address_contests", f"{ns.node.name} {sa:#x} contested, kept")
-            self._send_claim(ns)
+            if self._answer_allowed(f"address claim contest on {sa:#x}"):
+                self._send_claim(ns)
             return
         with self._lock:  # we lose: stop everything from that address
             ns.held = False
@@ -518,20 +560,27 @@ class Role:
         self._send_protocol(*j1939.address_claim_frame(ns.node.j1939_name, j1939.ADDRESS_NULL))
 
     def _on_request(self, fid: j1939.FrameId, data: bytes) -> None:
+        """J1939-21: answer what we send on request, our address claims; NACK a destination-specific request
+        for anything else, say nothing to a global one; at most answers_per_s answers a second."""
         pgn = j1939.requested_pgn(data)
         if pgn is None:
             self._count("rx_dlc", f"request from {fid.sa:#x} with {len(data)} bytes")
             return
         if pgn == j1939.PGN_ADDRESS_CLAIM:
-            for addr, ns in self._nodes.items():
-                if ns.held and fid.da in (j1939.ADDRESS_GLOBAL, addr):
+            nodes = [ns for addr, ns in self._nodes.items() if ns.held and fid.da in (j1939.ADDRESS_GLOBAL, addr)]
+            if nodes and self._answer_allowed(f"request for the address claim from {fid.sa:#x}"):
+                for ns in nodes:
                     self._send_claim(ns)
             return
         answer = self._on_request_pgns.get(pgn)
         if answer is not None and fid.da in (j1939.ADDRESS_GLOBAL, answer[1]) and self._nodes[answer[1]].held:
-            self._answer_request(pgn, answer[0], answer[1], fid.sa)
+            if self._answer_allowed(f"request for {answer[0]} from {fid.sa:#x}"):
+                self._answer_request(pgn, answer[0], answer[1], fid.sa)
             return
-        if fid.da != j1939.ADDRESS_GLOBAL and self._nodes.get(fid.da) and self._nodes[fid.da].held:
+        if fid.da == j1939.ADDRESS_GLOBAL:
+            self.stats["requests_ignored"] += 1
+            return
+        if self._nodes[fid.da].held and self._answer_allowed(f"request for PGN {pgn:#x} from {fid.sa:#x}"):
             self.stats["requests_nacked"] += 1
             self._send_protocol(*j1939.nack_frame(pgn, fid.da, fid.sa))
 
@@ -554,8 +603,9 @@ class Role:
         """Role hook: payload of an on-request message."""
         return None
 
-    def _tp_local_address(self) -> int:
-        return next(iter(self._nodes))
+    def _tp_accepts(self, pgn: int, sa: int) -> bool:
+        """Role hook: a multi-packet transfer of `pgn` from `sa` is one we expect (else it is refused)."""
+        return False
 
     def _on_tp_message(self, pgn: int, sa: int, data: bytes) -> None:
         msg = self.codec.by_pgn(pgn)
@@ -592,6 +642,7 @@ class Role:
                 with self._lock:
                     self._flush(now)
                     self._check_timeouts(now)
+                    self._tp_rx.expire(now)
                 if now >= next_state_check:
                     next_state_check = now + 0.1
                     self._check_bus_state()
@@ -616,10 +667,10 @@ class Role:
             self._count("bus_off", "bus state ERROR")
         self._bus_off_state = off
 
-    def _fresh(self, slot: _RxSlot | None, now: float) -> bool:
-        return slot is not None and slot.last_rx is not None and now - slot.last_rx <= slot.timeout_s
+    def _fresh(self, slot: RxSlot | None, now: float) -> bool:
+        return slot is not None and slot.fresh(now)
 
-    def _rx_slot(self, message: str) -> _RxSlot | None:
+    def _rx_slot(self, message: str) -> RxSlot | None:
         try:
             return self._rx.get(self.codec.pgn(message))
         except KeyError:
@@ -638,52 +689,69 @@ class Role:
         return t is not None and now - t <= hold
 
     def status(self) -> Status:
-        """(level, message, key-values) for /diagnostics; cheap, call at ~1 Hz."""
+        """(level, message, key-values) for /diagnostics; cheap, call at ~1 Hz. The values: every counter,
+        each node's address, the age of every RX message and its counts (`rx <MESSAGE>`: rx.RX_KINDS)."""
         now = self._clock()
         errors: list[str] = []
         warns: list[str] = []
         with self._lock:
-            if self._bus_lost is not None:
-                errors.append(f"bus lost: {self._bus_lost}")
-            if not self._running:
-                warns.append("not started" if self._started_at is None else "stopped")
-            for ns in self._nodes.values():
-                if ns.lost:
-                    errors.append(f"address {ns.node.address:#04x} ({ns.node.name}) lost to another node")
-            if self._bus_off_frame or self._bus_off_state or self._recent("bus_off", now, TX_ERROR_HOLD_S):
-                errors.append("bus-off")
-            if self._recent("tx_errors", now, TX_ERROR_HOLD_S):
-                errors.append(f"send errors ({self.stats['tx_errors']}): {self._last_detail.get('tx_errors', '')}")
-            if self._running:
-                for slot in self._rx.values():
-                    if not slot.watch or self._fresh(slot, now):
-                        continue
-                    if slot.last_rx is None:
-                        if now - self._started_at <= self.config.startup_grace_s:
-                            warns.append(f"waiting for {slot.message}")
-                        else:
-                            errors.append(f"no {slot.message} received")
-                    else:
-                        errors.append(f"{slot.message} silent for {now - slot.last_rx:.2f} s")
+            self._status_lines(now, errors, warns)
             self._role_status(now, errors, warns)
             hold = self.config.warn_hold_s
-            keys = [k for k in MALFORMED if k != "rx_unknown_id" or self.config.warn_on_unknown_id]
-            bad = [k for k in keys + list(CALLER_REJECTS) + ["tx_refused", "tx_encode_errors", "tp_unavailable",
-                                                               "rx_internal_errors", "service_errors"]
-                   if self._recent(k, now, hold)]
+            quiet = () if self.config.warn_on_unknown_id else ("rx_unknown_id",) + FOREIGN
+            keys = [k for k in MALFORMED + FOREIGN + HELD + CALLER_REJECTS + (
+                "tx_refused", "tx_encode_errors", "tp_unavailable", "tp_timeouts", "tp_aborted", "requests_dropped",
+                "rx_internal_errors", "service_errors") if k not in quiet]
+            bad = [k for k in keys if self._recent(k, now, hold)]
             if bad:
                 warns.append("rejected: " + ", ".join(f"{k}={self.stats[k]} ({self._last_detail.get(k, '')})"
                                                       for k in bad))
-            values = {k: str(v) for k, v in self.stats.items()}
-            if self._bus_lost is not None:
-                values["bus lost"] = self._bus_lost
-            values.update({f"address_{ns.node.name}": f"{a:#04x}{'' if ns.held else ' (not held)'}"
-                           for a, ns in self._nodes.items()})
-            for slot in self._rx.values():
-                age = "never" if slot.last_rx is None else f"{now - slot.last_rx:.3f}"
-                values[f"age_{slot.message}_s"] = age
+            values = self._status_values(now)
         level = Level.ERROR if errors else Level.WARN if warns else Level.OK
         return Status(level, "; ".join(errors + warns) or "ok", values)
+
+    def _status_lines(self, now: float, errors: list, warns: list) -> None:
+        """The role's own faults: the bus, the addresses, send errors, silent RX messages."""
+        if self._bus_lost is not None:
+            errors.append(f"bus lost: {self._bus_lost}")
+        if not self._running:
+            warns.append("not started" if self._started_at is None else "stopped")
+        for ns in self._nodes.values():
+            if ns.lost:
+                errors.append(f"address {ns.node.address:#04x} ({ns.node.name}) lost to another node")
+        if self._bus_off_frame or self._bus_off_state or self._recent("bus_off", now, TX_ERROR_HOLD_S):
+            errors.append("bus-off")
+        if self._recent("tx_errors", now, TX_ERROR_HOLD_S):
+            errors.append(f"send errors ({self.stats['tx_errors']}): {self._last_detail.get('tx_errors', '')}")
+        if not self._running:
+            return
+        for slot in self._rx.values():
+            if not slot.watch or self._fresh(slot, now):
+                continue
+            if slot.last_rx is None:
+                if now - self._started_at <= self.config.startup_grace_s:
+                    warns.append(f"waiting for {slot.message}")
+                else:
+                    errors.append(f"no {slot.message} received")
+            else:
+                errors.append(f"{slot.message} silent for {now - slot.last_rx:.2f} s")
+
+    def _status_values(self, now: float) -> dict[str, str]:
+        values = {k: str(v) for k, v in self.stats.items()}
+        if self._bus_lost is not None:
+            values["bus lost"] = self._bus_lost
+        values.update({f"address_{ns.node.name}": f"{a:#04x}{'' if ns.held else ' (not held)'}"
+                       for a, ns in self._nodes.items()})
+        for slot in self._rx.values():
+            values[f"age_{slot.message}_s"] = "never" if slot.last_rx is None else f"{now - slot.last_rx:.3f}"
+            values[f"{RX_COUNTS_PREFIX}{slot.message}"] = slot.counts_text()
+        values["tp sessions"] = str(len(self._tp_rx.sessions))
+        return values
+
+    def rx_counts(self) -> dict[str, dict[str, int]]:
+        """Per RX message: its counts (rx.RX_KINDS)."""
+        with self._lock:
+            return {slot.message: dict(slot.counts) for slot in self._rx.values()}
 
     def _role_status(self, now: float, errors: list, warns: list) -> None:
         """Role hook for extra status lines (called under the lock)."""

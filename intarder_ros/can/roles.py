@@ -39,7 +39,10 @@ class RetarderCommand:
     """PlantSide output: what the ECU commands, in SI / positive braking percent.
 
     `ip_A` [A] proportional valve current and `ib` (0/1) booster valve, both
-    zero unless `valid` (ERC1 and HILIO from the I/O box fresh and Ip available).
+    zero unless `valid` (ERC1 and HILIO from the I/O box fresh and Ip available);
+    `reason` says why not: "silent" (ERC1 or the box's HILIO older than the timeout),
+    "not available" (the box has sent Ip as not available / error for longer than
+    its not_available_s, with not_available: safe), "bus lost".
     """
 
     ip_A: float
@@ -54,6 +57,7 @@ class RetarderCommand:
     reference_torque_Nm: float | None = None  # SPN 556 from RC, after request_retarder_config()
     ecu_age_s: float | None = None  # since the last ERC1
     io_age_s: float | None = None  # since the last HILIO from the I/O box
+    reason: str = ""  # why the command is zero ("" while valid): silent, not available, bus lost
 
 
 @dataclass(frozen=True)
@@ -120,6 +124,7 @@ class PlantSide(Role):
         erc1 = self._rx_slot("ERC1")
         self._ecu_address = erc1.sa if erc1 is not None and erc1.sa is not None else 0x10
         self._rc: dict | None = None
+        self._rc_pgn = self.codec.pgn("RC")
         self._rc_payload = self.codec.encode("RC", self.config.rc) if self.config.rc else None
         er = self.config.nodes.get(self.ENGINE_RETARDER)
         self._eb_address = er.address if er is not None else None
@@ -222,16 +227,19 @@ class PlantSide(Role):
         return True
 
     def command(self) -> RetarderCommand:
-        """The ECU's retarder command; zero (valid=False) when ERC1 or the I/O box is silent."""
+        """The ECU's retarder command; zero (valid=False) when ERC1 or the I/O box is silent, or the box has
+        reported Ip as not available for too long (`reason`)."""
         now = self._clock()
         with self._lock:
             erc1, io, rf = self._rx_slot("ERC1"), self._rx_slot("HILIO"), self._rx_slot("RF")
             erc1_ok, io_ok = self._fresh(erc1, now), self._fresh(io, now)
-            e = erc1.values if erc1_ok else {}
-            ip = io.values.get("ProportionalValveCurrent") if io_ok else None
-            booster = io.values.get("BoosterValve") if io_ok else None
-            valid = erc1_ok and io_ok and ip is not None and self._bus_lost is None
-            oil = rf.values.get("HydraulicRetarderOilTemperature") if self._fresh(rf, now) else None
+            e = erc1.view(now) if erc1_ok else {}
+            io_v = io.view(now) if io_ok else {}
+            ip, booster = io_v.get("ProportionalValveCurrent"), io_v.get("BoosterValve")
+            reason = ("bus lost" if self._bus_lost is not None else "silent" if not (erc1_ok and io_ok)
+                      else "not available" if ip is None else "")
+            valid = not reason
+            oil = rf.view(now).get("HydraulicRetarderOilTemperature") if self._fresh(rf, now) else None
             ref = self._rc.get("ReferenceRetarderTorque") if self._rc else None
             return RetarderCommand(
                 ip_A=float(ip) if valid else 0.0,
@@ -246,13 +254,11 @@ class PlantSide(Role):
                 reference_torque_Nm=ref,
                 ecu_age_s=None if erc1 is None or erc1.last_rx is None else now - erc1.last_rx,
                 io_age_s=None if io is None or io.last_rx is None else now - io.last_rx,
+                reason=reason,
             )
 
     def request_retarder_config(self) -> bool:
         """Request RC (PGN 65249) from the retarder; the answer arrives via TP, see retarder_config()."""
-        if self._tp is None and self._running:
-            self._count("tp_unavailable", "cannot receive RC without the transport protocol (can-j1939)")
-            return False
         return self.request("RC", self._ecu_address)
 
     def retarder_config(self) -> dict | None:
@@ -260,8 +266,8 @@ class PlantSide(Role):
         with self._lock:
             return dict(self._rc) if self._rc else None
 
-    def _tp_local_address(self) -> int:
-        return self.config.nodes[self.config.requester].address if self.config.requester else super()._tp_local_address()
+    def _tp_accepts(self, pgn: int, sa: int) -> bool:
+        return pgn == self._rc_pgn and sa == self._ecu_address  # the retarder's RC, by BAM or RTS/CTS
 
     def _on_multipacket(self, message: str, values: dict, sa: int) -> None:
         if message == "RC" and sa == self._ecu_address:
@@ -289,8 +295,18 @@ class PlantSide(Role):
         ever = erc1.last_rx is not None or io.last_rx is not None
         if not cmd_ok and (ever or now - self._started_at > self.config.startup_grace_s):
             errors.append("retarder command forced to zero")
-        elif cmd_ok and self._rx_slot("HILIO").values.get("ProportionalValveCurrent") is None:
+            return
+        if not cmd_ok:
+            return
+        ip = "ProportionalValveCurrent"
+        if io.view(now).get(ip) is not None:
+            return
+        age = io.unavailable_for(ip, now)
+        if age == math.inf:  # never a number: nothing to hold (the box has not reported Ip yet)
             warns.append("I/O box reports valve current not available: command zero")
+        else:
+            errors.append(f"HILIO {ip} not available for {age:.2f} s; retarder command forced to zero "
+                          "(not available)")
 
 
 def _neg_or_none(x):
@@ -367,7 +383,7 @@ class EcuSide(Role):
         with self._lock:
             def vals(message):
                 slot = self._rx_slot(message)
-                return slot.values if self._fresh(slot, now) else {}
+                return slot.view(now) if self._fresh(slot, now) else {}
 
             ccvs, etc1, eec1, et1, etc2, ebc1, io = (vals(m) for m in
                                                     ("CCVS1", "ETC1", "EEC1", "ET1", "ETC2", "EBC1", "HILIO"))
@@ -393,8 +409,8 @@ class EcuSide(Role):
             )
 
     def _on_frame(self, message, values, fid) -> None:
-        if message == "HILIO":  # the box presents what the host asks for; report it back
-            ntc = values.get("CoolantSensorResistance")
+        if message == "HILIO":  # the box presents what the host asks for (its newest valid value); report it back
+            ntc = self._rx_slot("HILIO").view(self._clock()).get("CoolantSensorResistance")
             self._set_signal("HILIO", "CoolantSensorResistance", ntc)
         elif message == "TSC1":
             mode = values.get("OverrideControlMode")
