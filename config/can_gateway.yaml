@@ -21,6 +21,16 @@ startup_grace_s: 2.0        # WARN instead of ERROR while waiting for the first 
 warn_hold_s: 5.0            # a rejected frame keeps the status at WARN this long [s]
 warn_on_unknown_id: true    # unknown PGNs count as malformed (turn off on a full truck bus)
 raw_passthrough: false      # allow send_raw(); off unless a bench explicitly needs it
+answers_per_s: 20.0         # the most one-off answers a role sends [1/s] (NACK, address claim, RC); more requests are counted, not answered
+#
+# rx entries: `not_available` says what a signal does when its sender keeps sending it as
+# "not available" (0xFF..) or "error" (0xFE..) after having sent it as a number: `hold`
+# (the default) keeps the last valid value as long as frames come; `safe` keeps it for
+# `not_available_s` [s] (default: the message's silence timeout, timeout_s or 3 periods),
+# then the signal reads as `safe_values: {Signal: value}` [DBC unit] or, unlisted, as not
+# available: the role's safe state (the plant's retarder command goes to zero, reason
+# "not available"; the ECU side stops publishing that input). Such values are never used
+# as numbers, and only an accepted frame from the expected sender restarts the silence timer.
 
 roles:
   # Plant side: the emulated truck around a real (or virtual) retarder ECU.
@@ -44,8 +54,8 @@ roles:
     on_request:
       - {message: RC, sender: EngineRetarder}                # the engine brake's reference torque
     rx:
-      - {message: ERC1, sender: Retarder, watch: true}
-      - {message: HILIO, sender: HIL_IO, watch: true}
+      - {message: ERC1, sender: Retarder, watch: true, not_available: safe}
+      - {message: HILIO, sender: HIL_IO, watch: true, not_available: safe}   # Ip not available 0.3 s: command zero
       - {message: RF, sender: Retarder, watch: false}
       - {message: TSC1, sender: null, watch: false}          # to the engine retarder (DA 0x0F), from any controller
     requester: HIL_Host     # source address of our Request for RC (PGN 65249)
@@ -82,13 +92,13 @@ roles:
     on_request:
       - {message: RC, sender: Retarder}
     rx:
-      - {message: CCVS1, sender: Engine, watch: true}
-      - {message: ETC1, sender: Transmission, watch: true}
-      - {message: EEC1, sender: Engine, watch: true}
+      - {message: CCVS1, sender: Engine, watch: true, not_available: safe}
+      - {message: ETC1, sender: Transmission, watch: true, not_available: safe}
+      - {message: EEC1, sender: Engine, watch: true, not_available: safe}
       - {message: ET1, sender: Engine, watch: true}
       - {message: ETC2, sender: Transmission, watch: true}
       - {message: EBC1, sender: Brakes, watch: true}
-      - {message: HILIO, sender: HIL_Host, watch: true, period_ms: 100}
+      - {message: HILIO, sender: HIL_Host, watch: true, period_ms: 100, not_available: safe}
       - {message: TSC1, sender: null, watch: false}          # from any controller
     # Retarder Configuration (PGN 65249) content, DBC signal names and units.
     # Assumed values: 4,000 Nm reference torque from doc/parameters.md (ZF

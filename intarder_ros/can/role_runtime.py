@@ -131,6 +131,7 @@ class Role:
 
     ROLE = ""
     UPDATE_MAP: dict = {}
+    READS: dict = {}  # RX message -> the signals the role uses (held through not available, counted)
 
     def __init__(self, bus: can.BusABC, config=None, *, codec: Codec | None = None,
                  listeners: Iterable = (), clock: Callable[[], float] = time.monotonic):
@@ -184,7 +185,8 @@ class Role:
         timeout = max(self.config.timeout_s, 3.0 * (period_ms or 1000) / 1000.0)
         policy = NotAvailablePolicy(e.not_available, e.not_available_s if e.not_available_s is not None else timeout,
                                     dict(e.safe_values))
-        return RxSlot(e.message, sa, e.watch, timeout, period_ms / 1000.0 if period_ms else None, policy)
+        return RxSlot(e.message, sa, e.watch, timeout, period_ms / 1000.0 if period_ms else None, policy,
+                      self.READS.get(e.message))
 
     # --- lifecycle -------------------------------------------------------------
     def start(self):

@@ -117,6 +117,13 @@ class PlantSide(Role):
         "set_speed_mps": [("CCVS1", "CruiseControlSetSpeed", lambda v: float(round(units.mps_to_kmh(v))))],
     }
 
+    READS = {  # what command(), engine_brake_request() and retarder_config() use of each RX message
+        "ERC1": ("RetarderTorqueMode", "ActualRetarderPercentTorque", "IntendedRetarderPercentTorque",
+                 "ActualMaxAvailableRetarderPercentTorque", "DriversDemandRetarderPercentTorque"),
+        "HILIO": ("ProportionalValveCurrent", "BoosterValve"),
+        "RF": ("HydraulicRetarderOilTemperature",),
+        "TSC1": ("OverrideControlMode", "RequestedTorqueLimit"),
+    }
     ENGINE_RETARDER = "EngineRetarder"  # DBC node of the engine brake (SA 0x0F)
 
     def __init__(self, bus, config=None, **kwargs):
@@ -334,6 +341,16 @@ class EcuSide(Role):
         "oil_temp_degC": [("RF", "HydraulicRetarderOilTemperature", float)],
         "oil_pressure_Pa": [("RF", "HydraulicRetarderPressure", lambda p: p / 1000.0)],
         "overheat": [("RF", "RetarderOverheatIndicator", _flag)],
+    }
+    READS = {  # what inputs() and the box's echo use of each RX message
+        "CCVS1": ("WheelBasedVehicleSpeed", "BrakeSwitch", "CruiseControlSetSpeed"),
+        "ETC1": ("OutputShaftSpeed",),
+        "EEC1": ("EngineSpeed", "ActualEnginePercentTorque"),
+        "ET1": ("EngineCoolantTemperature",),
+        "ETC2": ("CurrentGear",),
+        "EBC1": ("BrakePedalPosition",),
+        "HILIO": ("CoolantSensorResistance", "LeverPosition"),
+        "TSC1": ("OverrideControlMode", "RequestedTorqueLimit"),
     }
 
     def __init__(self, bus, config=None, **kwargs):

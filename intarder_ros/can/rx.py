@@ -4,8 +4,9 @@ value held through "not available" and "error", the silence timer, and the per-m
 The counts of a message (RX_KINDS, explained in RX_KIND_TEXT for `intarder can info`):
 
 - accepted frames (from the expected sender, the right length, decodable): `valid`, or
-  `not_available` / `error` when a signal that this sender has sent as a number came as "not
-  available" or "error" (the signal kept its last valid value; `error` wins when a frame has both).
+  `not_available` / `error` when a signal the role reads (its READS) that this sender has sent as a
+  number came as "not available" or "error" (the signal kept its last valid value; `error` wins when
+  a frame has both).
   Each accepted frame restarts the message's silence timer; nothing else does;
 - refused frames (nothing of them is used): `wrong_dlc`, `undecodable` (a reserved or out-of-range
   value, bits that do not decode, a TSC1 checksum or counter that is wrong), `foreign` (the
@@ -56,13 +57,14 @@ class RxSlot:
     [s] (None: on request)."""
 
     def __init__(self, message: str, sa: int | None, watch: bool, timeout_s: float, period_s: float | None,
-                 policy: NotAvailablePolicy | None = None):
+                 policy: NotAvailablePolicy | None = None, reads: tuple | None = None):
         self.message = message
         self.sa = sa
         self.watch = watch
         self.timeout_s = timeout_s
         self.period_s = period_s
         self.policy = policy or NotAvailablePolicy(after_s=timeout_s)
+        self.reads = None if reads is None else frozenset(reads)  # the signals the role uses (None: all)
         self.last_rx: float | None = None  # the newest accepted frame [clock s]: the silence timer
         self.values: dict = {}  # signal -> the newest valid value (None: never valid, or not available)
         self.valid_at: dict[str, float] = {}  # signal -> when its value was last valid [clock s]
@@ -80,7 +82,7 @@ class RxSlot:
         for name, v in marked.items():
             if isinstance(v, Mark):
                 frame[name] = None
-                if name in self.valid_at:  # a number before: keep it, count the frame
+                if name in self.valid_at and (self.reads is None or name in self.reads):  # a number before: keep it
                     held.append(name)
                     kind = "error" if v is ERROR or kind == "error" else "not_available"
                 else:
@@ -111,7 +113,7 @@ class RxSlot:
         if self.policy.mode != "safe":
             return []
         limit = self.policy.after_s
-        return [n for n, t in self.valid_at.items() if now - t > limit]
+        return [n for n, t in self.valid_at.items() if now - t > limit and (self.reads is None or n in self.reads)]
 
     def unavailable_for(self, name: str, now: float) -> float:
         """How long [s] a signal has gone without a valid value (inf: never had one)."""
