@@ -25,14 +25,13 @@ from .bus import is_bus_lost
 from .config import ConfigError, RoleConfig, load_role_config
 from .dbc import Codec, CodecError
 from .dbc import load as load_codec
-from .rx import NotAvailablePolicy, RxSlot
+from .rx import RX_COUNTS_PREFIX, NotAvailablePolicy, RxSlot
 from .status import CALLER_REJECTS, FOREIGN, HELD, MALFORMED, STAT_KEYS, Level, Status
 from .tp import MISSING as TP_MISSING
 from .tp import TpReceiver, Transport
 
 log = logging.getLogger(__name__)
 
-RX_COUNTS_PREFIX = "rx "  # status value key of a message's counts: "rx ERC1" -> "valid=... late=..."
 CLAIM_WAIT_S = 0.25  # J1939-81: wait after Address Claimed before other traffic
 TX_ERROR_HOLD_S = 1.0  # a send error or bus-off keeps the status at ERROR this long
 SERVICE_PERIOD_S = 0.005

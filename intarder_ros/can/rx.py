@@ -34,6 +34,7 @@ RX_KIND_TEXT = {
     "foreign": "refused: the message's PGN from a source address other than the expected sender's",
     "late": "accepted frames that came more than 1.5 periods after the one before (informational)",
 }
+RX_COUNTS_PREFIX = "rx "  # status value key of a message's counts: "rx ERC1" -> "valid=... late=..."
 LATE_FACTOR = 1.5  # an accepted frame more than this many periods after the previous one is late
 POLICIES = ("hold", "safe")
 
@@ -133,3 +134,14 @@ def parse_counts(text: str) -> dict[str, int]:
             out[k] = int(v)
     return out
 
+
+
+def role_counts(values: dict, prefix: str = "") -> dict:
+    """A role's counts from its status values (the keys after `prefix`, e.g. "plant."): {"rx": {message:
+    {kind: n}}, "other": {counter: n}} (status.SUMMARY_KEYS)."""
+    from .status import SUMMARY_KEYS
+
+    head = prefix + RX_COUNTS_PREFIX
+    rx = {k[len(head):]: parse_counts(v) for k, v in values.items() if k.startswith(head)}
+    other = {k: int(values[prefix + k]) for k in SUMMARY_KEYS if str(values.get(prefix + k, "")).isdigit()}
+    return {"rx": rx, "other": other}

@@ -36,6 +36,10 @@ STAT_KEYS = MALFORMED + HELD + FOREIGN + CALLER_REJECTS + (
     "requests_answered", "requests_nacked", "requests_ignored", "requests_dropped",
     "tp_sent", "tp_received", "tp_timeouts", "tp_aborted", "tp_unavailable", "service_errors",
 )
+# the role counters beside the per-message counts that the harness puts in summary.json `can.other`
+SUMMARY_KEYS = ("rx_frames", "rx_timeouts", "rx_unknown_id", "rx_ignored", "rx_not_for_us", "rx_tp_errors",
+                "rx_error_frames", "rx_remote_frames", "requests_answered", "requests_nacked", "requests_ignored",
+                "requests_dropped", "tp_received", "tp_refused", "tp_timeouts", "tp_aborted", "tx_refused")
 # what each counter means, for `intarder can info` (the per-message counts: rx.RX_KIND_TEXT)
 STAT_TEXT = {
     "rx_frames": "frames accepted from an expected sender (valid, not available or error: each restarts its "

@@ -59,6 +59,7 @@ from .gateway.plant_topics import PlantTopics
 ROLES = ("plant", "ecu", "both")
 # interfaces on which a second bus object on the same channel sees every frame (the log recorder's own bus)
 SHARED_CHANNEL_INTERFACES = ("virtual", "socketcan", "remote")
+COUNTS_LOG_PREFIX = "CAN counts: "  # the log line with the receive counts at the end (JSON after it)
 
 
 class CanGateway(GraphNode):
@@ -197,6 +198,7 @@ class CanGateway(GraphNode):
             self.roles["plant"].request_retarder_config()
 
     def _close(self) -> None:
+        self._log_counts()
         for r in self.roles.values():
             try:
                 r.stop()
@@ -214,6 +216,22 @@ class CanGateway(GraphNode):
         if self.log_writer is not None:
             self.log_writer.stop()
             self.log_writer = None
+
+    def _log_counts(self) -> None:
+        """One line at the end with every role's receive counts as JSON (`CAN counts: {...}`): what an ECU
+        program, which has no summary, leaves for its log (the benchmark reads it)."""
+        import json
+
+        from ..can.rx import role_counts
+
+        if not self.roles or getattr(self, "_counts_logged", False):
+            return
+        self._counts_logged = True
+        try:
+            counts = {name: role_counts(r.status().values) for name, r in self.roles.items()}
+            self.get_logger().info(f"{COUNTS_LOG_PREFIX}{json.dumps(counts, separators=(',', ':'))}")
+        except Exception as exc:  # shutting down: the line is a report, not a reason to fail
+            print(f"can_gateway: no CAN counts at the end: {exc}", file=sys.stderr)
 
     def destroy_node(self):
         self._close()

@@ -400,3 +400,46 @@ def test_engine_retarder_erc1_from_its_state_and_tsc1_to_0x0f_as_a_request(h):
         assert list(h.probe.last["engine_brake/request"].name) == list(topics.ENGINE_BRAKE_REQUEST)
     finally:
         notifier.stop()
+
+
+def test_bad_frames_between_good_ones_are_not_silence_and_not_available_is_said(h):
+    """Issue 32 through the node: all-0xFF/0xFE frames on the ECU's IDs between its good ones change no
+    command and no silence; the box reporting Ip not available for longer than 0.3 s zeroes the command
+    with the reason "not available" (its own span, not a silence)."""
+    h.start(interface="virtual", channel=h.channel, role="plant", ecu_timeout_s=0.3)
+    ecu = h.role(EcuSide)
+    ecu.start()
+    ecu.update(ip_A=0.5, ib=1, intended_braking_pct=60.0, max_available_pct=100.0, torque_mode=1)
+    assert wait_for(lambda: h.probe.effort() == [0.5, 1.0]), h.probe.effort()
+    efforts = []
+    h.probe.node.create_subscription(JointState, "retarder/command", lambda m: efforts.append(list(m.effort)),
+                                     loop_qos(False, 1000))
+    sniff = h.bus()
+    sent = 0
+    for i in range(100):  # 1 s: a bad frame every 10 ms, between the box's good ones
+        for can_id in (0x18FF10E0, 0x18F00010):
+            sniff.send(can.Message(arbitration_id=can_id, data=b"\xff" * 8 if i % 2 else b"\xfe" * 8))
+        sniff.send(can.Message(arbitration_id=0x18FF10E0, data=bytes(3)))  # short
+        sent += 1
+        time.sleep(0.01)
+    d = h.probe.new_diag(lambda lv, msg, v: "plant.rx HILIO" in v)
+    assert d is not None
+    counts = d[2]["plant.rx HILIO"]
+    assert f"not_available={sent // 2}" in counts and f"error={sent // 2}" in counts
+    assert f"wrong_dlc={sent}" in counts, counts
+    assert efforts and all(e == [0.5, 1.0] for e in efforts), {tuple(e) for e in efforts}
+    assert d[2]["ecu silent spans [s]"] == "" and d[2]["ecu silent since [s]"] == ""
+    assert d[2]["ecu not available spans [s]"] == ""
+    assert int(d[2]["plant.rx_timeouts"]) == 0
+
+    with ecu._lock:  # the I/O box says: valve current not available
+        ecu._tx["HILIO"].values["ProportionalValveCurrent"] = None
+        ecu._tx["HILIO"].dirty = True
+    assert wait_for(lambda: h.probe.effort() == [0.0, 0.0], timeout=2.0)
+    d = h.probe.new_diag(lambda lv, msg, v: lv == b"\x02" and v.get("ecu not available since [s]"))
+    assert d is not None and "not available" in d[1] and "silent" not in d[1], h.probe.diag[-1:]
+    assert d[2]["ecu silent since [s]"] == ""
+    ecu.update(ip_A=0.5)  # back
+    assert wait_for(lambda: h.probe.effort() == [0.5, 1.0], timeout=2.0)
+    d = h.probe.new_diag(lambda lv, msg, v: v.get("ecu not available spans [s]"))
+    assert d is not None and d[2]["ecu silent spans [s]"] == "", d[2]

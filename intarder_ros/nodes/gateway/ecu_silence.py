@@ -1,6 +1,6 @@
 """What the can_gateway node needs when the ECU runs on its own side of the bus (another
-process, another PC, a real ECU): the ECU's silent spans, the lost bus, and the driver's
-settings read from the bus for the ECU program (`intarder ecu`).
+process, another PC, a real ECU): the ECU's silent (and not-available) spans, the lost bus,
+and the driver's settings read from the bus for the ECU program (`intarder ecu`).
 
 The keys below are the gateway's /diagnostics values; the test harness reads them into
 the summary (`can`) and ends a run on a lost bus (exit_codes.ExitCode.CAN_LINK).
@@ -11,42 +11,56 @@ HEARD_KEY = "ecu heard"
 SPANS_KEY = "ecu silent spans [s]"  # "start-end,start-end" in ROS time (wall clock) [s]
 SINCE_KEY = "ecu silent since [s]"  # ROS time [s] of the ongoing silence, "" when none
 TOTAL_KEY = "ecu silent [s]"
+# the same for the spans in which the ECU's frames came but its valve current was not available
+# (for longer than its not_available_s, with not_available: safe): the command was zero, reason "not available"
+NA_SPANS_KEY = "ecu not available spans [s]"
+NA_SINCE_KEY = "ecu not available since [s]"
+NA_TOTAL_KEY = "ecu not available [s]"
 BUS_LOST_KEY = "bus lost"
+NOT_AVAILABLE = "not available"  # the command's reason (can.roles.RetarderCommand.reason)
+KEYS = {"silent": (SPANS_KEY, SINCE_KEY, TOTAL_KEY), "not available": (NA_SPANS_KEY, NA_SINCE_KEY, NA_TOTAL_KEY)}
 
 
 class SilenceLog:
-    """The plant side's record of when the ECU's command was missing (ECU frames silent, or the bus
-    lost) after the ECU had been heard once: spans in ROS time [s]."""
+    """The plant side's record of when the ECU's command was missing after the ECU had been heard once:
+    spans in ROS time [s], by why: "silent" (its frames stopped, or the bus was lost) or "not available"
+    (its frames came, the valve current in them did not)."""
 
     def __init__(self):
         self.heard = False
-        self.since: float | None = None
-        self.spans: list[tuple[float, float]] = []
+        self.open: tuple[str, float] | None = None  # (kind, since) of the ongoing span
+        self.spans: dict[str, list[tuple[float, float]]] = {k: [] for k in KEYS}
 
-    def update(self, valid: bool, now_s: float) -> None:
+    def update(self, valid: bool, now_s: float, reason: str = "silent") -> None:
+        kind = NOT_AVAILABLE if reason == NOT_AVAILABLE else "silent"
+        if self.open is not None and (valid or self.open[0] != kind):
+            self.spans[self.open[0]].append((self.open[1], now_s))
+            self.open = None
         if valid:
             self.heard = True
-            if self.since is not None:
-                self.spans.append((self.since, now_s))
-                self.since = None
-        elif self.heard and self.since is None:
-            self.since = now_s
+        elif self.heard and self.open is None:
+            self.open = (kind, now_s)
 
     def values(self, now_s: float) -> dict[str, str]:
-        total = sum(b - a for a, b in self.spans) + (now_s - self.since if self.since is not None else 0.0)
-        return {HEARD_KEY: str(self.heard),
-                SPANS_KEY: ",".join(f"{a:.3f}-{b:.3f}" for a, b in self.spans),
-                SINCE_KEY: "" if self.since is None else f"{self.since:.3f}",
-                TOTAL_KEY: f"{total:.3f}"}
+        out = {HEARD_KEY: str(self.heard)}
+        for kind, (spans_key, since_key, total_key) in KEYS.items():
+            since = self.open[1] if self.open is not None and self.open[0] == kind else None
+            spans = self.spans[kind]
+            total = sum(b - a for a, b in spans) + (now_s - since if since is not None else 0.0)
+            out.update({spans_key: ",".join(f"{a:.3f}-{b:.3f}" for a, b in spans),
+                        since_key: "" if since is None else f"{since:.3f}", total_key: f"{total:.3f}"})
+        return out
 
 
-def parse_spans(values: dict) -> tuple[list[tuple[float, float]], float | None, bool]:
-    """The gateway's diagnostics values -> (closed spans, start of an ongoing one, ECU heard)."""
+def parse_spans(values: dict, kind: str = "silent") -> tuple[list[tuple[float, float]], float | None, bool]:
+    """The gateway's diagnostics values -> (closed spans, start of an ongoing one, ECU heard), of the
+    silences ("silent") or of the spans the command was not available ("not available")."""
+    spans_key, since_key, _ = KEYS[kind]
     spans = []
-    for part in filter(None, values.get(SPANS_KEY, "").split(",")):
+    for part in filter(None, values.get(spans_key, "").split(",")):
         a, _, b = part.partition("-")
         spans.append((float(a), float(b)))
-    since = values.get(SINCE_KEY) or None
+    since = values.get(since_key) or None
     return spans, float(since) if since else None, values.get(HEARD_KEY) == "True"
 
 

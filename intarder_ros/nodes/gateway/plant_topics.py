@@ -93,13 +93,14 @@ class PlantTopics:
         self.pub_cmd.publish(self.cmd.encode(self.node.ros_now_ns(), effort=(c.ip_A, c.ib)))
         self.node.count_step()
         if c.valid != self._valid or not c.valid:
-            self.silence.update(c.valid, self.node.get_clock().now().nanoseconds * 1e-9)
+            self.silence.update(c.valid, self.node.get_clock().now().nanoseconds * 1e-9, c.reason)
         if c.valid != self._valid:
             if self._valid is not None:
-                self.warnings.report(
-                    c.valid, "plant: ECU frames back, retarder command follows the ECU again",
-                    f"plant: ECU silent (ERC1 age {_age(c.ecu_age_s)}, I/O box age {_age(c.io_age_s)}) "
-                    "or valve current not available: retarder command forced to zero")
+                why = (f"ECU silent (ERC1 age {_age(c.ecu_age_s)}, I/O box age {_age(c.io_age_s)})"
+                       if c.reason != ecu_silence.NOT_AVAILABLE else
+                       "the I/O box reports the valve current not available")
+                self.warnings.report(c.valid, "plant: ECU frames back, retarder command follows the ECU again",
+                                     f"plant: {why}: retarder command forced to zero ({c.reason})")
             self._valid = c.valid
 
     def _publish_controller_state(self) -> None:

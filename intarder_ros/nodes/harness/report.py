@@ -78,11 +78,9 @@ class RunReport:
                 f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
                 f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
             self.exit_code = ExitCode.CHECK_FAILED if failed else ExitCode.OK
-            can = summary.get("can") or {}
-            silent = can.get("ecu_silent_spans") if can.get("role") == "plant" else None
-            if silent:  # an ECU in another process or on hardware was not there all the time: the verdict is void
-                self.logger.warning(f"the ECU on the bus was silent during the run (retarder command zero) "
-                                    f"at {silent} s: exit {ExitCode.CAN_LINK:d}")
+            missing = can_missing(summary.get("can"))
+            if missing:  # an ECU in another process or on hardware was not there all the time: the verdict is void
+                self.logger.warning(f"{missing}: exit {ExitCode.CAN_LINK:d}")
                 self.exit_code = ExitCode.CAN_LINK
         else:
             self.logger.error(f"{self.sc.name}: INCOMPLETE ({reason}) at t = {summary['sim_time_s']:.1f} s of "
@@ -149,17 +147,44 @@ class RunReport:
         self.logger.error(f"{self.sc.name}: INCOMPLETE ({reason}) before the first row; wrote {out / 'summary.json'}")
 
 
-def can_record(values: dict | None, now_s: float, t0_s: float | None) -> dict | None:
-    """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
-    after it had been heard, their total, and a lost bus, from the gateway's newest /diagnostics
-    `values`; None unless a plant-side gateway reported. now_s: ROS time [s] (the end of an ongoing
-    span); t0_s: the run's start in ROS time [s] (None: now)."""
-    if values is None or ecu_silence.HEARD_KEY not in values:
+def can_missing(can: dict | None) -> str | None:
+    """Why a --can run's verdict is void (exit_codes.ExitCode.CAN_LINK), None when it stands: an ECU
+    on its own side of the bus (role plant) that fell silent or whose command was not available during
+    the run (the command was zero then)."""
+    if not can or can.get("role") != "plant":
         return None
-    spans, since, heard = ecu_silence.parse_spans(values)
+    silent, unavailable = can.get("ecu_silent_spans"), can.get("ecu_unavailable_spans")
+    parts = ([f"the ECU on the bus was silent during the run (retarder command zero) at {silent} s"] if silent else [])
+    if unavailable:
+        parts.append(f"the ECU's valve current was not available during the run (retarder command zero, reason "
+                     f"'not available') at {unavailable} s")
+    return "; ".join(parts) or None
+
+
+def _run_spans(values: dict, kind: str, now_s: float, t0: float) -> list[list[float]]:
+    spans, since, _ = ecu_silence.parse_spans(values, kind)
     if since is not None:
         spans.append((since, now_s))
+    return [[round(max(a - t0, 0.0), 3), round(b - t0, 3)] for a, b in spans if b > t0]
+
+
+def can_record(values: dict | None, now_s: float, t0_s: float | None) -> dict | None:
+    """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
+    after it had been heard, because it was silent or because its valve current was not available, their
+    totals, a lost bus, and each role's receive counts (`rx`: per message, can.rx.RX_KINDS; `other`:
+    can.status.SUMMARY_KEYS), from the gateway's newest /diagnostics `values`; None unless a plant-side
+    gateway reported. now_s: ROS time [s] (the end of an ongoing span); t0_s: the run's start in ROS
+    time [s] (None: now)."""
+    from ...can.rx import role_counts
+
+    if values is None or ecu_silence.HEARD_KEY not in values:
+        return None
     t0 = t0_s if t0_s is not None else now_s
-    run = [[round(max(a - t0, 0.0), 3), round(b - t0, 3)] for a, b in spans if b > t0]
-    return {"role": values.get("role"), "ecu_heard": heard, "ecu_silent_spans": run,
-            "ecu_silent_s": round(sum(b - a for a, b in run), 3), "bus_lost": values.get(ecu_silence.BUS_LOST_KEY)}
+    silent = _run_spans(values, "silent", now_s, t0)
+    unavailable = _run_spans(values, ecu_silence.NOT_AVAILABLE, now_s, t0)
+    roles = {r: role_counts(values, f"{r}.") for r in ("plant", "ecu") if f"{r}.rx_frames" in values}
+    return {"role": values.get("role"), "ecu_heard": values.get(ecu_silence.HEARD_KEY) == "True",
+            "ecu_silent_spans": silent, "ecu_silent_s": round(sum(b - a for a, b in silent), 3),
+            "ecu_unavailable_spans": unavailable, "ecu_unavailable_s": round(sum(b - a for a, b in unavailable), 3),
+            "bus_lost": values.get(ecu_silence.BUS_LOST_KEY),
+            "rx": {r: c["rx"] for r, c in roles.items()}, "other": {r: c["other"] for r, c in roles.items()}}
