@@ -26,11 +26,35 @@ def role_plan(config: str | None = None) -> dict:
                     "id": f"{codec.frame_id(e.message, sa=cfg.nodes[e.sender].address):#010x}",
                     "period_ms": e.period_ms or codec.message(e.message).cycle_time} for e in cfg.tx],
             "on_request": [{"message": e.message, "sender": e.sender} for e in cfg.on_request],
-            "rx": [{"message": e.message, "sender": e.sender, "watch": e.watch} for e in cfg.rx],
+            "rx": [{"message": e.message, "sender": e.sender, "watch": e.watch, "not_available": e.not_available,
+                    "not_available_s": e.not_available_s if e.not_available_s is not None else max(
+                        cfg.timeout_s, 3.0 * (e.period_ms or codec.message(e.message).cycle_time or 1000) / 1000.0),
+                    "safe_values": e.safe_values} for e in cfg.rx],
             "timeout_s": cfg.timeout_s,
             "raw_passthrough": cfg.raw_passthrough,
+            "answers_per_s": cfg.answers_per_s,
         }
     return out
+
+
+def counts_explained() -> dict:
+    """What each receive count means: per RX message (rx.RX_KINDS) and per role (status.STAT_TEXT)."""
+    from .rx import RX_KIND_TEXT
+    from .status import STAT_TEXT
+
+    return {"per_message": dict(RX_KIND_TEXT), "per_role": dict(STAT_TEXT)}
+
+
+def _print_counts() -> None:
+    c = counts_explained()
+    print("counts (/diagnostics: <role>.rx <MESSAGE> = 'valid=.. not_available=.. ...', and <role>.<counter>; "
+          "summary.json: can.rx.<role>.<MESSAGE>, can.other.<role>):")
+    print("  per RX message:")
+    for k, text in c["per_message"].items():
+        print(f"    {k:<14} {text}")
+    print("  per role:")
+    for k, text in c["per_role"].items():
+        print(f"    {k:<18} {text}")
 
 
 def cmd_info(args) -> int:
@@ -42,17 +66,22 @@ def cmd_info(args) -> int:
         print(f"intarder: error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     if args.json:
-        print(json.dumps(plan, indent=2))
+        print(json.dumps({**plan, "counts": counts_explained()}, indent=2))
         return 0
     for role, p in plan.items():
         print(f"role {role}: claims " + ", ".join(f"{n} {a}" for n, a in p["nodes"].items())
-              + f"; silence timeout {p['timeout_s']} s; raw frames {'allowed' if p['raw_passthrough'] else 'refused'}")
+              + f"; silence timeout {p['timeout_s']} s; raw frames {'allowed' if p['raw_passthrough'] else 'refused'}"
+              + f"; at most {p['answers_per_s']:g} answers a second")
         for t in p["tx"]:
             print(f"  tx {t['message']:<6} {t['id']} every {t['period_ms']:>5} ms from {t['sender']}")
         for t in p["on_request"]:
             print(f"  tx {t['message']:<6} on request from {t['sender']}")
         for r in p["rx"]:
-            print(f"  rx {r['message']:<6} from {r['sender'] or 'any'}{'' if r['watch'] else ' (not watched)'}")
+            na = "not available: hold" if r["not_available"] == "hold" else (
+                f"not available: safe after {r['not_available_s']:g} s"
+                + (f", then {r['safe_values']}" if r["safe_values"] else " (then not available)"))
+            print(f"  rx {r['message']:<6} from {r['sender'] or 'any'}{'' if r['watch'] else ' (not watched)'}; {na}")
+    _print_counts()
     return 0
 
 

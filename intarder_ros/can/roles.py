@@ -54,6 +54,7 @@ class RetarderCommand:
     driver_demand_pct: float | None = None  # SPN 1715, negated
     torque_mode: int | None = None  # SPN 900
     oil_temp_degC: float | None = None  # SPN 120 from RF
+    overheat: bool | None = None  # SPN 5346 from RF (the retarder's overheat indicator)
     reference_torque_Nm: float | None = None  # SPN 556 from RC, after request_retarder_config()
     ecu_age_s: float | None = None  # since the last ERC1
     io_age_s: float | None = None  # since the last HILIO from the I/O box
@@ -121,7 +122,7 @@ class PlantSide(Role):
         "ERC1": ("RetarderTorqueMode", "ActualRetarderPercentTorque", "IntendedRetarderPercentTorque",
                  "ActualMaxAvailableRetarderPercentTorque", "DriversDemandRetarderPercentTorque"),
         "HILIO": ("ProportionalValveCurrent", "BoosterValve"),
-        "RF": ("HydraulicRetarderOilTemperature",),
+        "RF": ("HydraulicRetarderOilTemperature", "RetarderOverheatIndicator"),
         "TSC1": ("OverrideControlMode", "RequestedTorqueLimit"),
     }
     ENGINE_RETARDER = "EngineRetarder"  # DBC node of the engine brake (SA 0x0F)
@@ -246,7 +247,8 @@ class PlantSide(Role):
             reason = ("bus lost" if self._bus_lost is not None else "silent" if not (erc1_ok and io_ok)
                       else "not available" if ip is None else "")
             valid = not reason
-            oil = rf.view(now).get("HydraulicRetarderOilTemperature") if self._fresh(rf, now) else None
+            rf_v = rf.view(now) if self._fresh(rf, now) else {}
+            oil, hot = rf_v.get("HydraulicRetarderOilTemperature"), rf_v.get("RetarderOverheatIndicator")
             ref = self._rc.get("ReferenceRetarderTorque") if self._rc else None
             return RetarderCommand(
                 ip_A=float(ip) if valid else 0.0,
@@ -258,6 +260,7 @@ class PlantSide(Role):
                 driver_demand_pct=_neg_or_none(e.get("DriversDemandRetarderPercentTorque")),
                 torque_mode=e.get("RetarderTorqueMode"),
                 oil_temp_degC=oil,
+                overheat=None if hot is None else bool(hot),
                 reference_torque_Nm=ref,
                 ecu_age_s=None if erc1 is None or erc1.last_rx is None else now - erc1.last_rx,
                 io_age_s=None if io is None or io.last_rx is None else now - io.last_rx,

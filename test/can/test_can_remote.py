@@ -210,14 +210,69 @@ def test_listener_plan_and_log_read_back(tmp_path, server):
     assert r["per_id"]["HILIO@0xe1"]["planned_ms"] == 100.0
 
 
-def test_listener_is_independent_of_the_roles_code():
-    """The outside listener judges the gateway: it must not decode or plan through the gateway's code."""
+@pytest.mark.parametrize("module", ["listener", "flood"])
+def test_listener_is_independent_of_the_roles_code(module):
+    """The outside listener judges the gateway, the flood tests it: neither may decode or plan through the
+    gateway's code (the exit codes and the config folder are not the roles')."""
     import ast
+    import importlib
 
-    import intarder_ros.can.listener as lst
-
-    tree = ast.parse(Path(lst.__file__).read_text())
+    mod = importlib.import_module(f"intarder_ros.can.{module}")
+    tree = ast.parse(Path(mod.__file__).read_text())
     names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     names |= {("." * n.level) + (n.module or "") for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
-    assert names <= {"argparse", "json", "signal", "sys", "time", "pathlib", "can", "cantools", "numpy", "yaml",
-                     "__future__", "..paths"}, names
+    assert names <= {"argparse", "json", "random", "signal", "sys", "time", "pathlib", "can", "cantools", "numpy",
+                     "yaml", "__future__", "..paths", "..exit_codes"}, names
+
+
+def test_a_flood_at_half_the_bus_is_counted_and_changes_nothing(tmp_path, server, roles_remote):
+    """Issue 32 on the remote bus: a third program sends every kind of bad frame at 50 % of 250 kbit/s for
+    4 s. The command and the ECU's inputs never move, every frame is counted where it belongs, and
+    nothing of ours leaves the TX plan (NACKs within answers_per_s)."""
+    import json
+    import os
+    import signal
+
+    p, url = server
+    plant, ecu = roles_remote(url)
+    ecu.update(ip_A=0.6, ib=1, intended_braking_pct=40, torque_mode=1, overheat=False)
+    plant.update(speed_mps=15.0, driveshaft_rad_s=80.0, engine_rad_s=150.0, gear=8, brake_pedal=0.0,
+                 coolant_degC=85.0, ntc_ohm=2500.0, lever_pct=66, set_speed_mps=20.0)
+    i = ecu.inputs
+    assert wait_for(lambda: plant.command().valid and i().all_fresh and i().speed_mps == 15.0 and i().gear == 8
+                    and i().lever_pct == 66 and i().coolant_degC == 85.0 and i().brake_pedal == 0.0, 3.0)
+    lst = subprocess.Popen([sys.executable, "-m", "intarder_ros.can.listener", "--can", f"remote:{url}",
+                            "--log", str(tmp_path / "bus.blf")], stdout=subprocess.PIPE, text=True,
+                           start_new_session=True)
+    assert "recording" in lst.stdout.readline()
+    out = tmp_path / "flood.json"
+    flood = subprocess.Popen([sys.executable, "-m", "intarder_ros.can.flood", "--can", f"remote:{url}",
+                              "--load", "0.5", "--duration", "4", "--out", str(out)])
+    samples = []
+    while flood.poll() is None:
+        c = plant.command()
+        samples.append((c.valid, c.ip_A, c.ib, c.reason, ecu.inputs().speed_mps, ecu.inputs().lever_pct))
+        time.sleep(0.01)
+    assert flood.wait() == 0
+    time.sleep(0.5)  # the last frames through the server
+    os.killpg(lst.pid, signal.SIGINT)
+    lst.wait(20)
+    sent = json.loads(out.read_text())
+    assert sent["bits_per_s"] > 0.45 * 250_000, sent
+    assert set(samples) == {(True, 0.6, 1, "", 15.0, 66)}  # (0.6 A is exact at 0.001 A/bit)
+    roles = {"plant": plant, "ecu": ecu}
+    for target, expected in sent["expected"].items():  # per message read: wrong_dlc, not_available, error, foreign
+        role, message = target.split(".")
+        got = roles[role].rx_counts()[message]
+        assert {k: got[k] for k in expected} == expected, target
+    for r in roles.values():
+        assert r.stats["rx_unknown_id"] == sum(sent["sent"]["unknown"].values())
+        assert r.stats["tp_refused"] == sum(sent["sent"]["bam"].values()) and not r._tp_rx.sessions
+        assert r.stats["requests_ignored"] == sum(sent["sent"]["request_global"].values())
+        asked = sent["sent"]["request_specific"][r.ROLE]
+        assert r.stats["requests_nacked"] + r.stats["requests_dropped"] == asked
+        assert r.stats["requests_nacked"] <= 20 * (4 + 1)  # answers_per_s over the flood
+        assert r.stats["rx_timeouts"] == 0
+    bus = analyse(tmp_path / "bus.blf")
+    ours = {int(i, 16) for i in bus["outside_plan_ids"]} & {a for r in roles.values() for a in r._nodes}
+    assert not ours, bus["outside_plan_ids"]
