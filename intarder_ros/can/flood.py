@@ -168,7 +168,7 @@ def run(spec: str, load: float, duration_s: float | None, bitrate: int = 250_000
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.__setitem__(0, True))
     bits = frames = errors = 0
-    t0 = time.monotonic()
+    wall0, t0 = time.time(), time.monotonic()
     end = t0 + duration_s if duration_s else None
     if ready is not None:
         ready()
@@ -195,6 +195,7 @@ def run(spec: str, load: float, duration_s: float | None, bitrate: int = 250_000
         except Exception:  # a bus that is gone cannot be shut down cleanly
             pass
     return {"spec": spec, "load": load, "bitrate": bitrate, "duration_s": round(span, 3), "frames": frames,
+            "wall_start_s": wall0, "wall_end_s": wall0 + span,
             "frames_per_s": round(frames / span, 1) if span > 0 else None,
             "bits_per_s": round(bits / span) if span > 0 else None, "send_errors": errors,
             "foreign_sa": f"{FOREIGN_SA:#04x}", "sent": flood.sent, "expected": flood.expected}

@@ -67,4 +67,5 @@ STAT_TEXT = {
     "tp_timeouts": "transfers we expected that stopped (J1939-21 T1 750 ms / T2 1,250 ms): buffer freed",
     "tp_aborted": "transfers ended by their sender (an abort, or a new announcement)",
     "tp_received": "multi-packet messages received", "tp_sent": "multi-packet messages sent",
+    "tx_refused": "frames of ours the TX guard refused (not in the plan), or an answer while a transfer was busy",
 }

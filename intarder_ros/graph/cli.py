@@ -133,6 +133,8 @@ def register_bench(bench) -> None:
 
 
 def cmd_bench_can(args) -> int:
+    if args.flood:
+        return cmd_bench_can_flood(args)
     if args.processes:
         return cmd_bench_can_processes(args)
     from ..can.bench import run
@@ -156,6 +158,19 @@ def cmd_bench_can_processes(args) -> int:
     return ExitCode.OK
 
 
+def cmd_bench_can_flood(args) -> int:
+    """`bench can --flood`: the two programs with and without a flood of bad frames (bench/can_flood.py)."""
+    from .bench.can_flood import run
+
+    layouts = ("composed", "separate") if args.layout == "both" else (args.layout,)
+    res = run(args.out, args.scenario, args.duration or 70.0, args.flood_load, layouts)
+    for t in res["targets"]:
+        verdict = {True: "met", False: "MISSED", None: "not measured"}[t["met"]]
+        print(f"{t['layout']}: {t['figure']}: {t['value']} (target {t['target']}): {verdict}")
+    print(f"wrote {args.out}")
+    return ExitCode.OK
+
+
 def register_bench_can(bench) -> None:
     p = bench.add_parser("can", help="CAN roles on the virtual bus: cycle-time error per TX message, codec cost, CPU; "
                          "--processes: plant and ECU programs on one bus served over WebSocket, seen by a listener")
@@ -166,4 +181,10 @@ def register_bench_can(bench) -> None:
                    "listener process in real time (doc/can.md, 'Across processes')")
     p.add_argument("--scenario", default="mountain_sine", help="with --processes: the scenario (default mountain_sine)")
     p.add_argument("--no-virtual", action="store_true", help="with --processes: leave out the --can virtual run")
+    p.add_argument("--flood", action="store_true", help="the two programs with and without a third client flooding "
+                   "the bus with bad frames (doc/can.md, 'Bad frames'); default duration 70 s (the flood: 64 s)")
+    p.add_argument("--flood-load", type=float, default=0.5, metavar="SHARE",
+                   help="with --flood: the flood's share of 250 kbit/s (default 0.5)")
+    p.add_argument("--layout", choices=("composed", "separate", "both"), default="both",
+                   help="with --flood: the plant graph composed, one process per node, or both (default)")
     p.set_defaults(func=cmd_bench_can)

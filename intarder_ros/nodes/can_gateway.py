@@ -59,7 +59,6 @@ from .gateway.plant_topics import PlantTopics
 ROLES = ("plant", "ecu", "both")
 # interfaces on which a second bus object on the same channel sees every frame (the log recorder's own bus)
 SHARED_CHANNEL_INTERFACES = ("virtual", "socketcan", "remote")
-COUNTS_LOG_PREFIX = "CAN counts: "  # the log line with the receive counts at the end (JSON after it)
 
 
 class CanGateway(GraphNode):
@@ -229,7 +228,7 @@ class CanGateway(GraphNode):
         self._counts_logged = True
         try:
             counts = {name: role_counts(r.status().values) for name, r in self.roles.items()}
-            self.get_logger().info(f"{COUNTS_LOG_PREFIX}{json.dumps(counts, separators=(',', ':'))}")
+            self.get_logger().info(f"{ecu_silence.COUNTS_LOG_PREFIX}{json.dumps(counts, separators=(',', ':'))}")
         except Exception as exc:  # shutting down: the line is a report, not a reason to fail
             print(f"can_gateway: no CAN counts at the end: {exc}", file=sys.stderr)
 

@@ -284,3 +284,22 @@ def test_requests_nack_for_destination_specific_nothing_for_global_within_the_bu
     assert len(sniffer.of(nack)) == 20
     ours = {m.arbitration_id for m in sniffer.frames if m.arbitration_id & 0xFF in (0x10, 0xE0)}
     assert ours <= set(ecu.tx_plan()) | {nack, 0x18E8FFE0}
+
+
+def test_can_info_explains_every_count(capsys):
+    import argparse
+    import json
+
+    from intarder_ros.can import cli
+    from intarder_ros.can.rx import RX_KINDS
+    from intarder_ros.can.status import FOREIGN, HELD, MALFORMED, SUMMARY_KEYS
+
+    assert cli.cmd_info(argparse.Namespace(config=None, json=True)) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert list(out["counts"]["per_message"]) == list(RX_KINDS)
+    assert set(SUMMARY_KEYS + HELD + FOREIGN + MALFORMED) <= set(out["counts"]["per_role"])
+    rx = {e["message"]: e for e in out["plant"]["rx"]}
+    assert (rx["HILIO"]["not_available"], rx["HILIO"]["not_available_s"]) == ("safe", 0.3)
+    assert cli.cmd_info(argparse.Namespace(config=None, json=False)) == 0
+    text = capsys.readouterr().out
+    assert all(f"    {k} " in text for k in RX_KINDS) and "not available: safe after 0.3 s" in text

@@ -17,6 +17,7 @@ NA_SPANS_KEY = "ecu not available spans [s]"
 NA_SINCE_KEY = "ecu not available since [s]"
 NA_TOTAL_KEY = "ecu not available [s]"
 BUS_LOST_KEY = "bus lost"
+COUNTS_LOG_PREFIX = "CAN counts: "  # the gateway's last log line: every role's receive counts as JSON after it
 NOT_AVAILABLE = "not available"  # the command's reason (can.roles.RetarderCommand.reason)
 KEYS = {"silent": (SPANS_KEY, SINCE_KEY, TOTAL_KEY), "not available": (NA_SPANS_KEY, NA_SINCE_KEY, NA_TOTAL_KEY)}
 
