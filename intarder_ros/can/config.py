@@ -112,6 +112,19 @@ class RoleConfig:
             if e.period_ms is not None and not dbc_ms <= e.period_ms <= 60000:
                 raise ConfigError(f"{where}: {e.message} period {e.period_ms} ms faster than the "
                                   f"DBC's {dbc_ms} ms (or above 60 s)")
+        self._validate_rx(where, codec)
+        if not 0.1 <= self.answers_per_s <= 1000.0:
+            raise ConfigError(f"{where}: answers_per_s {self.answers_per_s} outside 0.1..1000 per second")
+        if self.requester is not None and self.requester not in self.nodes:
+            raise ConfigError(f"{where}: requester {self.requester!r} is not a node of this role")
+        if self.rc:
+            try:
+                codec.encode("RC", self.rc)
+            except Exception as exc:
+                raise ConfigError(f"{where}: rc: {exc}") from None
+
+
+    def _validate_rx(self, where: str, codec) -> None:
         rx_seen = set()
         for e in self.rx:
             try:
@@ -124,15 +137,6 @@ class RoleConfig:
             if e.sender is not None and e.sender in self.nodes:
                 raise ConfigError(f"{where}: rx {e.message} from our own node {e.sender}")
             _check_not_available(where, e, codec)
-        if not 0.1 <= self.answers_per_s <= 1000.0:
-            raise ConfigError(f"{where}: answers_per_s {self.answers_per_s} outside 0.1..1000 per second")
-        if self.requester is not None and self.requester not in self.nodes:
-            raise ConfigError(f"{where}: requester {self.requester!r} is not a node of this role")
-        if self.rc:
-            try:
-                codec.encode("RC", self.rc)
-            except Exception as exc:
-                raise ConfigError(f"{where}: rc: {exc}") from None
 
 
 def _check_not_available(where: str, e: RxEntry, codec) -> None:
