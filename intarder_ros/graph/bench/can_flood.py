@@ -283,7 +283,7 @@ def run(out_path: str | Path, scenario: str = "mountain_sine", duration_s: float
     work = Path(tempfile.mkdtemp(prefix="intarder_bench_can_flood_"))
     r = {"benchmark": "can --flood", "date": time.strftime("%Y-%m-%d"), "scenario": scenario,
          "duration_s": duration_s, "load": load, "bitrate": 250_000, "python": platform.python_version(),
-         "python_can": can.__version__, "python_can_remote": version("python-can-remote"), "work": str(work),
+         "python_can": can.__version__, "python_can_remote": version("python-can-remote"),
          "machine": {"cpus": os.cpu_count(), "loadavg_1min_at_start": round(os.getloadavg()[0], 2)}, "runs": {}}
     say(f"[bench can --flood] logs and the runs' folders in {work}")
     for layout in layouts:
