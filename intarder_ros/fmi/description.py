@@ -10,12 +10,14 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr
 
+from ..units import PA_PER_BAR, RPM_PER_RAD_S, ZERO_C_IN_K
+
 #: SI base-unit exponents (and factor, offset) of the units our variables use; any other is declared by name only
 BASE_UNITS = {
     "s": dict(s=1), "m": dict(m=1), "m/s": dict(m=1, s=-1), "m/s^2": dict(m=1, s=-2), "kg": dict(kg=1),
-    "K": dict(K=1), "degC": dict(K=1, offset=273.15), "A": dict(A=1), "rad": dict(rad=1), "rad/s": dict(rad=1, s=-1),
-    "rpm": dict(rad=1, s=-1, factor=0.10471975511965977), "N": dict(kg=1, m=1, s=-2), "Nm": dict(kg=1, m=2, s=-2),
-    "W": dict(kg=1, m=2, s=-3), "J": dict(kg=1, m=2, s=-2), "bar": dict(kg=1, m=-1, s=-2, factor=1e5),
+    "K": dict(K=1), "degC": dict(K=1, offset=ZERO_C_IN_K), "A": dict(A=1), "rad": dict(rad=1), "rad/s": dict(rad=1, s=-1),
+    "rpm": dict(rad=1, s=-1, factor=1.0 / RPM_PER_RAD_S), "N": dict(kg=1, m=1, s=-2), "Nm": dict(kg=1, m=2, s=-2),
+    "W": dict(kg=1, m=2, s=-3), "J": dict(kg=1, m=2, s=-2), "bar": dict(kg=1, m=-1, s=-2, factor=PA_PER_BAR),
     "ohm": dict(kg=1, m=2, s=-3, A=-2), "m^3": dict(m=3), "m^3/s": dict(m=3, s=-1), "m^2": dict(m=2),
     "kg/m^3": dict(kg=1, m=-3), "J/K": dict(kg=1, m=2, s=-2, K=-1), "W/K": dict(kg=1, m=2, s=-3, K=-1),
     "%": dict(factor=0.01),

@@ -4,6 +4,7 @@ one way only, its flags (item 2)."""
 from __future__ import annotations
 
 import ast
+import signal
 from pathlib import Path
 
 import pytest
@@ -106,17 +107,20 @@ def test_run_nodes_never_reads_the_real_time_settings_from_the_environment(monke
     """The container's nodes take the settings it hands in (its flags): an INTARDER_RT_PRIORITY left in
     the environment changes nothing; a node started alone (runner.run) reads the environment."""
     seen = []
-    monkeypatch.setattr(realtime_settings, "apply", lambda **kw: seen.append(kw) or {})
+
+    def apply(**kw):  # what run_nodes asks for; then it stops, before rclpy.init and its signal handlers
+        seen.append(kw)
+        raise ValueError("stop here")  # (in this test process: no handler or rclpy context may stay behind)
+
+    monkeypatch.setattr(realtime_settings, "apply", apply)
     monkeypatch.setenv(realtime_settings.ENV_PRIORITY, "50")
-
-    def refuse(**kwargs):
-        raise ValueError("stop here")  # a node that cannot start: run_nodes returns 2 at once
-
-    assert runner.run_nodes([refuse], args=["x"]) == 2
+    before = signal.getsignal(signal.SIGINT)
+    assert runner.run_nodes([NodeProcess], args=["x"]) == 2
     assert seen == [{}]
     seen.clear()
-    assert runner.run(refuse, args=["x"]) == 2
+    assert runner.run(NodeProcess, args=["x"]) == 2
     assert seen == [{"rt_priority": 50}]
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_the_container_hands_its_flags_and_its_delivery_choice_to_run_nodes(monkeypatch):
