@@ -222,7 +222,9 @@ def test_ecu_restarted_plant_resumes_and_summary_has_the_silent_span(two_process
     assert b.code == 6 and s["complete"]  # README: 6 = the ECU on the bus fell silent during the run
     spans = s["can"]["ecu_silent_spans"]
     assert spans and spans[0][0] == pytest.approx(KILL_AT_S, abs=1.5)
-    assert spans[0][1] - spans[0][0] > 2.0  # until the new ECU was heard
+    # until the new ECU was heard: after its restart, RESTART_AT_S - KILL_AT_S later (its start-up and first
+    # frames take 1-3 s more; a fixed 2 s span assumed the slow end of that and failed on a quick start)
+    assert spans[0][1] - spans[0][0] > RESTART_AT_S - KILL_AT_S, s["can"]
     t, ip, _ = commands(b.out / "bag")
     assert ip[t > b.killed_at + (RESTART_AT_S - KILL_AT_S) + 1.0].max() > 0.5  # braking again on its command
     assert "Traceback" not in "".join(p.read_text() for p in (b.out / "logs").glob("*.log"))

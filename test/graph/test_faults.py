@@ -232,8 +232,9 @@ def test_real_time_hung_gateway_zeroes_the_command_and_is_named(tmp_path):
 
 # --- 5. a second publisher, an ahead-stamped publisher ------------------------------------------
 AHEAD = textwrap.dedent('''
-    import sys, time
+    import signal, sys, time
     import rclpy
+    signal.signal(signal.SIGINT, lambda *a: sys.exit(0))  # the graph's stop (a process of the run): a quiet end
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from intarder_ros.runtime.qos import LOOP_QOS
@@ -274,15 +275,13 @@ def test_ahead_stamped_publisher_changes_nothing_and_is_noticed(tmp_path, clean_
     # own vehicle for a stamp. A composed node refuses them all: on a topic written inside the process,
     # what comes on DDS is a second writer's (intra.outside_gate). Before, they were refused only when
     # stamped beyond the window, and a run that stepped faster than the intruder heard it changed (CI)
-    ahead = subprocess.Popen([sys.executable, "-c", AHEAD, "0.0", "60"], env=ros_env(dom),
-                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        time.sleep(1.0)
-        code = run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, sim_time=True, duration_s=LONG_S, quiet=True,
-            domain_id=dom, compose=True))
-    finally:
-        ahead.kill()
-        out = ahead.communicate()[0]
+    # started by the graph, first, as a process of the run (extra_nodes): matched during the graph's start,
+    # as its own nodes are. Started a second before the graph by the test, it was sometimes matched and heard
+    # only after a short run (2-3 s wall on a quiet host) had ended: it then printed nothing
+    ahead = ("ahead_vehicle", [sys.executable, "-c", AHEAD, "0.0", "60"])
+    code = run_graph("mountain_sine", tmp_path, GraphOptions(plots=False, sim_time=True, duration_s=LONG_S, quiet=True,
+        domain_id=dom, compose=True, extra_nodes=[ahead]))
+    out = (tmp_path / "logs" / "ahead_vehicle.log").read_text()
     assert code in (0, 1)
     assert "Traceback" not in out
     assert "publishing ahead" in out  # it heard the graph's vehicle and published during the run
