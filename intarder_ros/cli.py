@@ -171,10 +171,20 @@ _sigint = {"seen": False}
 REDELIVER_S = 0.05  # [s] a Ctrl-C that came inside a compiler callback is delivered again this much later
 
 
+# importlib's module-lock bookkeeping: a module lock's weakref callback runs _lock_unlock_module's
+# kind of code, and an exception raised in a weakref callback is printed and dropped (seen once in CI:
+# `intarder params` interrupted 0.2 s after its start printed a traceback from _lock_unlock_module)
+_IMPORT_LOCK_CODE = ("_lock_unlock_module", "cb", "_get_module_lock", "acquire", "release")
+
+
 def _in_compiler_callback(frame) -> bool:
     """True while Python runs code of llvmlite (numba loading or compiling a kernel calls back into
-    Python from C): ctypes prints an exception raised in such a callback and drops it, so a
-    KeyboardInterrupt raised there would be a traceback and a lost Ctrl-C."""
+    Python from C), or importlib's module-lock bookkeeping: an exception raised there is printed and
+    dropped (ctypes, weakref callbacks), so a KeyboardInterrupt raised there would be a traceback and a
+    lost Ctrl-C."""
+    if frame is not None and frame.f_code.co_filename == "<frozen importlib._bootstrap>" \
+            and frame.f_code.co_name in _IMPORT_LOCK_CODE:
+        return True
     while frame is not None:
         if "llvmlite" in frame.f_code.co_filename:
             return True
@@ -184,7 +194,8 @@ def _in_compiler_callback(frame) -> bool:
 
 def _interrupt_once(signum, frame):
     """SIGINT handler: the first Ctrl-C raises KeyboardInterrupt, later ones are ignored while we exit.
-    One that comes inside a compiler callback is sent again REDELIVER_S later, outside it."""
+    One that comes inside a compiler callback (or importlib's lock bookkeeping) is sent again
+    REDELIVER_S later, outside it."""
     if _in_compiler_callback(frame):
         import threading
 
