@@ -240,26 +240,24 @@ class Codec:
 
     def decode_payload(self, name: str, data: bytes) -> dict:
         """Signal values of `name` from its payload (exact length required)."""
+        raw = self._raw(name, data)
+        return {s.name: s.classify(raw[s.name]) for s in self._sigs[name]}
+
+    def _raw(self, name: str, data: bytes) -> dict:
+        """The raw (unscaled) signal values of `name`'s payload; CodecError "dlc" or "decode"."""
         msg = self.message(name)
         if len(data) != msg.length:
             raise CodecError("dlc", f"{name}: {len(data)} data bytes, expected {msg.length}")
         try:
-            raw = msg.decode(bytes(data), decode_choices=False, scaling=False, allow_truncated=False)
+            return msg.decode(bytes(data), decode_choices=False, scaling=False, allow_truncated=False)
         except Exception as exc:  # cantools DecodeError, bitstruct errors
             raise CodecError("decode", f"{name}: {exc}") from None
-        return {s.name: s.classify(raw[s.name]) for s in self._sigs[name]}
 
     def decode_marked(self, name: str, data: bytes) -> dict:
         """Like decode_payload, but a signal that is "not available" or "error" (J1939 ranges by bit
         length, the value tables of discrete fields) is NOT_AVAILABLE or ERROR instead of None or a raw
         number; CodecError ("dlc", "decode", "reserved", "range") for a frame to refuse."""
-        msg = self.message(name)
-        if len(data) != msg.length:
-            raise CodecError("dlc", f"{name}: {len(data)} data bytes, expected {msg.length}")
-        try:
-            raw = msg.decode(bytes(data), decode_choices=False, scaling=False, allow_truncated=False)
-        except Exception as exc:  # cantools DecodeError, bitstruct errors
-            raise CodecError("decode", f"{name}: {exc}") from None
+        raw = self._raw(name, data)
         return {s.name: s.mark(raw[s.name]) for s in self._sigs[name]}
 
     # --- documentation ----------------------------------------------------------
