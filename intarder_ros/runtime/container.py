@@ -36,6 +36,7 @@ import sys
 
 from ..exit_codes import ExitCode
 from . import intra_process
+from .cycle import Cycle
 from .process import NodeProcess
 from .runner import run_nodes
 
@@ -111,11 +112,12 @@ def main(args=None) -> int:
         return ExitCode.BAD_INPUT
     # the real-time settings: from these flags only (realtime_settings.py), never the environment
     settings = {"rt_priority": opts.rt_priority, "cpus": opts.cpus, "lock_memory": opts.lock_memory}
+    # the real-time 1 kHz nodes step on the cycle's thread (cycle.py), not on an executor timer
     if opts.dds_only:
-        process = NodeProcess(intra_status=intra_process.turned_off("--dds-only"))
+        process = NodeProcess(intra_status=intra_process.turned_off("--dds-only"), cycle=Cycle())
     else:  # before rclpy.init: the participant is made to ignore its own endpoints
         manager, status = intra_process.enable()
-        process = NodeProcess(intra=manager, intra_status=status)
+        process = NodeProcess(intra=manager, intra_status=status, cycle=Cycle())
     return run_nodes(fs, args=argv, settings=settings, process=process)
 
 

@@ -134,8 +134,8 @@ class GraphNode(Node):
             self.process.accounting_off()  # the cost split is a real-time figure
         self.declare_model_parameters()
         self.add_pre_set_parameters_callback(self._ints_as_doubles)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.add_on_set_parameters_callback(self.guard(self._validate_parameters))
+        self.add_post_set_parameters_callback(self.guard(self._apply_parameters))
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAG_QOS)
         wall_timer(self, 1.0, self._publish_diagnostics)
         self.steps = 0
@@ -143,7 +143,7 @@ class GraphNode(Node):
         self._rate_steps = 0
         self._step_ns = 0  # time in this node's model steps [ns] (cost_split.MODEL, this node's share)
         self._cpu_t0 = time.monotonic()
-        self._costs = Rates(self.process.account)
+        self._costs = Rates(self.process.account, self.process.cycle)
         self.health.values[INTRA_KEY] = self.process.intra_status
 
     def declare_model_parameters(self) -> None:
@@ -173,6 +173,25 @@ class GraphNode(Node):
         if value and self.process.request_stop is not None:
             self.process.request_stop()  # runner.run_nodes: completes the spin loop's stop future
 
+    def guard(self, callback):
+        """A callback the executor runs, under the container cycle's lock (cycle.py): never at the same time
+        as the cycle thread steps the composed nodes. Without a cycle (a node alone) the callback itself."""
+        cycle = self.process.cycle
+        return callback if cycle is None else cycle.guard(callback)
+
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        """rclpy's timer; its callback guarded (guard)."""
+        return super().create_timer(timer_period_sec, self.guard(callback), *args, **kwargs)
+
+    def loop_timer(self, period_s: float, callback, name: str) -> None:
+        """A real-time 1 kHz task: in a container, on the cycle thread (cycle.py, in the order the
+        nodes add theirs); a node alone, on a wall timer of its own."""
+        cycle = self.process.cycle
+        if cycle is None:
+            wall_timer(self, period_s, callback)
+        else:
+            cycle.every(period_s, callback, f"{self.get_name()}: {name}")
+
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
         """rclpy's publisher; in a container with in-process delivery, behind intra_process.Publisher."""
         pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
@@ -188,7 +207,7 @@ class GraphNode(Node):
         mgr = self.process.intra
         name = self.resolve_topic_name(topic)
         local = mgr is not None and name not in intra_process.DDS_ONLY
-        dds_cb = mgr.outside_gate(self, name, callback) if local else callback
+        dds_cb = self.guard(mgr.outside_gate(self, name, callback) if local else callback)
         sub = super().create_subscription(msg_type, topic, dds_cb, qos_profile, **kwargs)
         if local:
             mgr.subscribe(self, sub, msg_type, callback, _as_qos(qos_profile), bool(kwargs.get("raw", False)))

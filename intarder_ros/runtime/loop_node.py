@@ -135,8 +135,8 @@ class LoopNode(ModelNode):
             self._watch_consumers()
             self.inputs.on_new(self.advance)
             wall_timer(self, 0.1, self.advance)  # re-check after the consumer wait
-        elif self.follows is None:
-            wall_timer(self, 1.0 / self.step_rate_hz(), self.tick)
+        elif self.follows is None:  # the pacer: on the container's cycle thread, or a wall timer alone
+            self.loop_timer(1.0 / self.step_rate_hz(), self.tick, "tick")
         if not self.sim_time:
             self._required_topics = set(self.required(1))
             wall_timer(self, STALE_CHECK_S, self._watch_inputs)
@@ -303,8 +303,7 @@ class LoopNode(ModelNode):
             self.health.clear(Condition.WAITING_FOR_INPUTS, Condition.STALE_INPUT)
         return values
 
-    #: what step() does with a stale input (for the /diagnostics message); '' = it holds the last value
-    safe_state = ""
+    safe_state = ""  # what step() does with a stale input (for /diagnostics); '' = it holds the last value
 
     def _watch_inputs(self) -> None:
         """Real time, every STALE_CHECK_S (wall timer): an input whose newest accepted message is older
@@ -359,9 +358,12 @@ class LoopNode(ModelNode):
         self.latency.add((period_stats.mono_ns() - self.inputs.published[self.latency_input]) * 1e-9)
 
     def tick(self) -> None:
-        """Real time, the pacing node: a wall-timer tick steps as many periods as have passed."""
+        """Real time, the pacer: a tick steps as many periods as have passed, counted by the deadlines of
+        the container's cycle (a late wake-up is no reason to catch up), else by the wall-timer tick's time."""
         now = period_stats.mono_ns()
         self._timing(now)
+        if (cycle := self.process.cycle) is not None and cycle.running:
+            now = cycle.deadline_ns
         values = self._inputs_ready(self.k + 1)
         if values is None:
             self._anchor = None

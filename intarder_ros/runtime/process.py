@@ -9,7 +9,9 @@ one interpreter (a test) never share a manager, an account or a stop.
   and what was decided, shown on every node's /diagnostics;
 - account: where the loop thread's time goes (cost_split.Account), or cost_split.Off (sim time);
 - granted: what the OS granted of the real-time settings (realtime_settings.apply), on /diagnostics;
-- request_stop: ends the spin loop (set by run_nodes; a node's stop_requested calls it).
+- request_stop: ends the spin loop (set by run_nodes; a node's stop_requested calls it);
+- cycle: the container's real-time cycle (cycle.Cycle: the 1 kHz nodes stepped on a thread of its
+  own), or None (a node alone: its own wall timer).
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .cost_split import Account, Off
+from .cycle import Cycle
 from .intra_process import ALONE, Manager
 
 
@@ -27,6 +30,7 @@ class NodeProcess:
     account: Account | Off = field(default_factory=Account)
     granted: dict[str, str] = field(default_factory=dict)
     request_stop: Callable[[], None] | None = None
+    cycle: Cycle | None = None
 
     def __post_init__(self) -> None:
         if self.intra is not None:

@@ -19,6 +19,7 @@ from rclpy.task import Future
 from ..exit_codes import ExitCode
 from ..models.params import ParameterError
 from . import realtime_settings
+from .cycle import THREAD_NAME
 from .process import NodeProcess
 
 # the spin loop's one call waits at most this long [s] before it looks again (never in practice: a signal
@@ -65,7 +66,9 @@ def run_nodes(factories: list, args=None, settings: dict | None = None, process:
             process.intra.start()
         process.granted.update(realtime_settings.freeze_heap())
         if not any(getattr(n, "stop_requested", False) for n in nodes):
+            _start_cycle(process, settings)
             _spin(nodes, stop)
+            _end_cycle(process)
         if signals[0]:  # a node that must not pass for a run it did not finish (the harness) says so
             for n in nodes:
                 if hasattr(n, "on_interrupted"):
@@ -77,6 +80,8 @@ def run_nodes(factories: list, args=None, settings: dict | None = None, process:
         print(f"{name or 'node'}: error: {_one_line(exc)}", flush=True)
         code = ExitCode.BAD_INPUT
     finally:
+        if process.cycle is not None:
+            process.cycle.stop()  # before the nodes go
         process.request_stop = None
         for n in nodes:
             code = code or getattr(n, "exit_code", 0) or 0
@@ -86,6 +91,28 @@ def run_nodes(factories: list, args=None, settings: dict | None = None, process:
         if process.intra is not None:
             process.intra.forget_profile()
     return code
+
+
+def _start_cycle(process: NodeProcess, settings: dict) -> None:
+    """The container's cycle thread (cycle.py), when a node gave it a task (real time). It inherits
+    the real-time settings of the thread that starts it (this one, given them by apply)."""
+    cycle = process.cycle
+    if cycle is None or not cycle.start(on_error=process.request_stop):
+        return
+    if settings.get("rt_priority") or settings.get("cpus"):
+        process.granted["rt threads"] = realtime_settings.threads_report()
+    process.granted["loop"] = f"cycle thread {THREAD_NAME}: " + ", ".join(t.name for t in cycle.tasks)
+
+
+def _end_cycle(process: NodeProcess) -> None:
+    """After the spin: stop the cycle; a task that raised is raised here, as from a timer callback."""
+    cycle = process.cycle
+    if cycle is None:
+        return
+    cycle.stop()
+    if cycle.error is not None:
+        print(f"cycle task {cycle.failed_task or '?'} raised:", file=sys.stderr, flush=True)
+        raise cycle.error
 
 
 def _stop_on_signals(nodes: list, stop: Future, signals: list, process: NodeProcess) -> None:

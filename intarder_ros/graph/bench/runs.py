@@ -23,7 +23,7 @@ from ..supervisor import run_graph
 BENCH_SCENARIO = "bench_descent_60s"  # its expect checks hold over the benched span: a bad run exits 1
 FAST_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller")
 COST_KEYS = ("model steps", "input parsing and checks", "in-process delivery",
-             "DDS publishing for outside subscribers", "the rest")
+             "DDS publishing for outside subscribers", "sleeping and waking", "the rest")
 TARGETS = {  # issue 17, for the composed graph on a quiet 2-core host
     "container_cpu_cores_max": 0.30, "container_cpu_cores_goal": 0.20, "miss_fraction_max": 0.001,
     "miss_ratio_to_floor_max": 2.0, "period_p99_ms_max": 1.2, "latency_p99_ms_max": 2.0, "latency_p50_ms_min": 0.0,

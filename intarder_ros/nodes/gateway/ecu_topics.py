@@ -40,7 +40,7 @@ class EcuTopics:
         self.pub_cool = node.create_publisher(JointState, "ecu/cooling/state", loop_qos(False))
         self.vjs = JointState()
         self.vjs.name = list(topics.VEHICLE_JOINTS)
-        wall_timer(node, 1.0 / rate_hz, guarded(node, self._publish_vehicle))
+        node.loop_timer(1.0 / rate_hz, guarded(node, self._publish_vehicle), "/ecu/vehicle/joint_states")
         wall_timer(node, 0.1, guarded(node, self._publish_cooling))
         self.pub_harness = None
         if harness_from_bus:  # an ECU program without a harness: the driver's settings come over the bus

@@ -49,7 +49,7 @@ class PlantTopics:
         self.pub_cmd = node.create_publisher(JointState, "retarder/command", loop_qos(False))
         self.cmd = cdr.layout("/retarder/command")  # 1 kHz: written as CDR bytes, no message object
         if not fast_speeds:
-            wall_timer(node, 1.0 / rate_hz, guarded(node, self._publish_command))
+            node.loop_timer(1.0 / rate_hz, guarded(node, self._publish_command), "/retarder/command")
         self._setup_engine_retarder()
         self.pub_ctrl = None
         if controller_state:
