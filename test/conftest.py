@@ -62,7 +62,10 @@ def run_once(tmp_path_factory):
 # suite: test_validate replays models from both, test_graph counts every message of the step run.
 # retarder_step_1500rpm_100pct (the thesis Fig. 3.7 bench step) and mountain_sine cut to 30 s (lever
 # braking from 10 s downhill: retarder at low speed, coolant heating, driver and gears).
-GRAPH_BAG_RUNS = {"step": ("retarder_step_1500rpm_100pct", 10.0), "mountain": ("mountain_sine", 30.0)}
+# step_process: the step run again with the recorder in a process of its own (--bag-process; the others
+# record composed, in the container): test_graph compares the two bags message by message.
+GRAPH_BAG_RUNS = {"step": ("retarder_step_1500rpm_100pct", 10.0, False), "mountain": ("mountain_sine", 30.0, False),
+                  "step_process": ("retarder_step_1500rpm_100pct", 10.0, True)}
 
 
 def _record_graph_bags(root) -> dict:
@@ -80,9 +83,9 @@ def _record_graph_bags(root) -> dict:
     codes = {}
 
     def record(key, domain):
-        scenario, duration = GRAPH_BAG_RUNS[key]
+        scenario, duration, bag_process = GRAPH_BAG_RUNS[key]
         codes[key] = run_graph(scenario, root / key, GraphOptions(plots=False, sim_time=True, bag=str(root / key / "bag"),
-            duration_s=duration, domain_id=domain, quiet=True, compose=True))  # composed, the CLI's default
+            duration_s=duration, domain_id=domain, quiet=True, compose=True, bag_process=bag_process))  # composed, the CLI's default
 
     threads = [threading.Thread(target=record, args=(k, d)) for k, d in zip(GRAPH_BAG_RUNS, domains)]
     for t in threads:
@@ -94,11 +97,12 @@ def _record_graph_bags(root) -> dict:
 
 @pytest.fixture(scope="session")
 def graph_bags(run_once):
-    """{"step": bag folder, "mountain": bag folder} of the two recorded runs (each run's outputs beside
+    """{"step": bag folder, "mountain": bag folder, "step_process": bag folder} of the recorded runs (each run's outputs beside
     its bag: summary.json, logs/). The step run passes its checks (exit 0); mountain_sine's need the
     whole 400 s (exit 1)."""
     root, codes = run_once("validate_runs", _record_graph_bags)
-    assert codes["step"] == 0, f"graph run step ended with code {codes['step']}; logs in {root / 'step' / 'logs'}"
+    for key in ("step", "step_process"):
+        assert codes[key] == 0, f"graph run {key} ended with code {codes[key]}; logs in {root / key / 'logs'}"
     assert codes["mountain"] in (0, 1), f"graph run mountain ended with {codes['mountain']}; logs in {root / 'mountain'}"
     for key in GRAPH_BAG_RUNS:
         assert (root / key / "bag" / "metadata.yaml").exists()

@@ -59,6 +59,22 @@ def qos_from_rclpy(profile) -> Qos:
     )
 
 
+def recorder_params(output: str | Path, topics: Sequence[str] | None = None, *, sim_time: bool = False,
+                    header_stamps: bool = False, params: Sequence[str] = ()) -> list[str]:
+    """The recorder node's ROS arguments (`-p name:=value` ...): for its own process (recorder_command)
+    or for the recorder composed into the container (`--node-args bag_recorder ...`)."""
+    args = ["-p", f"output:={output}"]
+    if topics is not None:
+        args += ["-p", f"topics:=[{','.join(topics)}]"]
+    if sim_time:
+        args += ["-p", "use_sim_time:=true"]
+    if header_stamps:
+        args += ["-p", "timestamp:=header"]
+    for param in params:
+        args += ["-p", param]
+    return args
+
+
 def recorder_command(
     output: str | Path,
     topics: Sequence[str] | None = None,
@@ -73,13 +89,5 @@ def recorder_command(
     `params` are more `name:=value` ROS parameters. The child inherits the
     environment (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE).
     """
-    cmd = [sys.executable, "-m", "intarder_ros.nodes.bag_recorder", "--ros-args", "-p", f"output:={output}"]
-    if topics is not None:
-        cmd += ["-p", f"topics:=[{','.join(topics)}]"]
-    if sim_time:
-        cmd += ["-p", "use_sim_time:=true"]
-    if header_stamps:
-        cmd += ["-p", "timestamp:=header"]
-    for param in params:
-        cmd += ["-p", param]
-    return cmd
+    return [sys.executable, "-m", "intarder_ros.nodes.bag_recorder", "--ros-args",
+            *recorder_params(output, topics, sim_time=sim_time, header_stamps=header_stamps, params=params)]

@@ -184,8 +184,9 @@ class BackgroundWriter:
         self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
         self._thread.start()
 
-    def put(self, topic: str, msgtype: str, timestamp_ns: int, data: bytes) -> None:
-        self._queue.append((topic, msgtype, timestamp_ns, data))
+    def put(self, topic: str, msgtype: str, timestamp_ns: int, data: bytes, clean: bool = False) -> None:
+        """Queue one message; clean: it came from rclpy's serialize_message (clean_cdr, on the writer thread)."""
+        self._queue.append((topic, msgtype, timestamp_ns, data, clean))
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
@@ -200,12 +201,15 @@ class BackgroundWriter:
                 queue.popleft()
                 self.dropped += 1
             return
-        write = self.writer.write
+        write, ts = self.writer.write, self.writer.typestore
         try:
             while queue:
-                write(*queue.popleft())
+                topic, msgtype, t_ns, data, clean = queue.popleft()
+                write(topic, msgtype, t_ns, clean_cdr(data, msgtype, ts) if clean else data)
         except BagError as err:
             self.error = err
+        except Exception as err:  # noqa: BLE001 - a message clean_cdr cannot decode: the bag says why
+            self.error = BagError(f"{self.writer.path}: a message could not be written ({err})")
 
     def close(self) -> None:
         """Write what is queued, then close the bag; raises the write error if there was one."""
@@ -220,6 +224,16 @@ class BackgroundWriter:
             raise self.error
 
 
+def clean_cdr(raw: bytes, msgtype: str, typestore: Typestore | None = None) -> bytes:
+    """The CDR of rclpy's serialize_message without what follows the message: rclpy 7.1 (Fast DDS) can
+    append stray bytes after it (on the wire it does not), which strict readers (rosbags) refuse.
+    Decodes the real length and writes clean CDR."""
+    ts = typestore or jazzy_typestore()
+    msgdef = ts.get_msgdef(msgtype)
+    decode = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+    return ts.serialize_cdr(decode(raw[4:], 0, msgdef.cls, ts)[0], msgtype)
+
+
 def to_cdr(msg: Any, msgtype: str, typestore: Typestore | None = None) -> bytes | memoryview:
     """Serialize a message: CDR bytes pass through, rosbags and rclpy messages are serialized."""
     if isinstance(msg, (bytes, bytearray, memoryview)):
@@ -229,13 +243,7 @@ def to_cdr(msg: Any, msgtype: str, typestore: Typestore | None = None) -> bytes 
     if hasattr(type(msg), "get_fields_and_field_types"):  # an rclpy message
         from rclpy.serialization import serialize_message
 
-        # rclpy's serialize_message (7.1, Fast DDS) can append stray bytes after the
-        # message (on the wire it does not): decode the real length, write clean CDR.
-        ts = typestore or jazzy_typestore()
-        raw = serialize_message(msg)
-        msgdef = ts.get_msgdef(msgtype)
-        decode = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
-        return ts.serialize_cdr(decode(raw[4:], 0, msgdef.cls, ts)[0], msgtype)
+        return clean_cdr(serialize_message(msg), msgtype, typestore)
     raise TypeError(f"cannot serialize {type(msg).__name__} as {msgtype}: give CDR bytes, a rosbags or an rclpy message")
 
 

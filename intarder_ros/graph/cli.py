@@ -38,7 +38,7 @@ def cmd_graph(args) -> int:
             if not 1 <= live_port <= 65535:
                 raise ValueError(f"--live-port {live_port}: valid 1 .. 65535")
         code = run_graph(args.scenario, Path(args.out), GraphOptions(sim_time=not args.realtime,
-            without=tuple(args.without or ()), can=args.can, can_log=args.can_log, bag=args.bag,
+            without=tuple(args.without or ()), can=args.can, can_log=args.can_log, bag=args.bag, bag_process=args.bag_process,
             duration_s=args.duration, compose=not args.separate, rt=rt, live_port=live_port, plots=not args.no_plots,
             fmu=fmu_option(args.fmu)))
     except (ScenarioError, ParameterError, FmuError, FileNotFoundError, ValueError, RuntimeError) as exc:
@@ -95,7 +95,10 @@ def register(sub) -> None:
                    "--without bremsomatic_controller (a real ECU on the bus); see doc/can.md")
     p.add_argument("--can-log", metavar="FILE", help="with --can: write every frame to FILE "
                    "(.log candump, .asc, .blf by suffix)")
-    p.add_argument("--bag", metavar="PATH", help="record every graph topic into a rosbag2 (MCAP) bag at PATH")
+    p.add_argument("--bag", metavar="PATH", help="record every graph topic into a rosbag2 (MCAP) bag at PATH "
+                   "(composed: by the recorder in the container, which takes the messages as handed over)")
+    p.add_argument("--bag-process", action="store_true", help="with --bag, composed: the recorder in a process of "
+                   "its own (every message to it through DDS)")
     p.add_argument("--fmu", action="append", metavar="NAME=FILE", help="step an FMU in the fmu_node in place of the "
                    "model node NAME (FILE.fmu, with its shipped mapping config/fmu/NAME.yaml), or a mapping FILE.yaml "
                    "(a node NAME of its own); repeatable (doc/fmi.md)")

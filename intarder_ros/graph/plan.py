@@ -80,6 +80,7 @@ class GraphOptions:
     can: str | None = None  # CAN bus spec (can/bus.py): the gateway runs, in real time
     can_log: str | None = None  # file the gateway logs its frames to (.blf, .asc, ...)
     bag: str | None = None  # a new bag folder: the recorder runs first and stops last
+    bag_process: bool = False  # composed: the recorder in a process of its own (default: in the container)
     rt: dict | None = None  # real-time process settings (realtime_settings.apply: rt_priority, cpus, lock_memory)
     in_process: bool = True  # composed: in-process delivery (False: every message through DDS, --dds-only)
     live_port: int | None = None  # also serve the graph on a Foxglove WebSocket there (live_view.py)
@@ -105,6 +106,7 @@ class Plan:
     in_process: bool = True  # composed: in-process delivery (False: --dds-only, every message through DDS)
     plots: bool = True  # the harness writes the run's plots
     fmu: dict | None = None  # node name -> (mapping file, FMU file): an fmu_node in its place, or beside the graph
+    bag_composed: bool = False  # the recorder is composed into the container (it records what is handed over)
 
 
 def fmu_plan(fmu: dict | None, without=()) -> dict:
@@ -163,6 +165,10 @@ def plan_run(scenario_name: str, out_dir: Path, o: GraphOptions) -> Plan:
     if budget_s is None:
         budget_s = 120.0 + duration * (1.5 if sim_time else 1.0)
     fmu = fmu_plan(o.fmu, without)
+    if o.bag and Path(o.bag).expanduser().resolve().exists():
+        raise ValueError(f"--bag {Path(o.bag).expanduser().resolve()}: already exists; give a new path")
+    if o.bag_process and not o.bag:
+        raise ValueError("--bag-process needs --bag")
     return Plan(sc, str(scenario_mod.scenario_path(scenario_name)), out_dir, sim_time,
                 [n for n in MODEL_NODES if n not in without], gateway, o.compose, o.rt, o.bag, duration_s, budget_s,
-                o.node_params or {}, o.in_process, o.plots, fmu)
+                o.node_params or {}, o.in_process, o.plots, fmu, bag_composed=bool(o.bag) and o.compose and not o.bag_process)

@@ -140,6 +140,7 @@ class GraphRun:
     procs: list = field(default_factory=list)
     env: dict = field(default_factory=dict)
     recorder: Proc | None = None  # the bag recorder once it records (start_recorder): it is stopped last
+    recorder_host: Proc | None = None  # the container the recorder is composed into (its exit code says the bag)
 
     def start(self, name: str, cmd: list[str], nodes: tuple = (), env: dict | None = None) -> Proc:
         log = self.out_dir / "logs" / f"{name}.log"
@@ -199,7 +200,7 @@ def start_run(plan, g: GraphRun, o, say) -> Proc:
     """Start the run's processes in order (plan: plan.Plan, o: its plan.GraphOptions): the bag recorder
     first (it must record from the start), the live view, the nodes and last the harness; says what
     runs. Returns the harness, whose verdict the supervisor waits for."""
-    if plan.bag:
+    if plan.bag and not plan.bag_composed:
         g.recorder = start_recorder(g, Path(plan.bag), plan.sim_time, say)
     if o.live_port is not None:
         from ..nodes.live_view import start_in_graph
@@ -240,9 +241,17 @@ def start_processes(plan, g: GraphRun, extra_nodes) -> Proc:
     if plan.compose:
         hosted = {(f"fmu_node:{n}" if n in fmu else n): a for n, a in loop_args.items()}
         hosted = {"can_gateway": gw["args"], **hosted} if gw is not None else hosted
+        if plan.bag_composed:  # built first: subscribed before any node publishes
+            from ..bags.recording import recorder_params
+
+            hosted = {"bag_recorder": recorder_params(Path(plan.bag).resolve(), sim_time=plan.sim_time,
+                                                      header_stamps=plan.sim_time, params=recorder_extra(plan.sim_time)),
+                      **hosted}
         if hosted:
             g.start("container", container_command(hosted, plan.rt, plan.in_process),
                     nodes=tuple(e.rpartition(":")[2] for e in hosted))
+            if plan.bag_composed:
+                g.recorder_host = g.procs[-1]
     else:
         if gw is not None:
             g.start("can_gateway", gw["command"])
@@ -260,20 +269,22 @@ def start_processes(plan, g: GraphRun, extra_nodes) -> Proc:
         **plan.node_params.get("test_harness", {})}))
 
 
+def recorder_extra(sim_time: bool) -> tuple[str, ...]:
+    """The recorder's parameters in a graph run (its own process or composed): in sim time the harness
+    paces the lockstep by the recorder's progress, so nothing is lost; in real time slot 0 waits until
+    it has matched every publisher. The loop topics are transient local in sim time only (qos.loop_qos):
+    a transient-local subscription would not match real time's volatile publishers."""
+    return (f"transient_local:={'true' if sim_time else 'false'}",) + (
+        ("progress:=true",) if sim_time else ("report_matched:=true",))
+
+
 def start_recorder(g: GraphRun, bag: Path, sim_time: bool, say) -> Proc:
     """Start the bag recorder first and wait until it subscribes (its subscriptions are
     volatile: what is published before it is up would be missing from the bag)."""
     from ..bags.recording import recorder_command
 
-    bag = bag.resolve()
-    if bag.exists():
-        raise ValueError(f"--bag {bag}: already exists; give a new path")
-    # in sim time the harness paces the lockstep by the recorder's progress: nothing is lost
-    # the loop topics are transient local in sim time only (base.loop_qos): a transient-local
-    # subscription would not match real time's volatile publishers
-    params = (f"transient_local:={'true' if sim_time else 'false'}",) + (("progress:=true",) if sim_time else
-                                                                         ("report_matched:=true",))
-    rec = g.start("bag_recorder", recorder_command(bag, sim_time=sim_time, header_stamps=sim_time, params=params))
+    rec = g.start("bag_recorder", recorder_command(bag.resolve(), sim_time=sim_time, header_stamps=sim_time,
+                                                   params=recorder_extra(sim_time)))
     end = time.monotonic() + 30.0
     while time.monotonic() < end:
         if rec.popen.poll() is not None:

@@ -135,4 +135,12 @@ def collect(g: GraphRun, bag: str | None, code: int, say) -> int:
         else:
             say(f"[graph] bag written to {bag}")
     g.stop_all()
+    host = g.recorder_host  # the recorder composed into the container: its exit code says the bag
+    if host is not None:
+        rc = host.popen.poll()
+        if rc == ExitCode.BAG_NOT_CLOSED:
+            say(f"[graph] the bag was not closed ({host.describe()} ended with code {rc}):\n{tail(host.log)}")
+            code = code or ExitCode.BAG_NOT_CLOSED
+        elif rc is not None:
+            say(f"[graph] bag written to {bag}")
     return code

@@ -48,7 +48,6 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
@@ -70,6 +69,8 @@ from intarder_ros.bags.writer import (
 
 from .. import topics as graph_topics
 from ..exit_codes import ExitCode
+from ..runtime import period_stats
+from ..runtime.graph_node import ProcessNode
 from ..runtime.runner import spin_plain_node
 from ..runtime.wall_timer import wall_timer
 
@@ -82,7 +83,12 @@ PROGRESS_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-class BagRecorder(Node):
+class BagRecorder(ProcessNode):
+    """The recorder, alone (`run`) or composed into the container beside the nodes it records
+    (`intarder_container --nodes bag_recorder ...`, the default of `intarder graph --bag` composed): there
+    its subscriptions take what the composed nodes hand over in the process, the bytes as published,
+    and the writer thread writes them off the loop thread (doc/bags.md)."""
+
     def __init__(self, **kwargs):
         super().__init__("bag_recorder", **kwargs)
         output = self._param("output", "", ParameterType.PARAMETER_STRING, "bag folder to create")
@@ -161,15 +167,44 @@ class BagRecorder(Node):
             return
         if topic is not None:
             self._matched[topic] = count
+        totals = {t: n + self._local_publishers(t) for t, n in self._matched.items()}
+        if totals == getattr(self, "_reported", None):
+            return
+        self._reported = totals
         st = DiagnosticStatus(name="bag_recorder: matched publishers", hardware_id="intarder_ros")
-        st.values = [KeyValue(key=t, value=str(n)) for t, n in self._matched.items()]
+        st.values = [KeyValue(key=t, value=str(n)) for t, n in totals.items()]
         self.pub_matched.publish(st)
+
+    def _local_publishers(self, topic: str) -> int:
+        """Composed: the publishers in this process that hand `topic` to our subscription (DDS, which
+        counts the matches, never matches them: the process ignores its own endpoints)."""
+        mgr, sub = self.process.intra, self._subs.get(topic, (None,))[0]
+        if mgr is None or sub is None:
+            return 0
+        return sum(1 for p in mgr.publishers.get(topic, ()) if any(s.dds is sub for s in p.targets))
+
+    def _receive_clock(self):
+        """now() -> the bag time [ns] of a message received now, on the node clock: sim time from /clock
+        (rclpy's clock), real time the system clock from one monotonic read (26 us less a message than
+        rclpy's Clock.now); handed over in the process, a message is received when it is published."""
+        if self.get_parameter("use_sim_time").value:
+            clock = self.get_clock()
+            return lambda: clock.now().nanoseconds
+        mgr = self.process.intra
+        ros_ns, mono_ns = period_stats.ros_ns, period_stats.mono_ns
+        if mgr is None:
+            return lambda: ros_ns(mono_ns())
+        return lambda: ros_ns(mgr.publish_wall_ns if mgr.draining else mono_ns())
 
     def _make_callback(self, topic: str, msgtype: str):
         put = self.writer.put
-        now = self.get_clock().now
+        now = self._receive_clock()
         use_header = self.stamp_source == "header" and has_header(msgtype)
         watch = self.pub_progress is not None and topic in FAST_TOPICS
+        # composed: a message object handed over in the process reaches us through rclpy's serialize_message
+        # (intra_process), whose stray trailing bytes the writer thread cuts off (writer.clean_cdr); the 1 kHz
+        # topics are handed over as their publishers' own CDR bytes
+        clean = self.process.intra is not None and topic not in FAST_TOPICS
         first = True
 
         def on_message(data: bytes) -> None:
@@ -178,7 +213,7 @@ class BagRecorder(Node):
                 first = False
                 self.writer.writer.offered_qos[topic] = self._offered_qos(topic)
             stamp = header_stamp_ns(data) if (use_header or watch) else 0
-            put(topic, msgtype, (stamp if use_header else 0) or now().nanoseconds, data)
+            put(topic, msgtype, (stamp if use_header else 0) or now(), data, clean)
             if watch:
                 self._recorded(topic, stamp)
 
@@ -201,6 +236,7 @@ class BagRecorder(Node):
     def _housekeeping(self) -> None:
         if self.done.done():
             return
+        self._report_matched()  # composed: the local publishers made since
         if self.writer.error is not None:  # reported when the bag is closed
             self.done.set_result(ExitCode.BAG_NOT_CLOSED)
             return
@@ -223,6 +259,13 @@ class BagRecorder(Node):
                 self.get_logger().warning(f"{topic} has a best-effort publisher: subscribing best-effort")
                 self.destroy_subscription(sub)
                 self._subscribe(topic, msgtype, reliable=False)
+
+    def destroy_node(self):
+        """Composed (runner.run_nodes): the bag is closed here; a bag not closed is the exit code (5)."""
+        code = self.close()
+        if code:
+            self.exit_code = code
+        super().destroy_node()
 
     def close(self) -> int:
         """Close the bag (idempotent); returns the exit code."""

@@ -49,6 +49,7 @@ NODES = {
     "can_gateway": "CanGateway",
     "test_harness": "TestHarness",
     "fmu_node": "FmuNode",
+    "bag_recorder": "BagRecorder",
 }
 
 

@@ -1,10 +1,11 @@
 """The graph's node base classes.
 
-- GraphNode: what every node of the graph shares, with or without a model: health (a Condition the
-  logic reads, a message for people) and its rejected-input counters, /diagnostics once a second, the
-  time mode, its own double parameters, and where its publishers and subscriptions go (DDS, or
-  in-process delivery when the container turned it on: intra_process.py, through the process's
-  NodeProcess, process.py);
+- ProcessNode: a node of a NodeProcess (process.py): where its publishers and subscriptions go (DDS,
+  or in-process delivery when the container turned it on: intra_process.py), and its executor
+  callbacks under the container cycle's lock (cycle.py); the bag recorder is one too;
+- GraphNode(ProcessNode): what every node of the graph shares, with or without a model: health (a
+  Condition the logic reads, a message for people) and its rejected-input counters, /diagnostics
+  once a second, the time mode, its own double parameters;
 - ModelNode(GraphNode): a node with a model: the model's parameters declared from the model
   dataclasses (validated on set, applied after).
 """
@@ -115,9 +116,11 @@ class Health:
         return st
 
 
-class GraphNode(Node):
-    """Base of every node of the graph (with or without a model): health, /diagnostics once a second,
-    the time mode, its own double parameters, and where its publishers and subscriptions go."""
+class ProcessNode(Node):
+    """A node of a NodeProcess (process.py): its publishers and subscriptions go where the process says
+    (DDS, or in-process delivery when the container turned it on: intra_process.py), and the callbacks
+    the executor runs hold the container cycle's lock (cycle.py). The base of every node of the graph
+    (GraphNode) and of the bag recorder, which is composed into the container beside them."""
 
     def __init__(self, name: str, *, process: NodeProcess | None = None, **node_kwargs):
         """process: what the nodes of this process share (runner.run_nodes hands it in; None: a process
@@ -125,53 +128,6 @@ class GraphNode(Node):
         # before rclpy's Node.__init__, which already creates a publisher (/parameter_events) through ours
         self.process = NodeProcess() if process is None else process
         super().__init__(name, **node_kwargs)
-        self.health = Health(self)
-        self.declare_double("rate_hz", 1000.0, 1.0, 2000.0, "Hz", "model step rate in real time", read_only=True)
-        self.declare_parameter("scenario", "", ParameterDescriptor(
-            description="scenario name or YAML path: initial conditions and vehicle mass", read_only=True))
-        self.sim_time = bool(self.get_parameter("use_sim_time").value)
-        if self.sim_time:
-            self.process.accounting_off()  # the cost split is a real-time figure
-        self.declare_model_parameters()
-        self.add_pre_set_parameters_callback(self._ints_as_doubles)
-        self.add_on_set_parameters_callback(self.guard(self._validate_parameters))
-        self.add_post_set_parameters_callback(self.guard(self._apply_parameters))
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAG_QOS)
-        wall_timer(self, 1.0, self._publish_diagnostics)
-        self.steps = 0
-        self._rate_t0 = time.monotonic()
-        self._rate_steps = 0
-        self._step_ns = 0  # time in this node's model steps [ns] (cost_split.MODEL, this node's share)
-        self._cpu_t0 = time.monotonic()
-        self._costs = Rates(self.process.account, self.process.cycle)
-        self.health.values[INTRA_KEY] = self.process.intra_status
-
-    def declare_model_parameters(self) -> None:
-        """Hook (ModelNode): declare the model's parameters, before the parameter callbacks are added."""
-
-    def declare_double(self, name: str, default: float, lo: float, hi: float, unit: str, description: str,
-                       read_only: bool = False) -> float:
-        """Declare a node's own double parameter: an integer override (`-p rate_hz:=500`) is accepted,
-        a bad one is a one-line error naming the parameter and its range (ParameterError)."""
-        given = self.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
-        self.undeclare_parameter(name)
-        value = double_value(f"{self.get_name()}.{name}", given, lo, hi, unit)
-        return self.declare_parameter(name, value, ParameterDescriptor(
-            description=f"[{unit}] {description}", read_only=read_only,
-            floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]),
-            ignore_override=True).value
-
-    # --- where publishers and subscriptions go (intra_process.py) ----------------------
-    @property
-    def stop_requested(self) -> bool:
-        """A node ends the run by setting this (the harness at the end; a signal sets it on every node)."""
-        return getattr(self, "_stop_requested", False)
-
-    @stop_requested.setter
-    def stop_requested(self, value: bool) -> None:
-        self._stop_requested = bool(value)
-        if value and self.process.request_stop is not None:
-            self.process.request_stop()  # runner.run_nodes: completes the spin loop's stop future
 
     def guard(self, callback):
         """A callback the executor runs, under the container cycle's lock (cycle.py): never at the same time
@@ -218,6 +174,60 @@ class GraphNode(Node):
         if mgr is not None:
             mgr.unsubscribe(subscription)
         return super().destroy_subscription(subscription)
+
+
+class GraphNode(ProcessNode):
+    """Base of every node of the graph (with or without a model): health, /diagnostics once a second,
+    the time mode, its own double parameters; its transport is ProcessNode's."""
+
+    def __init__(self, name: str, *, process: NodeProcess | None = None, **node_kwargs):
+        super().__init__(name, process=process, **node_kwargs)
+        self.health = Health(self)
+        self.declare_double("rate_hz", 1000.0, 1.0, 2000.0, "Hz", "model step rate in real time", read_only=True)
+        self.declare_parameter("scenario", "", ParameterDescriptor(
+            description="scenario name or YAML path: initial conditions and vehicle mass", read_only=True))
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        if self.sim_time:
+            self.process.accounting_off()  # the cost split is a real-time figure
+        self.declare_model_parameters()
+        self.add_pre_set_parameters_callback(self._ints_as_doubles)
+        self.add_on_set_parameters_callback(self.guard(self._validate_parameters))
+        self.add_post_set_parameters_callback(self.guard(self._apply_parameters))
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAG_QOS)
+        wall_timer(self, 1.0, self._publish_diagnostics)
+        self.steps = 0
+        self._rate_t0 = time.monotonic()
+        self._rate_steps = 0
+        self._step_ns = 0  # time in this node's model steps [ns] (cost_split.MODEL, this node's share)
+        self._cpu_t0 = time.monotonic()
+        self._costs = Rates(self.process.account, self.process.cycle)
+        self.health.values[INTRA_KEY] = self.process.intra_status
+
+    def declare_model_parameters(self) -> None:
+        """Hook (ModelNode): declare the model's parameters, before the parameter callbacks are added."""
+
+    def declare_double(self, name: str, default: float, lo: float, hi: float, unit: str, description: str,
+                       read_only: bool = False) -> float:
+        """Declare a node's own double parameter: an integer override (`-p rate_hz:=500`) is accepted,
+        a bad one is a one-line error naming the parameter and its range (ParameterError)."""
+        given = self.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
+        self.undeclare_parameter(name)
+        value = double_value(f"{self.get_name()}.{name}", given, lo, hi, unit)
+        return self.declare_parameter(name, value, ParameterDescriptor(
+            description=f"[{unit}] {description}", read_only=read_only,
+            floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]),
+            ignore_override=True).value
+
+    @property
+    def stop_requested(self) -> bool:
+        """A node ends the run by setting this (the harness at the end; a signal sets it on every node)."""
+        return getattr(self, "_stop_requested", False)
+
+    @stop_requested.setter
+    def stop_requested(self, value: bool) -> None:
+        self._stop_requested = bool(value)
+        if value and self.process.request_stop is not None:
+            self.process.request_stop()  # runner.run_nodes: completes the spin loop's stop future
 
     def ros_now_ns(self) -> int:
         """The node's ROS time [ns]: sim time from /clock; real time the system clock, from one

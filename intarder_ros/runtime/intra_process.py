@@ -56,8 +56,11 @@ from rclpy.serialization import deserialize_message, serialize_message
 from . import cost_split
 from .wall_timer import wall_timer
 
-# topics left to DDS alone: rclpy's own, and those no composed node subscribes to
-DDS_ONLY = frozenset({"/parameter_events", "/rosout", "/diagnostics"})
+# topics left to DDS alone: rclpy's own
+DDS_ONLY = frozenset({"/parameter_events", "/rosout"})
+# topics with many writers by design: what comes on DDS from outside the process is as welcome as what a
+# composed node hands over (a composed bag recorder hears the composed nodes' /diagnostics and the harness's)
+MANY_WRITERS = frozenset({"/diagnostics"})
 # a drain hands the executor back after this long [ns wall] (the rest waits for the resume timer): a
 # sim-time graph composed whole (the harness too) is one endless cascade of deliveries, and the
 # executor must still run the nodes' timers, signals and what comes from outside the process
@@ -217,6 +220,8 @@ class Manager:
         """The callback for a composed node's DDS subscription of `topic`: what comes from outside the
         process on a topic a composed node writes is a second writer's, refused before it is parsed."""
         pubs = self.publishers
+        if topic in MANY_WRITERS:
+            return callback
 
         def from_dds(msg):
             if pubs.get(topic):

@@ -83,10 +83,10 @@ def run_nodes(factories: list, args=None, settings: dict | None = None, process:
         if process.cycle is not None:
             process.cycle.stop()  # before the nodes go
         process.request_stop = None
+        for n in reversed(nodes):  # the first built goes last (a composed recorder closes its bag then)
+            n.destroy_node()
         for n in nodes:
             code = code or getattr(n, "exit_code", 0) or 0
-        for n in reversed(nodes):
-            n.destroy_node()
         rclpy.try_shutdown()
         if process.intra is not None:
             process.intra.forget_profile()

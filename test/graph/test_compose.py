@@ -118,7 +118,7 @@ def _freeze(proc) -> None:
 def composed_real_time(tmp_path_factory):
     """One composed real-time run of bench_descent_60s (RT_S) with a bag of it, one outside listener
     from the start and one that subscribes 5 s after the graph started: (exit code, folder). The bag
-    recorder is frozen (SIGSTOP) for RECORDER_FROZEN_S as the nodes start, so it matches their
+    recorder (in a process of its own: --bag-process) is frozen (SIGSTOP) for RECORDER_FROZEN_S as the nodes start, so it matches their
     publishers late: slot 0 must wait for it (test_harness: wait_for_recorder)."""
     tmp_path = tmp_path_factory.mktemp("composed_real_time")
     dom = domain()
@@ -128,7 +128,7 @@ def composed_real_time(tmp_path_factory):
     try:
         assert early.stdout.readline().strip() == "listening"
         th = threading.Thread(target=lambda: result.update(code=run_graph("bench_descent_60s", tmp_path / "run", GraphOptions(plots=False, sim_time=False,
-            duration_s=RT_S, bag=str(tmp_path / "bag"), quiet=True, domain_id=dom, compose=True,
+            duration_s=RT_S, bag=str(tmp_path / "bag"), quiet=True, domain_id=dom, compose=True, bag_process=True,
             on_started=lambda g: (procs.update({p.name: p for p in g.procs}), _freeze(procs["bag_recorder"]))))))
         th.start()
         t0 = time.monotonic()

@@ -155,6 +155,39 @@ def test_graph_bag_has_every_message(graph_bags):
         assert counts[t] == 101, t
 
 
+def test_the_recorder_composed_writes_the_bag_a_recorder_process_writes(graph_bags):
+    """Issue 31: the recorder in the container (the default of a composed --bag) records what the nodes hand
+    over in the process; its bag holds every message of every topic, with the same stamps and bytes, as the
+    bag of a recorder in a process of its own (the same sim-time run; /diagnostics, a wall-clock topic,
+    by count only). Compared decoded: a CDR writer's padding bytes are whatever its memory held."""
+    import dataclasses
+
+    from intarder_ros.bags.reader import open_bag
+
+    def plain(v):
+        if dataclasses.is_dataclass(v):
+            return tuple(plain(getattr(v, f.name)) for f in dataclasses.fields(v))
+        if isinstance(v, np.ndarray):
+            return tuple(v.tolist())
+        return tuple(plain(x) for x in v) if isinstance(v, (list, tuple)) else v
+
+    def read(bag):
+        out = {}
+        with open_bag(bag) as b:
+            for m in b.messages(None):
+                out.setdefault(m.topic, []).append((m.timestamp_ns, plain(b.decode(m))))
+        return out
+
+    composed, process = read(graph_bags["step"]), read(graph_bags["step_process"])
+    assert "bag_recorder" in (graph_bags["step"].parent / "logs" / "container.log").read_text()
+    assert (graph_bags["step_process"].parent / "logs" / "bag_recorder.log").is_file()
+    assert composed.keys() == process.keys() and len(composed) >= 11
+    assert composed.pop("/diagnostics") and process.pop("/diagnostics")
+    for topic in composed:
+        assert len(composed[topic]) == len(process[topic]), topic
+        assert sorted(composed[topic]) == sorted(process[topic]), topic
+
+
 def test_sim_time_graph_waits_for_a_stopped_bag_recorder(tmp_path):
     """The recorder frozen (SIGSTOP) for 3 s mid-run: in sim time the harness paces the lockstep by
     the recorder's /bag_recorder/recorded_until, so the graph waits instead of running past the
@@ -180,7 +213,8 @@ def test_sim_time_graph_waits_for_a_stopped_bag_recorder(tmp_path):
         threading.Thread(target=run, daemon=True).start()
 
     code = run_graph("retarder_step_500rpm_20pct", out, GraphOptions(plots=False, sim_time=True, bag=str(bag), quiet=True,
-        duration_s=6.0, domain_id=domain(), on_started=freeze_recorder, compose=True))  # composed: the faster lockstep
+        duration_s=6.0, domain_id=domain(), on_started=freeze_recorder, compose=True,  # composed: the faster lockstep
+        bag_process=True))  # the recorder in a process of its own (frozen here)
     assert code == 0 and "at" in paused
     assert paused["during"] <= 1, paused  # the lockstep waited (one progress line is 0.3 s of model time)
     counts = {}
