@@ -93,6 +93,47 @@ LISTENER = textwrap.dedent('''
 ''')
 
 
+PARAM_CLIENT = textwrap.dedent('''
+    import json, sys, time
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    out, seconds = sys.argv[1], float(sys.argv[2])
+    rclpy.init()
+    node = rclpy.create_node("outside_param_client")
+    seen = {}
+    result = {}
+
+    def on_diag(m):
+        for s in m.status:
+            seen.setdefault(s.name, []).append(time.monotonic())
+            result.update({"loop": kv.value for kv in s.values if kv.key == "loop"})
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    client = AsyncParameterClient(node, "retarder_plant")
+
+    def spin_until(future, timeout):
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        return future.result() if future.done() else None
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if "set" not in result and time.monotonic() > end - seconds + 1.0 and client.services_are_ready():
+            r = spin_until(client.set_parameters([Parameter("model.prop_valve_tau_s", value=0.041)]), 5.0)
+            result["set"] = [x.successful for x in r.results] if r else None
+            g = spin_until(client.get_parameters(["model.prop_valve_tau_s", "rate_hz"]), 5.0)
+            result["get"] = [v.double_value for v in g.values] if g else None
+    result["diagnostics"] = seen
+    json.dump(result, open(out, "w"))
+    node.destroy_node()
+    rclpy.try_shutdown()
+''')
+
+
 def _listen(tmp_path, name: str, dom: int):
     return subprocess.Popen([sys.executable, "-c", LISTENER, str(tmp_path / f"{name}.json"), "90",
                              str(tmp_path / "stop")], env=ros_env(dom), stdout=subprocess.PIPE, text=True)
@@ -136,7 +177,10 @@ def composed_real_time(tmp_path_factory):
             time.sleep(0.1)
         time.sleep(5.0)
         late = _listen(tmp_path, "late", dom)
+        params = subprocess.Popen([sys.executable, "-c", PARAM_CLIENT, str(tmp_path / "params.json"), "6"],
+                                  env=ros_env(dom))
         th.join(timeout=180)
+        params.wait(timeout=60)
         (tmp_path / "stop").touch()
         for p in (early, late):
             p.wait(timeout=30)
@@ -174,6 +218,24 @@ def test_outside_subscribers_get_every_model_millisecond_of_a_composed_real_time
             distinct = len({round((t - first) / 1e6) for t in ts})
             assert distinct / model_ms >= 0.999, (name, topic, distinct, span_ms, model_ms)
             assert span_ms >= least_ms, (name, topic, span_ms)
+
+
+@pytest.mark.wallclock
+def test_parameters_and_diagnostics_while_the_cycle_runs(composed_real_time):
+    """Issue 31: the executor thread serves the nodes while the cycle thread steps them: an outside client
+    sets and reads a composed node's parameter mid-run, and every composed node's /diagnostics keeps
+    coming once a second."""
+    code, tmp_path = composed_real_time
+    r = json.loads((tmp_path / "params.json").read_text())
+    assert r["set"] == [True] and r["get"] == [pytest.approx(0.041), pytest.approx(1000.0)]
+    log = (tmp_path / "run" / "logs" / "container.log").read_text()
+    assert "model parameters changed: ['prop_valve_tau_s']" in log
+    assert r["loop"].startswith("cycle thread intarder-cycle: vehicle_dynamics: tick"), r.get("loop")
+    for name in ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller", "cooling_system"):
+        t = r["diagnostics"].get(f"intarder_ros: {name}", [])
+        assert len(t) >= 4, (name, len(t))  # 6 s of listening
+        gaps = [b - a for a, b in zip(t, t[1:])]
+        assert max(gaps) < 2.5 and sum(gaps) / len(gaps) == pytest.approx(1.0, abs=0.25), (name, gaps)
 
 
 def test_container_builds_only_the_nodes_it_is_asked_for(tmp_path):
