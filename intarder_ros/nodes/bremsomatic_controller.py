@@ -18,7 +18,7 @@ from .. import topics
 from ..models import blending, cooling, ecu
 from ..runtime import cdr, harness_inputs
 from ..runtime.loop_node import LoopNode, fast_resume
-from ..runtime.messages import joint_values, make_named_vector, named_vector
+from ..runtime.messages import joint_values, named_vector
 from ..runtime.qos import FAST_NS
 from ..runtime.runner import run
 
@@ -94,7 +94,7 @@ class BremsomaticController(LoopNode):
     def publish(self, k, t_ns):
         self.pub_cmd.publish(self.cmd.encode(t_ns, effort=(self.y[ecu.Y_IP], self.y[ecu.Y_IB])))
         if self.slot_due(k):
-            self.pub_state.publish(make_named_vector(topics.CONTROLLER_STATE, self.y, t_ns))
+            self.pub_state.publish(cdr.named_vector(topics.CONTROLLER_STATE, self.y, t_ns))
 
     def update_diagnostics(self):
         self.health.values["Ip [A]"] = f"{self.y[ecu.Y_IP]:.3f}"

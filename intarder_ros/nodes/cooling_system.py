@@ -26,10 +26,10 @@ from sensor_msgs.msg import JointState, Joy, Temperature
 
 from .. import topics
 from ..models import cooling
-from ..runtime import harness_inputs
+from ..runtime import cdr, harness_inputs
 from ..runtime.graph_node import WARN, Condition
 from ..runtime.loop_node import LoopNode, slot_resume
-from ..runtime.messages import make_named_vector, named_vector, set_stamp
+from ..runtime.messages import named_vector, set_stamp
 from ..runtime.qos import SLOW_NS
 from ..runtime.runner import run
 
@@ -233,7 +233,7 @@ class CoolingSystem(LoopNode):
     def publish(self, k, t_ns):
         if k > 0 and (self.sim_time or k % 10 == 0):
             self._save_checkpoint(k)
-        self.pub_state.publish(make_named_vector(topics.COOLING_STATE, self.y, t_ns))
+        self.pub_state.publish(cdr.named_vector(topics.COOLING_STATE, self.y, t_ns))
         t = Temperature()
         set_stamp(t, t_ns)
         t.header.frame_id = "retarder_outlet"

@@ -15,7 +15,7 @@ from .. import topics
 from ..models import retarder
 from ..runtime import cdr
 from ..runtime.loop_node import LoopNode, fast_resume
-from ..runtime.messages import joint_values, make_named_vector
+from ..runtime.messages import joint_values
 from ..runtime.qos import FAST_NS
 from ..runtime.runner import run
 
@@ -83,7 +83,7 @@ class RetarderPlant(LoopNode):
             t_ns, velocity=(y[retarder.Y_W_R], y[retarder.Y_W_R] / self.p[retarder.P_IR]),
             effort=(y[retarder.Y_MR], y[retarder.Y_MR_DS])))
         if self.slot_due(k):
-            self.pub_state.publish(make_named_vector(topics.RETARDER_STATE, y, t_ns))
+            self.pub_state.publish(cdr.named_vector(topics.RETARDER_STATE, y, t_ns))
 
     def update_diagnostics(self):
         self.health.values["torque at driveshaft [Nm]"] = f"{self.y[retarder.Y_MR_DS]:.0f}"

@@ -23,7 +23,7 @@ from ..models.vehicle import initial_speed_mps
 from ..runtime import cdr, harness_inputs
 from ..runtime.graph_node import WARN, Condition
 from ..runtime.loop_node import LoopNode, fast_resume
-from ..runtime.messages import joint_values, make_named_vector, named_vector
+from ..runtime.messages import joint_values, named_vector
 from ..runtime.qos import FAST_NS
 from ..runtime.runner import run
 from ..units import KMH_PER_MPS
@@ -157,8 +157,8 @@ class VehicleDynamics(LoopNode):
             effort=(0.0, y[vehicle.Y_T_DS], y[vehicle.Y_T_ENG])))
         if self.slot_due(k):
             values = list(y) + [self.yd[driver.Y_ACCEL], self.yd[driver.Y_BRAKE], self.yd[driver.Y_GEAR_REQ]]
-            self.pub_state.publish(make_named_vector(topics.VEHICLE_STATE, values, t_ns))
-            self.pub_eb.publish(make_named_vector(topics.ENGINE_BRAKE_STATE, self.yb, t_ns))
+            self.pub_state.publish(cdr.named_vector(topics.VEHICLE_STATE, values, t_ns))
+            self.pub_eb.publish(cdr.named_vector(topics.ENGINE_BRAKE_STATE, self.yb, t_ns))
 
     def update_diagnostics(self):
         self.health.values["speed [km/h]"] = f"{self.y[vehicle.Y_V] * KMH_PER_MPS:.2f}"

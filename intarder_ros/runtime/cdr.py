@@ -1,4 +1,5 @@
-"""Raw CDR for the 1 kHz JointState topics: no Python message objects on the fast path.
+"""Raw CDR for the 1 kHz JointState topics and the 10 Hz named vectors: no Python message objects on
+the loop thread.
 
 rclpy turns every message into a Python object and back; at 1 kHz that is
 about a third of a node's CPU (measured: publish + take of a JointState
@@ -202,3 +203,15 @@ def layout(topic: str) -> JointStateLayout:
         "/retarder/command": (topics.COMMAND_JOINTS, ("effort",)),
     }[topic]
     return JointStateLayout(names, fields)
+
+
+@functools.cache
+def named_layout(names: tuple) -> JointStateLayout:
+    """The layout of a 10 Hz named vector (messages.make_named_vector's JointState: names, position)."""
+    return JointStateLayout(names, ("position",))
+
+
+def named_vector(names: tuple, values, t_ns: int) -> bytes:
+    """A named vector's bytes, as make_named_vector's message would be serialized: published as they are
+    (a JointState of 14 names cost rclpy about 80 us a publish as an object, on the loop thread)."""
+    return named_layout(names).encode(t_ns, position=values)
