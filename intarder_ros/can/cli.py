@@ -1,4 +1,5 @@
-"""`intarder can info` (what each bus role claims, sends and reads) and `intarder can serve`.
+"""`intarder can info` (what each bus role claims, sends and reads), `intarder can stats LOG` (the cycle
+figures of a log: stats.py) and `intarder can serve`.
 
 `intarder bench can` is graph/cli.py's: its --processes run starts graphs (a layer above can/).
 """
@@ -85,6 +86,23 @@ def cmd_info(args) -> int:
     return 0
 
 
+def cmd_stats(args) -> int:
+    from .config import ConfigError
+    from .stats import MAX_TOLERANCE, LogError, format_stats, log_stats
+
+    if not 0.0 < args.tolerance <= MAX_TOLERANCE:
+        print(f"intarder: error: --tolerance {args.tolerance:g}: valid 0 < tolerance <= {MAX_TOLERANCE:g} "
+              "(cycles a frame may be late by)", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    try:
+        doc = log_stats(args.log, args.config, args.tolerance)
+    except (LogError, ConfigError, OSError) as exc:
+        print(f"intarder: error: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    print(json.dumps(doc, indent=2) if args.json else "\n".join(format_stats(doc)))
+    return ExitCode.OK
+
+
 def cmd_serve(args) -> int:
     from .serve import main
 
@@ -98,6 +116,17 @@ def register(sub) -> None:
     info.add_argument("--config", help="role/TX YAML (default: the package's config/can_gateway.yaml)")
     info.add_argument("--json", action="store_true", help="print JSON")
     info.set_defaults(func=cmd_info)
+    from .cycles import LATE_TOLERANCE
+
+    stats = csub.add_parser("stats", help="per message of a CAN log (.asc, .blf, .log, ...): frames, cycle "
+                            "p50/p99/max against its cycle, late and missing frames (doc/can.md)")
+    stats.add_argument("log", metavar="LOG", help="a log python-can reads, by its suffix (.asc, .blf, .log, .trc, ...)")
+    stats.add_argument("--json", action="store_true", help="print JSON")
+    stats.add_argument("--tolerance", type=float, default=LATE_TOLERANCE,
+                       help=f"late: an interval over cycle * (1 + TOLERANCE) (default {LATE_TOLERANCE:g})")
+    stats.add_argument("--config", help="role/TX YAML whose periods judge the gateway's IDs "
+                       "(default: the package's config/can_gateway.yaml)")
+    stats.set_defaults(func=cmd_stats)
     from .bus import DEFAULT_REMOTE_PORT, DEFAULT_VIRTUAL_CHANNEL
     from .serve import DEFAULT_HOST
 

@@ -4,6 +4,10 @@ The format follows the suffix, through python-can's writers: `.log` candump
 (can-utils), `.asc` Vector ASCII, `.blf` Vector binary, `.trc` PEAK, `.csv`.
 Read back with `can.LogReader(FILE)`.
 
+A frame without a channel of its own (python-can-remote's frames carry none) is written on the channel
+the log was opened for: in a `.log` line the bus's spec (`remote:ws://127.0.0.1:54701/`), not
+python-can's default `vcan0`; `.asc`, `.blf` and `.trc` number their channels.
+
 The recorder opens its *own* bus on the same interface and channel, like
 candump: on `virtual` and SocketCAN it then sees the frames of every role,
 including their periodic frames; on `remote` it is one more client of the
@@ -27,11 +31,13 @@ BLF_MAX_CHANNEL = 0xFFFF - 1
 
 
 class CanLogWriter(can.Listener):
-    """A listener writing each frame it gets to `path` (thread-safe)."""
+    """A listener writing each frame it gets to `path` (thread-safe). channel: the name a `.log` (candump)
+    line gives a frame that has no channel of its own (default: python-can's "vcan0")."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, channel: str | None = None):
         self.path = Path(path)
-        self._writer = can.Logger(str(self.path))
+        named = channel is not None and self.path.suffix.lower() == ".log"
+        self._writer = can.Logger(str(self.path), **({"channel": str(channel)} if named else {}))
         self._blf = isinstance(self._writer, can.BLFWriter)
         self._lock = threading.Lock()
         self.frames = 0
@@ -72,7 +78,9 @@ class CanLogRecorder:
 
             bus = open_remote(channel, **bus_kwargs)
         self.bus = bus if bus is not None else can.Bus(interface=interface, channel=channel, **bus_kwargs)
-        self.writer = CanLogWriter(path)
+        # the bus's spec names a frame that comes without a channel (remote): "remote:ws://127.0.0.1:54701/"
+        name = f"{interface}:{channel}" if interface and channel else (interface or channel)
+        self.writer = CanLogWriter(path, channel=name)
         self._notifier = can.Notifier(self.bus, [self.writer], timeout=0.1)
 
     @property

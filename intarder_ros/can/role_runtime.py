@@ -23,10 +23,11 @@ from can.broadcastmanager import ThreadBasedCyclicSendTask
 from . import j1939
 from .bus import is_bus_lost
 from .config import ConfigError, RoleConfig, load_role_config
+from .cycles import CycleStats, figures_text
 from .dbc import Codec, CodecError
 from .dbc import load as load_codec
 from .rx import RX_COUNTS_PREFIX, NotAvailablePolicy, RxSlot
-from .status import CALLER_REJECTS, FOREIGN, HELD, MALFORMED, STAT_KEYS, Level, Status
+from .status import CALLER_REJECTS, CYCLE_RX_PREFIX, CYCLE_TX_PREFIX, FOREIGN, HELD, MALFORMED, STAT_KEYS, Level, Status
 from .tp import MISSING as TP_MISSING
 from .tp import TpReceiver, Transport
 
@@ -58,9 +59,10 @@ _BCM_FILTER = _OneLine()
 
 
 class _TxSlot:
-    """One periodic TX message: its values, frames and python-can task."""
+    """One periodic TX message: its values, frames and python-can task, and the cycle figures of the frames
+    it sent (`cycles`; a kernel task's frames are not seen: `kernel_since`, its start on the role's clock)."""
 
-    def __init__(self, message: str, sender: str, sa: int, frame_id: int, period_s: float):
+    def __init__(self, message: str, sender: str, sa: int, frame_id: int, period_s: float, dbc_cycle_s=None):
         self.message = message
         self.sender = sender
         self.sa = sa
@@ -71,6 +73,25 @@ class _TxSlot:
         self.last_flush = -math.inf
         self.task = None
         self.is_tsc1 = message == "TSC1"
+        self.cycles = CycleStats(period_s, dbc_cycle_s)
+        self.kernel = False  # sent by the kernel (SocketCAN BCM): no frame seen, counted from the period
+        self.kernel_since: float | None = None  # the running kernel task's start [role clock s]
+        self.kernel_sent = 0  # frames of the kernel tasks stopped before
+
+
+class _CountedSend:
+    """The bus as a thread-based periodic task of one TX slot sees it: each frame the task got onto the
+    bus is counted in the slot's cycle figures, at the role's clock (a failed send is not)."""
+
+    def __init__(self, bus: can.BusABC, slot: _TxSlot, clock: Callable[[], float]):
+        self._bus, self._slot, self._clock = bus, slot, clock
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._bus.send(msg, timeout)
+        self._slot.cycles.add(self._clock())
+
+    def __getattr__(self, name: str):
+        return getattr(self._bus, name)
 
 
 class _AnswerBudget:
@@ -153,13 +174,15 @@ class Role:
             if e.message in self._tx:
                 raise ConfigError(f"role {cfg.role!r}: {e.message} listed twice under tx")
             sa = cfg.nodes[e.sender].address
-            period_ms = e.period_ms or self.codec.message(e.message).cycle_time
+            dbc_ms = self.codec.message(e.message).cycle_time
+            period_ms = e.period_ms or dbc_ms
             self._tx[e.message] = _TxSlot(e.message, e.sender, sa, self.codec.frame_id(e.message, sa=sa),
-                                          period_ms / 1000.0)
+                                          period_ms / 1000.0, (dbc_ms or 0) / 1000.0 or None)
         self._rx: dict[int, RxSlot] = {self.codec.pgn(e.message): self._rx_slot_of(e) for e in cfg.rx}
         self._on_request_pgns = {self.codec.pgn(e.message): (e.message, cfg.nodes[e.sender].address)
                                  for e in cfg.on_request}
         self._started_at: float | None = None
+        self._stopped_at: float | None = None
         self._running = False
         self._notifier: can.Notifier | None = None
         self._tp: Transport | None = None
@@ -180,12 +203,13 @@ class Role:
         not-available handling (default: after the silence timeout)."""
         sa = e.address if e.address is not None else (
             self.codec.node_address(e.sender) if e.sender is not None else None)
-        period_ms = e.period_ms or self.codec.message(e.message).cycle_time
+        dbc_ms = self.codec.message(e.message).cycle_time
+        period_ms = e.period_ms or dbc_ms
         timeout = max(self.config.timeout_s, 3.0 * (period_ms or 1000) / 1000.0)
         policy = NotAvailablePolicy(e.not_available, e.not_available_s if e.not_available_s is not None else timeout,
                                     dict(e.safe_values))
         return RxSlot(e.message, sa, e.watch, timeout, period_ms / 1000.0 if period_ms else None, policy,
-                      self.READS.get(e.message))
+                      self.READS.get(e.message), (dbc_ms or 0) / 1000.0 or None)
 
     # --- lifecycle -------------------------------------------------------------
     def start(self):
@@ -220,6 +244,7 @@ class Role:
         with self._lock:
             was_running = self._running
             self._running = False
+            self._stopped_at = self._clock()  # the end of the record of the cycle figures
             for slot in self._tx.values():
                 self._stop_task(slot)
         self._stop_evt.set()
@@ -348,6 +373,9 @@ class Role:
             task = self.bus.send_periodic(msgs, slot.period_s, autostart=False)
             if isinstance(task, ThreadBasedCyclicSendTask):
                 task.on_error = self._on_periodic_error  # keep sending, count the error
+                task.bus = _CountedSend(task.bus, slot, self._clock)  # tx_frames and the cycle figures
+            else:  # the kernel (SocketCAN BCM) times it: counted from the period
+                slot.kernel, slot.kernel_since = True, self._clock()
             task.start()
         except Exception as exc:
             self._count("tx_errors", f"cannot start {slot.message}: {exc}")
@@ -357,6 +385,8 @@ class Role:
         slot.last_flush = self._clock()
 
     def _stop_task(self, slot: _TxSlot) -> None:
+        if slot.kernel_since is not None:
+            slot.kernel_sent, slot.kernel_since = self._periodic_sent(slot, self._clock()), None
         if slot.task is not None:
             try:
                 slot.task.stop()
@@ -739,6 +769,11 @@ class Role:
 
     def _status_values(self, now: float) -> dict[str, str]:
         values = {k: str(v) for k, v in self.stats.items()}
+        values["tx_frames"] = str(self.stats["tx_frames"] + sum(self._periodic_sent(s, now) for s in self._tx.values()))
+        end = now if self._running or self._stopped_at is None else self._stopped_at
+        values.update({f"{CYCLE_TX_PREFIX}{s.message}": figures_text(s.cycles.figures(end))
+                       for s in self._tx.values() if not s.kernel})
+        values.update({f"{CYCLE_RX_PREFIX}{s.message}": figures_text(s.cycles.figures(end)) for s in self._rx.values()})
         if self._bus_lost is not None:
             values["bus lost"] = self._bus_lost
         values.update({f"address_{ns.node.name}": f"{a:#04x}{'' if ns.held else ' (not held)'}"
@@ -748,6 +783,13 @@ class Role:
             values[f"{RX_COUNTS_PREFIX}{slot.message}"] = slot.counts_text()
         values["tp sessions"] = str(len(self._tp_rx.sessions))
         return values
+
+    @staticmethod
+    def _periodic_sent(slot: _TxSlot, now: float) -> int:
+        """The periodic frames of a TX slot on the bus: counted as sent (thread tasks), or as the kernel's
+        schedule has them since the task started (SocketCAN BCM: one at the start, then one a period)."""
+        running = 0 if slot.kernel_since is None else int((now - slot.kernel_since) / slot.period_s) + 1
+        return slot.cycles.count + slot.kernel_sent + running
 
     def rx_counts(self) -> dict[str, dict[str, int]]:
         """Per RX message: its counts (rx.RX_KINDS)."""

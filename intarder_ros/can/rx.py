@@ -11,7 +11,10 @@ The counts of a message (RX_KINDS, explained in RX_KIND_TEXT for `intarder can i
 - refused frames (nothing of them is used): `wrong_dlc`, `undecodable` (a reserved or out-of-range
   value, bits that do not decode, a TSC1 checksum or counter that is wrong), `foreign` (the
   message's PGN from another source address);
-- `late`: accepted frames that came more than LATE_FACTOR periods after the one before.
+- `late`: accepted frames that came more than LATE_FACTOR periods after the one before;
+- the cycle figures of the accepted frames (`cycles`, can.cycles.CycleStats: count, p50/p99/max of
+  the intervals, late, missing), on the role's clock as the receive thread took them; `late` above is
+  their `late`.
 
 No CAN and no threads here: the role calls it under its lock.
 """
@@ -20,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .cycles import LATE_TOLERANCE, CycleStats
 from .dbc import ERROR, Mark
 
 RX_KINDS = ("valid", "not_available", "error", "wrong_dlc", "undecodable", "foreign", "late")
@@ -35,7 +39,7 @@ RX_KIND_TEXT = {
     "late": "accepted frames that came more than 1.5 periods after the one before (informational)",
 }
 RX_COUNTS_PREFIX = "rx "  # status value key of a message's counts: "rx ERC1" -> "valid=... late=..."
-LATE_FACTOR = 1.5  # an accepted frame more than this many periods after the previous one is late
+LATE_FACTOR = 1.0 + LATE_TOLERANCE  # an accepted frame more than this many periods after the previous one is late
 POLICIES = ("hold", "safe")
 
 
@@ -55,10 +59,11 @@ class NotAvailablePolicy:
 class RxSlot:
     """One RX message of a role (see the module docstring). sa: the expected sender (None: any);
     watch: its silence is a fault; timeout_s: the silence timeout [s]; period_s: the sender's period
-    [s] (None: on request)."""
+    [s] (None: on request); dbc_cycle_s: the DBC's GenMsgCycleTime [s], reported beside the period."""
 
     def __init__(self, message: str, sa: int | None, watch: bool, timeout_s: float, period_s: float | None,
-                 policy: NotAvailablePolicy | None = None, reads: tuple | None = None):
+                 policy: NotAvailablePolicy | None = None, reads: tuple | None = None,
+                 dbc_cycle_s: float | None = None):
         self.message = message
         self.sa = sa
         self.watch = watch
@@ -71,13 +76,14 @@ class RxSlot:
         self.valid_at: dict[str, float] = {}  # signal -> when its value was last valid [clock s]
         self.stale = True
         self.counts = {k: 0 for k in RX_KINDS}
+        self.cycles = CycleStats(period_s, dbc_cycle_s)  # of the accepted frames
         # (source address, destination) -> the last message counter of that sender's stream (TSC1)
         self.last_counter: dict[tuple[int, int], int | None] = {}
 
     def accept(self, marked: dict, now: float) -> tuple[str, dict, list[str]]:
         """Take an accepted frame's values (codec.decode_marked): (its kind, the frame's own values with
         None for marks, the signals held over a mark)."""
-        if self.last_rx is not None and self.period_s and now - self.last_rx > LATE_FACTOR * self.period_s:
+        if self.cycles.add(now):
             self.counts["late"] += 1
         frame, held, kind = {}, [], "valid"
         for name, v in marked.items():

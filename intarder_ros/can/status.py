@@ -21,6 +21,9 @@ class Status(NamedTuple):
     values: dict  # str -> str
 
 
+# status value keys of a message's cycle figures (can.cycles.figures_text): "cycle tx ERC1", "cycle rx HILIO"
+CYCLE_TX_PREFIX = "cycle tx "
+CYCLE_RX_PREFIX = "cycle rx "
 # counters in `stats`; the first group is "malformed or rejected input" (WARN for warn_hold_s)
 MALFORMED = ("rx_dlc", "rx_range", "rx_reserved", "rx_decode", "rx_checksum", "rx_counter",
              "rx_error_frames", "rx_remote_frames", "rx_unexpected_sa", "rx_unknown_id", "rx_tp_errors")
@@ -68,4 +71,7 @@ STAT_TEXT = {
     "tp_aborted": "transfers ended by their sender (an abort, or a new announcement)",
     "tp_received": "multi-packet messages received", "tp_sent": "multi-packet messages sent",
     "tx_refused": "frames of ours the TX guard refused (not in the plan), or an answer while a transfer was busy",
+    "tx_frames": "frames sent: the periodic frames (each counted as it went onto the bus; on SocketCAN, where "
+                 "the kernel sends them, one at the start and one a period after) and the one-off frames "
+                 "(address claims, requests, answers, raw frames)",
 }

@@ -178,7 +178,7 @@ class CanGateway(GraphNode):
                 if self.interface in SHARED_CHANNEL_INTERFACES:  # like candump: a bus of its own sees all frames
                     self.recorder = CanLogRecorder(path, interface=self.interface, channel=channel or None)
                 else:  # one handle per channel (PCAN, ...): log what the role's bus receives
-                    self.log_writer = CanLogWriter(path)
+                    self.log_writer = CanLogWriter(path, channel=spec)
                     listeners.append(self.log_writer)
                 self.health.values["can_log"] = str(path)
             for n in names:

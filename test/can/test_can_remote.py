@@ -276,3 +276,22 @@ def test_a_flood_at_half_the_bus_is_counted_and_changes_nothing(tmp_path, server
     bus = analyse(tmp_path / "bus.blf")
     ours = {int(i, 16) for i in bus["outside_plan_ids"]} & {a for r in roles.values() for a in r._nodes}
     assert not ours, bus["outside_plan_ids"]
+
+
+def test_can_log_names_the_remote_channel(tmp_path, server, roles_remote):
+    """--can-log on remote: the frames come without a channel, and the .log lines named python-can's
+    default `vcan0`; now the bus's spec, and the log still reads back."""
+    from intarder_ros.can.log import CanLogRecorder
+
+    p, url = server
+    path = tmp_path / "frames.log"
+    rec = CanLogRecorder(path, interface="remote", channel=url)
+    try:
+        roles_remote(url)
+        assert wait_for(lambda: rec.frames >= 50, 5.0)
+    finally:
+        rec.stop()
+    lines = path.read_text().splitlines()
+    assert len(lines) == rec.frames and {ln.split()[1] for ln in lines} == {f"remote:{url}"}, lines[:3]
+    back = list(__import__("can").LogReader(str(path)))
+    assert len(back) == rec.frames and {m.channel for m in back} == {f"remote:{url}"}
