@@ -3,6 +3,9 @@
 Reads what the commands left in DIR and skips what is absent:
 - `intarder sim`: summary.json (summary table, expectations), overview.png
   (thesis Fig. 6.1 layout), retarder.png (Fig. 3.6/3.7 signals);
+- `intarder graph` in real time also: its `real_time` (per node the model time skipped, catch-up ticks,
+  stale inputs; the CAN gateway's achieved rate) and with `--can` its `can` record (frames, per message
+  sent and received the cycle figures, late, missing and refused frames, the ECU's silences);
 - `intarder frf`: margins.json (margins per amplitude), frf.json (settings,
   limit cycle), nyquist.png (Fig. 6.8), bode.png, margins.png,
   limit_cycle.png (Fig. 6.3/6.10), phase_plane.png (Fig. 6.9);
@@ -84,6 +87,54 @@ def summary_section(summary: dict) -> list[str]:
     return lines
 
 
+def real_time_section(summary: dict) -> list[str]:
+    """`real_time` of a real-time graph run: what each loop node skipped, and the CAN gateway's rate."""
+    rt = summary.get("real_time")
+    if not rt:
+        return []
+    lines = ["## Real time", "", "| node | model time skipped [s] | catch-up ticks | stale input [s] | "
+             "achieved rate [Hz] | target [Hz] | per second min / median / max [Hz] |", "|---|---|---|---|---|---|---|"]
+    for node, v in rt.items():
+        s = v.get("per_second_hz") or {}
+        per_s = " / ".join(_num(s.get(k), ".0f") for k in ("min", "p50", "max")) if s else "-"
+        lines.append(f"| {node} | {_num(v.get('model_time_skipped_s'), '.3f')} | {_num(v.get('catchup_ticks'), None)} | "
+                     f"{_num(v.get('stale_input_s'), '.3f')} | {_num(v.get('achieved_rate_hz'), '.0f')} | "
+                     f"{_num(v.get('target_rate_hz'), '.0f')} | {per_s} |")
+    return lines + [""]
+
+
+CYCLE_COLUMNS = ("count", "cycle_ms", "p50_ms", "p99_ms", "max_ms", "late", "missing")
+
+
+def can_section(summary: dict) -> list[str]:
+    """`can` of a --can graph run: the ECU's silences, frames per role, each message's cycle figures."""
+    can = summary.get("can")
+    if not can:
+        return []
+    def spans(key):
+        return f" at {can[key]} s" if can.get(key) else ""
+
+    lines = ["## CAN", "", f"Gateway role `{can.get('role')}`; ECU heard: {_num(can.get('ecu_heard'), None)}; "
+             f"ECU silent {_num(can.get('ecu_silent_s'), '.3f')} s{spans('ecu_silent_spans')}, its valve current "
+             f"not available {_num(can.get('ecu_unavailable_s'), '.3f')} s{spans('ecu_unavailable_spans')}; "
+             f"bus lost: {can.get('bus_lost') or 'no'}.", ""]
+    for role, f in (can.get("frames") or {}).items():
+        lines.append(f"- {role}: {_num(f.get('tx_frames'), None)} frames sent, {_num(f.get('rx_frames'), None)} "
+                     "accepted")
+    lines += ["", "Late: an interval over 1.5 cycles; missing: frames lost in gaps over 2 cycles (doc/can.md). "
+              "Refused: wrong length, undecodable, from a foreign sender.", "",
+              "| role | | message | frames | cycle [ms] | p50 [ms] | p99 [ms] | max [ms] | late | missing | refused |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for side in ("tx", "rx"):
+        for role, msgs in (can.get(side) or {}).items():
+            for name, f in msgs.items():
+                refused = sum(f.get(k, 0) for k in ("wrong_dlc", "undecodable", "foreign")) if side == "rx" else "-"
+                cells = " | ".join(_num(f.get(k), None if k in ("count", "late", "missing") else "g")
+                                   for k in CYCLE_COLUMNS)
+                lines.append(f"| {role} | {'sent' if side == 'tx' else 'received'} | {name} | {cells} | {refused} |")
+    return lines + [""]
+
+
 def margins_section(rows: list, info: dict | None) -> list[str]:
     lines = ["## Summing-node frequency response (thesis 6.2)", ""]
     if info:
@@ -144,7 +195,7 @@ def build(folder: Path) -> str:
     title = (summary or {}).get("scenario") or ((info or {}).get("config") or {}).get("scenario") or folder.name
     lines = [f"# Run report: {title}", ""]
     if summary is not None:
-        lines += summary_section(summary)
+        lines += summary_section(summary) + real_time_section(summary) + can_section(summary)
         for name, cap in SIM_FIGURES:
             _figure(lines, folder, name, cap)
     if rows is not None:

@@ -125,6 +125,18 @@ def figures_text(fig: dict) -> str:
     return " ".join(f"{k}={'-' if fig.get(k) is None else fig[k]}" for k in FIELDS)
 
 
+def role_cycles(values: dict, prefix: str = "") -> dict:
+    """A role's cycle figures from its status values (the keys after `prefix`, e.g. "plant."):
+    {"tx": {message: figures}, "rx": {message: figures}}."""
+    from .status import CYCLE_RX_PREFIX, CYCLE_TX_PREFIX
+
+    out = {}
+    for side, head in (("tx", CYCLE_TX_PREFIX), ("rx", CYCLE_RX_PREFIX)):
+        head = prefix + head
+        out[side] = {k[len(head):]: parse_figures(v) for k, v in values.items() if k.startswith(head)}
+    return out
+
+
 def parse_figures(text: str) -> dict:
     """figures_text() back into a dict (the harness reads the gateway's /diagnostics)."""
     out = {}

@@ -150,6 +150,9 @@ class CanGateway(GraphNode):
                 self, self.plant, warnings, fast_speeds=bool(p["vehicle_joint_states"]),
                 controller_state=bool(p["publish_controller_state"]) and self.role_name == "plant",
                 rate_hz=float(self.get_parameter("rate_hz").value), ref_torque_Nm=self.ref_torque_default)
+        # what the node's steps (count_step: the plant's command, else the ECU side's vehicle topic) aim at
+        target_hz = self.get_parameter("rate_hz").value if self.plant is not None else p["ecu_rate_hz"]
+        self.health.values["target rate [Hz]"] = f"{float(target_hz):g}"
         if self.ecu is not None:
             self.ecu_topics = EcuTopics(self, self.ecu, warnings, rate_hz=float(p["ecu_rate_hz"]),
                                         counts_steps=self.plant is None, harness_from_bus=self.role_name == "ecu")

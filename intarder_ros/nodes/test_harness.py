@@ -51,7 +51,7 @@ from ..sim import scenario as scenario_mod
 from ..units import KMH_PER_MPS
 from ..units import RPM_PER_RAD_S as RPM
 from .gateway import ecu_silence
-from .harness.report import Integrity, RunReport, can_record
+from .harness.report import GatewayRate, Integrity, RunReport, can_record
 from .harness.watchdog import (
     ALL_NODES,
     MATCHED_TOPIC,
@@ -123,6 +123,7 @@ class TestHarness(GraphNode):
         self.timing: dict[str, dict] = {}  # node -> newest cumulative timing counters
         self.out_of_range: dict[str, dict] = {}  # state topic -> first field outside its physical range, count
         self.can_values: dict | None = None  # the can_gateway's newest /diagnostics values (a --can run)
+        self.gateway_rate = GatewayRate()  # its steps during the run
         self.t_start_ros_s: float | None = None  # ROS time [s] at the run's start (real time)
         self.timing_at_start: dict[str, dict] = {}
         if not self.sim_time:
@@ -241,6 +242,8 @@ class TestHarness(GraphNode):
     def _on_gateway(self, vals: dict) -> None:
         """A --can run: keep the gateway's ECU-silence record; a lost bus ends the run (ExitCode.CAN_LINK, named)."""
         self.can_values = vals
+        if self.t_start is not None and not self.done:  # its achieved rate during the run (summary real_time)
+            self.gateway_rate.add(vals, time.monotonic())
         lost = vals.get(ecu_silence.BUS_LOST_KEY)
         if lost and not self.done:
             self.get_logger().error(f"CAN bus lost: {lost}; ending the run")
@@ -422,7 +425,8 @@ class TestHarness(GraphNode):
         self.report.write(self.rows, complete, reason, wall, Integrity(
             extra_publishers=self.watchdog.extra_publishers, out_of_range=self.out_of_range,
             hung=self.watchdog.hung, real_time=None if self.sim_time else self.real_time_kept(),
-            can=can_record(self.can_values, self.get_clock().now().nanoseconds * 1e-9, self.t_start_ros_s)))
+            can=can_record(self.can_values, self.get_clock().now().nanoseconds * 1e-9, self.t_start_ros_s),
+            gateway_rate=self.gateway_rate.figures()))
         if complete:
             self.exit_code = self.report.exit_code
         self._stop()

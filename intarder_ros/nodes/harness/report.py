@@ -16,6 +16,9 @@ from ...sim.output import write_run
 from ...sim.summary import check_expect, figures
 from ..gateway import ecu_silence
 
+RATE_KEY = "achieved rate [Hz]"  # runtime.graph_node: every node's steps of the second before
+TARGET_RATE_KEY = "target rate [Hz]"  # the can_gateway's rate (its rate_hz, or ecu_rate_hz in role ecu)
+
 
 @dataclass
 class Integrity:
@@ -26,6 +29,7 @@ class Integrity:
     hung: list[str]  # the nodes found hung (or that did not come up)
     real_time: dict | None  # real time: per node, the model time it skipped and its catch-up ticks
     can: dict | None  # a --can run: the ECU's silent spans and a lost bus (None otherwise)
+    gateway_rate: dict | None = None  # a --can run in real time: the gateway's achieved rate (GatewayRate)
 
 
 class RunReport:
@@ -120,7 +124,10 @@ class RunReport:
     def _add_integrity(self, summary: dict, integrity: Integrity) -> None:
         """What the summary must say about the run's integrity: real time kept, stale inputs, publishers, ranges."""
         if not self.sim_time:
-            summary["real_time"] = kept = integrity.real_time
+            summary["real_time"] = kept = dict(integrity.real_time or {})
+            if integrity.gateway_rate:
+                kept["can_gateway"] = integrity.gateway_rate
+                self._warn_gateway_rate(integrity.gateway_rate)
             lost = {n: v["model_time_skipped_s"] for n, v in kept.items() if v.get("model_time_skipped_s", 0) > 0}
             if lost:
                 self.logger.warning(
@@ -145,6 +152,15 @@ class RunReport:
         if can is not None:
             summary["can"] = can
 
+    def _warn_gateway_rate(self, g: dict) -> None:
+        """The gateway's loop below RATE_KEPT of its rate: the bus's news reached the graph less often."""
+        target, got = g.get("target_rate_hz"), g.get("achieved_rate_hz")
+        if target and got is not None and got < RATE_KEPT * target:
+            s = g.get("per_second_hz") or {}
+            self.logger.warning(f"real time not kept: can_gateway stepped at {got:.0f} Hz of {target:.0f} Hz "
+                                f"(per second {s.get('min')}-{s.get('max')} Hz, median {s.get('p50')}): "
+                                "the ECU's command reached the plant less often")
+
     def _write_incomplete_without_rows(self, reason: str, integrity: Integrity) -> None:
         import json
         from pathlib import Path
@@ -158,6 +174,38 @@ class RunReport:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         self.logger.error(f"{self.sc.name}: INCOMPLETE ({reason}) before the first row; wrote {out / 'summary.json'}")
+
+
+RATE_KEPT = 0.95  # the gateway kept its rate when it achieved this share of it over the run
+
+
+class GatewayRate:
+    """The can_gateway's achieved step rate during the run (summary `real_time.can_gateway`), from its
+    /diagnostics (1 Hz): `steps` (cumulative), `achieved rate [Hz]` (the second before) and
+    `target rate [Hz]`. The harness adds each status that comes after the run's start."""
+
+    def __init__(self):
+        self.samples: list[tuple[float, int, float, float | None]] = []  # (wall s, steps, rate, target)
+
+    def add(self, values: dict, now_s: float) -> None:
+        try:
+            target = values.get(TARGET_RATE_KEY)
+            self.samples.append((now_s, int(values["steps"]), float(values[RATE_KEY]),
+                                 float(target) if target else None))
+        except (KeyError, ValueError):
+            pass  # a gateway without a bus steps nothing: no figure
+
+    def figures(self) -> dict | None:
+        """{achieved_rate_hz (steps over the time between the first and the last status), target_rate_hz,
+        per_second_hz {min, p50, max}, steps, window_s}; None before two statuses."""
+        if len(self.samples) < 2:
+            return None
+        (t0, n0, _, _), (t1, n1, _, target) = self.samples[0], self.samples[-1]
+        per_s = np.array([r for _, _, r, _ in self.samples[1:]])
+        return {"achieved_rate_hz": round((n1 - n0) / (t1 - t0), 1) if t1 > t0 else None,
+                "target_rate_hz": target, "steps": n1 - n0, "window_s": round(t1 - t0, 3),
+                "per_second_hz": {"min": round(float(per_s.min()), 1), "p50": round(float(np.median(per_s)), 1),
+                                  "max": round(float(per_s.max()), 1)}}
 
 
 def can_missing(can: dict | None) -> str | None:
@@ -184,10 +232,12 @@ def _run_spans(values: dict, kind: str, now_s: float, t0: float) -> list[list[fl
 def can_record(values: dict | None, now_s: float, t0_s: float | None) -> dict | None:
     """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
     after it had been heard, because it was silent or because its valve current was not available, their
-    totals, a lost bus, and each role's receive counts (`rx`: per message, can.rx.RX_KINDS; `other`:
-    can.status.SUMMARY_KEYS), from the gateway's newest /diagnostics `values`; None unless a plant-side
-    gateway reported. now_s: ROS time [s] (the end of an ongoing span); t0_s: the run's start in ROS
+    totals, a lost bus, each role's receive counts (`rx`: per message, can.rx.RX_KINDS with the cycle
+    figures of the accepted frames, can.cycles; `other`: can.status.SUMMARY_KEYS), the cycle figures of
+    each message it sent (`tx`) and its frame totals (`frames`), from the gateway's newest /diagnostics
+    `values`; None unless a plant-side gateway reported. now_s: ROS time [s] (the end of an ongoing span); t0_s: the run's start in ROS
     time [s] (None: now)."""
+    from ...can.cycles import role_cycles
     from ...can.rx import role_counts
 
     if values is None or ecu_silence.HEARD_KEY not in values:
@@ -196,8 +246,16 @@ def can_record(values: dict | None, now_s: float, t0_s: float | None) -> dict | 
     silent = _run_spans(values, "silent", now_s, t0)
     unavailable = _run_spans(values, ecu_silence.NOT_AVAILABLE, now_s, t0)
     roles = {r: role_counts(values, f"{r}.") for r in ("plant", "ecu") if f"{r}.rx_frames" in values}
+    cycles = {r: role_cycles(values, f"{r}.") for r in roles}
     return {"role": values.get("role"), "ecu_heard": values.get(ecu_silence.HEARD_KEY) == "True",
             "ecu_silent_spans": silent, "ecu_silent_s": round(sum(b - a for a, b in silent), 3),
             "ecu_unavailable_spans": unavailable, "ecu_unavailable_s": round(sum(b - a for a, b in unavailable), 3),
             "bus_lost": values.get(ecu_silence.BUS_LOST_KEY),
-            "rx": {r: c["rx"] for r, c in roles.items()}, "other": {r: c["other"] for r, c in roles.items()}}
+            "rx": {r: {m: {**k, **cycles[r]["rx"].get(m, {})} for m, k in c["rx"].items()} for r, c in roles.items()},
+            "tx": {r: cycles[r]["tx"] for r in roles},
+            "frames": {r: {k: _int(values.get(f"{r}.{k}")) for k in ("tx_frames", "rx_frames")} for r in roles},
+            "other": {r: c["other"] for r, c in roles.items()}}
+
+
+def _int(v) -> int | None:
+    return int(v) if str(v).isdigit() else None
