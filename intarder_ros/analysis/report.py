@@ -121,7 +121,7 @@ def can_section(summary: dict) -> list[str]:
     for role, f in (can.get("frames") or {}).items():
         lines.append(f"- {role}: {_num(f.get('tx_frames'), None)} frames sent, {_num(f.get('rx_frames'), None)} "
                      "accepted")
-    lines += ["", "Late: an interval over 1.5 cycles; missing: frames lost in gaps over 2 cycles (doc/can.md). "
+    lines += ["", "Late: an interval over 1.5 cycles; missing: frames due by the cycle that never came (doc/can.md). "
               "Refused: wrong length, undecodable, from a foreign sender.", "",
               "| role | | message | frames | cycle [ms] | p50 [ms] | p99 [ms] | max [ms] | late | missing | refused |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]

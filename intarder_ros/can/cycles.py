@@ -8,13 +8,17 @@ One definition for every user: a bus role's sent and received messages (/diagnos
 - an *interval* is the time from one frame of the message to the next;
 - `late`: intervals longer than the cycle times (1 + LATE_TOLERANCE), i.e. 1.5 cycles: the frame
   came late (the same rule as before in the roles' per-message `late` count);
-- `missing`: a gap longer than MISSING_AFTER (2) cycles lost round(gap / cycle) - 1 frames (a gap of
-  2.4 cycles: one frame, of 3 cycles: two); the silence from the last frame to the end of the record
-  (`end_s`) counts as such a gap too, so a sender that stopped is seen; nothing counts before the first
-  frame (a message never heard has count 0);
+- `missing`: the frames the cycle says were due that never came: from the first frame to the last,
+  round((last - first) / cycle) + 1 were due; after the last, one more for each full cycle past the
+  late tolerance up to the end of the record (`end_s`: 1.6 cycles of silence, one; 3.2, two), so a
+  sender that stopped is seen; minus the frames that came (never below 0). A sender that stalls and then
+  catches up (python-can's thread tasks send the frames they owe at once, on their fixed grid) has its
+  stall in `late` and `max_ms` but nothing missing: the frames came, late. Nothing is due before the
+  first frame (a message never heard has count 0);
 - p50, p99: from a histogram of the intervals in bins of cycle / BINS_PER_CYCLE, centred on multiples
-  of that width (+-0.05 % of the cycle: 5 us for a 10 ms message), O(1) a frame, so a role can keep it for hours and
-  read it once a second; intervals longer than HIST_CYCLES cycles are kept exactly; max is exact.
+  of that width (+-0.05 % of the cycle: 5 us for a 10 ms message), O(1) a frame, so a role can keep it
+  for hours and read it once a second; intervals longer than HIST_CYCLES cycles are kept exactly; max
+  is exact.
 
 No CAN here and no threads: each sender feeds its own CycleStats (one thread per stats), a reader
 takes figures() now and then.
@@ -26,17 +30,19 @@ import math
 import numpy as np
 
 LATE_TOLERANCE = 0.5  # an interval longer than cycle * (1 + this) is late
-MISSING_AFTER = 2.0  # [cycles] a longer gap lost frames: round(gap / cycle) - 1 of them
 BINS_PER_CYCLE = 1000  # histogram resolution of p50/p99: cycle / 1000
 HIST_CYCLES = 4  # the histogram covers intervals up to 4 cycles; longer ones are kept exactly
 FIELDS = ("count", "cycle_ms", "dbc_cycle_ms", "p50_ms", "p99_ms", "max_ms", "late", "missing")
 
 
-def missed(gap_s: float, cycle_s: float) -> int:
-    """Frames lost in a gap [s] between two frames of a message with this cycle [s]."""
-    if gap_s <= MISSING_AFTER * cycle_s:
-        return 0
-    return int(math.floor(gap_s / cycle_s + 0.5)) - 1
+def missing_frames(count: int, first_s: float, last_s: float, cycle_s: float, end_s: float | None = None,
+                   tolerance: float = LATE_TOLERANCE) -> int:
+    """The frames of a message with this cycle [s] that were due and did not come (module docstring):
+    `count` frames from first_s to last_s [s], the record ending at end_s [s] (None: at the last frame)."""
+    due = 1 + int(math.floor((last_s - first_s) / cycle_s + 0.5))
+    if end_s is not None and end_s > last_s:
+        due += max(0, int(math.floor((end_s - last_s) / cycle_s - tolerance)))
+    return max(0, due - count)
 
 
 class CycleStats:
@@ -50,7 +56,6 @@ class CycleStats:
         self.tolerance = tolerance
         self.count = 0
         self.late = 0
-        self.missing = 0
         self.first_s: float | None = None
         self.last_s: float | None = None
         self.max_s: float | None = None
@@ -77,7 +82,6 @@ class CycleStats:
             self._hist[i] += 1
         else:
             self._over.append(d)
-        self.missing += missed(d, self.cycle_s)
         late = d > self.cycle_s * (1.0 + self.tolerance)
         self.late += late
         return late
@@ -85,13 +89,14 @@ class CycleStats:
     def figures(self, end_s: float | None = None) -> dict:
         """{count, cycle_ms, dbc_cycle_ms, p50_ms, p99_ms, max_ms, late, missing} (None where there is no
         figure: fewer than two frames, no cycle); end_s: the end of the record [s, the frames' clock]."""
-        missing = self.missing
-        if end_s is not None and self.cycle_s and self.last_s is not None:
-            missing += missed(end_s - self.last_s, self.cycle_s)
+        missing = None
+        if self.cycle_s:
+            missing = 0 if self.last_s is None else missing_frames(
+                self.count, self.first_s, self.last_s, self.cycle_s, end_s, self.tolerance)
         p50, p99 = self._percentiles((50.0, 99.0))
         return {"count": self.count, "cycle_ms": _ms(self.cycle_s), "dbc_cycle_ms": _ms(self.dbc_cycle_s),
                 "p50_ms": _ms(p50), "p99_ms": _ms(p99), "max_ms": _ms(self.max_s),
-                "late": self.late if self.cycle_s else None, "missing": missing if self.cycle_s else None}
+                "late": self.late if self.cycle_s else None, "missing": missing}
 
     def _percentiles(self, qs) -> list[float | None]:
         """The intervals' percentiles as numpy's linear rule has them, each sample at its bin's centre."""

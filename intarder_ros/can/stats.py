@@ -118,7 +118,7 @@ def _dash(v) -> str:
 def format_stats(doc: dict) -> list[str]:
     """The text `intarder can stats` prints: one line a message, then the counted-only frames."""
     lines = [f"{doc['log']}: {doc['frames']} frames over {doc['span_s']:.3f} s; late: an interval over "
-             f"{1 + doc['tolerance']:g} cycles; missing: frames lost in gaps over 2 cycles (doc/can.md)",
+             f"{1 + doc['tolerance']:g} cycles; missing: frames due by the cycle that never came (doc/can.md)",
              f"  {'message':<17} {'id':<10} {'frames':>7} {'cycle':>7} {'p50':>9} {'p99':>9} {'max':>9} "
              f"{'late':>5} {'missing':>7}   [ms]"]
     for key, f in doc["messages"].items():

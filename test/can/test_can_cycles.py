@@ -18,10 +18,11 @@ from intarder_ros.cli import main
 def expected(times, cycle_s, end_s=None):
     """The figures by their definitions (doc/can.md), from the frame times alone."""
     d = np.diff(np.asarray(times))
-    gaps = list(d) + ([end_s - times[-1]] if end_s is not None else [])
+    due = int(np.rint((times[-1] - times[0]) / cycle_s)) + 1  # the frames on the grid from the first to the last
+    if end_s is not None:  # and those due after the last that are more than 0.5 cycles overdue by the end
+        due += max(0, int(np.floor((end_s - times[-1]) / cycle_s - 0.5)))
     return {"count": len(times), "p50": float(np.percentile(d, 50)), "p99": float(np.percentile(d, 99)),
-            "max": float(d.max()), "late": int((d > 1.5 * cycle_s).sum()),
-            "missing": sum(int(np.floor(g / cycle_s + 0.5)) - 1 for g in gaps if g > 2.0 * cycle_s)}
+            "max": float(d.max()), "late": int((d > 1.5 * cycle_s).sum()), "missing": max(0, due - len(times))}
 
 
 def known_times(cycle_s, n, seed):
@@ -55,6 +56,13 @@ def test_cycle_figures_of_known_frames(cycle_s):
     assert want["late"] >= 3 and want["missing"] == 3 + 5 + 2  # the inputs hold what the test means
     assert_figures(cs.figures(end), want, cycle_s)
     assert sum(late) == want["late"]
+    # a stall of 5 cycles that the sender makes up with a burst (python-can's thread tasks): late, not missing
+    burst = CycleStats(cycle_s)
+    for t in [0.0, 1.0, 2.0, 7.0, 7.0, 7.0, 7.0, 7.0, 8.0, 9.0]:
+        burst.add(t * cycle_s)
+    f = burst.figures(9.0 * cycle_s)
+    assert (f["count"], f["late"], f["missing"], f["max_ms"]) == (10, 1, 0, pytest.approx(5e3 * cycle_s))
+    assert burst.figures(10.6 * cycle_s)["missing"] == 1  # the next frame 1.6 cycles overdue
     empty = CycleStats(cycle_s).figures(end)
     assert (empty["count"], empty["p50_ms"], empty["max_ms"], empty["missing"]) == (0, None, None, 0)
 

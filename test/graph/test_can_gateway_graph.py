@@ -119,9 +119,11 @@ def test_can_virtual_closed_loop_runs_and_torque_matches(closed_loop):
         assert code in (0, 1), f"{name} run: exit code {code}; logs in {folder / 'logs'}"
     (s_d, sig_d), (s_c, sig_c) = _run(closed_loop["direct"][1]), _run(closed_loop["can"][1])
     assert s_d["engine"] == s_c["engine"] == "node graph, real time"
+    loop_nodes = {"vehicle_dynamics", "retarder_plant", "cooling_system", "bremsomatic_controller"}
     for s in (s_d, s_c):  # every loop node reports what it skipped and caught up during the run
-        assert set(s["real_time"]) == {"vehicle_dynamics", "retarder_plant", "cooling_system", "bremsomatic_controller"}
-        assert all(v["model_time_skipped_s"] >= 0.0 and v["catchup_ticks"] >= 0 for v in s["real_time"].values())
+        assert set(s["real_time"]) == loop_nodes | ({"can_gateway"} if s is s_c else set())
+        assert all(s["real_time"][n]["model_time_skipped_s"] >= 0.0 and s["real_time"][n]["catchup_ticks"] >= 0
+                   for n in loop_nodes)
     assert not s_c["nan_detected"]
     f_d, f_c = _mean_torque(sig_d, BRAKE_ON_S, FULL_END_S), _mean_torque(sig_c, BRAKE_ON_S, FULL_END_S)
     print(f"\nfull-torque {BRAKE_ON_S:.0f}-{FULL_END_S:.0f} s: direct {f_d:.0f} Nm, CAN {f_c:.0f} Nm "
@@ -196,6 +198,45 @@ def test_can_log_of_the_closed_loop(closed_loop):
     assert ids.get(etc1, 0) >= 100 * SHORT_S
     gw_log = (folder / "logs" / "container.log").read_text()  # composed: the gateway is in the container
     assert "role both" in gw_log
+
+
+@pytest.mark.slow
+@pytest.mark.wallclock  # real-time graph runs
+def test_can_verdict_in_the_summary_and_the_report(closed_loop, capsys):
+    """summary.json `can`: per message each role sent and received, the count and the cycle figures (beside
+    the refused counts); `real_time` the gateway's achieved rate; `intarder report` both as sections; the
+    gateway's counts against the frames its log holds, read by `intarder can stats`."""
+    from intarder_ros.can.cli import role_plan
+    from intarder_ros.can.cycles import FIELDS
+    from intarder_ros.cli import main
+
+    code, folder = closed_loop["can"]
+    s = json.loads((folder / "summary.json").read_text())
+    can_, plan = s["can"], role_plan()
+    assert main(["can", "stats", str(folder / "frames.blf"), "--json"]) == 0
+    logged = json.loads(capsys.readouterr().out)["messages"]
+    for role in ("plant", "ecu"):
+        assert set(can_["tx"][role]) == {t["message"] for t in plan[role]["tx"]}, role
+        assert set(can_["rx"][role]) == {r["message"] for r in plan[role]["rx"]}, role
+        for t in plan[role]["tx"]:
+            f = can_["tx"][role][t["message"]]
+            assert set(f) == set(FIELDS) and f["cycle_ms"] == t["period_ms"], (role, t, f)
+            assert f["count"] >= SHORT_S * 1000.0 / t["period_ms"] and f["late"] >= 0 and f["missing"] >= 0, (role, f)
+            assert f["p50_ms"] == pytest.approx(t["period_ms"], rel=0.2), (role, t["message"], f)
+            key = next(k for k, v in logged.items() if v["id"] == t["id"])
+            assert logged[key]["count"] >= f["count"], (key, logged[key], f)  # the log ran longer than the run
+        assert can_["frames"][role]["tx_frames"] >= sum(f["count"] for f in can_["tx"][role].values())
+    for name in ("ERC1", "HILIO"):  # what the plant reads from the ECU side, and the ECU from the plant's
+        rx = can_["rx"]["plant"][name]
+        assert set(rx) >= set(FIELDS) | {"valid", "wrong_dlc", "undecodable", "foreign"} and rx["count"] > 0, rx
+    assert all(can_["rx"]["ecu"][m]["count"] > 0 for m in ("CCVS1", "ETC1", "EEC1", "ET1", "ETC2", "EBC1", "HILIO"))
+    gw = s["real_time"]["can_gateway"]
+    assert gw["target_rate_hz"] == 1000.0 and 0 < gw["achieved_rate_hz"] <= 1100.0, gw
+    assert gw["per_second_hz"]["min"] <= gw["per_second_hz"]["p50"] <= gw["per_second_hz"]["max"], gw
+    assert main(["report", str(folder)]) == 0
+    text = (folder / "report.md").read_text()
+    assert "## Real time" in text and "## CAN" in text and "| can_gateway |" in text
+    assert "| plant | received | ERC1 |" in text and "| ecu | sent | HILIO |" in text
 
 
 def test_plan_for_virtual_and_for_a_real_ecu(tmp_path):

@@ -45,8 +45,8 @@ def _values(**over):
     v = {"role": "plant", **log.values(20.0), "plant.rx_frames": "300", "plant.rx_unknown_id": "7",
          "plant.rx ERC1": "valid=100 not_available=3 error=2 wrong_dlc=1 undecodable=0 foreign=4 late=0",
          "plant.rx HILIO": "valid=200 not_available=0 error=0 wrong_dlc=0 undecodable=0 foreign=0 late=1",
-         "plant.tx_frames": "9000", "plant.cycle rx ERC1": figures_text(_cycles(0.1, [0.1] * 99 + [0.35])),
-         "plant.cycle tx ETC1": figures_text(_cycles(0.01, [0.01] * 50 + [0.016]))}
+         "plant.tx_frames": "9000", "plant.cycle rx ERC1": figures_text(_cycles(0.1, [0.1] * 99 + [0.3])),
+         "plant.cycle tx ETC1": figures_text(_cycles(0.01, [0.01] * 50 + [0.02]))}
     v.update(over)
     return v
 
@@ -57,11 +57,11 @@ def test_can_record_has_the_spans_and_the_counts_per_message():
     assert can["ecu_silent_spans"] == [] and can["ecu_heard"]
     erc1 = can["rx"]["plant"]["ERC1"]
     assert set(erc1) == set(RX_KINDS) | set(FIELDS) and (erc1["not_available"], erc1["foreign"], erc1["wrong_dlc"]) == (3, 4, 1)
-    # beside the refused counts: the cycle figures of the accepted frames (a 350 ms gap: late, 2 missing)
-    assert (erc1["count"], erc1["cycle_ms"], erc1["late"], erc1["missing"], erc1["max_ms"]) == (101, 100.0, 1, 2, 350.0)
+    # beside the refused counts: the cycle figures of the accepted frames (a 300 ms gap: late, 2 missing)
+    assert (erc1["count"], erc1["cycle_ms"], erc1["late"], erc1["missing"], erc1["max_ms"]) == (101, 100.0, 1, 2, 300.0)
     assert erc1["p50_ms"] == pytest.approx(100.0)
     etc1 = can["tx"]["plant"]["ETC1"]
-    assert (etc1["count"], etc1["late"], etc1["missing"], etc1["max_ms"]) == (52, 1, 0, 16.0)
+    assert (etc1["count"], etc1["late"], etc1["missing"], etc1["max_ms"]) == (52, 1, 1, 20.0)
     assert can["frames"]["plant"] == {"tx_frames": 9000, "rx_frames": 300}
     assert set(can["rx"]["plant"]["HILIO"]) == set(RX_KINDS)  # no cycle figures reported: the counts alone
     assert can["other"]["plant"]["rx_unknown_id"] == 7 and can["other"]["plant"]["rx_frames"] == 300
