@@ -242,8 +242,7 @@ class TestHarness(GraphNode):
     def _on_gateway(self, vals: dict) -> None:
         """A --can run: keep the gateway's ECU-silence record; a lost bus ends the run (ExitCode.CAN_LINK, named)."""
         self.can_values = vals
-        if self.t_start is not None and not self.done:  # its achieved rate during the run (summary real_time)
-            self.gateway_rate.add(vals, time.monotonic())
+        self.gateway_rate.add(vals, time.monotonic(), during_run=self.t_start is not None and not self.done)
         lost = vals.get(ecu_silence.BUS_LOST_KEY)
         if lost and not self.done:
             self.get_logger().error(f"CAN bus lost: {lost}; ending the run")

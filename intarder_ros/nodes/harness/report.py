@@ -187,7 +187,10 @@ class GatewayRate:
     def __init__(self):
         self.samples: list[tuple[float, int, float, float | None]] = []  # (wall s, steps, rate, target)
 
-    def add(self, values: dict, now_s: float) -> None:
+    def add(self, values: dict, now_s: float, during_run: bool = True) -> None:
+        """A gateway status `values` received at now_s [s, monotonic]; kept only during_run."""
+        if not during_run:
+            return
         try:
             target = values.get(TARGET_RATE_KEY)
             self.samples.append((now_s, int(values["steps"]), float(values[RATE_KEY]),
