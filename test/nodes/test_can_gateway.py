@@ -313,6 +313,29 @@ def test_only_the_configured_tx_messages_at_their_rates(h):
         assert mean == pytest.approx(period, rel=0.1), f"{fid:#x}: mean period {mean:.4f} s, configured {period} s"
 
 
+def test_tx_frames_on_diagnostics_are_the_frames_on_the_bus(h):
+    """/diagnostics `plant.tx_frames` read 6 where about 9,000 periodic frames went out: now each role's
+    count is what a sniffer counts from its addresses (the roles stopped, so the counts hold still)."""
+    sniff = h.bus()  # before the gateway starts: sees the address claims too
+    frames = []
+    notifier = can.Notifier(sniff, [frames.append], timeout=0.05)
+    try:
+        gw = h.start(interface="virtual", channel=h.channel, role="both")
+        assert h.probe.new_diag(lambda lv, msg, v: int(v.get("ecu.rx_frames", "0")) > 200, timeout=10.0)
+        for r in gw.roles.values():
+            r.stop()
+        time.sleep(0.3)  # the sniffer's notifier takes the last frames
+        d = h.probe.new_diag(lambda lv, msg, v: True)
+    finally:
+        notifier.stop()
+    assert d is not None
+    for name, r in gw.roles.items():
+        sas = set(r.addresses.values())
+        on_bus = sum(1 for m in frames if not m.is_error_frame and m.arbitration_id & 0xFF in sas)
+        assert int(d[2][f"{name}.tx_frames"]) == on_bus > 100, name
+    assert d[2]["target rate [Hz]"] == "1000"
+
+
 def test_raw_frames_only_with_allow_raw(h):
     gw = h.start(interface="virtual", channel=h.channel, role="plant", allow_raw=True)
     assert gw.count_subscribers("/can_gateway/raw_tx") == 1
