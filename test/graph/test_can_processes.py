@@ -109,7 +109,7 @@ class Bench:
         def go():
             self.code = run_graph(str(self.sc), self.out, GraphOptions(plots=False, sim_time=False,
                 without=("bremsomatic_controller",), can=self.spec, bag=str(self.out / "bag"), domain_id=self.domain_plant,
-                compose=True, quiet=True))
+                compose=True, quiet=True, can_log=str(self.out / "frames.log")))
         t = threading.Thread(target=go)
         t.start()
         return t
@@ -227,6 +227,15 @@ def test_ecu_restarted_plant_resumes_and_summary_has_the_silent_span(two_process
     assert spans[0][1] - spans[0][0] > RESTART_AT_S - KILL_AT_S, s["can"]
     t, ip, _ = commands(b.out / "bag")
     assert ip[t > b.killed_at + (RESTART_AT_S - KILL_AT_S) + 1.0].max() > 0.5  # braking again on its command
+    # the silence in the plant's figures of the ECU's ERC1 (100 ms): about a frame missing per 100 ms of it (the
+    # span starts 0.3 s after the last frame); a stall the ECU made up for is late, not missing
+    erc1, silent = s["can"]["rx"]["plant"]["ERC1"], spans[0][1] - spans[0][0]
+    assert erc1["late"] >= 1 and silent / 0.1 - 2 <= erc1["missing"] <= (s["can"]["ecu_silent_s"] + 1.0) / 0.1, (
+        erc1, s["can"]["ecu_silent_spans"])
+    assert s["can"]["tx"]["plant"]["ETC1"]["count"] > 100 * RUN_S and "can_gateway" in s["real_time"]
+    # --can-log on the remote bus: each line names it (it said vcan0)
+    lines = (b.out / "frames.log").read_text().splitlines()
+    assert len(lines) > 1000 and {ln.split()[1] for ln in lines} == {b.spec}, lines[:2]
     assert "Traceback" not in "".join(p.read_text() for p in (b.out / "logs").glob("*.log"))
 
 
