@@ -48,8 +48,9 @@ def counts_explained() -> dict:
 
 def _print_counts() -> None:
     c = counts_explained()
-    print("counts (/diagnostics: <role>.rx <MESSAGE> = 'valid=.. not_available=.. ...', and <role>.<counter>; "
-          "summary.json: can.rx.<role>.<MESSAGE>, can.other.<role>):")
+    print("counts (/diagnostics: <role>.rx <MESSAGE> = 'valid=.. not_available=.. ...', <role>.cycle tx|rx <MESSAGE> "
+          "= 'count=.. p50_ms=.. late=.. missing=..' and <role>.<counter>; summary.json: can.rx.<role>.<MESSAGE>, "
+          "can.tx.<role>.<MESSAGE>, can.other.<role>; cycle figures: doc/can.md):")
     print("  per RX message:")
     for k, text in c["per_message"].items():
         print(f"    {k:<14} {text}")
