@@ -61,3 +61,22 @@ def config_file(name_or_path: str | os.PathLike, folder: str, what: str) -> Path
 def scenario_path(name_or_path: str | os.PathLike) -> Path:
     """Resolve a scenario given by file path or by name (`mountain_sine`)."""
     return config_file(name_or_path, "scenarios", "scenario")
+
+
+def source_commit() -> dict | None:
+    """{"id": HEAD, "dirty": bool} of the source checkout the package runs from (a git clone or worktree);
+    None if it is not one, or git cannot tell. The provenance of a reference run (compare/) and the line
+    under a run's plots (sim/plots.py)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    if not (root / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip() != ""
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"id": head, "dirty": dirty}

@@ -12,12 +12,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
-import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ..paths import source_commit as commit
 from ..yamlfile import short
 from .errors import CompareError
 from .runs import REFERENCE_FILE, load_run
@@ -26,21 +26,6 @@ FORMAT = 1
 # scenario keys that do not change the signals: not compared
 NOT_EXPERIMENT = frozenset({"name", "description", "expect", "reference", "r13"})
 MAX_LISTED = 6  # differing parameters named in one warning
-
-
-def commit() -> dict | None:
-    """{"id": HEAD, "dirty": bool} of the source checkout the package runs from; None if it is not one."""
-    root = Path(__file__).resolve().parents[2]
-    if not (root / ".git").exists():
-        return None
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                              timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip() != ""
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return {"id": head, "dirty": dirty}
 
 
 def flat_parameters(ps) -> dict:
