@@ -63,7 +63,7 @@ def report(run: SimRun) -> int:
     from .output import cutback_text, write_run
 
     sc, res, out = run.scenario, run.result, run.out
-    files = write_run(out, res.summary, res.signals, res.units, f"{sc.name} (in-process engine)")
+    files = write_run(out, res.summary, res.signals, res.units, sc.name)
     s = res.summary
     print(f"{sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
           f"({s['realtime_factor']:.0f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "

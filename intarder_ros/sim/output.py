@@ -47,14 +47,15 @@ def read_signals_csv(path: Path) -> tuple[dict, dict]:
 
 def write_run(out_dir: Path, summary: dict, sig, units, title: str, *, plots: bool = True) -> list[Path]:
     """signals.csv, the plots (unless not `plots`), then summary.json last: a summary.json means the
-    run's outputs are complete."""
+    run's outputs are complete. `title`: the plots' title (the scenario's name); the line under it
+    says what ran from the summary's `engine` and `can` (plots.run_kind)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [write_signals_csv(sig, units, out_dir)]
     if plots:
-        from .plots import plot_run
+        from .plots import plot_run, run_info
 
-        files += plot_run(sig, out_dir, title)
+        files += plot_run(sig, out_dir, run_info(summary, title))
     return [write_summary(summary, out_dir)] + files
 
 

@@ -72,7 +72,7 @@ class RunReport:
                                      "scenario_duration_s": self.sc.duration_s}
         self._add_integrity(summary, integrity)
         ref_code = self._judge_reference(summary, sig, units) if complete else ExitCode.OK
-        files = write_run(self.output_dir, summary, sig, units, f"{self.sc.name} (node graph)", plots=self.plots)
+        files = write_run(self.output_dir, summary, sig, units, self.sc.name, plots=self.plots)
         failed = [e for e in summary["expect"] if not e["passed"]]
         if complete:
             self.logger.info(
