@@ -16,6 +16,8 @@ from ..units import G_MPS2, KMH_PER_MPS
 MODE_LEVER = 1.0
 MODE_BREMSOMATIC = 2.0
 DERATE_CUT = 0.999  # derate below this = temperature cutback acting
+# what ended a full-torque period (summary `full_torque_ended_by`)
+FULL_TORQUE_CUTBACK, FULL_TORQUE_BRAKING_END, FULL_TORQUE_RUN_END = "cutback", "braking ended", "run ended"
 
 
 def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -53,8 +55,8 @@ def oscillation(t: np.ndarray, v: np.ndarray) -> tuple[float | None, float | Non
 
 
 def _clean(v):
-    if v is None:
-        return None
+    if v is None or isinstance(v, str):
+        return v
     if isinstance(v, (bool, np.bool_)):
         return bool(v)
     if isinstance(v, (int, np.integer)):
@@ -81,12 +83,16 @@ def figures(sig: Mapping[str, np.ndarray], energy_retarder_J: float, energy_into
     out["cutback_first_s"] = t[np.argmax(cut)] if cut.any() else None
     # braking episodes with the lever/demand; full torque until cutback
     episodes = _intervals(mode == MODE_LEVER)
-    full = []
+    full, ends = [], []
     for a, b in episodes:
         c = np.flatnonzero(cut[a:b])
         full.append(float(t[a + c[0]] - t[a]) if c.size else float(t[b - 1] - t[a]))
+        ends.append(FULL_TORQUE_CUTBACK if c.size else FULL_TORQUE_RUN_END if b == len(t) else FULL_TORQUE_BRAKING_END)
     out["braking_count"] = len(episodes)
     out["full_torque_durations_s"] = full
+    # what ended each full-torque period: only a cutback makes its duration the time to the cutback; the
+    # others are censored (a lower bound: the run or the braking ended first)
+    out["full_torque_ended_by"] = ends
     out["full_torque_first_s"] = full[0] if len(full) > 0 else None
     out["full_torque_second_s"] = full[1] if len(full) > 1 else None
     out["energy_retarder_driveshaft_J"] = energy_retarder_J

@@ -17,11 +17,15 @@ import warnings
 
 from ..sim import engine
 from ..sim.scenario import Road
-from ..sim.summary import OverspeedWarning, overspeed_message
+from ..sim.summary import FULL_TORQUE_CUTBACK, OverspeedWarning, overspeed_message
 from ..units import KMH_PER_MPS
 
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
+# outputs a run can cut off: name -> its full-torque period (summary `full_torque_ended_by`); a row says in
+# `<output>_censored` what ended the period when it was not the cutback (the value is then a lower bound)
+CENSORABLE_OUTPUTS = {"full_torque_first_s": 0, "full_torque_second_s": 1}
+CENSORED_SUFFIX = "_censored"
 
 
 def worker_name() -> str:
@@ -71,6 +75,20 @@ def steepest_grade_held_pct(case) -> float:
     return lo
 
 
+def censored(summary: dict, outputs) -> dict:
+    """`<output>_censored` of each censorable output: what ended its full-torque period ("run ended", "braking
+    ended") when it was not the cutback, so its value is only a lower bound; None when the cutback ended it
+    (or there is no value)."""
+    ends = summary.get("full_torque_ended_by") or []
+    out = {}
+    for o in outputs:
+        if o in CENSORABLE_OUTPUTS:
+            i = CENSORABLE_OUTPUTS[o]
+            end = ends[i] if i < len(ends) else None
+            out[o + CENSORED_SUFFIX] = None if end in (None, FULL_TORQUE_CUTBACK) else end
+    return out
+
+
 def _outputs(case) -> tuple[dict, str | None]:
     """The case's outputs and its warning (the run left the speed envelope), or None.
 
@@ -85,6 +103,7 @@ def _outputs(case) -> tuple[dict, str | None]:
             s = engine.run(case.scenario, params=case.params, progress=False).summary
             for o in want_summary:
                 outputs[o] = _number(s.get(o))
+            outputs.update(censored(s, want_summary))
             if s.get("overspeed"):
                 warning = overspeed_message(case.scenario.name, s["overspeed"])
         if "steepest_grade_held_pct" in case.outputs:
@@ -98,7 +117,7 @@ def run_case(case) -> dict:
     row = {"case": case.key, "index": case.index, **case.inputs, "warning": None}
     try:
         outputs, warning = _outputs(case)
-        row.update({o: outputs[o] for o in case.outputs})
+        row.update({o: v for o, v in outputs.items() if o in case.outputs or o.endswith(CENSORED_SUFFIX)})
         row.update(status=STATUS_OK, error=None, warning=warning)
     except Exception as exc:  # a failed case is a row, not a crash
         row.update({o: None for o in case.outputs})

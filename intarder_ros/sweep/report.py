@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SweepError
-from .evaluate import STATUS_OK
+from .evaluate import CENSORED_SUFFIX, STATUS_OK
 from .store import META, read_rows
 
 LABELS = {
@@ -28,6 +28,14 @@ LABELS = {
     "cutback_first_s": "first cutback [s]", "full_torque_first_s": "full-torque time, 1st braking [s]",
     "full_torque_second_s": "full-torque time, 2nd braking [s]", "max_speed_kmh": "max speed [km/h]",
     "max_retarder_outlet_temp_degC": "max retarder outlet [degC]",
+}
+
+# why an output can have no value (a blank cell of a map), in words for the legend
+NO_VALUE_REASONS = {
+    "cutback_first_s": "no cutback before the run ended",
+    "full_torque_first_s": "no lever braking in the run", "full_torque_second_s": "no second lever braking in the run",
+    "speed_oscillation_pp_kmh": "no Bremsomatic span long enough", "speed_oscillation_period_s": "no Bremsomatic "
+    "span long enough, or fewer than two oscillations",
 }
 
 
@@ -105,6 +113,9 @@ def sensitivity(spec, rows: list[dict]) -> dict:
             res = morris.analyze(problem, x, y, num_levels=spec.levels, seed=spec.seed)
             out[o] = {k: [float(v) for v in res[k]] for k in ("mu_star", "mu_star_conf", "sigma")}
         out[o]["names"] = problem["names"]
+        cens = censored_mask([by_key.get(k) or {} for k in keys], o)
+        if cens.any():  # analysed as values, but they are only lower bounds
+            out[o]["censored_cases"] = int(cens.sum())
         out[o]["n_cases"] = len(y)
     return out
 
@@ -182,6 +193,21 @@ def _no_values(ax, o) -> None:
             fontsize=8)
 
 
+def censored_mask(rows: list[dict], o: str) -> np.ndarray:
+    """The rows whose value of `o` is censored (a lower bound: the run or the braking ended first)."""
+    return np.array([bool(r.get(o + CENSORED_SUFFIX)) for r in rows], dtype=bool)
+
+
+def _points(ax, x, y, censored: np.ndarray, marker: str, legend: bool = True) -> None:
+    """Values as filled markers; censored ones hollow, marked as lower bounds in the legend."""
+    ax.plot(x[~censored], y[~censored], marker, ls="none", color="tab:blue", ms=4 if marker == "." else 6)
+    if censored.any():
+        ax.plot(x[censored], y[censored], "^", ls="none", mfc="none", color="tab:red", ms=6,
+                label="censored (the run ended first): a lower bound")
+        if legend:
+            ax.legend(fontsize=6, loc="best")
+
+
 def _plot_lines(folder: Path, spec, ok: list[dict], dim: str) -> Path:
     import matplotlib.pyplot as plt
 
@@ -193,7 +219,8 @@ def _plot_lines(folder: Path, spec, ok: list[dict], dim: str) -> Path:
     for ax, o in zip(axs[:, 0], spec.outputs):
         y = _column(ok, o)
         if np.isfinite(y).any():
-            ax.plot(x[order], y[order], "o-")
+            ax.plot(x[order], y[order], "-", color="tab:blue")
+            _points(ax, x, y, censored_mask(ok, o), "o")
         else:
             _no_values(ax, o)
         ax.set_ylabel(label(o), fontsize=8)
@@ -205,47 +232,113 @@ def _plot_lines(folder: Path, spec, ok: list[dict], dim: str) -> Path:
     return _save(fig, folder / "lines.png")
 
 
-def _heat_panel(ax, grid: np.ndarray, xl: list, yl: list, vmin: float, vmax: float):
-    mesh = ax.pcolormesh(np.arange(len(xl) + 1) - 0.5, np.arange(len(yl) + 1) - 0.5, np.ma.masked_invalid(grid),
+# a map cell's state: a value; censored (a lower bound: the run or the braking ended first); no value in an ok
+# case; the case failed; the case is not in the table (an unfinished sweep)
+VALUE, CENSORED, NO_VALUE, FAILED, NOT_RUN = "value", "censored", "no value", "failed", "not run"
+
+
+def _cells(rows: list[dict], o: str, pos, shape) -> tuple[np.ndarray, np.ndarray]:
+    """The value and the state of each cell of output `o`; pos: each row's (panel, y, x) index."""
+    grid, state = np.full(shape, np.nan), np.full(shape, NOT_RUN, dtype=object)
+    for r, (p, i, j) in zip(rows, pos):
+        if min(p, i, j) < 0:
+            continue
+        v = r.get(o)
+        if r["status"] != STATUS_OK:
+            state[p, i, j] = FAILED
+        elif v is None or not math.isfinite(v):
+            state[p, i, j] = NO_VALUE
+        else:
+            grid[p, i, j] = v
+            state[p, i, j] = CENSORED if r.get(o + CENSORED_SUFFIX) else VALUE
+    return grid, state
+
+
+def _cell_mark(ax, i: int, j: int, v: float, state: str, light: bool) -> None:
+    from matplotlib.patches import Rectangle
+
+    ink = "k" if light else "w"
+    if state == VALUE:
+        ax.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize=7, color=ink)
+    elif state == CENSORED:
+        ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///", edgecolor="0.6", lw=0))
+        ax.text(j, i, f"\u2265 {v:.3g}", ha="center", va="center", fontsize=7, color=ink, gid="censored",
+                bbox={"facecolor": "w", "lw": 0, "pad": 1})
+    elif state in (FAILED, NOT_RUN):
+        ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor="0.85", lw=0))
+        ax.text(j, i, state, ha="center", va="center", fontsize=7, color="0.3", gid=state)
+
+
+def _heat_panel(ax, grid: np.ndarray, state: np.ndarray, xl: list, yl: list, vmin: float, vmax: float):
+    real = np.where(state == VALUE, grid, np.nan)  # a censored value is no colour of the scale: it is not a value
+    mesh = ax.pcolormesh(np.arange(len(xl) + 1) - 0.5, np.arange(len(yl) + 1) - 0.5, np.ma.masked_invalid(real),
                          vmin=vmin, vmax=vmax, cmap="viridis")
     for i in range(len(yl)):
         for j in range(len(xl)):
             v = grid[i, j]
-            if np.isfinite(v):
-                light = vmax > vmin and (v - vmin) / (vmax - vmin) > 0.6
-                ax.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize=7, color="k" if light else "w")
+            light = state[i, j] != VALUE or (vmax > vmin and (v - vmin) / (vmax - vmin) > 0.6)
+            _cell_mark(ax, i, j, v, state[i, j], light)
     ax.set_xticks(range(len(xl)), [fmt(v) for v in xl], fontsize=7)
     ax.set_yticks(range(len(yl)), [fmt(v) for v in yl], fontsize=7)
     return mesh
 
 
-def _plot_maps(folder: Path, spec, ok: list[dict], dims: list[str]) -> list[Path]:
-    """A heat map per output over two axes (a third: side-by-side panels); a cell without a value is blank."""
+def _map_legend(ax, o: str, state: np.ndarray, reasons: set) -> int:
+    """The legend of the cells that are not plain values (below `ax`); returns its number of entries."""
+    from matplotlib.patches import Patch
+
+    found, handles = set(state.ravel()), []
+    if CENSORED in found:
+        why = " or ".join(f"the {r}" for r in sorted(reasons)) or "the run ended"
+        handles.append(Patch(facecolor="none", edgecolor="0.6", hatch="///", label=(
+            f"\u2265 x, hatched: censored, {why} at full torque\nbefore any cutback: x is only a lower bound")))
+    if NO_VALUE in found:
+        handles.append(Patch(facecolor="w", edgecolor="0.5", label=(
+            f"blank: the case has no value ({NO_VALUE_REASONS.get(o, 'its summary has none')})")))
+    if FAILED in found:
+        handles.append(Patch(facecolor="0.85", label="failed: the case failed (summary.json: failures)"))
+    if NOT_RUN in found:
+        handles.append(Patch(facecolor="0.85", label="not run: the case is not in the table yet (--resume)"))
+    if handles:
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.16), fontsize=7, frameon=False)
+    return len(handles)
+
+
+def _map_figure(spec, o: str, grid, state, reasons: set, axes_info):
+    """One output's heat map (a panel per facet value) with its legend of censored and empty cells."""
     import matplotlib.pyplot as plt
 
+    x, y, facet, levels, panels = axes_info
+    finite = grid[state == VALUE]
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    extra = len({s for s in state.ravel()} - {VALUE})
+    fig, axs = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.0 + 0.3 * extra), squeeze=False)
+    for k, (ax, pv) in enumerate(zip(axs[0], panels)):
+        mesh = _heat_panel(ax, grid[k], state[k], levels[x], levels[y], vmin, vmax)
+        if not finite.size:
+            _no_values(ax, o)
+        ax.set_xlabel(label(x))
+        ax.set_ylabel(label(y))
+        ax.set_title(f"{label(facet)} = {fmt(pv)}" if facet else spec.name, fontsize=9)
+    _map_legend(axs[0][0], o, state, reasons)
+    fig.colorbar(mesh, ax=axs[0][-1], label=label(o))
+    return fig
+
+
+def _plot_maps(folder: Path, spec, rows: list[dict], dims: list[str]) -> list[Path]:
+    """A heat map per output over two axes (a third: side-by-side panels). A censored value (the run ended
+    first) is hatched and written as a lower bound; an empty cell says why in the legend."""
     levels = {k: _levels(spec, k) for k in dims}
     facet = min(dims, key=lambda k: len(levels[k])) if len(dims) == 3 else None
     x, y = [k for k in dims if k != facet][:2]
-    ix, iy = _positions(ok, levels[x], x), _positions(ok, levels[y], y)
-    ip = _positions(ok, levels[facet], facet) if facet else np.zeros(len(ok), dtype=int)
+    ip = _positions(rows, levels[facet], facet) if facet else np.zeros(len(rows), dtype=int)
+    pos = list(zip(ip, _positions(rows, levels[y], y), _positions(rows, levels[x], x)))
     panels = levels[facet] if facet else [None]
     files = []
     for o in spec.outputs:
-        grid = np.full((len(panels), len(levels[y]), len(levels[x])), np.nan)
-        for p, i, j, v in zip(ip, iy, ix, _column(ok, o)):
-            if min(p, i, j) >= 0:
-                grid[p, i, j] = v
-        finite = grid[np.isfinite(grid)]
-        vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-        fig, axs = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.0), squeeze=False)
-        for k, (ax, pv) in enumerate(zip(axs[0], panels)):
-            mesh = _heat_panel(ax, grid[k], levels[x], levels[y], vmin, vmax)
-            if not finite.size:
-                _no_values(ax, o)
-            ax.set_xlabel(label(x))
-            ax.set_ylabel(label(y))
-            ax.set_title(f"{label(facet)} = {fmt(pv)}" if facet else spec.name, fontsize=9)
-        fig.colorbar(mesh, ax=axs[0][-1], label=label(o))
+        grid, state = _cells(rows, o, pos, (len(panels), len(levels[y]), len(levels[x])))
+        reasons = {r.get(o + CENSORED_SUFFIX) for r in rows if r.get(o + CENSORED_SUFFIX)}
+        fig = _map_figure(spec, o, grid, state, reasons, (x, y, facet, levels, panels))
         files.append(_save(fig, folder / f"map_{o}.png"))
     return files
 
@@ -261,7 +354,7 @@ def _plot_grid(folder: Path, spec, rows: list[dict]) -> list[Path]:
         return []
     if len(dims) == 1:
         return [_plot_lines(folder, spec, ok, dims[0])]
-    return _plot_maps(folder, spec, ok, dims)
+    return _plot_maps(folder, spec, rows, dims)
 
 
 def _plot_scatter(folder: Path, spec, rows: list[dict]) -> list[Path]:
@@ -283,7 +376,7 @@ def _plot_scatter(folder: Path, spec, rows: list[dict]) -> list[Path]:
             ax = axs[i, j]
             y = _column(ok, o)
             if np.isfinite(y).any():
-                ax.plot(x, y, ".", ms=4)
+                _points(ax, x, y, censored_mask(ok, o), ".", legend=i == 0 and j == 0)
             else:
                 _no_values(ax, o)
             if not numeric:
@@ -303,6 +396,8 @@ def _stats(spec, ok: list[dict]) -> dict:
         vals = [r[o] for r in ok if r[o] is not None and math.isfinite(r[o])]
         stats[o] = {"n": len(vals), "min": min(vals) if vals else None, "max": max(vals) if vals else None,
                     "mean": float(np.mean(vals)) if vals else None}
+        if any(o + CENSORED_SUFFIX in r for r in ok):  # of these values, how many are only lower bounds
+            stats[o]["censored"] = int(censored_mask(ok, o).sum())
     return stats
 
 
@@ -374,6 +469,9 @@ def _sensitivity_lines(s: dict) -> list[str]:
             lines.append(f"  {o}: largest Morris mu* " + ", ".join(f"{n} {m:.3g}" for n, m in top))
         else:
             lines.append(f"  {o}: sensitivity skipped: {v.get('skipped')}")
+            continue
+        if v.get("censored_cases"):
+            lines[-1] += f" ({v['censored_cases']} censored values, lower bounds, analysed as values)"
     return lines
 
 
@@ -388,7 +486,9 @@ def text_summary(folder: Path) -> str:
              + _run_text(s.get("run") or {})]
     for o, st in s["outputs"].items():
         if st["n"]:
-            lines.append(f"  {o}: {st['min']:.4g} .. {st['max']:.4g} (mean {st['mean']:.4g}, n {st['n']})")
+            cens = f", {st['censored']} censored: lower bounds" if st.get("censored") else ""
+            cens += f", {s['ok'] - st['n']} ok case(s) without a value" if st["n"] < s["ok"] else ""
+            lines.append(f"  {o}: {st['min']:.4g} .. {st['max']:.4g} (mean {st['mean']:.4g}, n {st['n']}{cens})")
         else:
             lines.append(f"  {o}: no value in any of the {s['ok']} ok case(s)")
     for f in s["failures"][:5]:

@@ -25,7 +25,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .errors import SweepError
-from .evaluate import STATUS_OK
+from .evaluate import CENSORABLE_OUTPUTS, CENSORED_SUFFIX, STATUS_OK
 
 META = "sweep.json"
 PARTS = "parts"
@@ -38,6 +38,7 @@ def schema(spec) -> pa.Schema:
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in a.values)
         fields.append(pa.field(a.key, pa.float64() if numeric else pa.string()))
     fields += [pa.field(o, pa.float64()) for o in spec.outputs]
+    fields += [pa.field(o + CENSORED_SUFFIX, pa.string()) for o in spec.outputs if o in CENSORABLE_OUTPUTS]
     fields += [pa.field("status", pa.string()), pa.field("error", pa.string()), pa.field("warning", pa.string()),
                pa.field("wall_s", pa.float64()), pa.field("worker", pa.string())]
     return pa.schema(fields)
