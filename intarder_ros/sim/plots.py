@@ -173,6 +173,9 @@ def _gear_panel(ax, sig: Mapping) -> None:
         pts = [(t[a], g0) for a, g0, g1 in shifts(sig) if (g1 < g0) == down]
         if pts:
             ax.plot(*zip(*pts), marker, ls="none", color="tab:blue" if down else "tab:orange", label=label)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("gear [-]")
 
 
