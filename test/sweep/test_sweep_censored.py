@@ -11,21 +11,28 @@ import json
 import numpy as np
 import pytest
 
+from sweep_helpers import write_spec
+
 from intarder_ros.cli import main
 from intarder_ros.sim import engine, scenario
 from intarder_ros.sweep import report
 
 
-@pytest.fixture(scope="module")
-def smoke(tmp_path_factory, request):
-    """The smoke sweep, with the Figure of each map kept (report._save closes them)."""
+def _sweep(spec_arg: str, out, monkeypatch) -> dict:
+    """Run a sweep serially; the Figure of each plot it saves, by file name (report._save closes them)."""
     figs = {}
     save = report._save
+    monkeypatch.setattr(report, "_save", lambda fig, path: figs.setdefault(path.name, fig) and save(fig, path))
+    assert main(["sweep", spec_arg, "--out", str(out), "--workers", "0", "--quiet"]) == 0
+    return figs
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory, request):
     mp = pytest.MonkeyPatch()
-    mp.setattr(report, "_save", lambda fig, path: figs.setdefault(path.name, fig) and save(fig, path))
     request.addfinalizer(mp.undo)
     out = tmp_path_factory.mktemp("smoke") / "s"
-    assert main(["sweep", "smoke", "--out", str(out), "--workers", "0", "--quiet"]) == 0
+    figs = _sweep("smoke", out, mp)
     with open(out / "results.csv", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     return out, rows, figs
@@ -107,3 +114,13 @@ def test_what_ended_the_full_torque_period(duration_s, lever_off_s, ended_by):
     assert s["cutback_first_s"] is None and s["full_torque_ended_by"] == [ended_by]
     s = engine.run(dataclasses.replace(scenario.load("mountain_sine"), duration_s=60.0), progress=False).summary
     assert s["full_torque_ended_by"] == ["cutback"] and s["cutback_first_s"] is not None
+
+
+def test_a_lines_plot_draws_a_censored_point_apart(tmp_path, monkeypatch):
+    doc = {"name": "one_axis", "base": "mountain_sine", "design": "grid", "overrides": {"duration_s": 60.0},
+           "axes": {"vehicle.mass_kg": [30000, 50000]}, "outputs": ["full_torque_first_s"]}
+    figs = _sweep(str(write_spec(tmp_path, doc)), tmp_path / "o", monkeypatch)
+    ax = figs["lines.png"].axes[0]
+    cens = [ln for ln in ax.get_lines() if "censored" in ln.get_label()]
+    assert len(cens) == 1 and list(cens[0].get_xdata()) == [30000.0] and cens[0].get_markerfacecolor() == "none"
+    assert "censored (the run ended first): a lower bound" in [t.get_text() for t in ax.get_legend().get_texts()]
