@@ -120,7 +120,7 @@ def _finish(fig, axes, info: RunInfo) -> None:
 def _speed_panel(ax, sig: Mapping, info: RunInfo) -> None:
     t = sig["t"]
     ax.plot(t, sig["speed"], color="tab:blue", label="vehicle speed")
-    if _has(sig, "driver_speed"):
+    if _has(sig, "driver_speed") and np.nanmax(sig["driver_speed"]) > 0:  # none on the dyno
         # often equal to the set speed: a wide pale band under the set speed's dashes
         ax.plot(t, sig["driver_speed"], color="0.6", lw=4.0, alpha=0.45, label="speed the driver wants (accelerator)")
     if _has(sig, "set_speed") and np.nanmax(sig["set_speed"]) > 0:
@@ -139,7 +139,8 @@ def _speed_panel(ax, sig: Mapping, info: RunInfo) -> None:
 def _grade_panel(ax, sig: Mapping) -> None:
     t, g = sig["t"], sig["grade"]
     ax.plot(t, g, color="tab:brown", label="road grade (+ uphill, - downhill)")
-    ax.fill_between(t, g, 0.0, where=g < 0, color="tab:brown", alpha=0.2, lw=0, label="descent")
+    if np.any(g < 0):
+        ax.fill_between(t, g, 0.0, where=g < 0, color="tab:brown", alpha=0.2, lw=0, label="descent")
     ax.axhline(0.0, color="k", lw=0.6)
     ax.set_ylabel("grade, + uphill [%]")
 
@@ -173,9 +174,11 @@ def _gear_panel(ax, sig: Mapping) -> None:
         pts = [(t[a], g0) for a, g0, g1 in shifts(sig) if (g1 < g0) == down]
         if pts:
             ax.plot(*zip(*pts), marker, ls="none", color="tab:blue" if down else "tab:orange", label=label)
-    from matplotlib.ticker import MaxNLocator
-
-    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    engaged = g[g > 0]
+    if engaged.size:  # whole gears, also when the run keeps one
+        lo, hi = int(engaged.min()), int(engaged.max())
+        ax.set_ylim(lo - 0.6, hi + 0.6)
+        ax.set_yticks(range(lo, hi + 1, max(1, (hi - lo) // 6 + 1)))
     ax.set_ylabel("gear [-]")
 
 
