@@ -172,6 +172,9 @@ def test_a_run_without_cutback_or_shifts_has_no_such_marks():
     for fig in (overview, retarder):
         assert plots.CUTBACK_LABEL not in all_legends(fig)
     assert not {"downshift", "upshift"} & set(all_legends(overview))
+    gear = by_ylabel(overview, "gear")  # one gear all along: still whole gears on its axis
+    assert len(gear.get_yticks()) >= 1 and all(float(v).is_integer() for v in gear.get_yticks())
+    assert "speed the driver wants (accelerator)" not in legend(by_ylabel(overview, "speed"))  # no driver on the dyno
 
 
 def test_the_r13_window_is_marked(r13):

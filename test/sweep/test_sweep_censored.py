@@ -124,3 +124,18 @@ def test_a_lines_plot_draws_a_censored_point_apart(tmp_path, monkeypatch):
     cens = [ln for ln in ax.get_lines() if "censored" in ln.get_label()]
     assert len(cens) == 1 and list(cens[0].get_xdata()) == [30000.0] and cens[0].get_markerfacecolor() == "none"
     assert "censored (the run ended first): a lower bound" in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_sensitivity_says_how_many_values_were_censored(tmp_path, capsys):
+    """Sobol indices of full_torque_first_s over 60 s runs: the light trucks reach no cutback (censored)."""
+    doc = {"name": "sobol_censored", "base": "mountain_sine", "design": "sobol", "samples": 8, "seed": 1,
+           "overrides": {"duration_s": 60.0},
+           "axes": {"vehicle.mass_kg": {"min": 20000, "max": 60000}, "params.fan_on_degC": {"min": 85, "max": 95}},
+           "outputs": ["full_torque_first_s"]}
+    out = tmp_path / "s"
+    assert main(["sweep", str(write_spec(tmp_path, doc)), "--out", str(out), "--workers", "0", "--quiet"]) == 0
+    with open(out / "results.csv", encoding="utf-8") as fh:
+        n = sum(1 for r in csv.DictReader(fh) if r["full_torque_first_s_censored"])
+    sens = json.loads((out / "sensitivity.json").read_text())["full_torque_first_s"]
+    assert 0 < n < 8 * 4 and sens["censored_cases"] == n
+    assert f"({n} censored values, lower bounds, analysed as values)" in capsys.readouterr().out
