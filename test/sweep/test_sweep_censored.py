@@ -10,7 +10,6 @@ import json
 
 import numpy as np
 import pytest
-
 from sweep_helpers import write_spec
 
 from intarder_ros.cli import main
