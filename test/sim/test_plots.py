@@ -193,3 +193,30 @@ def test_the_pngs_are_written(tmp_path, hill):
     files = plots.plot_run(hill.signals, tmp_path, plots.run_info(hill.summary, "mountain_sine"))
     assert [f.name for f in files] == ["overview.png", "retarder.png"]
     assert all(f.stat().st_size > 50_000 for f in files)
+
+
+class _Log:
+    def __getattr__(self, name):
+        return lambda msg: None
+
+
+@pytest.mark.parametrize("sim_time, can, kind", [
+    (True, None, "node graph in sim time"),
+    (False, None, "node graph in real time"),
+    (False, {"role": "plant", "ecu_silent_spans": [], "ecu_unavailable_spans": []},
+     "node graph in real time, the ECU over CAN (its own process or hardware)"),
+])
+def test_the_graph_harness_names_its_run_kind_on_the_plots(tmp_path, hill, monkeypatch, sim_time, can, kind):
+    """The node graph's harness (nodes/harness/report.py) writes its plots through the same code, with the
+    run kind its summary.json records; its rows here are the engine run's signals."""
+    from intarder_ros.nodes.harness.report import Integrity, RunReport
+
+    seen = []
+    monkeypatch.setattr(plots, "plot_run", lambda sig, out, info: seen.append(info) or [])
+    sig = hill.signals
+    rows = [{n: float(v[i]) for n, v in sig.items()} for i in range(0, len(sig["t"]), 10)]
+    rows[-1]["_energy"] = (0.0, 0.0, 0.0)
+    sc = dataclasses.replace(hill.scenario, expect=())
+    report = RunReport(sc, sim_time, str(tmp_path), True, _Log())
+    report.write(rows, True, "", 10.0, Integrity({}, {}, [], None if sim_time else {}, can))
+    assert len(seen) == 1 and seen[0].title == "mountain_sine" and seen[0].kind == kind
