@@ -203,7 +203,7 @@ def _points(ax, x, y, censored: np.ndarray, marker: str, legend: bool = True) ->
     ax.plot(x[~censored], y[~censored], marker, ls="none", color="tab:blue", ms=4 if marker == "." else 6)
     if censored.any():
         ax.plot(x[censored], y[censored], "^", ls="none", mfc="none", color="tab:red", ms=6,
-                label="censored (the run ended first): a lower bound")
+                label="censored (the run or the braking ended first): a lower bound")
         if legend:
             ax.legend(fontsize=6, loc="best")
 

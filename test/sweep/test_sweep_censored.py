@@ -122,7 +122,7 @@ def test_a_lines_plot_draws_a_censored_point_apart(tmp_path, monkeypatch):
     ax = figs["lines.png"].axes[0]
     cens = [ln for ln in ax.get_lines() if "censored" in ln.get_label()]
     assert len(cens) == 1 and list(cens[0].get_xdata()) == [30000.0] and cens[0].get_markerfacecolor() == "none"
-    assert "censored (the run ended first): a lower bound" in [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "censored (the run or the braking ended first): a lower bound" in [t.get_text() for t in ax.get_legend().get_texts()]
 
 
 def test_sensitivity_says_how_many_values_were_censored(tmp_path, capsys):
