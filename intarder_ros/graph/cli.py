@@ -16,6 +16,7 @@ from ..exit_codes import ExitCode
 def cmd_graph(args) -> int:
     from ..fmi.errors import FmuError
     from ..models.params import ParameterError
+    from ..sim.cli import say_checks
     from ..sim.output import cutback_text
     from ..sim.scenario import ScenarioError
     from .plan import GraphOptions
@@ -56,6 +57,7 @@ def cmd_graph(args) -> int:
         log = Path(args.can_log).resolve() if args.can_log else None
         if log is not None and log.parent != Path(args.out).resolve():
             print(f"  wrote {log}")
+        say_checks(s.get("expect") or [])  # the last lines: each check not judged, each failed with value and limit
     return code
 
 
@@ -99,7 +101,8 @@ def register(sub) -> None:
     p.add_argument("--fmu", action="append", metavar="NAME=FILE", help="step an FMU in the fmu_node in place of the "
                    "model node NAME (FILE.fmu, with its shipped mapping config/fmu/NAME.yaml), or a mapping FILE.yaml "
                    "(a node NAME of its own); repeatable (doc/fmi.md)")
-    p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario")
+    p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario "
+                   "(sim time); a check whose window the run does not cover is not judged")
     p.add_argument("--no-plots", action="store_true", help="no overview.png and retarder.png (batch runs)")
     p.add_argument("--live", action="store_true", help="serve the graph's topics to the Foxglove app on "
                    "ws://127.0.0.1:8765 (the live_view node, its own process; doc/live.md)")

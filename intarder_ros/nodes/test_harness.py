@@ -106,10 +106,8 @@ class TestHarness(GraphNode):
         d = float(self.get_parameter("duration_s").value)
         if d < 0.0 or d > 1e6:
             raise ValueError(f"duration_s = {d}: valid 0 .. 1e6 [s]")
-        if d > 0.0:
-            import dataclasses
-
-            self.sc = dataclasses.replace(self.sc, duration_s=round(d, 1))
+        if d > 0.0:  # its own duration is kept: a check the cut run does not cover is not judged (sim/checks.py)
+            self.sc = scenario_mod.shortened(self.sc, d)
         expected = set(self.get_parameter("expected_nodes").value)
         unknown = expected - set(ALL_NODES)
         if unknown:

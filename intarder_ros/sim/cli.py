@@ -39,6 +39,11 @@ def simulate(args) -> SimRun | int:
     hz = args.log_hz
     if not (math.isfinite(hz) and 0.0 < hz <= 1000.0 and (1000.0 / hz).is_integer()):
         return _fail(f"--log-hz {hz:g}: must divide 1000 [Hz] (e.g. 1000, 100, 50, 10)")
+    d = getattr(args, "duration", None)
+    if d is not None:
+        if not (math.isfinite(d) and 0.0 < d <= 1e6):
+            return _fail(f"--duration {d:g}: valid 0 .. 1e6 [s] of sim time (more than 0)")
+        sc = scenario.shortened(sc, d)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         return _fail(f"--out {out}: is a file; give a folder for the run's outputs")
@@ -79,10 +84,20 @@ def report(run: SimRun) -> int:
         r = s["r13"]
         verdict = "PASS" if r["passed"] else "FAIL"
         print(f"  R13 Type II-A: {verdict} ({r['reason']})")
-    failed = [e for e in s["expect"] if not e["passed"]]
-    for e in failed:
-        print(f"  EXPECT FAILED: {e}", file=sys.stderr)
-    return ExitCode.CHECK_FAILED if failed else ExitCode.OK
+    return say_checks(s["expect"])
+
+
+def say_checks(expect: list[dict]) -> int:
+    """The console's last lines: the checks not judged and those failed, with value and limit (on
+    stderr when one failed, after what stdout holds); the exit code of the checks."""
+    from .checks import console_lines, failed
+
+    bad = failed(expect)
+    stream = sys.stderr if bad else sys.stdout
+    sys.stdout.flush()
+    for line in console_lines(expect):
+        print(f"  {line}", file=stream, flush=True)
+    return ExitCode.CHECK_FAILED if bad else ExitCode.OK
 
 
 def cmd_scenarios(args) -> int:
@@ -113,6 +128,8 @@ def register(sub):
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--log-hz", type=float, default=100.0, help="signals.csv rate, divides 1000 (default 100)")
     p.add_argument("--config", help="folder with alternative <node>.param.yaml files")
+    p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario "
+                   "(sim time); a check whose window the run does not cover is not judged")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     sim = p  # its func is the `intarder` entry's (cli.cmd_sim: simulate, the reference judged, report)
     p = sub.add_parser("scenarios", help="list the shipped scenarios")

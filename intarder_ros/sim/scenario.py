@@ -12,6 +12,7 @@ follows the same rule so both run the same experiment).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -108,6 +109,7 @@ class Scenario:
     max_speed_kmh: float = DEFAULT_MAX_SPEED_KMH  # vehicle speed envelope for `overspeed`
     r13: R13Test | None = None
     reference: Reference | None = None  # judge the run by its signals against a reference (compare/)
+    scenario_duration_s: float | None = None  # [s] its own duration when a run is cut (shortened); None: duration_s
 
 
 # user key -> (internal key, kind, lo, hi, unit)
@@ -412,6 +414,14 @@ def parse(doc: Any, source: str = "<scenario>") -> Scenario:
                     lever_mapping=mapping, bremsomatic_engine_brake=bremso_eb,
                     max_speed_kmh=_limits(doc.get("limits")), r13=_r13(doc.get("r13")),
                     reference=_reference(doc.get("reference"), source))
+
+
+def shortened(sc: Scenario, duration_s: float) -> Scenario:
+    """The scenario run for `duration_s` [s] of sim time (--duration; on the 0.1 s grid, as duration_s):
+    the same time line, cut there (or held past its end); its own duration is kept for the checks
+    (checks.py: a check whose window the run did not cover is not judged)."""
+    d = math.ceil(round(duration_s / SLOW_DT_S, 6)) * SLOW_DT_S
+    return dataclasses.replace(sc, duration_s=round(d, 6), scenario_duration_s=sc.scenario_duration_s or sc.duration_s)
 
 
 def load(name_or_path: str | Path) -> Scenario:

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..units import G_MPS2, KMH_PER_MPS
+from .checks import check_expect, run_duration
 
 MODE_LEVER = 1.0
 MODE_BREMSOMATIC = 2.0
@@ -289,29 +290,6 @@ def _r13_reasons(out: dict, test, covered: float) -> list[str]:
     return reasons
 
 
-def check_expect(expect, summary: dict) -> list[dict]:
-    """Evaluate a scenario's expect list against summary figures."""
-    results = []
-    for e in expect:
-        value = summary.get(e.key)
-        ok = True
-        if e.equals is not None:
-            ok = value == e.equals
-        if e.min is not None:
-            ok = ok and value is not None and value >= e.min
-        if e.max is not None:
-            ok = ok and value is not None and value <= e.max
-        item = {"key": e.key, "passed": bool(ok), "value": value}
-        if e.min is not None:
-            item["min"] = e.min
-        if e.max is not None:
-            item["max"] = e.max
-        if e.equals is not None:
-            item["equals"] = e.equals
-        results.append(item)
-    return results
-
-
 def summarize(res) -> dict:
     """summary.json content for an engine Result."""
     sc = res.scenario
@@ -326,7 +304,8 @@ def summarize(res) -> dict:
     out.update(figures(res.signals, res.energy_retarder_driveshaft_J, res.energy_into_coolant_J,
                        res.energy_stored_hx_J, res.nan_detected))
     out.update(endurance_figures(res))
-    out["expect"] = check_expect(sc.expect, out)
+    out["expect"] = check_expect(sc.expect, out, sc, sc.duration_s)
+    out.update(run_duration(sc, out["expect"]))
     return out
 
 

@@ -13,7 +13,9 @@ import numpy as np
 from ...exit_codes import ExitCode
 from ...sim.engine import LOG_COLUMNS
 from ...sim.output import write_run
-from ...sim.summary import check_expect, figures
+from ...sim.checks import check_expect, console_lines, run_duration
+from ...sim.checks import failed as failed_checks
+from ...sim.summary import figures
 from ..gateway import ecu_silence
 
 
@@ -66,18 +68,20 @@ class RunReport:
         summary.update(figures(sig, e_ret if math.isfinite(e_ret) else 0.0, e_cool if math.isfinite(e_cool) else 0.0,
                                e_stored if math.isfinite(e_stored) else 0.0, nan))
         self._add_endurance(summary, sig)
-        summary["expect"] = check_expect(self.sc.expect, summary)
+        end_s = self.sc.duration_s if complete else float(sig["t"][-1])  # a check the run did not cover: not judged
+        summary["expect"] = check_expect(self.sc.expect, summary, self.sc, end_s)
+        summary.update(run_duration(self.sc, summary["expect"]))
         if not complete:
             summary["incomplete"] = {"reason": reason, "reached_s": float(sig["t"][-1]),
                                      "scenario_duration_s": self.sc.duration_s}
         self._add_integrity(summary, integrity)
         ref_code = self._judge_reference(summary, sig, units) if complete else ExitCode.OK
         files = write_run(self.output_dir, summary, sig, units, f"{self.sc.name} (node graph)", plots=self.plots)
-        failed = [e for e in summary["expect"] if not e["passed"]]
+        failed = failed_checks(summary["expect"])
         if complete:
             self.logger.info(
                 f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
-                f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
+                f"{[str(f) for f in files]}; " + "; ".join(console_lines(summary["expect"])))
             self.exit_code = max(ExitCode.CHECK_FAILED if failed else ExitCode.OK, ref_code)
             missing = can_missing(summary.get("can"))
             if missing:  # an ECU in another process or on hardware was not there all the time: the verdict is void
