@@ -68,6 +68,11 @@ def _figure(lines: list, folder: Path, name: str, caption: str) -> None:
         lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
 
 
+def _verdict(e: dict) -> str:
+    """An expect entry's result: pass, FAIL, or not judged (a run cut short of its window, sim/checks.py)."""
+    return "not judged" if e.get("passed") is None else ("pass" if e["passed"] else "**FAIL**")
+
+
 def summary_section(summary: dict) -> list[str]:
     lines = ["## Summary", "", "| figure | value | unit |", "|---|---|---|"]
     for key, label, unit, spec in SUMMARY_ROWS:
@@ -79,7 +84,7 @@ def summary_section(summary: dict) -> list[str]:
         lines += ["| expectation | value | bounds | result |", "|---|---|---|---|"]
         for e in exp:
             bounds = " ".join(f"{k} {e[k]}" for k in ("min", "max", "equals") if k in e)
-            lines.append(f"| `{e['key']}` | {e.get('value')} | {bounds} | {'pass' if e['passed'] else '**FAIL**'} |")
+            lines.append(f"| `{e['key']}` | {e.get('value')} | {bounds} | {_verdict(e)} |")
         lines.append("")
     return lines
 
