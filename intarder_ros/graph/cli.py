@@ -57,8 +57,22 @@ def cmd_graph(args) -> int:
         log = Path(args.can_log).resolve() if args.can_log else None
         if log is not None and log.parent != Path(args.out).resolve():
             print(f"  wrote {log}")
+        say_rt(s, rt)
         say_checks(s.get("expect") or [])  # the last lines: each check not judged, each failed with value and limit
     return code
+
+
+def say_rt(summary: dict, rt: dict) -> None:
+    """After the run: each fallback of --rt-priority, --cpus, --lock-memory that the nodes reported
+    (summary.json `rt_settings`), or that none reported what it was granted."""
+    if not any(rt.values()):
+        return
+    rec = summary.get("rt_settings")
+    lines = rec["fallbacks"] if rec else ["--rt-priority/--cpus/--lock-memory: no node reported what it was granted"]
+    if rec and rec.get("not_reported"):
+        lines.append(f"{', '.join(rec['not_reported'])}: had not reported what they were granted when the run ended")
+    for line in lines:
+        print(f"  WARNING: {line}", flush=True)
 
 
 def fmu_option(values) -> dict:

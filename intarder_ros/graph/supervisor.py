@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 from ..exit_codes import ExitCode, for_signal, signal_of
+from ..runtime import realtime_settings
 from .plan import GraphOptions, Plan, plan_run
 from .processes import GraphRun, Proc, new_run, start_run, stop_recorder, tail
 
@@ -44,6 +45,8 @@ def run_graph(scenario_name: str, out_dir: Path, options: GraphOptions | None = 
     plan = plan_run(scenario_name, out_dir, o)
     g = new_run(plan, o.domain_id)
     say = (lambda *a: None) if o.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
+    for line in realtime_settings.preflight(**(plan.rt or {})):  # what the OS will refuse: said before the run
+        say(f"[graph] {line}")
     code = ExitCode.OK
     handlers = _stop_signals_raise_interrupted()
     try:

@@ -51,7 +51,7 @@ from ..sim import scenario as scenario_mod
 from ..units import KMH_PER_MPS
 from ..units import RPM_PER_RAD_S as RPM
 from .gateway import ecu_silence
-from .harness.report import Integrity, RunReport, can_record
+from .harness.report import GrantedRecord, Integrity, RunReport, can_record
 from .harness.watchdog import (
     ALL_NODES,
     MATCHED_TOPIC,
@@ -125,6 +125,7 @@ class TestHarness(GraphNode):
         self.timing_at_start: dict[str, dict] = {}
         if not self.sim_time:
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+        self.rt_granted = GrantedRecord(self, expected)  # what the processes got of --rt-priority, --cpus, ...
         self._setup_recorder_wait()
         self.pub_clock = self.create_publisher(Clock, "/clock", 10) if self.sim_time else None
         self.n_slots = int(round(self.sc.duration_s / scenario_mod.SLOW_DT_S))
@@ -420,7 +421,8 @@ class TestHarness(GraphNode):
         self.report.write(self.rows, complete, reason, wall, Integrity(
             extra_publishers=self.watchdog.extra_publishers, out_of_range=self.out_of_range,
             hung=self.watchdog.hung, real_time=None if self.sim_time else self.real_time_kept(),
-            can=can_record(self.can_values, self.get_clock().now().nanoseconds * 1e-9, self.t_start_ros_s)))
+            can=can_record(self.can_values, self.get_clock().now().nanoseconds * 1e-9, self.t_start_ros_s),
+            rt=self.rt_granted.record()))
         if complete:
             self.exit_code = self.report.exit_code
         self._stop()

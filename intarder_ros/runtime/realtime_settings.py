@@ -8,9 +8,12 @@ What a 1 kHz loop on a bench PC asks of the OS (README, "Bench PC set-up"):
 - the garbage collector: after start-up everything allocated so far is moved
   out of its reach (gc.freeze), so a collection in the loop only looks at
   what the loop itself allocated (little: the 1 kHz messages are raw CDR).
-Each request falls back quietly when the OS refuses it; what was granted is
-kept by the process (process.NodeProcess.granted), reported on /diagnostics
-(keys "rt ...") and in `intarder bench graph`.
+A request the OS refuses (or grants in part: CPUs this machine lacks) does not stop the process: it
+falls back (SCHED_OTHER, every CPU or those of the list it has, memory not locked) and says so. What
+was granted is kept by the process (process.NodeProcess.granted), reported on /diagnostics (keys
+"rt ...": a fallback's value starts with "refused", "partly" or "not locked", is_fallback), in
+`intarder bench graph`, and by `intarder graph`: on the console before the run (preflight) and after it,
+and in summary.json `rt_settings` (the harness's record of every node's /diagnostics, record()).
 
 One way in each: the container takes them from its flags (--rt-priority,
 --cpus, --lock-memory) and nothing else; a node started alone (one process a
@@ -109,11 +112,14 @@ def apply(rt_priority: int | None = None, cpus: str | None = None, lock_memory: 
             try:
                 os.sched_setaffinity(tid, want)
             except (OSError, AttributeError) as exc:
-                refused.setdefault("rt cpus", f"refused ({exc}); all")
+                refused.setdefault("rt cpus", f"refused (asked {_cpu_list(want)}: {exc}); not pinned, "
+                                              f"{_cpus(os.sched_getaffinity(0))}")
     if rt_priority:
         granted["rt scheduling"] = refused.get("rt scheduling", f"SCHED_FIFO {int(rt_priority)}")
     if want:
-        granted["rt cpus"] = refused.get("rt cpus") or ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
+        got = os.sched_getaffinity(0)
+        granted["rt cpus"] = refused.get("rt cpus") or (_cpu_list(got) if got == want else
+                                                        f"partly: {_cpus(got)} of {_cpu_list(want)}")
     if lock_memory:
         try:
             libc = ctypes.CDLL(None, use_errno=True)
@@ -125,6 +131,79 @@ def apply(rt_priority: int | None = None, cpus: str | None = None, lock_memory: 
     if rt_priority or want:
         granted["rt threads"] = threads_report()
     return granted
+
+
+def _cpu_list(cpus) -> str:
+    return ",".join(str(c) for c in sorted(cpus))
+
+
+def _cpus(cpus) -> str:
+    return ("CPU " if len(cpus) == 1 else "CPUs ") + _cpu_list(cpus)
+
+
+FLAGS = {"rt scheduling": "--rt-priority", "rt cpus": "--cpus", "rt memory": "--lock-memory"}  # key -> its flag
+
+
+def is_fallback(value: str) -> bool:
+    """A granted value (apply) that says the OS refused the request, or granted it in part."""
+    return str(value).startswith(("refused", "partly", "not locked"))
+
+
+def record(per_node: dict[str, dict], expected=()) -> dict | None:
+    """summary.json `rt_settings` from what each node's process reported it was granted (its /diagnostics
+    "rt ..." values): `granted` per node, `fallbacks`, one line per refused or partial request with the
+    nodes it concerns, and `not_reported`: the `expected` nodes that said nothing before the run ended;
+    None when no node was asked for any (no --rt-priority, --cpus, --lock-memory)."""
+    granted = {n: {k: v for k, v in vals.items() if k in FLAGS} for n, vals in sorted(per_node.items())}
+    granted = {n: g for n, g in granted.items() if g}
+    if not granted:
+        return None
+    missing = sorted(set(expected) - set(per_node))
+    fell: dict[tuple[str, str], list[str]] = {}
+    for node, g in granted.items():
+        for key, value in g.items():
+            if is_fallback(value):
+                fell.setdefault((key, value), []).append(node)
+    return {"granted": granted, "fallbacks": [f"{FLAGS[k]} fell back: {v} ({', '.join(nodes)})"
+                                              for (k, v), nodes in fell.items()], "not_reported": missing}
+
+
+def _fifo_refused(rt_priority: int) -> str | None:
+    """Try SCHED_FIFO at rt_priority on a thread of its own that then ends: the OS's refusal, or None."""
+    import threading
+
+    out: list = []
+
+    def probe():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt_priority)))  # 0: this thread (Linux)
+        except (OSError, AttributeError) as exc:
+            out.append(f"{exc.__class__.__name__}: {exc}")
+
+    t = threading.Thread(target=probe, name="rt-probe")
+    t.start()
+    t.join()
+    return out[0] if out else None
+
+
+def preflight(rt_priority: int | None = None, cpus: str | None = None, **_) -> list[str]:
+    """Before a run: what the OS will refuse of the request (SCHED_FIFO, CPUs; locked memory is only
+    reported after), one line each (empty: nothing), from this process, whose CPUs and limits the nodes
+    inherit. The nodes ask again and report what they got."""
+    lines = []
+    if rt_priority:
+        why = _fifo_refused(rt_priority)
+        if why:
+            lines.append(f"--rt-priority {int(rt_priority)}: refused ({why}); the model nodes run SCHED_OTHER")
+    if cpus:
+        want, have = parse_cpus(cpus), os.sched_getaffinity(0)
+        if not want & have:
+            lines.append(f"--cpus {cpus}: none of them is available here ({_cpus(have)}); "
+                         "the model nodes run unpinned")
+        elif want - have:
+            lines.append(f"--cpus {cpus}: {_cpus(want - have)} not available here ({_cpus(have)}); "
+                         f"the model nodes run on {_cpus(want & have)}")
+    return lines
 
 
 def threads_report() -> str:

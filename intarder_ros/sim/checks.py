@@ -206,7 +206,7 @@ def limit_text(item: dict) -> str:
 def _value_text(value) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
-    return "none (it did not happen)" if value is None else str(value)
+    return "none" if value is None else str(value)
 
 
 def console_lines(expect: list[dict]) -> list[str]:

@@ -28,6 +28,7 @@ class Integrity:
     hung: list[str]  # the nodes found hung (or that did not come up)
     real_time: dict | None  # real time: per node, the model time it skipped and its catch-up ticks
     can: dict | None  # a --can run: the ECU's silent spans and a lost bus (None otherwise)
+    rt: dict | None = None  # summary `rt_settings` (GrantedRecord.record): what the processes got of --rt-priority etc.
 
 
 class RunReport:
@@ -148,6 +149,17 @@ class RunReport:
         can = integrity.can
         if can is not None:
             summary["can"] = can
+        self._add_rt(summary, integrity.rt)
+
+    def _add_rt(self, summary: dict, rec: dict | None) -> None:
+        """`rt_settings` (GrantedRecord): what each node's process was granted of --rt-priority, --cpus,
+        --lock-memory, and each fallback (the OS refused, or granted in part), warned; absent when none
+        was asked for."""
+        if rec is None:
+            return
+        summary["rt_settings"] = rec
+        for line in rec["fallbacks"]:
+            self.logger.warning(line)
 
     def _write_incomplete_without_rows(self, reason: str, integrity: Integrity) -> None:
         import json
@@ -162,6 +174,33 @@ class RunReport:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         self.logger.error(f"{self.sc.name}: INCOMPLETE ({reason}) before the first row; wrote {out / 'summary.json'}")
+
+
+class GrantedRecord:
+    """What each node's process was granted of --rt-priority, --cpus, --lock-memory: the newest "rt ..."
+    values of every node's /diagnostics (a node reports once a second: one that had not yet when the
+    run ended is listed as not reported)."""
+
+    def __init__(self, node, expected):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.per_node: dict[str, dict] = {}
+        self.expected = sorted(expected)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self.note, 50)
+
+    def note(self, msg) -> None:
+        from ...runtime.graph_node import DIAG_PREFIX
+
+        for st in msg.status:
+            rt = {kv.key: kv.value for kv in st.values if kv.key.startswith("rt ")}
+            if rt and st.name.startswith(DIAG_PREFIX):
+                self.per_node[st.name[len(DIAG_PREFIX):]] = rt
+
+    def record(self) -> dict | None:
+        """summary.json `rt_settings` (runtime.realtime_settings.record); None when none was asked for."""
+        from ...runtime.realtime_settings import record
+
+        return record(self.per_node, self.expected)
 
 
 def can_missing(can: dict | None) -> str | None:
