@@ -4,6 +4,10 @@ and each failed one with its value and limit; `--cpus` and `--rt-priority` fallb
 console (before and after the run) and recorded in summary.json `rt_settings`."""
 import json
 import os
+import re
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 import yaml
@@ -25,11 +29,24 @@ def _graph(capsys, *args) -> tuple[int, list[str], list[str]]:
     return code, [ln.strip() for ln in cap.out.strip().splitlines()], [ln.strip() for ln in cap.err.strip().splitlines()]
 
 
-def test_a_cut_graph_run_is_judged_by_the_checks_it_covered(tmp_path, capsys, own_domain):
+@pytest.fixture(scope="module")
+def demo_cut(tmp_path_factory):
+    """`scripts/demo`'s run cut to 40 s (`intarder graph mountain_sine --out OUT --bag OUT/bag --duration 40`),
+    twice into the same folder (the second moves the first's outputs to previous_run/): (exit code,
+    console lines of the second run, OUT)."""
+    out = tmp_path_factory.mktemp("demo") / "demo"
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain())}
+    for _ in range(2):
+        r = subprocess.run([sys.executable, "-m", "intarder_ros.cli", "graph", "mountain_sine", "--sim-time", "--out",
+                            str(out), "--bag", str(out / "bag"), "--duration", "40"],
+                           capture_output=True, text=True, env=env, timeout=300)
+    return r.returncode, [ln.strip() for ln in r.stdout.strip().splitlines()], out
+
+
+def test_a_cut_graph_run_is_judged_by_the_checks_it_covered(demo_cut):
     """`intarder graph mountain_sine --duration 40` (sim time): exit 0, braking_count not judged (the run
     ended at 40 s, the second braking starts at 210 s), the other checks judged; the console says so last."""
-    out = tmp_path / "cut"
-    code, stdout, _ = _graph(capsys, "mountain_sine", "--duration", "40", "--out", str(out))
+    code, stdout, out = demo_cut
     assert code == 0, (out / "logs" / "test_harness.log").read_text()[-2000:]
     s = json.loads((out / "summary.json").read_text())
     exp = {e["key"]: e for e in s["expect"]}
@@ -40,6 +57,23 @@ def test_a_cut_graph_run_is_judged_by_the_checks_it_covered(tmp_path, capsys, ow
     assert s["run_duration"] == {"run_s": 40.0, "scenario_s": 400.0, "not_judged": ["braking_count"]}
     assert stdout[-2].startswith("check not judged: braking_count = 1 so far, expected 2; the run ended at 40.0 s")
     assert stdout[-1] == "checks: 3 passed, 0 failed, 1 not judged (summary.json `expect`)"
+
+
+def test_the_readme_output_table_names_everything_a_run_writes(demo_cut):
+    """Issue 33 item 9: every file and folder the demo run writes (a rerun's previous_run/ too) is a row of
+    the README's output table, and every row is something a run writes (compare/: a scenario with a
+    `reference:`, in the code's own list of outputs)."""
+    from intarder_ros.sim.output import PREVIOUS_DIR, RUN_OUTPUTS
+
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    table = text[text.index("`scripts/demo [OUT]` runs"):text.index("## Commands")]
+    rows = set(re.findall(r"^\| `([^`]+)` \|", table, re.M))
+    _, _, out = demo_cut
+    written = {p.name + ("/" if p.is_dir() else "") for p in out.iterdir()}
+    assert {"checkpoints/", "logs/", "bag/", "previous_run/", "summary.json", "overview.png"} <= written, written
+    assert written <= rows, written - rows
+    known = {n if "." in n else f"{n}/" for n in (*RUN_OUTPUTS, "logs", "checkpoints", "bag", PREVIOUS_DIR)}
+    assert rows <= written | known and known <= rows, (rows, known)
 
 
 def test_a_failed_graph_check_is_named_with_value_and_limit_last(tmp_path, capsys, own_domain):

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...exit_codes import ExitCode
-from ...sim.engine import LOG_COLUMNS
-from ...sim.output import write_run
 from ...sim.checks import check_expect, console_lines, run_duration
 from ...sim.checks import failed as failed_checks
+from ...sim.engine import LOG_COLUMNS
+from ...sim.output import write_run
 from ...sim.summary import figures
 from ..gateway import ecu_silence
 
