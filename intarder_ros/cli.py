@@ -53,9 +53,7 @@ def cmd_sim(args) -> int:
                                     run.out, params=run.params)
     if ref is not None:
         run.result.summary["reference"] = ref
-    code = sim_cli.report(run)
-    if ref is not None:
-        print(f"  {ref['message']}", file=sys.stderr if ref_code else sys.stdout)
+    code = sim_cli.report(run)  # says the reference's verdict too, before the checks
     return max(code, ExitCode(ref_code))
 
 

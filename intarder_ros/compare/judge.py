@@ -62,7 +62,8 @@ def judge_reference(sc, summary: dict, sig: dict, units: dict, out_dir, *, param
         tol = load(spec.tolerances)
         ref = load_run(spec.run, needed_signals(tol))
         run = memory_run(str(out_dir), summary, sig, units, provenance(sc, params))
-        c = compare_runs(ref, run, tol, allow_different=spec.allow_different)
+        cut = getattr(sc, "scenario_duration_s", None) is not None  # --duration: judged over the span it ran
+        c = compare_runs(ref, run, tol, allow_different=spec.allow_different or cut)
         write_all(c, out)
     except CompareError as exc:
         msg = " ".join(str(exc).split())

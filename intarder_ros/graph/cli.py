@@ -16,8 +16,6 @@ from ..exit_codes import ExitCode
 def cmd_graph(args) -> int:
     from ..fmi.errors import FmuError
     from ..models.params import ParameterError
-    from ..sim.cli import say_checks
-    from ..sim.output import cutback_text
     from ..sim.scenario import ScenarioError
     from .plan import GraphOptions
     from .supervisor import run_graph
@@ -47,19 +45,29 @@ def cmd_graph(args) -> int:
         return ExitCode.BAD_INPUT
     summary = Path(args.out) / "summary.json"
     if summary.exists() and code in (ExitCode.OK, ExitCode.CHECK_FAILED):
-        s = json.loads(summary.read_text())
-        print(f"{s['scenario']} on the node graph ({s['engine']}): {s['sim_time_s']:.1f} s in {s['wall_time_s']:.1f} s "
-              f"({s['realtime_factor']:.2f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "
-              f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, {cutback_text(s)}")
-        for f in sorted(Path(args.out).glob("*")):
-            if f.is_file():
-                print(f"  wrote {f}")
-        log = Path(args.can_log).resolve() if args.can_log else None
-        if log is not None and log.parent != Path(args.out).resolve():
-            print(f"  wrote {log}")
-        say_rt(s, rt)
-        say_checks(s.get("expect") or [])  # the last lines: each check not judged, each failed with value and limit
+        say_run(args, json.loads(summary.read_text()), rt)
     return code
+
+
+def say_run(args, s: dict, rt: dict) -> None:
+    """A completed run's console: its figures, the files, the real-time fallbacks, the reference's verdict,
+    and last the checks (each not judged, each failed with value and limit: sim/cli.say_checks)."""
+    from ..sim.cli import say_checks
+    from ..sim.output import cutback_text
+
+    print(f"{s['scenario']} on the node graph ({s['engine']}): {s['sim_time_s']:.1f} s in {s['wall_time_s']:.1f} s "
+          f"({s['realtime_factor']:.2f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "
+          f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, {cutback_text(s)}")
+    for f in sorted(Path(args.out).glob("*")):
+        if f.is_file():
+            print(f"  wrote {f}")
+    log = Path(args.can_log).resolve() if args.can_log else None
+    if log is not None and log.parent != Path(args.out).resolve():
+        print(f"  wrote {log}")
+    say_rt(s, rt)
+    if s.get("reference"):  # judged like a check: its verdict beside theirs
+        print(f"  {s['reference']['message']}", file=sys.stdout if s["reference"]["passed"] else sys.stderr)
+    say_checks(s.get("expect") or [])
 
 
 def say_rt(summary: dict, rt: dict) -> None:

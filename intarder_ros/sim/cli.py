@@ -84,6 +84,9 @@ def report(run: SimRun) -> int:
         r = s["r13"]
         verdict = "PASS" if r["passed"] else "FAIL"
         print(f"  R13 Type II-A: {verdict} ({r['reason']})")
+    ref = s.get("reference")  # judged like a check (cli.cmd_sim, compare/): its verdict beside theirs
+    if ref is not None:
+        print(f"  {ref['message']}", file=sys.stdout if ref["passed"] else sys.stderr)
     return say_checks(s["expect"])
 
 

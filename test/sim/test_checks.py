@@ -117,3 +117,15 @@ def test_the_report_of_a_run_says_not_judged():
               {"key": "nan_detected", "passed": False, "value": True, "equals": False}]
     rows = [ln for ln in summary_section({"expect": expect}) if ln.startswith("| `")]
     assert rows[0].endswith("| not judged |") and rows[1].endswith("| **FAIL** |"), rows
+
+
+def test_a_cut_run_of_a_reference_scenario_is_compared_over_the_span_it_ran(tmp_path, capsys):
+    """`reference:` is judged like a check: a run cut to 60 s of bremsomatic_regression's 120 s is compared
+    with the reference over the 60 s both cover (not refused as runs of different length, exit 2)."""
+    out = tmp_path / "cut"
+    assert main(["sim", "bremsomatic_regression", "--duration", "60", "--out", str(out), "--quiet"]) == 0
+    ref = json.loads((out / "summary.json").read_text())["reference"]
+    assert ref["passed"] is True and "error" not in ref, ref
+    assert any("compared over the 60 s both cover" in w for w in ref["warnings"]), ref
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[-2].strip() == ref["message"] and lines[-1].strip() == "checks: 1 passed, 0 failed", lines[-3:]
