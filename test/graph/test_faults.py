@@ -74,7 +74,7 @@ LONG_S = MOUNTAIN_S  # a sim-time run long enough (5-10 s wall) for an intruder 
 @pytest.fixture(scope="module")
 def clean_long(mountain_runs):
     code, out = mountain_runs.get("composed_1")  # shared with test_compose
-    assert code in (0, 1)  # 1: the 400 s scenario's checks, cut at 25 s
+    assert code == 0  # the checks a 25 s cut covers pass; braking_count (the second descent) is not judged
     return summary(out)
 
 
