@@ -16,7 +16,6 @@ from ..exit_codes import ExitCode
 def cmd_graph(args) -> int:
     from ..fmi.errors import FmuError
     from ..models.params import ParameterError
-    from ..sim.output import cutback_text
     from ..sim.scenario import ScenarioError
     from .plan import GraphOptions
     from .supervisor import run_graph
@@ -46,17 +45,42 @@ def cmd_graph(args) -> int:
         return ExitCode.BAD_INPUT
     summary = Path(args.out) / "summary.json"
     if summary.exists() and code in (ExitCode.OK, ExitCode.CHECK_FAILED):
-        s = json.loads(summary.read_text())
-        print(f"{s['scenario']} on the node graph ({s['engine']}): {s['sim_time_s']:.1f} s in {s['wall_time_s']:.1f} s "
-              f"({s['realtime_factor']:.2f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "
-              f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, {cutback_text(s)}")
-        for f in sorted(Path(args.out).glob("*")):
-            if f.is_file():
-                print(f"  wrote {f}")
-        log = Path(args.can_log).resolve() if args.can_log else None
-        if log is not None and log.parent != Path(args.out).resolve():
-            print(f"  wrote {log}")
+        say_run(args, json.loads(summary.read_text()), rt)
     return code
+
+
+def say_run(args, s: dict, rt: dict) -> None:
+    """A completed run's console: its figures, the files, the real-time fallbacks, the reference's verdict,
+    and last the checks (each not judged, each failed with value and limit: sim/cli.say_checks)."""
+    from ..sim.cli import say_checks
+    from ..sim.output import cutback_text
+
+    print(f"{s['scenario']} on the node graph ({s['engine']}): {s['sim_time_s']:.1f} s in {s['wall_time_s']:.1f} s "
+          f"({s['realtime_factor']:.2f}x real time); max speed {s['max_speed_kmh']:.1f} km/h, "
+          f"max retarder outlet {s['max_retarder_outlet_temp_degC']:.1f} degC, {cutback_text(s)}")
+    for f in sorted(Path(args.out).glob("*")):
+        if f.is_file():
+            print(f"  wrote {f}")
+    log = Path(args.can_log).resolve() if args.can_log else None
+    if log is not None and log.parent != Path(args.out).resolve():
+        print(f"  wrote {log}")
+    say_rt(s, rt)
+    if s.get("reference"):  # judged like a check: its verdict beside theirs
+        print(f"  {s['reference']['message']}", file=sys.stdout if s["reference"]["passed"] else sys.stderr)
+    say_checks(s.get("expect") or [])
+
+
+def say_rt(summary: dict, rt: dict) -> None:
+    """After the run: each fallback of --rt-priority, --cpus, --lock-memory that the nodes reported
+    (summary.json `rt_settings`), or that none reported what it was granted."""
+    if not any(rt.values()):
+        return
+    rec = summary.get("rt_settings")
+    lines = rec["fallbacks"] if rec else ["--rt-priority/--cpus/--lock-memory: no node reported what it was granted"]
+    if rec and rec.get("not_reported"):
+        lines.append(f"{', '.join(rec['not_reported'])}: had not reported what they were granted when the run ended")
+    for line in lines:
+        print(f"  WARNING: {line}", flush=True)
 
 
 def fmu_option(values) -> dict:
@@ -102,7 +126,8 @@ def register(sub) -> None:
     p.add_argument("--fmu", action="append", metavar="NAME=FILE", help="step an FMU in the fmu_node in place of the "
                    "model node NAME (FILE.fmu, with its shipped mapping config/fmu/NAME.yaml), or a mapping FILE.yaml "
                    "(a node NAME of its own); repeatable (doc/fmi.md)")
-    p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario")
+    p.add_argument("--duration", type=float, metavar="S", help="run only the first S seconds of the scenario "
+                   "(sim time); a check whose window the run does not cover is not judged")
     p.add_argument("--no-plots", action="store_true", help="no overview.png and retarder.png (batch runs)")
     p.add_argument("--live", action="store_true", help="serve the graph's topics to the Foxglove app on "
                    "ws://127.0.0.1:8765 (the live_view node, its own process; doc/live.md)")

@@ -11,9 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...exit_codes import ExitCode
+from ...sim.checks import check_expect, console_lines, run_duration
+from ...sim.checks import failed as failed_checks
 from ...sim.engine import LOG_COLUMNS
 from ...sim.output import write_run
-from ...sim.summary import check_expect, figures
+from ...sim.summary import figures
 from ..gateway import ecu_silence
 
 RATE_KEY = "achieved rate [Hz]"  # runtime.graph_node: every node's steps of the second before
@@ -30,6 +32,7 @@ class Integrity:
     real_time: dict | None  # real time: per node, the model time it skipped and its catch-up ticks
     can: dict | None  # a --can run: the ECU's silent spans and a lost bus (None otherwise)
     gateway_rate: dict | None = None  # a --can run in real time: the gateway's achieved rate (GatewayRate)
+    rt: dict | None = None  # summary `rt_settings` (GrantedRecord.record): what the processes got of --rt-priority etc.
 
 
 class RunReport:
@@ -70,18 +73,20 @@ class RunReport:
         summary.update(figures(sig, e_ret if math.isfinite(e_ret) else 0.0, e_cool if math.isfinite(e_cool) else 0.0,
                                e_stored if math.isfinite(e_stored) else 0.0, nan))
         self._add_endurance(summary, sig)
-        summary["expect"] = check_expect(self.sc.expect, summary)
+        end_s = self.sc.duration_s if complete else float(sig["t"][-1])  # a check the run did not cover: not judged
+        summary["expect"] = check_expect(self.sc.expect, summary, self.sc, end_s)
+        summary.update(run_duration(self.sc, summary["expect"]))
         if not complete:
             summary["incomplete"] = {"reason": reason, "reached_s": float(sig["t"][-1]),
                                      "scenario_duration_s": self.sc.duration_s}
         self._add_integrity(summary, integrity)
         ref_code = self._judge_reference(summary, sig, units) if complete else ExitCode.OK
         files = write_run(self.output_dir, summary, sig, units, self.sc.name, plots=self.plots)
-        failed = [e for e in summary["expect"] if not e["passed"]]
+        failed = failed_checks(summary["expect"])
         if complete:
             self.logger.info(
                 f"{self.sc.name}: done, {summary['sim_time_s']:.1f} s in {wall:.1f} s wall; wrote "
-                f"{[str(f) for f in files]}; " + ("all expect checks passed" if not failed else f"FAILED: {failed}"))
+                f"{[str(f) for f in files]}; " + "; ".join(console_lines(summary["expect"])))
             self.exit_code = max(ExitCode.CHECK_FAILED if failed else ExitCode.OK, ref_code)
             missing = can_missing(summary.get("can"))
             if missing:  # an ECU in another process or on hardware was not there all the time: the verdict is void
@@ -151,6 +156,17 @@ class RunReport:
         can = integrity.can
         if can is not None:
             summary["can"] = can
+        self._add_rt(summary, integrity.rt)
+
+    def _add_rt(self, summary: dict, rec: dict | None) -> None:
+        """`rt_settings` (GrantedRecord): what each node's process was granted of --rt-priority, --cpus,
+        --lock-memory, and each fallback (the OS refused, or granted in part), warned; absent when none
+        was asked for."""
+        if rec is None:
+            return
+        summary["rt_settings"] = rec
+        for line in rec["fallbacks"]:
+            self.logger.warning(line)
 
     def _warn_gateway_rate(self, g: dict) -> None:
         """The gateway's loop below RATE_KEPT of its rate: the bus's news reached the graph less often."""
@@ -209,6 +225,33 @@ class GatewayRate:
                 "target_rate_hz": target, "steps": n1 - n0, "window_s": round(t1 - t0, 3),
                 "per_second_hz": {"min": round(float(per_s.min()), 1), "p50": round(float(np.median(per_s)), 1),
                                   "max": round(float(per_s.max()), 1)}}
+
+
+class GrantedRecord:
+    """What each node's process was granted of --rt-priority, --cpus, --lock-memory: the newest "rt ..."
+    values of every node's /diagnostics (a node reports once a second: one that had not yet when the
+    run ended is listed as not reported)."""
+
+    def __init__(self, node, expected):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.per_node: dict[str, dict] = {}
+        self.expected = sorted(expected)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self.note, 50)
+
+    def note(self, msg) -> None:
+        from ...runtime.graph_node import DIAG_PREFIX
+
+        for st in msg.status:
+            rt = {kv.key: kv.value for kv in st.values if kv.key.startswith("rt ")}
+            if rt and st.name.startswith(DIAG_PREFIX):
+                self.per_node[st.name[len(DIAG_PREFIX):]] = rt
+
+    def record(self) -> dict | None:
+        """summary.json `rt_settings` (runtime.realtime_settings.record); None when none was asked for."""
+        from ...runtime.realtime_settings import record
+
+        return record(self.per_node, self.expected)
 
 
 def can_missing(can: dict | None) -> str | None:
