@@ -11,6 +11,7 @@
 - process.py: NodeProcess, what the nodes of one process share (the in-process manager, the cost
   account, the granted real-time settings, the stop), made by the process and handed to each node;
 - runner.py: init, spin, signals, shutdown; container.py: several nodes in one process;
+  cycle.py: the container's real-time cycle (the 1 kHz nodes on a thread of their own);
   intra_process.py: in-process delivery in the container; cost_split.py: where the loop thread's time goes;
   realtime_settings.py: scheduling, CPUs, memory.
 
@@ -19,8 +20,8 @@ container finds a node by its name, nodes/<name>.py, at run time).
 
 Time modes
 ----------
-- real time (default): one wall-clock timer paces the 1 kHz loop (a bench
-  with a real ECU). The pacing node (vehicle_dynamics; `pacing: timer`)
+- real time (default): one clock paces the 1 kHz loop (a bench with a real
+  ECU): in a container the cycle thread (cycle.py), alone a wall timer. The pacing node (vehicle_dynamics; `pacing: timer`)
   steps at `rate_hz` with the newest valid inputs; model time follows the
   wall clock: a late tick catches up the steps it missed (MAX_CATCHUP), a
   longer stall is skipped and reported ("model time skipped [s]"). Every

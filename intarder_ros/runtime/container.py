@@ -8,7 +8,8 @@ validated by itself), logger, /diagnostics status and topics are those it has
 when started alone (`ros2 run intarder_ros retarder_plant`), and the nodes
 talk only over their ROS topics, so `ros2 topic echo`, a bag recorder or a
 real ECU's gateway sees the same graph. What changes is the cost: one process,
-one executor thread and one DDS participant instead of one each, and a message
+one executor thread (and in real time one cycle thread that steps the 1 kHz nodes:
+cycle.py) and one DDS participant instead of one each, and a message
 between two composed nodes is handed over in the process without DDS
 (intra_process.py: in-process delivery, the container's choice; it goes out on DDS as
 well when something outside the process subscribes).
