@@ -18,6 +18,11 @@ timers and parameter callbacks: `guard`). So nothing a node does ever runs in tw
 and a node's code needs no locking of its own. What the executor does under the lock is short (a
 10 Hz step, a /diagnostics message): the cycle waits for it at most that long.
 
+In sim time the same thread runs the lockstep (`lockstep`): it calls each node's advance in the order
+they were added, and again while any accepted input poked it (`poke`: an input handed over in the
+process, or one the executor took from outside, the harness's slot), so the nodes step as fast as
+their inputs allow; with nothing to do it waits for a poke (or 0.1 s, for the nodes' own waits).
+
 A task that raises stops the cycle: the exception is kept (`error`), the process is asked to stop,
 and runner.run_nodes raises it again in the main thread, as if a timer callback had raised it.
 """
@@ -36,6 +41,7 @@ THREAD_NAME = "intarder-cycle"
 # how long [s] a thread holding the GIL may keep it before a waiting thread asks for it (Python's
 # default is 5 ms, five periods): the cycle thread waking at its deadline waits at most this long
 SWITCH_INTERVAL_S = 0.0002
+LOCKSTEP_IDLE_S = 0.1  # sim time: a pass at least this often [s wall] (a node waiting for its consumers)
 
 
 class _Timespec(ctypes.Structure):
@@ -91,12 +97,29 @@ class Cycle:
         self.thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._on_error: Callable[[], None] | None = None
+        self.steppers: list[_Task] = []  # sim time: the nodes' advance, in the order added (lockstep)
+        self._pending = False  # sim time: an input came since the pass began (poke)
+        self._in_pass = False
+        self._woken = threading.Event()
 
     def every(self, period_s: float, callback: Callable[[], None], name: str) -> None:
         """Call `callback` every period_s [s] on the cycle thread, after the tasks added before it."""
         if self.thread is not None:
             raise RuntimeError("Cycle.every after the cycle started")
         self.tasks.append(_Task(max(int(round(period_s * 1e9)), 1), callback, name))
+
+    def lockstep(self, advance: Callable[[], None], name: str) -> None:
+        """Sim time: call `advance` (a node's: take every step whose inputs are there) in each pass."""
+        if self.thread is not None:
+            raise RuntimeError("Cycle.lockstep after the cycle started")
+        self.steppers.append(_Task(0, advance, name))
+
+    def poke(self) -> None:
+        """Sim time: an input was accepted; another pass follows. On the cycle thread (a delivery in a pass)
+        a flag; from the executor (which holds the lock, so no pass runs) the thread is woken too."""
+        self._pending = True
+        if not self._in_pass:
+            self._woken.set()
 
     def guard(self, callback: Callable) -> Callable:
         """`callback` run under the cycle's lock (what the executor thread calls on a composed node)."""
@@ -113,18 +136,24 @@ class Cycle:
         return self.thread is not None and self.thread.is_alive()
 
     def start(self, on_error: Callable[[], None] | None = None) -> bool:
-        """Start the thread if there is a task (True); on_error: called (on the cycle thread) when a task raised."""
-        if not self.tasks or self.thread is not None:
+        """Start the thread if there is a task or a lockstep node (True); on_error: called (on the cycle
+        thread) when a task raised. Real-time tasks and sim-time nodes do not mix in one process."""
+        if not (self.tasks or self.steppers) or self.thread is not None:
             return False
+        if self.tasks and self.steppers:
+            raise ValueError("one process steps its nodes either in real time or in sim time: "
+                             f"{[t.name for t in self.tasks]} real time, {[t.name for t in self.steppers]} sim time")
         self._on_error = on_error
         sys.setswitchinterval(SWITCH_INTERVAL_S)
-        self.thread = threading.Thread(target=self._run, name=THREAD_NAME, daemon=True)
+        self.thread = threading.Thread(target=self._run if self.tasks else self._run_lockstep, name=THREAD_NAME,
+                                       daemon=True)
         self.thread.start()
         return True
 
     def stop(self, timeout_s: float = 2.0) -> None:
         """End the thread after the cycle under way (within a period)."""
         self._stop.set()
+        self._woken.set()
         if self.thread is not None and self.thread is not threading.current_thread():
             self.thread.join(timeout=timeout_s)
 
@@ -147,6 +176,30 @@ class Cycle:
                         if task.due <= now:
                             self._call(task, now)
                 self.busy_ns += time.monotonic_ns() - now
+        except BaseException as exc:  # noqa: BLE001 - kept, and raised again in the main thread
+            self.error = exc
+            if self._on_error is not None:
+                self._on_error()
+
+    def _run_lockstep(self) -> None:
+        _name_thread(THREAD_NAME)
+        stop, lock, woken = self._stop, self.lock, self._woken
+        try:
+            while not stop.is_set():
+                if not self._pending:
+                    woken.wait(LOCKSTEP_IDLE_S)
+                woken.clear()
+                with lock:
+                    self._in_pass, self._pending = True, True
+                    t0 = time.monotonic_ns()
+                    while self._pending and not stop.is_set():
+                        self._pending = False
+                        self.wakeups += 1
+                        for node in self.steppers:
+                            self.failed_task = node.name
+                            node.callback()
+                    self.failed_task, self._in_pass = "", False
+                    self.busy_ns += time.monotonic_ns() - t0
         except BaseException as exc:  # noqa: BLE001 - kept, and raised again in the main thread
             self.error = exc
             if self._on_error is not None:

@@ -102,9 +102,7 @@ class LoopNode(ModelNode):
         out = {}
         ps = self.periods.summary()
         if ps:
-            out["period p50 [ms]"] = f"{ps['p50']:.3f}"
-            out["period p99 [ms]"] = f"{ps['p99']:.3f}"
-            out["period max [ms]"] = f"{ps['max']:.3f}"
+            out.update({f"period {q} [ms]": f"{ps[q]:.3f}" for q in ("p50", "p99", "max")})
             out["deadline misses"] = str(self.periods.count_above(2.0 * self.period_ns * 1e-9))
             out["ticks"] = str(ps["n"])
             out[CATCHUP_KEY] = str(self.catchup_ticks)
@@ -117,9 +115,7 @@ class LoopNode(ModelNode):
                 out[f"input age {topic} p99 [ms]"] = f"{a['p99']:.3f}"
         lat = self.latency.summary()
         if lat:
-            out[f"{LATENCY_KEY} p50 [ms]"] = f"{lat['p50']:.3f}"
-            out[f"{LATENCY_KEY} p99 [ms]"] = f"{lat['p99']:.3f}"
-            out[f"{LATENCY_KEY} max [ms]"] = f"{lat['max']:.3f}"
+            out.update({f"{LATENCY_KEY} {q} [ms]": f"{lat[q]:.3f}" for q in ("p50", "p99", "max")})
             out[f"{LATENCY_KEY} samples"] = str(lat["n"])
         if not self.sim_time:
             out[STALE_KEY] = f"{self.stale_any_steps * self.period_ns * 1e-9:.3f}"
@@ -130,18 +126,24 @@ class LoopNode(ModelNode):
     def start(self) -> None:
         """Load the model's compiled code, publish the initial outputs (step 0) and start stepping."""
         self.warm_up()
+        # on the container's cycle thread: the lockstep, the pacer, and a follower handed its trigger there
+        cycle = self.process.cycle is not None and (self.sim_time or not self.follows or self.process.intra is not None)
         self.publish(0, 0 if self.sim_time else period_stats.ros_ns(period_stats.mono_ns()))
         if self.sim_time:
             self._watch_consumers()
-            self.inputs.on_new(self.advance)
-            wall_timer(self, 0.1, self.advance)  # re-check after the consumer wait
+            if cycle:  # a container: the cycle thread steps the lockstep
+                self.process.cycle.lockstep(self.advance, f"{self.get_name()}: advance")
+                self.inputs.on_new(self.process.cycle.poke)
+            else:
+                self.inputs.on_new(self.advance)
+                wall_timer(self, 0.1, self.advance)  # re-check after the consumer wait
         elif self.follows is None:  # the pacer: on the container's cycle thread, or a wall timer alone
             self.loop_timer(1.0 / self.step_rate_hz(), self.tick, "tick")
         if not self.sim_time:
             self._required_topics = set(self.required(1))
             wall_timer(self, STALE_CHECK_S, self._watch_inputs)
-        self.health.values["pacing"] = "sim-time lockstep" if self.sim_time else (
-            f"follows {self.follows}" if self.follows else "wall timer")
+        self.health.values["pacing"] = ("sim-time lockstep" if self.sim_time else f"follows {self.follows}"
+                                        if self.follows else "wall timer") + (" (on the cycle thread)" if cycle else "")
 
     def step_rate_hz(self) -> float:  # real time, a timer-paced node: its timer's rate (fmu_node: its step's)
         return float(self.get_parameter("rate_hz").value)
@@ -157,8 +159,7 @@ class LoopNode(ModelNode):
         return False
 
     @staticmethod
-    def slot(k: int) -> int:
-        """Stamp [ns] of the 10 Hz slot that fast step k uses."""
+    def slot(k: int) -> int:  # stamp [ns] of the 10 Hz slot that fast step k uses
         return ((k - 1) // 100) * SLOW_NS
 
     def warm_up(self) -> None:
@@ -266,8 +267,7 @@ class LoopNode(ModelNode):
 
     def _step_timed(self, k: int, values: dict) -> None:
         """One model step, its time counted (cost_split.MODEL, and this node's own share)."""
-        acc = self.process.account
-        acc.enter(cost_split.MODEL)
+        (acc := self.process.account).enter(cost_split.MODEL)
         t0 = acc.mark
         try:
             self.step(k, values)
@@ -331,10 +331,9 @@ class LoopNode(ModelNode):
         return self.stale_after[input_window_ns(topic) == FAST_WINDOW_NS]
 
     def _count_stale(self, n: int) -> None:
-        if self.stale:
-            self.stale_any_steps += n
-            for t in self.stale:
-                self.stale_steps[t] = self.stale_steps.get(t, 0) + n
+        self.stale_any_steps += n if self.stale else 0
+        for t in self.stale:
+            self.stale_steps[t] = self.stale_steps.get(t, 0) + n
 
     def _run_steps(self, n: int, values: dict, first_stamp_ns: int) -> None:
         """Steps k+1 .. k+n with the same inputs, each output published (stamps one period apart)."""
@@ -348,9 +347,8 @@ class LoopNode(ModelNode):
                 self._latency()
 
     def _latency(self) -> None:
-        """Real time: a step that used a new message of latency_input has just published: the wall
-        time from that message's publish (in-process: exact; from another process: its arrival, as
-        this rclpy's EventsExecutor hands over no message info) to this output's publish."""
+        """Real time: from the publish of the new latency_input message this step used (from another
+        process: its arrival; EventsExecutor gives no message info) to this output's publish."""
         t = self.inputs.latest_stamp.get(self.latency_input)
         if t is None or t == self._latency_stamp:
             return

@@ -135,3 +135,52 @@ def test_a_task_that_raises_ends_the_process_naming_it(tmp_path):
     assert "cycle task toy_raiser: tick raised" in p.stderr
     assert "RuntimeError: boom in step 50" in p.stderr
     assert time.monotonic() - t0 < 50
+
+
+def test_the_lockstep_passes_while_inputs_come_and_wakes_on_a_poke_from_outside():
+    """Sim time: the cycle calls each node's advance in a pass, and passes again while an accepted input
+    poked it (here two nodes hand a token back and forth, 200 times); with nothing to do it waits, and a
+    poke from another thread (the executor taking the harness's slot) starts it again."""
+    cycle = Cycle()
+    tokens, steps = {"a": 1, "b": 0}, {"a": 0, "b": 0}
+    limit = [200]
+
+    def advance(me, peer):
+        def f():
+            while tokens[me] and steps[me] < limit[0]:
+                tokens[me] -= 1
+                steps[me] += 1
+                tokens[peer] += 1
+                cycle.poke()  # the peer's input accepted
+        return f
+
+    cycle.lockstep(advance("a", "b"), "a")
+    cycle.lockstep(advance("b", "a"), "b")
+    assert cycle.start()
+    end = time.monotonic() + 10
+    while steps != {"a": 200, "b": 200} and time.monotonic() < end:
+        time.sleep(0.01)
+    assert steps == {"a": 200, "b": 200}
+    passes = cycle.wakeups
+    time.sleep(0.25)  # idle: at most a pass per LOCKSTEP_IDLE_S
+    assert cycle.wakeups - passes <= 3
+    with cycle.lock:  # the executor: a guarded callback takes an input from outside
+        limit[0] = 210
+        cycle.poke()
+    end = time.monotonic() + 5
+    while steps != {"a": 210, "b": 210} and time.monotonic() < end:
+        time.sleep(0.01)
+    cycle.stop()
+    assert steps == {"a": 210, "b": 210}
+
+
+def test_real_time_tasks_and_sim_time_nodes_do_not_mix():
+    cycle = Cycle()
+    cycle.every(PERIOD_S, lambda: None, "pacer")
+    cycle.lockstep(lambda: None, "lockstep")
+    try:
+        cycle.start()
+    except ValueError as exc:
+        assert "either in real time or in sim time" in str(exc)
+    else:
+        raise AssertionError("mixed cycle started")
