@@ -118,25 +118,42 @@ def register(sub) -> None:
 
 
 def cmd_bench_graph(args) -> int:
-    from .bench.plan import run_bench
+    from .bench.plan import check_options, plan, run_bench
 
     rt = {"rt_priority": args.rt_priority, "cpus": args.cpus, "lock_memory": args.lock_memory}
+    try:
+        check_options(args.duration, args.sim_duration, args.repeats)
+        if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+            raise ValueError(f"--rt-priority {args.rt_priority}: valid 1 .. 99 (SCHED_FIFO priority)")
+        if args.cpus:
+            from ..runtime.realtime_settings import parse_cpus
+
+            parse_cpus(args.cpus)
+        specs = plan(tuple(args.modes), hog=not args.no_hog, bag=not args.no_bag, dds_only=not args.no_dds_only,
+                     live=not args.no_live, rt_runs=not args.no_rt, can=not args.no_can, only=args.only)
+    except ValueError as exc:
+        print(f"intarder: error: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
     result = run_bench(Path(args.out), duration_s=args.duration, sim_duration_s=args.sim_duration, rt=rt,
-                       say=lambda *a, **k: print(*a, file=sys.stderr, **k),
-                       modes=tuple(args.modes), hog=not args.no_hog, bag=not args.no_bag,
-                       dds_only=not args.no_dds_only, live=not args.no_live)
+                       say=lambda *a, **k: print(*a, file=sys.stderr, **k), repeats=args.repeats, specs=specs)
     for name, t in result["targets"].items():
-        bound = f"<= {t['target_max']}" if "target_max" in t else f">= {t['target_min']}"
-        print(f"{name}: {t['figure']} (target {bound}): {'met' if t['met'] else 'MISSED'}")
+        verdict = {True: "met", False: "MISSED", None: "not measured"}[t["met"]]
+        print(f"{name}: {t['figure']} (median; target {t['bound']} {t['target']}, before {t['before']}): {verdict}")
     print(f"wrote {args.out}")
-    return 0
+    return ExitCode.OK
 
 
 def register_bench(bench) -> None:
-    p = bench.add_parser("graph", help="node graph: rates, timer periods, deadline misses, CPU, latency, sim-time speed")
+    from .bench.plan import KEYS
+
+    p = bench.add_parser("graph", help="node graph: rates, timer periods, deadline misses, CPU, latency, sim-time "
+                         "speed; every configuration --repeats times round-robin, medians with their range")
     p.add_argument("--out", default="out/bench_graph.json")
-    p.add_argument("--duration", type=float, default=60.0, help="real-time run length [s]")
-    p.add_argument("--sim-duration", type=float, default=60.0, help="sim-time run length [s]")
+    p.add_argument("--duration", type=float, default=60.0, help="real-time run length [s] (1 .. 3600)")
+    p.add_argument("--sim-duration", type=float, default=60.0, help="sim-time run length [s] (1 .. 3600)")
+    p.add_argument("--repeats", type=int, default=3, metavar="N",
+                   help="rounds: every configuration once a round, in turn (1 .. 100; default 3)")
+    p.add_argument("--only", nargs="+", metavar="KEY", help=f"only these configurations: {', '.join(KEYS)}")
     p.add_argument("--modes", nargs="+", choices=("separate", "composed"), default=["separate", "composed"],
                    help="which process layouts to bench (default both)")
     p.add_argument("--no-hog", action="store_true", help="leave out the runs with a CPU hog")
@@ -144,6 +161,8 @@ def register_bench(bench) -> None:
     p.add_argument("--no-live", action="store_true", help="leave out the runs with the live view")
     p.add_argument("--no-dds-only", action="store_true",
                    help="leave out the composed run with every message through DDS (no in-process delivery)")
+    p.add_argument("--no-rt", action="store_true", help="leave out the runs with --rt-priority 80")
+    p.add_argument("--no-can", action="store_true", help="leave out the composed run with the CAN gateway")
     p.add_argument("--rt-priority", type=int, metavar="N", help="SCHED_FIFO priority for the model nodes")
     p.add_argument("--cpus", metavar="LIST", help="CPU affinity for the model nodes")
     p.add_argument("--lock-memory", action="store_true", help="mlockall the model nodes")

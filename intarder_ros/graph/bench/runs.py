@@ -1,12 +1,15 @@
-"""The runs `intarder bench graph` is made of, each measured alone: the floor (a bare 1 kHz timer),
-a real-time graph run (CPU from /proc, the nodes' own timing from /diagnostics, optionally with a CPU
-hog or a bag) and a sim-time run (its real-time factor). bench.py plans them and judges the figures;
-live_bench.py adds the live view to a real-time run.
+"""The runs `intarder bench graph` is made of, each measured alone: a floor (floor_probe.py: a bare
+1 kHz rclpy timer or a bare thread sleeping to absolute deadlines), a real-time graph run (CPU from
+/proc, the nodes' own timing from /diagnostics, optionally with a CPU hog, a bag or the CAN gateway,
+whose frames' cycles come from its --can-log file: can_cycles) and a sim-time run (its real-time
+factor over the whole run and in the steady state: steady_speed). plan.py plans them, figures.py
+gathers the rounds and judges the figures; live.py adds the live view to a real-time run.
 """
 from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -24,11 +27,10 @@ BENCH_SCENARIO = "bench_descent_60s"  # its expect checks hold over the benched 
 FAST_NODES = ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller")
 COST_KEYS = ("model steps", "input parsing and checks", "in-process delivery",
              "DDS publishing for outside subscribers", "sleeping and waking", "the rest")
-TARGETS = {  # issue 17, for the composed graph on a quiet 2-core host
-    "container_cpu_cores_max": 0.30, "container_cpu_cores_goal": 0.20, "miss_fraction_max": 0.001,
-    "miss_ratio_to_floor_max": 2.0, "period_p99_ms_max": 1.2, "latency_p99_ms_max": 2.0, "latency_p50_ms_min": 0.0,
-    "hog_miss_fraction_max": 0.005, "bag_miss_fraction_max": 0.002, "model_time_skipped_s": 0.0,
-    "simtime_realtime_factor_min": 10.0}
+CAN_CYCLE_MESSAGES = ("ETC1", "EEC1")  # the plant's frames the gateway target names (issue 31)
+CAN_SKIP_S = 2.0  # [s] of frames after the first left out of the cycles: address claims, start-up
+STEADY_SPAN = (0.2, 0.9)  # the steady state of a sim-time run: from 20 % to 90 % of its model time
+_PROGRESS = re.compile(r"progress: t = ([0-9.]+) / ([0-9.]+) s \(([0-9]+) %, ([0-9.]+)x real time\)")
 
 
 def _cpu_s(pid: int) -> float | None:
@@ -184,32 +186,37 @@ def _worst(nodes: dict, key: str):
     return max(vals) if vals else None
 
 
-def floor_run(duration_s: float, out_dir: Path, rt: dict | None = None) -> dict:
-    """The bare 1 kHz timer (floor.py) in a process of its own, with the graph's real-time settings."""
+def floor_run(duration_s: float, out_dir: Path, rt: dict | None = None, loop: str = "timer") -> dict:
+    """A bare 1 kHz floor (floor_probe.py; loop: "timer", the rclpy timer, or "thread", a thread sleeping
+    to absolute deadlines) in a process of its own, with the graph's real-time settings."""
     out_dir.mkdir(parents=True, exist_ok=True)
     out = out_dir / "floor.json"
     env = {**ros_env(), **realtime_settings.env_for(**(rt or {}))}
     cmd = [sys.executable, "-m", "intarder_ros.graph.bench.floor_probe", "--ros-args", "-p", f"duration_s:={float(duration_s)}",
-           "-p", f"output:={out}"]
+           "-p", f"output:={out}", "-p", f"loop:={loop}"]
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration_s + 120)
     if r.returncode != 0 or not out.exists():
-        return {"time": "floor", "exit_code": r.returncode, "error": (r.stdout + r.stderr)[-2000:]}
+        return {"time": "floor", "loop": loop, "exit_code": r.returncode, "error": (r.stdout + r.stderr)[-2000:]}
     return {"time": "floor", "exit_code": 0, **json.loads(out.read_text())}
 
 
 def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = False, rt: dict | None = None,
                  scenario: str = BENCH_SCENARIO, bag: bool = False, in_process: bool = True, *,
-                 fmu: dict | None = None) -> dict:
+                 fmu: dict | None = None, can: str | None = None) -> dict:
+    """One real-time graph run; can: a CAN bus spec (the gateway in the graph, its frames logged to
+    out_dir/can.log and their cycles in `can_cycles`)."""
     # one domain for the graph and this process's listener (rclpy.init reads it): without ROS_DOMAIN_ID
     # the graph went to 42 and the listener to 0, and every timing figure came out None
     dom = int(os.environ.setdefault("ROS_DOMAIN_ID", str(free_domain())))
     listener = _DiagListener()
     cpu = _CpuSampler()
     load = _Hog(hog_cpu(rt)) if hog else None
+    can_log = out_dir / "can.log" if can else None
     try:
         code = run_graph(scenario, out_dir, GraphOptions(sim_time=False, duration_s=duration_s,
-            on_started=cpu.started, quiet=True, domain_id=dom, compose=compose,
-            rt=rt, bag=str(out_dir / "bag") if bag else None, in_process=in_process, fmu=fmu))
+            on_started=cpu.started, quiet=True, domain_id=dom, compose=compose, plots=False,
+            rt=rt, bag=str(out_dir / "bag") if bag else None, in_process=in_process, fmu=fmu,
+            can=can, can_log=str(can_log) if can_log else None))
     finally:
         if load is not None:
             load.stop()
@@ -217,18 +224,21 @@ def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = Fa
         diag, first = dict(listener.latest), dict(listener.first)
         listener.close()
     nodes = _node_figures(diag, first, processes)
+    r = {"mode": "composed" if compose else "separate", "time": "real",
+         "in_process_delivery": in_process if compose else None, "bag": bag,
+         "cpu_hog": {"cpu": load.cpu} if load is not None else None, "rt_requested": rt or {},
+         "can": can, "exit_code": code, "duration_s": duration_s, "processes": processes, "nodes": nodes,
+         **_run_figures(nodes, processes, out_dir, compose, in_process)}
+    if can_log is not None:
+        r["can_cycles"] = can_cycles(can_log) if can_log.exists() else None
+    return r
+
+
+def _run_figures(nodes: dict, processes: dict, out_dir: Path, compose: bool, in_process: bool) -> dict:
+    """A real-time run's figures: CPU, the worst 1 kHz node's timing, skipped time, latency, the cost split."""
     veh = nodes.get("vehicle_dynamics", {})
     ret = nodes.get("retarder_plant", {})
     return {
-        "mode": "composed" if compose else "separate",
-        "time": "real",
-        "in_process_delivery": in_process if compose else None,
-        "bag": bag,
-        "cpu_hog": {"cpu": load.cpu} if load is not None else None,
-        "exit_code": code,
-        "duration_s": duration_s,
-        "processes": processes,
-        "nodes": nodes,
         "total_cpu_cores": sum(p["cpu_cores"] or 0.0 for p in processes.values()),
         "container_cpu_cores": processes.get("container", {}).get("cpu_cores"),
         "worst_fast_period_p50_ms": _worst(nodes, "period_p50_ms"),
@@ -249,17 +259,57 @@ def realtime_run(duration_s: float, out_dir: Path, compose: bool, hog: bool = Fa
     }
 
 
+def can_cycles(log: Path, messages=CAN_CYCLE_MESSAGES, skip_s: float = CAN_SKIP_S) -> dict:
+    """The cycle [ms] p50/p99/max of each frame in `messages` (the plant sends them) from a --can-log file (read by
+    can.listener.analyse with python-can's LogReader; the first skip_s [s] of frames left out), with
+    the DBC's cycle (GenMsgCycleTime) and p99 / DBC cycle - 1. The one place of the bench's CAN
+    cycle figures (until `intarder can stats` gives them)."""
+    from ...can import listener
+
+    out = {}
+    for key, v in listener.analyse(log, skip_s=skip_s)["per_id"].items():
+        name, cyc, dbc = key.split("@", 1)[0], v["cycle_ms"], v["dbc_cycle_ms"]
+        if name in messages:
+            out[name] = {"frames": v["frames"], "dbc_cycle_ms": dbc, "cycle_p50_ms": cyc.get("p50"),
+                         "cycle_p99_ms": cyc.get("p99"), "cycle_max_ms": cyc.get("max"),
+                         "p99_over_dbc": round(cyc["p99"] / dbc - 1.0, 4) if cyc and dbc else None}
+    return out
+
+
 def _summary(out_dir: Path) -> dict:
     f = Path(out_dir) / "summary.json"
     return json.loads(f.read_text()) if f.exists() else {}
 
 
+def steady_speed(harness_log: Path, span: tuple[float, float] = STEADY_SPAN) -> float | None:
+    """Model s per wall s between two points of a run after start-up: the harness's progress lines
+    (every 5 % of the model time: `t = T / D s (P %, Fx real time)`, F = T / the wall time since its
+    first slot) give each point's wall time T / F; from the first line at or after span[0] of the run
+    to the last at or before span[1]. None without two such lines."""
+    try:
+        text = Path(harness_log).read_text(errors="replace")
+    except OSError:
+        return None
+    points = [(float(t) / float(d), float(t), float(t) / float(f))
+              for t, d, _p, f in _PROGRESS.findall(text) if float(f) > 0 and float(d) > 0]
+    inside = [p for p in points if span[0] - 1e-9 <= p[0] <= span[1] + 1e-9]
+    if len(inside) < 2 or inside[-1][2] <= inside[0][2]:
+        return None
+    (_, t1, w1), (_, t2, w2) = inside[0], inside[-1]
+    return (t2 - t1) / (w2 - w1)
+
+
 def simtime_run(duration_s: float, out_dir: Path, compose: bool, scenario: str = BENCH_SCENARIO) -> dict:
+    """One sim-time run: its speed over the whole run (model s / wall s since the harness's first slot,
+    as summary.json says; also with the processes' start and stop: graph_wall_s) and in the steady state."""
+    t0 = time.monotonic()
     code = run_graph(scenario, out_dir, GraphOptions(sim_time=True, duration_s=duration_s, quiet=True,
-        compose=compose))
+        compose=compose, plots=False))
+    graph_wall = time.monotonic() - t0
     s = _summary(out_dir)
+    sim = s.get("sim_time_s")
     return {"mode": "composed" if compose else "separate", "time": "sim", "exit_code": code,
-            "sim_time_s": s.get("sim_time_s"), "wall_time_s": s.get("wall_time_s"),
-            "realtime_factor": s.get("realtime_factor")}
-
-
+            "sim_time_s": sim, "wall_time_s": s.get("wall_time_s"), "realtime_factor": s.get("realtime_factor"),
+            "steady_realtime_factor": steady_speed(Path(out_dir) / "logs" / "test_harness.log"),
+            "steady_span": list(STEADY_SPAN), "graph_wall_s": graph_wall,
+            "realtime_factor_with_process_start": sim / graph_wall if sim and graph_wall > 0 else None}
