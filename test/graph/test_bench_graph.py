@@ -211,6 +211,22 @@ def test_each_floor_probe_ticks_and_reports(tmp_path, loop):
     assert ("loop_thread_cpu_cores" in r) == (loop == "thread")
 
 
+@pytest.mark.wallclock
+def test_a_tiny_sitting_of_the_two_floors(tmp_path):
+    """Two rounds of the two floors, 2 s each, for real: four runs in turn, figures of two values each."""
+    said = []
+    r = plan.run_bench(tmp_path / "b.json", duration_s=2.0, repeats=2, specs=plan.plan(only=["floor-timer",
+                       "floor-thread"]), say=lambda *a, **k: said.append(" ".join(map(str, a))))
+    assert [(x["config"], x["round"], x["exit_code"]) for x in r["runs"]] == [
+        ("floor-timer", 1, 0), ("floor-thread", 1, 0), ("floor-timer", 2, 0), ("floor-thread", 2, 0)]
+    assert [x["loop"] for x in r["runs"]] == ["timer", "thread", "timer", "thread"]
+    thread = r["configurations"]["floor-thread"]["figures"]
+    assert len(thread["loop_thread_cpu_cores"]["values"]) == 2
+    assert len(thread["period_p99_ms"]["values"]) == 2 and len(thread["miss_ratio_to_floor"]["values"]) == 2
+    assert thread["period_p99_ms"]["min"] <= thread["period_p99_ms"]["median"] <= thread["period_p99_ms"]["max"]
+    assert any("run 4/4 floor-thread: misses" in line for line in said), said
+
+
 def test_a_real_time_run_and_its_listener_share_one_domain(tmp_path, monkeypatch):
     """Without ROS_DOMAIN_ID the graph went to domain 42 and the /diagnostics listener to 0: every
     timing figure of `intarder bench graph` came out None."""

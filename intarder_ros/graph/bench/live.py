@@ -11,8 +11,9 @@ Targets (issue 19): live view <= 0.1 core with one client at the default
 decimation, < 0.02 core with none; the loop's deadline misses with the live
 view within 1.2x of the run without it.
 
-`python -m intarder_ros.graph.bench.live --out FILE.json [--duration S]`, or
-`live_cost(...)` from `intarder bench graph`.
+`python -m intarder_ros.graph.bench.live --out FILE.json [--duration S]`;
+`intarder bench graph` runs `_with_live` in its rounds (plan.py), against its
+own composed run.
 """
 from __future__ import annotations
 
