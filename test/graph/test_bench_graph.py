@@ -139,7 +139,7 @@ def test_a_sitting_runs_round_robin_and_keeps_every_run(tmp_path, monkeypatch):
     assert made == [("r1_floor-timer", "floor-timer"), ("r1_composed", "composed"),
                     ("r2_floor-timer", "floor-timer"), ("r2_composed", "composed")]
     assert "run 3/4 (round 2/2): floor: bare rclpy 1 kHz timer ..." in said[5]
-    assert "run 4/4 composed: cpu 0.20 cores (container 0.4" in said[8]
+    assert "run 4/4 composed: cpu 0.20 cores (container 0.4), p99 5 ms, misses 0.8 %" in said[8]
     assert json.loads(out.read_text()) == r and [x["round"] for x in r["runs"]] == [1, 1, 2, 2]
     comp = r["configurations"]["composed"]["figures"]
     assert comp["container_cpu_cores"]["values"] == [pytest.approx(0.2), pytest.approx(0.4)]
@@ -168,6 +168,14 @@ def test_the_steady_state_speed_is_read_from_the_harness_progress(tmp_path):
     assert runs.steady_speed(log) == pytest.approx(20.0, rel=2e-3)
     assert runs.steady_speed(log, (0.05, 1.0)) == pytest.approx(57.0 / 3.3, rel=2e-3)  # from 5 %: the start-up in it
     assert runs.steady_speed(tmp_path / "none.log") is None
+
+
+def test_the_steady_cpu_leaves_the_start_up_out():
+    """10 s of a process: 1 core for the first 2 s (imports, start-up), then 0.1 core; a sample every 0.5 s."""
+    samples = [(t / 2, min(t / 2, 2.0) + 0.1 * max(t / 2 - 2.0, 0.0)) for t in range(21)]
+    assert runs.steady_rate(samples) == pytest.approx(0.1)  # from 2 s to 9 s
+    assert runs.steady_rate(samples, (0.0, 1.0)) == pytest.approx(0.28)  # the whole run, as before
+    assert runs.steady_rate(samples[:1]) is None
 
 
 def test_the_can_cycles_come_from_the_log(tmp_path):

@@ -23,7 +23,9 @@ bench_descent_60s, whose checks hold over those 60 s):
   the run, where a /clock subscriber of its own would take a share of the 2 cores it measures).
 The sitting's real-time settings (`--rt-priority`, `--cpus`, `--lock-memory`) apply to every run
 (the two rt configurations set their priority over them). During each real-time run this process
-listens to /diagnostics (1 Hz) and reads each process's CPU time from /proc. The nodes measure
+listens to /diagnostics (1 Hz) and reads each process's CPU time from /proc every 0.5 s: its cores
+over the run (start-up included, the figure the targets are judged on, as before) and in the steady
+state (`..._steady`: from 20 % to 90 % of the samples' span, runs.steady_rate). The nodes measure
 themselves: period p50/p99/max and deadline misses (period over 2 ms) over the last 30 s, model time
 skipped, the command -> torque latency (the retarder, from the controller's publish of a new command
 to its own publish of the first torque computed from it; in-process exact, from another process from
@@ -111,21 +113,27 @@ def _one(spec: dict, folder: Path, duration_s: float, sim_duration_s: float, rt:
                         bag=spec.get("bag", False), in_process=spec.get("in_process", True), can=spec.get("can"))
 
 
+def _g(x, percent: bool = False) -> str:
+    """A figure for a progress line: 3 significant digits (a fraction as %), or None."""
+    return "None" if x is None else (f"{100 * x:.3g} %" if percent else f"{x:.3g}")
+
+
 def said(r: dict) -> str:
     """What a run measured, in one line (the progress on stderr)."""
     end = f"exit {r['exit_code']}"
     if r["time"] == "floor":
-        return (f"misses {r.get('deadline_miss_fraction')}, p99 {r.get('period_p99_ms')} ms, "
-                f"cpu {r.get('cpu_cores')}, {end}")
+        return (f"misses {_g(r.get('deadline_miss_fraction'), True)}, p99 {_g(r.get('period_p99_ms'))} ms, "
+                f"cpu {_g(r.get('cpu_cores'))}, {end}")
     if r["time"] == "sim":
-        return f"{r['realtime_factor']}x real time (steady state {r['steady_realtime_factor']}x), {end}"
+        return f"{_g(r['realtime_factor'])}x real time (steady state {_g(r['steady_realtime_factor'])}x), {end}"
+    misses = _g(r["worst_fast_miss_fraction"], True)
     if r["time"] == "live":
-        return (f"live view {r['live_view_cpu_cores']:.3f} cores, misses {r['worst_fast_miss_fraction']}, {end}")
-    can = r.get("can_cycles")
-    cycles = "".join(f", {m} cycle p99 {c['cycle_p99_ms']} ms" for m, c in (can or {}).items())
-    return (f"cpu {r['total_cpu_cores']:.2f} cores (container {r['container_cpu_cores']}), p99 "
-            f"{r['worst_fast_period_p99_ms']} ms, misses {r['worst_fast_miss_fraction']}, latency p50/p99 "
-            f"{r['latency']['command_to_torque_p50_ms']}/{r['latency']['command_to_torque_p99_ms']} ms{cycles}, {end}")
+        return f"live view {_g(r['live_view_cpu_cores'])} cores, misses {misses}, {end}"
+    lat = r["latency"]
+    cycles = "".join(f", {m} cycle p99 {_g(c['cycle_p99_ms'])} ms" for m, c in (r.get("can_cycles") or {}).items())
+    return (f"cpu {r['total_cpu_cores']:.2f} cores (container {_g(r['container_cpu_cores'])}), p99 "
+            f"{_g(r['worst_fast_period_p99_ms'])} ms, misses {misses}, latency p50/p99 "
+            f"{_g(lat['command_to_torque_p50_ms'])}/{_g(lat['command_to_torque_p99_ms'])} ms{cycles}, {end}")
 
 
 def check_options(duration_s: float, sim_duration_s: float, repeats: int) -> None:

@@ -29,7 +29,7 @@ COST_KEYS = ("model steps", "input parsing and checks", "in-process delivery",
              "DDS publishing for outside subscribers", "sleeping and waking", "the rest")
 CAN_CYCLE_MESSAGES = ("ETC1", "EEC1")  # the plant's frames the gateway target names (issue 31)
 CAN_SKIP_S = 2.0  # [s] of frames after the first left out of the cycles: address claims, start-up
-STEADY_SPAN = (0.2, 0.9)  # the steady state of a sim-time run: from 20 % to 90 % of its model time
+STEADY_SPAN = (0.2, 0.9)  # a run's steady state: from 20 % to 90 % of its model time (sim time), of its CPU samples' span
 _PROGRESS = re.compile(r"progress: t = ([0-9.]+) / ([0-9.]+) s \(([0-9]+) %, ([0-9.]+)x real time\)")
 
 
@@ -110,13 +110,13 @@ class _Hog:
 
 
 class _CpuSampler:
-    """Each process's CPU time from /proc, sampled every 0.5 s in a thread: cores used over the run."""
+    """Each process's CPU time from /proc, sampled every 0.5 s in a thread: cores used over the run
+    (from the processes' start to their end) and in its steady state (steady_rate)."""
 
     def __init__(self):
         self.procs: dict[str, int] = {}
         self.hosted: dict[str, tuple] = {}
-        self.first: dict[str, tuple[float, float]] = {}
-        self.last: dict[str, tuple[float, float]] = {}
+        self.samples: dict[str, list[tuple[float, float]]] = {}
         self.on = True
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -131,9 +131,7 @@ class _CpuSampler:
             for name, pid in list(self.procs.items()):
                 c = _cpu_s(pid)
                 if c is not None:
-                    now = time.monotonic()
-                    self.first.setdefault(name, (now, c))
-                    self.last[name] = (now, c)
+                    self.samples.setdefault(name, []).append((time.monotonic(), c))
             time.sleep(0.5)
 
     def stop(self) -> dict:
@@ -141,10 +139,23 @@ class _CpuSampler:
         self.thread.join(timeout=2.0)
         out = {}
         for name in self.procs:
-            a, b = self.first.get(name), self.last.get(name)
-            cpu = (b[1] - a[1]) / (b[0] - a[0]) if a and b and b[0] > a[0] else None
-            out[name] = {"cpu_cores": cpu, "nodes": list(self.hosted.get(name) or (name,))}
+            s = self.samples.get(name, [])
+            out[name] = {"cpu_cores": steady_rate(s, (0.0, 1.0)), "cpu_cores_steady": steady_rate(s),
+                         "nodes": list(self.hosted.get(name) or (name,))}
         return out
+
+
+def steady_rate(samples: list[tuple[float, float]], span: tuple[float, float] = STEADY_SPAN) -> float | None:
+    """d value / d t between the first sample at or after span[0] of the samples' time span and the last
+    at or before span[1] (samples: (t, value), in time order); None without two such samples."""
+    if len(samples) < 2:
+        return None
+    t0, t1 = samples[0][0], samples[-1][0]
+    lo, hi = t0 + span[0] * (t1 - t0), t0 + span[1] * (t1 - t0)
+    inside = [x for x in samples if lo - 1e-9 <= x[0] <= hi + 1e-9]
+    if len(inside) < 2 or inside[-1][0] <= inside[0][0]:
+        return None
+    return (inside[-1][1] - inside[0][1]) / (inside[-1][0] - inside[0][0])
 
 
 def _node_figures(diag: dict, first: dict, processes: dict) -> dict:
@@ -241,6 +252,8 @@ def _run_figures(nodes: dict, processes: dict, out_dir: Path, compose: bool, in_
     return {
         "total_cpu_cores": sum(p["cpu_cores"] or 0.0 for p in processes.values()),
         "container_cpu_cores": processes.get("container", {}).get("cpu_cores"),
+        "total_cpu_cores_steady": sum(p["cpu_cores_steady"] or 0.0 for p in processes.values()),
+        "container_cpu_cores_steady": processes.get("container", {}).get("cpu_cores_steady"),
         "worst_fast_period_p50_ms": _worst(nodes, "period_p50_ms"),
         "worst_fast_period_p99_ms": _worst(nodes, "period_p99_ms"),
         "worst_fast_period_max_ms": _worst(nodes, "period_max_ms"),
