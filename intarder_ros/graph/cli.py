@@ -153,7 +153,7 @@ def register_bench(bench) -> None:
     p.add_argument("--sim-duration", type=float, default=60.0, help="sim-time run length [s] (1 .. 3600)")
     p.add_argument("--repeats", type=int, default=3, metavar="N",
                    help="rounds: every configuration once a round, in turn (1 .. 100; default 3)")
-    p.add_argument("--only", nargs="+", metavar="KEY", help=f"only these configurations: {', '.join(KEYS)}")
+    p.add_argument("--only", nargs="+", metavar="KEY", help=f"only these configurations: {', '.join(KEYS)} (name floor-timer for the ratios to the floor)")
     p.add_argument("--modes", nargs="+", choices=("separate", "composed"), default=["separate", "composed"],
                    help="which process layouts to bench (default both)")
     p.add_argument("--no-hog", action="store_true", help="leave out the runs with a CPU hog")

@@ -21,8 +21,8 @@ bench_descent_60s, whose checks hold over those 60 s):
   harness's first slot, summary.json) and in the steady state (runs.steady_speed: model time over wall
   time from 20 % to 90 % of the run, from the harness's progress lines; this process adds nothing to
   the run, where a /clock subscriber of its own would take a share of the 2 cores it measures).
-The sitting's real-time settings (`--rt-priority`, `--cpus`, `--lock-memory`) apply to every run
-(the two rt configurations set their priority over them). During each real-time run this process
+The sitting's real-time settings (`--rt-priority`, `--cpus`, `--lock-memory`) apply to the floors and
+every real-time run (the two rt configurations set their own over them; sim time takes none). During each real-time run this process
 listens to /diagnostics (1 Hz) and reads each process's CPU time from /proc every 0.5 s: its cores
 over the run (start-up included, the figure the targets are judged on, as before) and in the steady
 state (`..._steady`: from 20 % to 90 % of the samples' span, runs.steady_rate). The nodes measure
@@ -32,7 +32,8 @@ to its own publish of the first torque computed from it; in-process exact, from 
 the command's arrival), and where the container's loop (its cycle thread) spends its time (the cost
 split, runtime/cost_split.py: model steps, input checks, in-process hand-over, DDS publishing for
 outside subscribers, sleeping and waking, the rest). Misses and p99 are also given as a ratio to
-the rclpy-timer floor of the same round. The targets (figures.TARGETS) are judged on the medians.
+the rclpy-timer floor of the same round (none when `--only` leaves floor-timer out). The targets
+(figures.TARGETS) are judged on the medians.
 """
 from __future__ import annotations
 
