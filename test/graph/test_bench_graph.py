@@ -135,7 +135,7 @@ def test_a_sitting_runs_round_robin_and_keeps_every_run(tmp_path, monkeypatch):
     said = []
     out = tmp_path / "bench.json"
     r = plan.run_bench(out, duration_s=2.0, sim_duration_s=2.0, repeats=2, specs=plan.plan(only=["floor-timer",
-                       "composed"]), say=lambda *a, **k: said.append(" ".join(map(str, a))))
+                       "composed"]), say=lambda *a, **k: said.append(" ".join(map(str, a))), work=tmp_path)
     assert made == [("r1_floor-timer", "floor-timer"), ("r1_composed", "composed"),
                     ("r2_floor-timer", "floor-timer"), ("r2_composed", "composed")]
     assert "run 3/4 (round 2/2): floor: bare rclpy 1 kHz timer ..." in said[5]
@@ -224,7 +224,7 @@ def test_a_tiny_sitting_of_the_two_floors(tmp_path):
     """Two rounds of the two floors, 2 s each, for real: four runs in turn, figures of two values each."""
     said = []
     r = plan.run_bench(tmp_path / "b.json", duration_s=2.0, repeats=2, specs=plan.plan(only=["floor-timer",
-                       "floor-thread"]), say=lambda *a, **k: said.append(" ".join(map(str, a))))
+                       "floor-thread"]), say=lambda *a, **k: said.append(" ".join(map(str, a))), work=tmp_path)
     assert [(x["config"], x["round"], x["exit_code"]) for x in r["runs"]] == [
         ("floor-timer", 1, 0), ("floor-thread", 1, 0), ("floor-timer", 2, 0), ("floor-thread", 2, 0)]
     assert [x["loop"] for x in r["runs"]] == ["timer", "thread", "timer", "thread"]

@@ -147,14 +147,15 @@ def check_options(duration_s: float, sim_duration_s: float, repeats: int) -> Non
 
 
 def run_bench(out_path: Path, *, duration_s: float = 60.0, sim_duration_s: float = 60.0, rt: dict | None = None,
-              say=print, repeats: int = 3, specs: list[dict] | None = None) -> dict:
+              say=print, repeats: int = 3, specs: list[dict] | None = None, work: Path | None = None) -> dict:
     """Every run of `specs` (plan(); None: all) `repeats` times round-robin; one JSON with every run,
     each configuration's figures (median, range, values) and the targets judged on the medians.
-    The options as check_options passed them (the CLI checks them first)."""
+    The options as check_options passed them (the CLI checks them first); work: the runs' folders
+    (None: a new temporary folder)."""
     specs = plan() if specs is None else specs
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     # the runs' folders (summaries, logs) go to a temporary folder, not beside the JSON (often in the repo)
-    work = Path(tempfile.mkdtemp(prefix="intarder_bench_graph_"))
+    work = Path(work) if work is not None else Path(tempfile.mkdtemp(prefix="intarder_bench_graph_"))
     say(f"[bench graph] runs in {work}", flush=True)
     order = rounds(specs, repeats)
     runs = []
