@@ -258,8 +258,9 @@ def _run_figures(nodes: dict, processes: dict, out_dir: Path, compose: bool, in_
         "worst_fast_period_p99_ms": _worst(nodes, "period_p99_ms"),
         "worst_fast_period_max_ms": _worst(nodes, "period_max_ms"),
         "worst_fast_miss_fraction": _worst(nodes, "deadline_miss_fraction"),
-        "model_time_skipped_s": {n: k["model_time_skipped_s"]
-                                 for n, k in (_summary(out_dir).get("real_time") or {}).items()},
+        "model_time_skipped_s": {n: k["model_time_skipped_s"]  # the model nodes' (not the gateway's rate)
+                                 for n, k in (_summary(out_dir).get("real_time") or {}).items()
+                                 if "model_time_skipped_s" in k},
         "latency": {"command_to_torque_p50_ms": ret.get("latency_p50_ms"),
                     "command_to_torque_p99_ms": ret.get("latency_p99_ms"),
                     "command_to_torque_max_ms": ret.get("latency_max_ms"),
