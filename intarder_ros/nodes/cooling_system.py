@@ -9,7 +9,7 @@ heat flows, energies) and /cooling/retarder_outlet_temperature (Temperature).
 
 Restart: with `checkpoint_file` set (`intarder graph` sets it in the run's
 output folder), the node saves its whole state (temperatures, lags, duct
-delay buffers, energies) after every step, atomically. A restarted instance
+delay buffers, energies) after every step (CheckpointFile). A restarted instance
 loads it and resumes: in sim time at the step its consumers wait for, so a
 kill and restart changes nothing in the result; in real time from the last
 saved state. Without a checkpoint it starts at the scenario's initial coolant
@@ -85,34 +85,72 @@ def parse_vehicle(msg: JointState) -> np.ndarray:
     return out
 
 
-CKPT_MAGIC = b"intarder cooling checkpoint 1\n"
+CKPT_MAGIC = b"intarder cooling checkpoint 2\n"
+
+
+class CheckpointFile:
+    """The node's state after its newest steps, in two slots of one file written in turn: each save writes
+    one slot in place (one pwrite of a buffer made once: the whole state is 9,000 floats, and a new file
+    renamed over the old one at every step was 16 % of a composed sim-time run's thread). A slot starts and
+    ends with its step number: a save cut short by a kill leaves it unequal, and the other slot (the step
+    before, not yet published when the kill came) is what a restart reads."""
+
+    def __init__(self, path: str, nx: int, ny: int):
+        self.path, self.nx, self.ny = path, nx, ny
+        self.buf = np.empty(5 + nx + ny)  # k, e_prev, nx, ny, x, y, k
+        self.fd: int | None = None
+        self.slot = 0
+
+    def save(self, k: int, x: np.ndarray, y: np.ndarray, e_prev: float) -> None:
+        if self.fd is None:
+            self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+            self._write_slots(((-1, x, y, 0.0), (-1, x, y, 0.0)))
+        self._write(self.slot, (k, x, y, e_prev))
+        self.slot ^= 1
+
+    def _write_slots(self, states) -> None:
+        os.pwrite(self.fd, CKPT_MAGIC, 0)
+        for i, st in enumerate(states):
+            self._write(i, st)
+
+    def _write(self, slot: int, state: tuple) -> None:
+        k, x, y, e = state
+        b, nx = self.buf, self.nx
+        b[0], b[1], b[2], b[3], b[-1] = k, e, nx, self.ny, k
+        b[4:4 + nx], b[4 + nx:-1] = x, y
+        os.pwrite(self.fd, b.data, len(CKPT_MAGIC) + slot * b.nbytes)
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
 
 
 def write_checkpoint(path: str, now: tuple, prev: tuple) -> None:
-    """The states after step k and after the step before, atomically (write, then rename): raw
-    float64 after a magic line (np.savez took about 0.5 ms a save, ten saves a sim-time second)."""
-    head = [now[0], prev[0], now[3], prev[3], now[1].size, now[2].size]
-    arr = np.concatenate([np.array(head, dtype=float), now[1], now[2], prev[1], prev[2]])
-    tmp = path + ".tmp"
-    with open(tmp, "wb") as f:
-        f.write(CKPT_MAGIC + arr.tobytes())
-    os.replace(tmp, path)
+    """A checkpoint holding the states (k, x, y, e_prev) after step k (now) and after the step before."""
+    f = CheckpointFile(path, now[1].size, now[2].size)
+    f.fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+    f._write_slots((prev, now))
+    f.close()
 
 
 def read_checkpoint(path: str, x_shape: tuple, y_shape: tuple) -> dict:
-    """{step: (x, y, e_prev)} from a checkpoint file; {} if it does not fit these state sizes."""
+    """{step: (x, y, e_prev)} from a checkpoint file's complete slots; {} if it does not fit these state sizes."""
     data = open(path, "rb").read()
     if not data.startswith(CKPT_MAGIC):
         raise ValueError("not a cooling checkpoint")
     a = np.frombuffer(data, dtype=float, offset=len(CKPT_MAGIC))
-    if a.size < 6 or (int(a[4]),) != x_shape or (int(a[5]),) != y_shape or a.size != 6 + 2 * (a[4] + a[5]):
+    n = 5 + x_shape[0] + y_shape[0]
+    if a.size != 2 * n:
         return {}
-    nx, ny = int(a[4]), int(a[5])
     out = {}
-    for i, off in ((0, 6), (1, 6 + nx + ny)):
-        x, y = a[off:off + nx].copy(), a[off + nx:off + nx + ny].copy()
+    for slot in (a[:n], a[n:]):
+        k, nx = slot[0], x_shape[0]
+        if k < 0 or k != slot[-1] or (int(slot[2]), int(slot[3])) != (x_shape[0], y_shape[0]):
+            continue  # never written, or a save cut short
+        x, y = slot[4:4 + nx].copy(), slot[4 + nx:-1].copy()
         if np.all(np.isfinite(x)):
-            out[int(a[i])] = (x, y, float(a[2 + i]))
+            out[int(k)] = (x, y, float(slot[1]))
     return out
 
 
@@ -141,7 +179,7 @@ class CoolingSystem(LoopNode):
         self.inputs.add("/harness/inputs", Joy, harness_inputs.parse, default=harness_inputs.default_inputs(self.ambient0))
         self.declare_parameter("checkpoint_file", "", ParameterDescriptor(
             description="file for the state checkpoint ('' = none); a restarted node resumes from it", read_only=True))
-        self._last_saved = None
+        self._ckpt_file: CheckpointFile | None = None
         self._load_checkpoint()
         self.start()
 
@@ -168,13 +206,17 @@ class CoolingSystem(LoopNode):
         path = self.get_parameter("checkpoint_file").value
         if not path:
             return
-        now = (k, self.x.copy(), self.y.copy(), self.e_prev if self.e_prev is not None else 0.0)
-        prev = self._last_saved or now
+        if self._ckpt_file is None:
+            self._ckpt_file = CheckpointFile(path, self.x.size, self.y.size)
         try:
-            write_checkpoint(path, now, prev)
+            self._ckpt_file.save(k, self.x, self.y, self.e_prev if self.e_prev is not None else 0.0)
         except OSError as exc:
             self.health.set(Condition.NODE, WARN, f"checkpoint not written: {exc}")
-        self._last_saved = now
+
+    def destroy_node(self):
+        if self._ckpt_file is not None:
+            self._ckpt_file.close()
+        super().destroy_node()
 
     def rejoining(self):
         return bool(self._ckpt) and max(self._ckpt) > 0
