@@ -58,7 +58,8 @@ class BremsomaticController(LoopNode):
         self.pub_state = self.loop_publisher(JointState, "/controller/state")
         self.inputs.add("/vehicle/joint_states", JointState, parse_vehicle,
                         raw_layout=cdr.layout("/vehicle/joint_states"))
-        self.inputs.add("/cooling/state", JointState, parse_ntc, default=r0)
+        self.inputs.add("/cooling/state", JointState, parse_ntc, default=r0,
+                        raw_layout=cdr.named_layout(topics.COOLING_STATE))
         self.inputs.add("/harness/inputs", Joy, harness_inputs.parse)
         self.cmd = cdr.layout("/retarder/command")
         self.start()

@@ -174,8 +174,9 @@ class CoolingSystem(LoopNode):
         self.t_prev_ns = None
         self.pub_state = self.loop_publisher(JointState, "/cooling/state")
         self.pub_temp = self.loop_publisher(Temperature, "/cooling/retarder_outlet_temperature")
-        self.inputs.add("/retarder/state", JointState, EnergyCheck(self.sim_time))
-        self.inputs.add("/vehicle/state", JointState, parse_vehicle)
+        self.inputs.add("/retarder/state", JointState, EnergyCheck(self.sim_time),
+                        raw_layout=cdr.named_layout(topics.RETARDER_STATE))
+        self.inputs.add("/vehicle/state", JointState, parse_vehicle, raw_layout=cdr.named_layout(topics.VEHICLE_STATE))
         self.inputs.add("/harness/inputs", Joy, harness_inputs.parse, default=harness_inputs.default_inputs(self.ambient0))
         self.declare_parameter("checkpoint_file", "", ParameterDescriptor(
             description="file for the state checkpoint ('' = none); a restarted node resumes from it", read_only=True))
