@@ -255,6 +255,6 @@ def plot_run(sig: Mapping[str, np.ndarray], out_dir: Path, info: RunInfo) -> lis
     out_dir.mkdir(parents=True, exist_ok=True)
     files = []
     for name, build in (("overview.png", overview_figure), ("retarder.png", retarder_figure)):
-        build(sig, info).savefig(out_dir / name, dpi=90)
+        build(sig, info).savefig(out_dir / name, dpi=90, bbox_inches="tight")  # the legends right of the axes
         files.append(out_dir / name)
     return files
