@@ -5,7 +5,6 @@
 retarder_plant:
   ros__parameters:
     air_pressure_bar: 8.0        # vehicle air supply on the booster [bar] (EU regulator 8-10 bar, doc/parameters.md §1, M)
-    heat_period_s: 0.1           # period of /retarder/heat [s]
     model:
       step_up_ratio: 2.0
       prop_valve_tau_s: 0.04

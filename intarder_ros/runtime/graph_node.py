@@ -2,7 +2,8 @@
 
 - ProcessNode: a node of a NodeProcess (process.py): where its publishers and subscriptions go (DDS,
   or in-process delivery when the container turned it on: intra_process.py), and its executor
-  callbacks under the container cycle's lock (cycle.py); the bag recorder is one too;
+  callbacks under the container cycle's lock (cycle.py); an override of a parameter it does not declare
+  refused at its start (refuse_unknown_parameters); the bag recorder is one too;
 - GraphNode(ProcessNode): what every node of the graph shares, with or without a model: health (a
   Condition the logic reads, a message for people) and its rejected-input counters, /diagnostics
   once a second, the time mode, its own double parameters;
@@ -11,6 +12,7 @@
 """
 from __future__ import annotations
 
+import difflib
 import sys
 import time
 from dataclasses import fields
@@ -116,7 +118,43 @@ class Health:
         return st
 
 
-class ProcessNode(Node):
+#: parameters rclpy itself declares (or reads) on every node: never "unknown"
+RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+RCLPY_PREFIXES = ("qos_overrides.",)
+
+
+def refuse_unknown_parameters(node: Node) -> None:
+    """After a node declared its parameters: an override (`-p NAME:=...`, a parameter file) of a name it
+    does not declare is a ValueError naming it and the close matches (rclpy would silently drop it)."""
+    declared = set(node._parameters)  # noqa: SLF001 (rclpy has no public list of the declared names)
+    unknown = sorted(n for n in node._parameter_overrides if n not in declared  # noqa: SLF001
+                     and n not in RCLPY_PARAMETERS and not n.startswith(RCLPY_PREFIXES))
+    if not unknown:
+        return
+    parts = []
+    for name in unknown:
+        close = difflib.get_close_matches(name, sorted(declared), n=3)
+        parts.append(f"{name!r}" + (f" (did you mean {', '.join(close)}?)" if close else ""))
+    raise ValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {'; '.join(parts)}: "
+                     f"{node.get_name()} declares no such name (`ros2 param list` shows the valid ones)")
+
+
+class _ParametersChecked(type):
+    """The metaclass of ProcessNode (every node of the graph, the bag recorder): once a node's whole
+    __init__ (its subclass's too) has declared its parameters, refuse the overrides of names it does
+    not declare (refuse_unknown_parameters)."""
+
+    def __call__(cls, *args, **kwargs):
+        node = super().__call__(*args, **kwargs)
+        try:
+            refuse_unknown_parameters(node)
+        except ValueError:
+            node.destroy_node()
+            raise
+        return node
+
+
+class ProcessNode(Node, metaclass=_ParametersChecked):
     """A node of a NodeProcess (process.py): its publishers and subscriptions go where the process says
     (DDS, or in-process delivery when the container turned it on: intra_process.py), and the callbacks
     the executor runs hold the container cycle's lock (cycle.py). The base of every node of the graph
@@ -186,6 +224,7 @@ class GraphNode(ProcessNode):
         self.declare_double("rate_hz", 1000.0, 1.0, 2000.0, "Hz", "model step rate in real time", read_only=True)
         self.declare_parameter("scenario", "", ParameterDescriptor(
             description="scenario name or YAML path: initial conditions and vehicle mass", read_only=True))
+        self.check_scenario()
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         if self.sim_time:
             self.process.accounting_off()  # the cost split is a real-time figure
@@ -277,6 +316,11 @@ class GraphNode(ProcessNode):
         """Hook: a node's own (non-model) parameter changed; the descriptor checked its range."""
 
     # --- scenario --------------------------------------------------------
+    def check_scenario(self) -> None:
+        """Every node checks its `scenario` parameter the same way, at its start, whether it reads the
+        scenario or not: a bad name or file is a ScenarioError / FileNotFoundError (exit 2, one line)."""
+        self.load_scenario()
+
     def load_scenario(self):
         name = self.get_parameter("scenario").value
         if not name:
