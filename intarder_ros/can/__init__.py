@@ -8,7 +8,8 @@ Public API
   :class:`Level`: what the roles return.
 - :class:`Codec` / :func:`load_codec` (dbc.py): the DBC, encode/decode by PGN.
 - :func:`load_role_config`, :class:`RoleConfig`, :class:`ConfigError` (config.py).
-- :func:`open_bus`, :func:`parse_can_spec` (bus.py): `--can socketcan:can0`.
+- :func:`open_bus`, :func:`parse_can_spec`, `check_spec`, `probe_bus` (bus.py): `--can socketcan:can0`, checked and
+  probed before a run starts (`intarder ecu`, `intarder graph --can`).
 - :class:`CanLogRecorder`, :class:`CanLogWriter` (log.py): `--can-log FILE`.
 - :mod:`intarder_ros.can.j1939`: IDs, TSC1 counter/checksum, NAME.
 

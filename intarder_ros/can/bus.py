@@ -62,6 +62,34 @@ def remote_url(channel: str, spec: str = "") -> str:
     return url
 
 
+def check_spec(spec: str, in_process: bool = False) -> tuple[str, str | None]:
+    """(interface, channel) of a `--can` spec this package can open, checked before anything starts
+    (`intarder ecu`, `intarder graph --can`): one ValueError naming the spec and the valid interfaces.
+    in_process: "virtual" is valid too (`graph --can virtual`: both bus roles in one process); else
+    only interfaces a plant and an ECU in different processes can share (CROSS_PROCESS)."""
+    interface, channel = parse_can_spec(spec)
+    if interface == "virtual" and in_process:
+        return interface, channel
+    if interface == "virtual":
+        raise ValueError("--can virtual is in-process only: the plant graph could not see this ECU; use "
+                         "remote:ws://127.0.0.1:PORT/ (intarder can serve) or a real interface, e.g. socketcan:can0")
+    if interface not in CROSS_PROCESS:
+        valid = ("virtual",) * in_process + CROSS_PROCESS
+        raise ValueError(f"--can {spec}: interface {interface!r} unknown here; valid: {', '.join(valid)}")
+    return interface, channel
+
+
+def probe_bus(spec: str) -> None:
+    """Open and close the bus once (a remote: connect within CONNECT_TIMEOUT_S), so that a wrong
+    address or a server that is not running is a one-line ValueError before ROS starts."""
+    try:
+        open_bus(spec).shutdown()
+    except Exception as exc:  # OSError, CanError, ImportError (a driver missing): all one line
+        hint = " (is `intarder can serve` running there?)" if parse_can_spec(spec)[0] == "remote" else ""
+        raise ValueError(f"cannot open CAN bus {spec!r}: {' '.join(str(exc).split()) or type(exc).__name__}"
+                         f"{hint}") from None
+
+
 def open_bus(spec: str, bitrate: int = DEFAULT_BITRATE, **kwargs) -> can.BusABC:
     """A python-can bus for `spec`. SocketCAN takes its bitrate from `ip link`, not from here."""
     interface, channel = parse_can_spec(spec)

@@ -33,32 +33,11 @@ NODES = ("can_gateway", "bremsomatic_controller")
 ECU_REMAP = {**CONTROLLER_CAN_REMAP, "/harness/inputs": "/ecu/harness/inputs"}
 
 
-def check_spec(spec: str) -> tuple[str, str | None]:
-    """(interface, channel) of a spec an ECU program can share with a plant in another process."""
-    from ..can.bus import CROSS_PROCESS, parse_can_spec
-
-    interface, channel = parse_can_spec(spec)
-    if interface == "virtual":
-        raise ValueError("--can virtual is in-process only: the plant graph could not see this ECU; use "
-                         "remote:ws://127.0.0.1:PORT/ (intarder can serve) or a real interface, e.g. socketcan:can0")
-    if interface not in CROSS_PROCESS:
-        raise ValueError(f"--can {spec}: interface {interface!r} unknown here; valid: {', '.join(CROSS_PROCESS)}")
-    return interface, channel
-
-
-def probe_bus(spec: str) -> None:
-    """Open and close the bus once, so that a wrong address is a one-line error before ROS starts."""
-    from ..can.bus import open_bus
-
-    try:
-        open_bus(spec).shutdown()
-    except Exception as exc:  # OSError, CanError, ImportError (a driver missing): all one line
-        raise ValueError(f"cannot open CAN bus {spec!r}: {' '.join(str(exc).split()) or type(exc).__name__}") from None
-
-
 def container_argv(spec: str, scenario_file: str, config: str | None) -> list[str]:
     """argv of intarder_ros.runtime.container for the ECU's two nodes."""
     import shlex
+
+    from ..can.bus import check_spec
 
     interface, channel = check_spec(spec)
     gw = {"use_sim_time": False, "interface": interface, "role": "ecu", "exit_on_bus_lost": True}
@@ -79,6 +58,7 @@ def run_ecu(spec: str, scenario: str | None = None, domain_id: int | None = None
             say=None) -> int:
     """Check the inputs, then run the ECU's nodes in this process until stopped; the exit code."""
     say = say or (lambda text: print(text, file=sys.stderr, flush=True))
+    from ..can.bus import check_spec, probe_bus
     from ..sim import scenario as scenario_mod
 
     try:

@@ -40,9 +40,9 @@ def can_gateway_plan(can: str | None, can_log: str | None, without=(), params: d
         if can_log:
             raise ValueError("--can-log needs --can")
         return None
-    from ..can.bus import parse_can_spec
+    from ..can.bus import check_spec
 
-    interface, channel = parse_can_spec(can)
+    interface, channel = check_spec(can, in_process=True)  # the check `intarder ecu` makes
     role = "plant" if "bremsomatic_controller" in without else "both"
     if role == "plant" and interface == "virtual":
         raise ValueError("--can virtual needs bremsomatic_controller (the virtual ECU): python-can's virtual bus "
@@ -62,6 +62,16 @@ def can_gateway_plan(can: str | None, can_log: str | None, without=(), params: d
         "remap": {"bremsomatic_controller": remap} if role == "both" else {},
         "expected_extra": ["bremsomatic_controller"] if role == "plant" else [],
     }
+
+
+def probe_can(can: str) -> None:
+    """Open and close the `--can` bus once, as `intarder ecu` does (can.bus.probe_bus): an unreachable
+    remote or a missing interface is a one-line ValueError before any process starts. Not "virtual"
+    (in-process: the gateway makes it)."""
+    from ..can.bus import parse_can_spec, probe_bus
+
+    if parse_can_spec(can)[0] != "virtual":
+        probe_bus(can)
 
 
 @dataclass
@@ -160,6 +170,7 @@ def plan_run(scenario_name: str, out_dir: Path, o: GraphOptions) -> Plan:
         raise ValueError("--without test_harness: the harness is the run; it cannot be left out")
     gateway = can_gateway_plan(o.can, o.can_log, without, (o.node_params or {}).get("can_gateway"))
     if gateway is not None:
+        probe_can(o.can)
         sim_time = False  # the bus has its own timing: CAN runs are real time
     duration = duration_s or sc.duration_s
     if budget_s is None:

@@ -269,6 +269,32 @@ def test_graph_can_errors(tmp_path, args, message):
     assert r.returncode == 2 and message in r.stderr, r.stderr
 
 
+@pytest.mark.parametrize("spec, message", [
+    ("bogus", "--can bogus: interface 'bogus' unknown here; valid: virtual, remote, socketcan"),
+    ("remote:ws://127.0.0.1:1/", "cannot open CAN bus 'remote:ws://127.0.0.1:1/'"),  # nothing listens on port 1
+    ("silent", "cannot open CAN bus 'remote:ws://127.0.0.1:"),  # a port that accepts and never answers
+])
+def test_graph_bad_can_is_refused_before_anything_starts(tmp_path, spec, message):
+    """issue 33: `graph --can bogus` and an unreachable remote started the graph, then exit 3 (the container
+    died); now `intarder ecu`'s check and probe: exit 2, one line, no node process, within seconds."""
+    import socket
+
+    with socket.socket() as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.listen()
+        if spec == "silent":
+            spec = f"remote:ws://127.0.0.1:{silent.getsockname()[1]}/"
+        t0 = time.monotonic()
+        r = _intarder("graph", "mountain_sine", "--out", str(tmp_path / "o"), "--can", spec,
+                      "--without", "bremsomatic_controller")
+        took = time.monotonic() - t0
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr + r.stdout, r.stderr
+    assert lines[0].startswith("intarder: error: ") and message in lines[0], lines[0]
+    assert not (tmp_path / "o" / "logs").exists(), "a process was started"
+    assert took < 30.0, f"{took:.1f} s: the graph was started"
+
+
 def test_sim_time_with_can_prints_a_note(tmp_path):
     r = _intarder("graph", str(tmp_path / "missing.yaml"), "--sim-time", "--can", "virtual", "--out", str(tmp_path))
     assert "--can runs in real time" in r.stderr and r.returncode == 2
