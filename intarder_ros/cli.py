@@ -25,6 +25,12 @@ def cmd_bag_record(args) -> int:
     """`intarder bag record`: the bag_recorder node in this process, its parameters from the flags."""
     from rclpy.parameter import Parameter
 
+    import math
+
+    from .bags.errors import BagError
+
+    if not (math.isfinite(args.duration) and 0.0 <= args.duration <= 1e6):
+        raise BagError(f"--duration {args.duration}: valid 0 .. 1e6 [s wall] (0: until Ctrl-C)")
     from .nodes.bag_recorder import run
 
     overrides = [

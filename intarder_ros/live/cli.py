@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 from ..exit_codes import ExitCode
 
@@ -46,10 +47,33 @@ def cmd_play(args) -> int:
 
 
 def cmd_preview(args) -> int:
+    from ..bags.errors import BagError
     from .layout import draw
 
+    check_figure_out(args.out)  # before reading the bag (20 s for a long run), not after
+    if not Path(args.bag).exists():
+        raise BagError(f"{args.bag}: no such bag (a folder or an .mcap file)")
     print(draw(args.bag, args.out))
     return ExitCode.OK
+
+
+def check_figure_out(out: str) -> None:
+    """`--out FILE`: a BagError (exit 2, one line) unless FILE's folder exists and matplotlib writes its
+    format (png, pdf, svg, ... by suffix)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from ..bags.errors import BagError
+
+    path = Path(out)
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    fmt = path.suffix[1:].lower()
+    if fmt not in formats:
+        raise BagError(f"--out {out}: format {fmt or '(no suffix)'!r} not supported; valid suffixes: "
+                       f"{', '.join('.' + f for f in formats)}")
+    if path.is_dir():
+        raise BagError(f"--out {out}: is a folder; give a file, e.g. {path / 'preview.png'}")
+    if not path.resolve().parent.is_dir():
+        raise BagError(f"--out {out}: folder {path.parent} does not exist; create it or give an existing one")
 
 
 def register_bag(sub) -> None:
