@@ -39,6 +39,9 @@ RECORDER_MATCH_WAIT_S = 20.0
 # kernels on the first start (each node process at once); on a loaded 2-core host that outlasted the
 # 30 s stall limit (a graph test's nodes had not logged a line when the harness gave up).
 STARTUP_STALL_S = 120.0
+# sim time: the lockstep waiting longer than this [s wall] for a node is said on the harness's /diagnostics
+# (WARN, naming the node), until it moves again
+SIM_WAIT_WARN_S = 5.0
 
 
 @dataclass
@@ -89,12 +92,8 @@ class Watchdog:
             if hung:
                 return hung
         idle = p.idle_s
-        if self.sim_time and idle > 5.0:
-            nodes = [n for n, _ in p.waiting_for]
-            missing = [what for _, what in p.waiting_for]
-            self.health.set(Condition.WAITING_FOR_NODES, WARN,
-                            f"waiting {idle:.0f} s for {', '.join(nodes)} ({', '.join(missing)}) "
-                            f"at t = {p.at_ns * 1e-9:.1f} s")
+        if self.sim_time:
+            self._say_sim_wait(p)
         limit = self.stall_timeout_s
         if self.sim_time and not p.has_rows:  # start-up: the nodes may still be importing and compiling
             limit = max(limit, STARTUP_STALL_S)
@@ -103,6 +102,19 @@ class Watchdog:
             self.logger.error(f"graph stalled: {self.health.message}")
             return f"stalled: {self.health.message}"
         return None
+
+    def _say_sim_wait(self, p: RunProgress) -> None:
+        """Sim time: WARN naming what the lockstep waits for while it has waited more than SIM_WAIT_WARN_S;
+        back to OK once it moves again (the status follows the run: a slow start is no WARN for the
+        whole run after it)."""
+        if p.idle_s > SIM_WAIT_WARN_S:
+            nodes = [n for n, _ in p.waiting_for]
+            missing = [what for _, what in p.waiting_for]
+            what = f"for {', '.join(nodes)} ({', '.join(missing)})" if nodes else "(no input missing)"
+            self.health.set(Condition.WAITING_FOR_NODES, WARN, f"waiting {p.idle_s:.0f} s {what} "
+                            f"at t = {p.at_ns * 1e-9:.1f} s")
+        elif self.health.condition is Condition.WAITING_FOR_NODES:
+            self.health.set(Condition.OK, OK, "running" if p.started else "starting")
 
     def not_up(self, missing: list[str], waited_s: float) -> str | None:
         """Real time, before the start: the expected state topics still `missing` (no publisher or no
