@@ -352,6 +352,7 @@ class GraphNode(ProcessNode):
         period_stats.refresh_offset()
         if hasattr(self, "timing_values"):
             self.health.values.update(self.timing_values())
+        self._say_waiting_for_first_inputs()
         if hasattr(self, "update_loop_health"):
             self.update_loop_health()
         self.update_diagnostics()
@@ -362,6 +363,28 @@ class GraphNode(ProcessNode):
 
     def update_diagnostics(self) -> None:
         """Hook: add node-specific values to self.health.values."""
+
+    def _say_waiting_for_first_inputs(self) -> None:
+        """A loop node (runtime/loop_node.py: `inputs`, `required`) that has not stepped yet: WARN, waiting,
+        naming the inputs it needs and has had no message on (a node started alone said OK, 0 steps, rate
+        0.0). Real time: an input with a default does not hold the step. Cleared at the first step."""
+        inputs = getattr(self, "inputs", None)
+        if inputs is None or not hasattr(self, "required"):
+            return
+        if self.steps:
+            if getattr(self, "_said_waiting", False):
+                self._said_waiting = False
+                self.health.clear(Condition.WAITING_FOR_INPUTS)
+            return
+        if self.health.condition not in (Condition.OK, Condition.WAITING_FOR_INPUTS):
+            return
+        heard = set(inputs.latest_stamp) | set(inputs.newest_stamp)
+        never = [t for t in self.required(self.k + 1)
+                 if t not in heard and (self.sim_time or t not in inputs.defaults)]
+        if never:
+            self._said_waiting = True
+            self.health.set(Condition.WAITING_FOR_INPUTS, WARN,
+                            f"waiting for inputs: {', '.join(never)} (no message yet, 0 steps)")
 
 
 class ModelNode(GraphNode):

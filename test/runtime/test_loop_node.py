@@ -14,7 +14,7 @@ import random
 
 import pytest
 
-from intarder_ros.runtime.graph_node import ERROR, OK
+from intarder_ros.runtime.graph_node import ERROR, OK, WARN
 from intarder_ros.runtime.loop_node import CATCHUP_KEY, SKIPPED_KEY, STALE_CHECK_S, STALE_KEY
 from intarder_ros.runtime.qos import FAST_NS, MAX_CATCHUP, SLOW_NS, input_window_ns
 
@@ -268,3 +268,26 @@ def test_a_missing_input_holds_the_step(make_node):
     send(node, SLOW, SLOW_NS, b_at(1))
     assert node.out[1:] == expected(116)  # up to FAST's newest, 115 ms
     assert node.health.rejected == {}
+
+
+# --- a node with no inputs says so ----------------------------------------------------------------
+
+
+def test_a_node_alone_says_warn_waiting_naming_its_inputs_until_it_steps(make_node, clock):
+    """issue 33: a node started alone (no producers) said OK with 0 steps and a rate of 0.0. Now WARN,
+    waiting, naming the inputs it needs and never heard (sim time: every one; real time: not those with
+    a default, which do not hold the step); OK once it has stepped."""
+    sim = make_node(Toy, sim_time=True)
+    level, _ = diagnostics(sim)
+    assert level == WARN and sim.health.message == f"waiting for inputs: {FAST}, {SLOW} (no message yet, 0 steps)"
+    send(sim, SLOW, 0, b_at(0))
+    diagnostics(sim)
+    assert sim.health.message == f"waiting for inputs: {FAST} (no message yet, 0 steps)"
+    send(sim, FAST, 0, a_at(0))
+    assert sim.steps == 1
+    level, values = diagnostics(sim)
+    assert (level, sim.health.message, values["steps"]) == (OK, "ok", "1")
+
+    real = make_node(ToyFollower)  # real time, stepped by FAST messages: alone it never ticks
+    level, _ = diagnostics(real)
+    assert level == WARN and real.health.message == f"waiting for inputs: {FAST} (no message yet, 0 steps)"
