@@ -45,6 +45,7 @@ from intarder_ros.live.server import (
 )
 
 from .. import topics as graph_topics
+from ..runtime.graph_node import refuse_unknown_parameters
 from ..runtime.runner import spin_plain_node
 from ..runtime.wall_timer import wall_timer
 
@@ -74,6 +75,10 @@ class LiveView(Node):
         names = self._param("topics", default_topics(), ParameterType.PARAMETER_STRING_ARRAY, "topics to serve")
         band = (self._param("cutback_start_degC", start, ParameterType.PARAMETER_DOUBLE, "[degC] cutback start"),
                 self._param("cutback_end_degC", end, ParameterType.PARAMETER_DOUBLE, "[degC] cutback end"))
+        try:
+            refuse_unknown_parameters(self)  # a misspelt -p, which rclpy would drop: one line, exit 2
+        except ValueError as exc:
+            raise LiveError(str(exc)) from None
         types = known_types()
         unknown = [t for t in names if t not in types]
         if unknown:

@@ -95,3 +95,10 @@ def test_the_parameters_rclpy_declares_are_not_unknown():
 def test_every_node_refuses_an_unknown_scenario_the_same_way(name):
     line = one_error_line(run_node(name, {"use_sim_time": True, "scenario": "nope"}))
     assert "scenario 'nope' not found" in line and "mountain_sine" in line, line
+
+
+def test_the_live_view_refuses_a_misspelt_parameter_too():
+    r = subprocess.run(node_command("live_view", {"portt": 8799}), env=ros_env(), capture_output=True, text=True,
+                       timeout=60)
+    line = one_error_line(r)
+    assert line.startswith("live_view: error: unknown parameter 'portt' (did you mean port?)"), line
