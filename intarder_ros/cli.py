@@ -23,9 +23,9 @@ from .exit_codes import ExitCode
 
 def cmd_bag_record(args) -> int:
     """`intarder bag record`: the bag_recorder node in this process, its parameters from the flags."""
-    from rclpy.parameter import Parameter
-
     import math
+
+    from rclpy.parameter import Parameter
 
     from .bags.errors import BagError
 

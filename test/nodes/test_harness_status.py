@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import logging
 
-
 from intarder_ros.graph.plan import GraphOptions
 from intarder_ros.graph.supervisor import run_graph
 from intarder_ros.live.layout import last_diagnostics
