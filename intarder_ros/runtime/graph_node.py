@@ -2,11 +2,11 @@
 
 - ProcessNode: a node of a NodeProcess (process.py): where its publishers and subscriptions go (DDS,
   or in-process delivery when the container turned it on: intra_process.py), and its executor
-  callbacks under the container cycle's lock (cycle.py); an override of a parameter it does not declare
-  refused at its start (refuse_unknown_parameters); the bag recorder is one too;
+  callbacks under the container cycle's lock (cycle.py); the bag recorder is one too;
 - GraphNode(ProcessNode): what every node of the graph shares, with or without a model: health (a
   Condition the logic reads, a message for people) and its rejected-input counters, /diagnostics
-  once a second, the time mode, its own double parameters;
+  once a second, the time mode, its own double parameters; an override of a parameter it does not
+  declare refused at its start (refuse_unknown_parameters);
 - ModelNode(GraphNode): a node with a model: the model's parameters declared from the model
   dataclasses (validated on set, applied after).
 """
@@ -140,7 +140,7 @@ def refuse_unknown_parameters(node: Node) -> None:
 
 
 class _ParametersChecked(type):
-    """The metaclass of ProcessNode (every node of the graph, the bag recorder): once a node's whole
+    """The metaclass of GraphNode (every node of the graph): once a node's whole
     __init__ (its subclass's too) has declared its parameters, refuse the overrides of names it does
     not declare (refuse_unknown_parameters)."""
 
@@ -154,7 +154,7 @@ class _ParametersChecked(type):
         return node
 
 
-class ProcessNode(Node, metaclass=_ParametersChecked):
+class ProcessNode(Node):
     """A node of a NodeProcess (process.py): its publishers and subscriptions go where the process says
     (DDS, or in-process delivery when the container turned it on: intra_process.py), and the callbacks
     the executor runs hold the container cycle's lock (cycle.py). The base of every node of the graph
@@ -214,7 +214,7 @@ class ProcessNode(Node, metaclass=_ParametersChecked):
         return super().destroy_subscription(subscription)
 
 
-class GraphNode(ProcessNode):
+class GraphNode(ProcessNode, metaclass=_ParametersChecked):
     """Base of every node of the graph (with or without a model): health, /diagnostics once a second,
     the time mode, its own double parameters; its transport is ProcessNode's."""
 
