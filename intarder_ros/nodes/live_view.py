@@ -45,8 +45,8 @@ from intarder_ros.live.server import (
 )
 
 from .. import topics as graph_topics
-from ..runtime.graph_node import refuse_unknown_parameters
 from ..runtime.runner import spin_plain_node
+from ..runtime.unknown_parameters import refuse_unknown_parameters
 from ..runtime.wall_timer import wall_timer
 
 RECONCILE_PERIOD_S = 0.2  # how often client subscriptions are turned into ROS subscriptions

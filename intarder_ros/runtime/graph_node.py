@@ -6,13 +6,12 @@
 - GraphNode(ProcessNode): what every node of the graph shares, with or without a model: health (a
   Condition the logic reads, a message for people) and its rejected-input counters, /diagnostics
   once a second, the time mode, its own double parameters; an override of a parameter it does not
-  declare refused at its start (refuse_unknown_parameters);
+  declare refused at its start (unknown_parameters.py);
 - ModelNode(GraphNode): a node with a model: the model's parameters declared from the model
   dataclasses (validated on set, applied after).
 """
 from __future__ import annotations
 
-import difflib
 import sys
 import time
 from dataclasses import fields
@@ -36,6 +35,7 @@ from . import intra_process, period_stats
 from .cost_split import Rates
 from .process import NodeProcess
 from .qos import DIAG_QOS, INPUT_DEPTH, loop_qos
+from .unknown_parameters import ParametersChecked
 from .wall_timer import wall_timer
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -118,42 +118,6 @@ class Health:
         return st
 
 
-#: parameters rclpy itself declares (or reads) on every node: never "unknown"
-RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
-RCLPY_PREFIXES = ("qos_overrides.",)
-
-
-def refuse_unknown_parameters(node: Node) -> None:
-    """After a node declared its parameters: an override (`-p NAME:=...`, a parameter file) of a name it
-    does not declare is a ValueError naming it and the close matches (rclpy would silently drop it)."""
-    declared = set(node._parameters)  # noqa: SLF001 (rclpy has no public list of the declared names)
-    unknown = sorted(n for n in node._parameter_overrides if n not in declared  # noqa: SLF001
-                     and n not in RCLPY_PARAMETERS and not n.startswith(RCLPY_PREFIXES))
-    if not unknown:
-        return
-    parts = []
-    for name in unknown:
-        close = difflib.get_close_matches(name, sorted(declared), n=3)
-        parts.append(f"{name!r}" + (f" (did you mean {', '.join(close)}?)" if close else ""))
-    raise ValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {'; '.join(parts)}: "
-                     f"{node.get_name()} declares no such name (`ros2 param list` shows the valid ones)")
-
-
-class _ParametersChecked(type):
-    """The metaclass of GraphNode (every node of the graph): once a node's whole
-    __init__ (its subclass's too) has declared its parameters, refuse the overrides of names it does
-    not declare (refuse_unknown_parameters)."""
-
-    def __call__(cls, *args, **kwargs):
-        node = super().__call__(*args, **kwargs)
-        try:
-            refuse_unknown_parameters(node)
-        except ValueError:
-            node.destroy_node()
-            raise
-        return node
-
-
 class ProcessNode(Node):
     """A node of a NodeProcess (process.py): its publishers and subscriptions go where the process says
     (DDS, or in-process delivery when the container turned it on: intra_process.py), and the callbacks
@@ -214,7 +178,7 @@ class ProcessNode(Node):
         return super().destroy_subscription(subscription)
 
 
-class GraphNode(ProcessNode, metaclass=_ParametersChecked):
+class GraphNode(ProcessNode, metaclass=ParametersChecked):
     """Base of every node of the graph (with or without a model): health, /diagnostics once a second,
     the time mode, its own double parameters; its transport is ProcessNode's."""
 
