@@ -5,7 +5,8 @@
   callbacks under the container cycle's lock (cycle.py); the bag recorder is one too;
 - GraphNode(ProcessNode): what every node of the graph shares, with or without a model: health (a
   Condition the logic reads, a message for people) and its rejected-input counters, /diagnostics
-  once a second, the time mode, its own double parameters;
+  once a second, the time mode, its own double parameters; an override of a parameter it does not
+  declare refused at its start (unknown_parameters.py);
 - ModelNode(GraphNode): a node with a model: the model's parameters declared from the model
   dataclasses (validated on set, applied after).
 """
@@ -34,6 +35,7 @@ from . import intra_process, period_stats
 from .cost_split import Rates
 from .process import NodeProcess
 from .qos import DIAG_QOS, INPUT_DEPTH, loop_qos
+from .unknown_parameters import ParametersChecked
 from .wall_timer import wall_timer
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -176,7 +178,7 @@ class ProcessNode(Node):
         return super().destroy_subscription(subscription)
 
 
-class GraphNode(ProcessNode):
+class GraphNode(ProcessNode, metaclass=ParametersChecked):
     """Base of every node of the graph (with or without a model): health, /diagnostics once a second,
     the time mode, its own double parameters; its transport is ProcessNode's."""
 
@@ -186,6 +188,7 @@ class GraphNode(ProcessNode):
         self.declare_double("rate_hz", 1000.0, 1.0, 2000.0, "Hz", "model step rate in real time", read_only=True)
         self.declare_parameter("scenario", "", ParameterDescriptor(
             description="scenario name or YAML path: initial conditions and vehicle mass", read_only=True))
+        self.check_scenario()
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         if self.sim_time:
             self.process.accounting_off()  # the cost split is a real-time figure
@@ -277,6 +280,11 @@ class GraphNode(ProcessNode):
         """Hook: a node's own (non-model) parameter changed; the descriptor checked its range."""
 
     # --- scenario --------------------------------------------------------
+    def check_scenario(self) -> None:
+        """Every node checks its `scenario` parameter the same way, at its start, whether it reads the
+        scenario or not: a bad name or file is a ScenarioError / FileNotFoundError (exit 2, one line)."""
+        self.load_scenario()
+
     def load_scenario(self):
         name = self.get_parameter("scenario").value
         if not name:
@@ -308,6 +316,7 @@ class GraphNode(ProcessNode):
         period_stats.refresh_offset()
         if hasattr(self, "timing_values"):
             self.health.values.update(self.timing_values())
+        self._say_waiting_for_first_inputs()
         if hasattr(self, "update_loop_health"):
             self.update_loop_health()
         self.update_diagnostics()
@@ -318,6 +327,28 @@ class GraphNode(ProcessNode):
 
     def update_diagnostics(self) -> None:
         """Hook: add node-specific values to self.health.values."""
+
+    def _say_waiting_for_first_inputs(self) -> None:
+        """A loop node (runtime/loop_node.py: `inputs`, `required`) that has not stepped yet: WARN, waiting,
+        naming the inputs it needs and has had no message on (a node started alone said OK, 0 steps, rate
+        0.0). Real time: an input with a default does not hold the step. Cleared at the first step."""
+        inputs = getattr(self, "inputs", None)
+        if inputs is None or not hasattr(self, "required"):
+            return
+        if self.steps:
+            if getattr(self, "_said_waiting", False):
+                self._said_waiting = False
+                self.health.clear(Condition.WAITING_FOR_INPUTS)
+            return
+        if self.health.condition not in (Condition.OK, Condition.WAITING_FOR_INPUTS):
+            return
+        heard = set(inputs.latest_stamp) | set(inputs.newest_stamp)
+        never = [t for t in self.required(self.k + 1)
+                 if t not in heard and (self.sim_time or t not in inputs.defaults)]
+        if never:
+            self._said_waiting = True
+            self.health.set(Condition.WAITING_FOR_INPUTS, WARN,
+                            f"waiting for inputs: {', '.join(never)} (no message yet, 0 steps)")
 
 
 class ModelNode(GraphNode):
