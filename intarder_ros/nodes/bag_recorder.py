@@ -72,6 +72,7 @@ from ..exit_codes import ExitCode
 from ..runtime import period_stats
 from ..runtime.graph_node import ProcessNode
 from ..runtime.runner import spin_plain_node
+from ..runtime.unknown_parameters import refuse_unknown_parameters
 from ..runtime.wall_timer import wall_timer
 
 TRANSIENT_LOCAL_TOPICS = {t.name for t in graph_topics.TOPICS} - {"/diagnostics", "/clock"}
@@ -115,6 +116,7 @@ class BagRecorder(ProcessNode):
         if self.stamp_source not in STAMP_SOURCES:
             raise BagError(f"parameter timestamp must be one of {STAMP_SOURCES}, got {self.stamp_source!r}")
 
+        refuse_unknown_parameters(self)  # before the bag exists: a misspelt -p is one line, exit 2
         self.path = Path(output or default_output())
         self.writer = BackgroundWriter(BagWriter(self.path, compress=compress))
         self.done = Future()  # result: exit code
@@ -290,7 +292,7 @@ class BagRecorder(ProcessNode):
 def run(args=None, parameter_overrides=None) -> int:
     """Record until Ctrl-C, SIGTERM, the duration parameter or a write error; returns the exit code."""
     return spin_plain_node(lambda: BagRecorder(parameter_overrides=parameter_overrides or []), "bag_recorder",
-                           (BagError,), args)
+                           (BagError, ValueError), args)
 
 
 def main(args=None) -> int:
