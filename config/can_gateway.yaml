@@ -59,6 +59,14 @@ roles:
       - {message: RF, sender: Retarder, watch: false}
       - {message: TSC1, sender: null, watch: false}          # to the engine retarder (DA 0x0F), from any controller
     requester: HIL_Host     # source address of our Request for RC (PGN 65249)
+    # Terminal 15 (ignition) of the ECU, through HILIO IgnitionTerminal15 (doc/can.md, "Each run starts the
+    # ECU fresh"): off for ignition_off_s [s] at the start of every run, then on, so that the ECU resets and
+    # the run is judged from its power-on. 0 (or the key left out, as in a config written before it): never
+    # switched, sent as "not available", and the ECU stays powered (an old bench). Valid: 0 or 0.5..60 s.
+    # 1.0 s is assumed, not measured: longer than an ECU's supply hold-up after terminal 15 drops (tens of
+    # ms) plus the 0.3 s the plant allows it to fall silent, and 10 frames of the host's 100 ms HILIO;
+    # an ECU with an after-run (storing its state before it powers down) needs the after-run's length.
+    ignition_off_s: 1.0
     # The engine retarder's RC (PGN 65249). Assumed values: reference torque =
     # the engine brake model's reference_torque_Nm (config/vehicle_dynamics.param.yaml);
     # type 3 and location 0 are our reading of SPN 901/902 (compression release,

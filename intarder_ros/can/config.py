@@ -18,6 +18,9 @@ from .j1939 import ADDRESS_NULL, Name
 
 CONFIG_NAME = "can_gateway.yaml"
 ROLES = ("plant", "ecu")
+# [s] valid ignition_off_s (besides 0): longer than the ECU's power-down grace (can/ignition.py) plus a few of the
+# host's 100 ms HILIO frames, at most a minute
+IGNITION_OFF_RANGE_S = (0.5, 60.0)
 
 
 class ConfigError(ValueError):
@@ -67,6 +70,8 @@ class RoleConfig:
     warn_on_unknown_id: bool = True
     raw_passthrough: bool = False
     answers_per_s: float = 20.0  # [1/s] the most one-off answers (NACK, address claim, RC) the role sends
+    # [s] plant role: terminal 15 off this long at the start, then on (HILIO IgnitionTerminal15); 0: never switched
+    ignition_off_s: float = 0.0
 
     def node_by_address(self) -> dict[int, Node]:
         return {n.address: n for n in self.nodes.values()}
@@ -115,6 +120,7 @@ class RoleConfig:
         self._validate_rx(where, codec)
         if not 0.1 <= self.answers_per_s <= 1000.0:
             raise ConfigError(f"{where}: answers_per_s {self.answers_per_s} outside 0.1..1000 per second")
+        _check_ignition(where, self)
         if self.requester is not None and self.requester not in self.nodes:
             raise ConfigError(f"{where}: requester {self.requester!r} is not a node of this role")
         if self.rc:
@@ -137,6 +143,15 @@ class RoleConfig:
             if e.sender is not None and e.sender in self.nodes:
                 raise ConfigError(f"{where}: rx {e.message} from our own node {e.sender}")
             _check_not_available(where, e, codec)
+
+
+def _check_ignition(where: str, cfg: RoleConfig) -> None:
+    """ConfigError unless ignition_off_s is 0 (never switched) or IGNITION_OFF_RANGE_S, on the plant role."""
+    lo, hi = IGNITION_OFF_RANGE_S
+    if cfg.ignition_off_s and cfg.role != "plant":
+        raise ConfigError(f"{where}: ignition_off_s is the plant's (the HIL host switches terminal 15)")
+    if cfg.ignition_off_s != 0.0 and not lo <= cfg.ignition_off_s <= hi:
+        raise ConfigError(f"{where}: ignition_off_s {cfg.ignition_off_s} outside {lo:g}..{hi:g} s (or 0: never switched)")
 
 
 def _check_not_available(where: str, e: RxEntry, codec) -> None:
@@ -211,6 +226,7 @@ def load_role_config(role: str, source: str | Path | Mapping | None = None,
             warn_on_unknown_id=bool(data.get("warn_on_unknown_id", True)),
             raw_passthrough=bool(data.get("raw_passthrough", False)),
             answers_per_s=float(data.get("answers_per_s", 20.0)),
+            ignition_off_s=float(r.get("ignition_off_s", 0.0)),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"can_gateway role {role!r}: malformed entry: {exc!r}") from None

@@ -641,6 +641,7 @@ class Role:
             try:
                 now = self._clock()
                 with self._lock:
+                    self._service_tick(now)
                     self._flush(now)
                     self._check_timeouts(now)
                     self._tp_rx.expire(now)
@@ -650,6 +651,9 @@ class Role:
             except Exception as exc:
                 self._count("service_errors", repr(exc))
                 log.exception("CAN service loop")
+
+    def _service_tick(self, now: float) -> None:
+        """Role hook: the service thread's turn, before the flush (called under the lock)."""
 
     def _check_timeouts(self, now: float) -> None:
         for slot in self._rx.values():

@@ -31,6 +31,8 @@ import can
 
 from .. import units
 from .config import ConfigError
+from .ignition import SIGNAL as IGNITION
+from .ignition import IgnitionSwitch
 from .role_runtime import Role
 
 
@@ -141,11 +143,36 @@ class PlantSide(Role):
         self._eb_request_at: float | None = None
 
     def _init_values(self) -> None:
+        self.ignition = IgnitionSwitch(self.config.ignition_off_s if "HILIO" in self._tx else 0.0)
+        if self.ignition.switched:  # terminal 15 off from the first frame (ignition.py)
+            self._tx["HILIO"].values[IGNITION] = self.ignition.initial
         if "TSC1" in self._tx:
             self._tx["TSC1"].values.update(OverrideControlMode=0, OverrideControlModePriority=3)
         if "ERC1" in self._tx:  # the engine retarder: nothing requested yet
             self._tx["ERC1"].values.update(RetarderTorqueMode=0, ActualRetarderPercentTorque=0.0,
                                            IntendedRetarderPercentTorque=0.0)
+
+    def start(self):
+        """Start as Role.start(); terminal 15 (when switched) is off from the first frame, on after ignition_off_s."""
+        super().start()
+        with self._lock:
+            self.ignition.begin(self._clock())
+        return self
+
+    def _service_tick(self, now: float) -> None:
+        if self.ignition.due(now):
+            self._set_signal("HILIO", IGNITION, 1)
+            self.ignition.turned_on(now)
+
+    def ignition_record(self) -> dict:
+        """Terminal 15: `state` (not switched, off, on), `off_s` [s], `on_age_s` [s] (since it went on; None
+        before), `frames_while_off` (ERC1 from the ECU while off, after the grace), `warnings` (the ECU did not
+        power down, its first frames after on were not at power-on defaults), `ready` (judge from now on)."""
+        with self._lock:
+            ig = self.ignition
+            return {"state": ig.state, "off_s": ig.off_s, "ready": ig.ready,
+                    "on_age_s": None if ig.on_at is None else self._clock() - ig.on_at,
+                    "frames_while_off": ig.frames_while_off, "warnings": list(ig.warnings)}
 
     @property
     def engine_brake_reference_torque_Nm(self) -> float | None:
@@ -284,6 +311,9 @@ class PlantSide(Role):
             self._rc = values
 
     def _on_frame(self, message, values, fid) -> None:
+        if message in ("ERC1", "HILIO"):  # from the ECU and its I/O box (the slots' senders)
+            self.ignition.on_ecu_frame(message, values, self._clock())
+            return
         if message == "TSC1" and self._eb_address is not None and fid.da == self._eb_address:
             mode = values.get("OverrideControlMode")
             torque = values.get("RequestedTorqueLimit")

@@ -1,0 +1,171 @@
+"""Terminal 15 (can/ignition.py): the plant switches it off, then on; the ECU program's power supply stops the
+ECU while it is off (nothing on the bus from it) and starts it afresh when it goes on; an old host that never
+switches it leaves the ECU powered; the warnings on an ECU that does not power down or starts in an old state."""
+import threading
+import time
+
+import pytest
+from can.interfaces.virtual import VirtualBus
+from conftest import start, wait_for
+
+from intarder_ros.can import ignition
+from intarder_ros.can.config import ConfigError, load_config_file, load_role_config
+from intarder_ros.can.dbc import load as load_codec
+from intarder_ros.can.roles import EcuSide, PlantSide
+
+pytestmark = pytest.mark.wallclock  # the line's timing on the bus
+HOST_HILIO, BOX_HILIO, ERC1 = 0x18FF10E1, 0x18FF10E0, 0x18F00010
+ECU_ADDRESSES = (0x10, 0xE0)
+
+
+def plant_config(off_s):
+    data = load_config_file()
+    if off_s is None:  # a config written before the line existed
+        data["roles"]["plant"].pop("ignition_off_s", None)
+    else:
+        data["roles"]["plant"]["ignition_off_s"] = off_s
+    return data
+
+
+def line_values(sniffer):
+    codec = load_codec()
+    return [(m.timestamp, codec.decode_marked("HILIO", m.data)[ignition.SIGNAL]) for m in sniffer.of(HOST_HILIO)]
+
+
+def test_plant_switches_the_line_off_then_on(buses, roles, sniffer):
+    plant = start(roles, PlantSide(buses(), plant_config(0.6)))
+    t0 = time.monotonic()
+    assert plant.ignition_record()["state"] == "off" and not plant.ignition_record()["ready"]
+    assert wait_for(lambda: plant.ignition_record()["state"] == "on", timeout=2.0)
+    on_after = time.monotonic() - t0
+    assert wait_for(lambda: line_values(sniffer) and line_values(sniffer)[-1][1] == ignition.ON, timeout=1.0)
+    values = line_values(sniffer)
+    assert values[0][1] == ignition.OFF  # off from the first frame
+    off = [t for t, v in values if v == ignition.OFF]
+    assert off[-1] - off[0] >= 0.6 - 0.15  # off for ignition_off_s (frames every 100 ms)
+    assert 0.55 <= on_after <= 1.2
+    rec = plant.ignition_record()
+    assert rec["ready"] and rec["off_s"] == 0.6 and rec["on_age_s"] >= 0.0 and rec["warnings"] == []
+
+
+def test_old_config_never_switches_and_the_line_is_not_available(buses, roles, sniffer):
+    plant = start(roles, PlantSide(buses(), plant_config(None)))
+    assert wait_for(lambda: len(line_values(sniffer)) >= 3, timeout=1.5)
+    assert {type(v).__name__ for _, v in line_values(sniffer)} == {"Mark"}  # 3: not available
+    rec = plant.ignition_record()
+    assert rec["state"] == "not switched" and rec["ready"] and rec["warnings"] == []
+
+
+@pytest.mark.parametrize("role,off_s", [("plant", 0.2), ("plant", 61.0), ("plant", -1.0), ("ecu", 1.0)])
+def test_ignition_off_s_outside_its_range_is_a_config_error(role, off_s):
+    data = load_config_file()
+    data["roles"][role]["ignition_off_s"] = off_s
+    with pytest.raises(ConfigError, match="ignition_off_s") as exc:
+        load_role_config(role, data).validate(load_codec())
+    assert role == "ecu" or "0.5..60 s" in str(exc.value)
+
+
+class InProcessEcu:
+    """An ECU started by the power supply: a fresh EcuSide on a bus of its own (what a new process is)."""
+
+    started: list = []
+
+    def __init__(self, channel, ip_A=0.0):
+        self.bus = VirtualBus(channel=channel)
+        self.role = EcuSide(self.bus).start()
+        self.role.update(ip_A=ip_A, intended_braking_pct=0.0, actual_braking_pct=0.0)
+        self.alive = True
+
+    def poll(self):
+        return None if self.alive else 0
+
+    def kill(self):
+        self.alive = False
+        self.role.stop()
+        self.bus.shutdown()
+
+
+def run_power(power, stop):
+    while not stop.is_set():
+        power.step(0.02)
+
+
+def power_supply(channel, factory):
+    codec = load_codec()
+    bus = VirtualBus(channel=channel)
+    power = ignition.EcuPower(bus, codec, host_sa=0xE1, start_ecu=factory)
+    power.switch()  # powered before any host is heard (as before the line existed)
+    stop = threading.Event()
+    t = threading.Thread(target=run_power, args=(power, stop), daemon=True)
+    t.start()
+    return power, bus, stop, t
+
+
+def test_ecu_sends_nothing_while_off_and_starts_afresh_on(channel, buses, roles, sniffer):
+    ecus = []
+
+    def factory():
+        ecus.append(InProcessEcu(channel, ip_A=0.832 if not ecus else 0.0))  # the first one "brakes"
+        return ecus[-1]
+
+    power, bus, stop, t = power_supply(channel, factory)
+    try:
+        assert wait_for(lambda: sniffer.of(BOX_HILIO), timeout=1.0)  # the ECU runs before any plant
+        plant = start(roles, PlantSide(buses(), plant_config(1.5)))
+        off_from = time.monotonic()
+        assert wait_for(lambda: power.power_offs == 1, timeout=1.0)
+        assert wait_for(lambda: plant.ignition_record()["state"] == "on", timeout=3.0)
+        on_at = time.monotonic()
+        quiet = [m for m in sniffer.frames if m.arbitration_id & 0xFF in ECU_ADDRESSES
+                 and off_from + ignition.POWER_DOWN_GRACE_S < m.timestamp < on_at - 0.05]
+        assert quiet == []  # a powered-down ECU sends nothing, its I/O box neither
+        assert wait_for(lambda: power.boots == 2 and plant.command().valid, timeout=2.0)
+        claims = sniffer.of(0x18EEFF10)
+        assert len(claims) == 2  # the new ECU claims its address again: a cold start
+        assert len(ecus) == 2 and not ecus[0].alive and ecus[1].alive  # the old one stopped, a new one runs
+        assert plant.command().ip_A == 0.0  # not the 0.832 A of the ECU before
+        assert plant.ignition_record()["warnings"] == []
+    finally:
+        stop.set()
+        t.join(2.0)
+        for e in ecus:
+            if e.alive:
+                e.kill()
+        bus.shutdown()
+
+
+def test_an_old_host_that_never_switches_leaves_the_ecu_powered(channel, buses, roles):
+    ecus = []
+    power, bus, stop, t = power_supply(channel, lambda: ecus.append(InProcessEcu(channel)) or ecus[-1])
+    try:
+        plant = start(roles, PlantSide(buses(), plant_config(None)))
+        assert wait_for(lambda: power.line is None and plant.command().valid, timeout=2.0)
+        time.sleep(0.5)
+        assert power.boots == 1 and power.power_offs == 0 and power.powered
+    finally:
+        stop.set()
+        t.join(2.0)
+        for e in ecus:
+            if e.alive:
+                e.kill()
+        bus.shutdown()
+
+
+def test_an_ecu_that_ignores_the_line_is_warned_about(buses, roles):
+    ecu = start(roles, EcuSide(buses()))  # no power supply: it keeps sending while the line is off
+    ecu.update(ip_A=0.832, intended_braking_pct=60.0, actual_braking_pct=58.0)
+    plant = start(roles, PlantSide(buses(), plant_config(0.6)))
+    assert wait_for(lambda: len(plant.ignition_record()["warnings"]) >= 3, timeout=3.0)
+    text = " | ".join(plant.ignition_record()["warnings"])
+    assert "did not power down" in text and "0.832 A" in text and "IntendedRetarderPercentTorque 60 %" in text
+
+
+def test_power_on_warnings_from_frames():
+    assert ignition.power_on_warnings(None, None) == []
+    fresh_erc1 = {"IntendedRetarderPercentTorque": None, "ActualRetarderPercentTorque": -0.0}
+    fresh_box = {"ProportionalValveCurrent": None, "BoosterValve": 0}
+    assert ignition.power_on_warnings(fresh_erc1, fresh_box) == []
+    assert ignition.power_on_warnings(fresh_erc1, {"ProportionalValveCurrent": 0.0, "BoosterValve": None}) == []
+    old = ignition.power_on_warnings({"IntendedRetarderPercentTorque": -62.0, "ActualRetarderPercentTorque": -60.0},
+                                     {"ProportionalValveCurrent": 0.832, "BoosterValve": 1})
+    assert len(old) == 4 and "0.832 A" in old[0] and "booster" in old[1] and "62 %" in old[2]
