@@ -170,6 +170,8 @@ class CanGateway(GraphNode):
             cfgs = {n: load_role_config(n, config, timeout_s=timeout_s, raw_passthrough=allow_raw) for n in names}
         except (OSError, ConfigError) as exc:
             raise ValueError(f"CAN config {config or '(package default)'}: {exc}") from None
+        if "ecu" in cfgs and "plant" in cfgs:  # role both: the ECU is this graph's own, started with it: no switching
+            cfgs["plant"].ignition_off_s = 0.0
         listeners = []
         try:
             if can_log:
@@ -281,7 +283,9 @@ class CanGateway(GraphNode):
                 self.health.values[f"{name}.{k}"] = v
         self._check_bus_lost()
         if self.plant is not None:
-            self.health.values.update(self.plant_topics.silence.values(self.get_clock().now().nanoseconds * 1e-9))
+            now_s = self.get_clock().now().nanoseconds * 1e-9
+            self.health.values.update(self.plant_topics.silence.values(now_s))
+            self.health.values.update(ecu_silence.ignition_values(self.plant.ignition_record(), now_s))
             c = self.plant.command()
             self.health.values["command Ip [A]"] = f"{c.ip_A:.3f}"
             self.health.values["command Ib"] = str(c.ib)

@@ -169,3 +169,18 @@ def test_power_on_warnings_from_frames():
     old = ignition.power_on_warnings({"IntendedRetarderPercentTorque": -62.0, "ActualRetarderPercentTorque": -60.0},
                                      {"ProportionalValveCurrent": 0.832, "BoosterValve": 1})
     assert len(old) == 4 and "0.832 A" in old[0] and "booster" in old[1] and "62 %" in old[2]
+
+
+def test_the_summary_has_when_the_line_went_on_and_the_warnings():
+    from intarder_ros.nodes.gateway import ecu_silence
+    from intarder_ros.nodes.harness.report import can_record
+
+    log = ecu_silence.SilenceLog()
+    log.update(True, 12.0, "")
+    rec = {"state": "on", "off_s": 1.0, "ready": True, "on_age_s": 9.0, "frames_while_off": 7,
+           "warnings": ["the ECU sent 7 ERC1 frames while its ignition (terminal 15) was off", "valve current 0.832 A"]}
+    values = {"role": "plant", **log.values(20.0), **ecu_silence.ignition_values(rec, now_s=20.0)}
+    ig = can_record(values, now_s=20.0, t0_s=12.5)["ignition"]
+    assert ig == {"state": "on", "off_s": 1.0, "on_s": -1.5, "ecu_erc1_while_off": 7, "warnings": rec["warnings"]}
+    old = {"role": "plant", **log.values(20.0)}  # a gateway from before the line: no record, no error
+    assert can_record(old, now_s=20.0, t0_s=12.5)["ignition"] is None

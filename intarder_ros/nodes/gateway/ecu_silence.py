@@ -17,6 +17,10 @@ NA_SPANS_KEY = "ecu not available spans [s]"
 NA_SINCE_KEY = "ecu not available since [s]"
 NA_TOTAL_KEY = "ecu not available [s]"
 BUS_LOST_KEY = "bus lost"
+# terminal 15 (can/ignition.py), plant role: its state, how long it was off, when it went on (ROS time [s]),
+# the ECU's ERC1 frames while it was off, the warnings about the ECU's power-down and power-on (" | " between)
+IGNITION_KEYS = {"state": "ignition", "off_s": "ignition off [s]", "on_at_s": "ignition on at [s]",
+                 "frames_while_off": "ignition ERC1 while off", "warnings": "ignition warnings"}
 COUNTS_LOG_PREFIX = "CAN counts: "  # the gateway's last log line: every role's receive counts as JSON after it
 NOT_AVAILABLE = "not available"  # the command's reason (can.roles.RetarderCommand.reason)
 KEYS = {"silent": (SPANS_KEY, SINCE_KEY, TOTAL_KEY), "not available": (NA_SPANS_KEY, NA_SINCE_KEY, NA_TOTAL_KEY)}
@@ -51,6 +55,29 @@ class SilenceLog:
             out.update({spans_key: ",".join(f"{a:.3f}-{b:.3f}" for a, b in spans),
                         since_key: "" if since is None else f"{since:.3f}", total_key: f"{total:.3f}"})
         return out
+
+
+def ignition_values(record: dict, now_s: float) -> dict[str, str]:
+    """The plant role's ignition_record() as diagnostics values; now_s: ROS time [s] (the on time is given in it)."""
+    k = IGNITION_KEYS
+    age = record["on_age_s"]
+    return {k["state"]: record["state"], k["off_s"]: f"{record['off_s']:.3f}",
+            k["on_at_s"]: "" if age is None else f"{now_s - age:.3f}",
+            k["frames_while_off"]: str(record["frames_while_off"]), k["warnings"]: " | ".join(record["warnings"])}
+
+
+def parse_ignition(values: dict, t0_s: float) -> dict | None:
+    """The summary's `can.ignition` from the gateway's diagnostics values: `state`, `off_s` [s], `on_s` (when the
+    line went on, in run time [s]: before the run's start, negative), `ecu_erc1_while_off`, `warnings`; None when
+    the gateway reported none (an older gateway)."""
+    k = IGNITION_KEYS
+    if k["state"] not in values:
+        return None
+    on_at = values.get(k["on_at_s"]) or None
+    warnings = [w for w in values.get(k["warnings"], "").split(" | ") if w]
+    return {"state": values[k["state"]], "off_s": float(values.get(k["off_s"], 0.0)),
+            "on_s": None if on_at is None else round(float(on_at) - t0_s, 3),
+            "ecu_erc1_while_off": int(values.get(k["frames_while_off"], 0)), "warnings": warnings}
 
 
 def parse_spans(values: dict, kind: str = "silent") -> tuple[list[tuple[float, float]], float | None, bool]:

@@ -39,6 +39,7 @@ class PlantTopics:
         self.ref_torque_default = ref_torque_Nm
         self.cooling = None  # newest parsed /cooling/state
         self._valid = None  # last command validity (for warn_on_timeout)
+        self._logged = None  # last command validity given to the silence log
         self.silence = ecu_silence.SilenceLog()  # when the ECU's command was missing
         subscribe(node, JointState, "vehicle/state", parse_vehicle_state, self._vehicle_state(fast_speeds))
         if fast_speeds:
@@ -92,8 +93,10 @@ class PlantTopics:
         c = self.role.command()
         self.pub_cmd.publish(self.cmd.encode(self.node.ros_now_ns(), effort=(c.ip_A, c.ib)))
         self.node.count_step()
-        if c.valid != self._valid or not c.valid:
+        # judged from the ECU's power-on only: nothing of it counts while its ignition (terminal 15) is still off
+        if (c.valid != self._logged or not c.valid) and self.role.ignition.ready:
             self.silence.update(c.valid, self.node.get_clock().now().nanoseconds * 1e-9, c.reason)
+            self._logged = c.valid
         if c.valid != self._valid:
             if self._valid is not None:
                 why = (f"ECU silent (ERC1 age {_age(c.ecu_age_s)}, I/O box age {_age(c.io_age_s)})"

@@ -144,6 +144,8 @@ class RunReport:
         can = integrity.can
         if can is not None:
             summary["can"] = can
+            for w in (can.get("ignition") or {}).get("warnings", []):  # the ECU did not start fresh: say so
+                self.logger.warning(f"ECU power-on: {w}")
 
     def _write_incomplete_without_rows(self, reason: str, integrity: Integrity) -> None:
         import json
@@ -184,8 +186,8 @@ def _run_spans(values: dict, kind: str, now_s: float, t0: float) -> list[list[fl
 def can_record(values: dict | None, now_s: float, t0_s: float | None) -> dict | None:
     """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
     after it had been heard, because it was silent or because its valve current was not available, their
-    totals, a lost bus, and each role's receive counts (`rx`: per message, can.rx.RX_KINDS; `other`:
-    can.status.SUMMARY_KEYS), from the gateway's newest /diagnostics `values`; None unless a plant-side
+    totals, a lost bus, terminal 15 (`ignition`: ecu_silence.parse_ignition, with its warnings), and each
+    role's receive counts (`rx`: per message, can.rx.RX_KINDS; `other`: can.status.SUMMARY_KEYS), from the gateway's newest /diagnostics `values`; None unless a plant-side
     gateway reported. now_s: ROS time [s] (the end of an ongoing span); t0_s: the run's start in ROS
     time [s] (None: now)."""
     from ...can.rx import role_counts
@@ -200,4 +202,5 @@ def can_record(values: dict | None, now_s: float, t0_s: float | None) -> dict | 
             "ecu_silent_spans": silent, "ecu_silent_s": round(sum(b - a for a, b in silent), 3),
             "ecu_unavailable_spans": unavailable, "ecu_unavailable_s": round(sum(b - a for a, b in unavailable), 3),
             "bus_lost": values.get(ecu_silence.BUS_LOST_KEY),
+            "ignition": ecu_silence.parse_ignition(values, t0),
             "rx": {r: c["rx"] for r, c in roles.items()}, "other": {r: c["other"] for r, c in roles.items()}}
