@@ -9,6 +9,13 @@ they know of the truck comes over the bus, as a real ECU's does:
     bus --HILIO lever, CCVS1 SPN 86 set speed---> gateway --/ecu/harness/inputs (10 Hz)----------> controller
     controller --/ecu/retarder/command (Ip, Ib), /controller/state--> gateway --HILIO (box), ERC1, RF--> bus
 
+Terminal 15: this process is the ECU's power supply (can.ignition.EcuPower). It reads the ignition line
+the HIL host sends in its HILIO and runs the two nodes in a child process while the line is on (or not
+switched, or no host heard yet); when it goes off the child is killed (the power is cut: nothing more
+from the ECU or its I/O box on the bus), when it goes on a new child starts: a cold start, model state
+from zero, address claims again. The plant switches the line off and on at the start of every run
+(`ignition_off_s` in can_gateway.yaml), so each run starts with a fresh ECU.
+
 The plant runs as `intarder graph SCENARIO --can SPEC --without bremsomatic_controller`
 (gateway role `plant`); a real ECU replaces this program one for one. SCENARIO
 (optional) gives the controller what a scenario sets in it (the lever mapping,
@@ -17,12 +24,15 @@ plant's scenario over the bus.
 
 Exit codes (exit_codes.ExitCode): 0 stopped (Ctrl-C, SIGTERM), 2 bad input (the spec, the
 scenario, a bus that cannot be opened: one line), 6 the bus was lost (named; CAN_LINK, as in
-`intarder graph --can`).
+`intarder graph --can`); an ECU child that ends by itself ends the program with its code.
 """
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import sys
+import time
 
 from ..exit_codes import ExitCode
 from .plan import CONTROLLER_CAN_REMAP
@@ -97,9 +107,97 @@ def run_ecu(spec: str, scenario: str | None = None, domain_id: int | None = None
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     say(f"intarder ecu: EST42 emulator on CAN {spec}" + (f", scenario {scenario}" if scenario else "")
         + f"; ROS_DOMAIN_ID={domain}; Ctrl-C stops")
-    from ..runtime.container import main as container_main
+    return power_supply(spec, container_argv(spec, scenario_file, config), config, say)
 
-    return container_main(container_argv(spec, scenario_file, config))
+
+class EcuProcess:
+    """One power-on of the ECU: its nodes in a child process (the container), in this process group (a
+    Ctrl-C reaches it too). kill(): the power is cut (SIGKILL); poll(): None while it runs, else its code."""
+
+    def __init__(self, argv: list[str]):
+        self.proc = subprocess.Popen([sys.executable, "-m", "intarder_ros.runtime.container", *argv[1:]])
+
+    def poll(self) -> int | None:
+        return self.proc.poll()
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait()
+
+    def stop(self, sig: int, timeout_s: float = 15.0) -> int:
+        """End it as a stop of the program (SIGINT / SIGTERM, then SIGKILL after timeout_s); its exit code."""
+        try:  # a Ctrl-C reached it too (one process group): give it the time to end by itself first
+            return self.proc.wait(3.0)
+        except subprocess.TimeoutExpired:
+            self.proc.send_signal(sig)
+        try:
+            return self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        return self.proc.wait()
+
+
+def _host_address(config: str | None) -> int:
+    """The HIL host's source address: the sender of the HILIO the ECU role reads (config `rx`)."""
+    from ..can.config import load_role_config
+    from ..can.dbc import load as load_codec
+
+    entry = next(e for e in load_role_config("ecu", config).rx if e.message == "HILIO")
+    return entry.address if entry.address is not None else load_codec().node_address(entry.sender)
+
+
+def power_supply(spec: str, argv: list[str], config: str | None, say) -> int:
+    """Run the ECU's nodes as terminal 15 says (the module docstring) until stopped; the exit code."""
+    from ..can.bus import is_bus_lost, open_bus
+    from ..can.dbc import load as load_codec
+    from ..can.ignition import EcuPower
+
+    stopped: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stopped.append(signum))
+    bus = open_bus(spec)
+    power = EcuPower(bus, load_codec(), _host_address(config), lambda: EcuProcess(argv))
+    try:
+        return _supply(power, spec, stopped, say, is_bus_lost)
+    finally:
+        if power.ecu is not None:
+            power.ecu.stop(stopped[0] if stopped else signal.SIGTERM)
+        bus.shutdown()
+
+
+def _supply(power, spec: str, stopped: list, say, is_bus_lost) -> int:
+    was = None
+    while not stopped:
+        try:
+            power.step(0.05)
+        except Exception as exc:  # the bus is gone (a remote server stopped, the adapter unplugged)
+            if not is_bus_lost(exc):
+                raise
+            return _bus_lost(power, spec, exc, say)
+        if power.powered != was:
+            if was is not None:
+                say("intarder ecu: ignition (terminal 15) " + (
+                    "on: the ECU starts afresh" if power.powered else "off: the ECU is powered down"))
+            was = power.powered
+        code = power.exit_code()
+        if code is not None:  # the ECU ended by itself (its bus lost: 6, named in its log)
+            power.ecu = None
+            return code
+    return ExitCode.OK
+
+
+def _bus_lost(power, spec: str, exc: BaseException, say) -> int:
+    """The supply's bus is lost: a running ECU names it and ends with 6 itself; an ECU that is off cannot."""
+    if power.ecu is not None:
+        end = time.monotonic() + 10.0
+        while power.ecu.poll() is None and time.monotonic() < end:
+            time.sleep(0.1)
+        if power.ecu.poll() is not None:
+            code, power.ecu = power.ecu.poll(), None
+            return code
+    say(f"intarder ecu: CAN bus {spec} lost: {' '.join(str(exc).split())}; the ECU stops")
+    return ExitCode.CAN_LINK
 
 
 def cmd_ecu(args) -> int:

@@ -6,6 +6,9 @@ one bus served by python-can-remote, a listener process beside them (real time, 
   TX plan seen by the listener; then, in the same run, the ECU SIGKILLed (at 13 s): the plant's command
   goes to zero and /diagnostics says why; the ECU restarted (at 14.3 s): the plant follows it again and the
   summary records the silent span (exit 6);
+- two plant runs against one ECU program (14 s each): the plant switches the ECU's terminal 15 off and on at
+  its start, the ECU program starts it afresh, and the second run has the first's figures (a fresh ECU's:
+  the first cutback, the braking count, the torque at full demand), judged from the ECU's power-on;
 - the bus server killed: both sides name the lost bus, no traceback, the plant's command is zero,
   the ECU program and the plant run both end with 6 (CAN_LINK), the summary naming the reason;
 - `intarder ecu` with a bad spec, a bad scenario or a port where no bus server answers: exit 2, one line.
@@ -81,9 +84,9 @@ def stop(p: subprocess.Popen, sig=signal.SIGINT) -> int:
 class Bench:
     """Bus server, listener and ECU program around a plant graph run (in a thread)."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, run_s: float = RUN_S):
         self.dir = folder
-        self.sc = mountain_early(folder, RUN_S)
+        self.sc = mountain_early(folder, run_s)
         self.server = start([sys.executable, "-m", "intarder_ros.can.serve", "--port", "0"], folder / "serve.log")
         self.url = wait_line(folder / "serve.log", " at ws://", self.server).split(" at ", 1)[1].split()[0]
         self.spec = f"remote:{self.url}"
@@ -228,6 +231,53 @@ def test_ecu_restarted_plant_resumes_and_summary_has_the_silent_span(two_process
     t, ip, _ = commands(b.out / "bag")
     assert ip[t > b.killed_at + (RESTART_AT_S - KILL_AT_S) + 1.0].max() > 0.5  # braking again on its command
     assert "Traceback" not in "".join(p.read_text() for p in (b.out / "logs").glob("*.log"))
+
+
+TWO_RUNS_S = 14.0  # past the first cutback (about 10.5 s): the ECU ends run 1 braking, derated
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory):
+    """Two plant runs, one after the other, against one ECU program (issue 33, item 2)."""
+    b = Bench(tmp_path_factory.mktemp("can_two_runs"), TWO_RUNS_S)
+    b.codes, b.summaries = [], []
+    try:
+        for n in (1, 2):
+            b.out = b.dir / f"plant{n}"
+            b.run_plant().join(TWO_RUNS_S + 240.0)
+            b.codes.append(b.code)
+            b.summaries.append(b.summary())
+    finally:
+        b.close()
+    return b
+
+
+def full_demand_torque(out: Path) -> float:
+    sig, _ = read_signals_csv(out / "signals.csv")
+    full = (sig["t"] >= FULL[0]) & (sig["t"] <= FULL[1])
+    return float(np.mean(sig["torque_ds"][full]))
+
+
+@pytest.mark.wallclock
+def test_second_run_against_the_same_ecu_program_starts_it_fresh(two_runs):
+    b = two_runs
+    first, second = b.summaries
+    print(f"exit {b.codes}, cutback {[s['cutback_first_s'] for s in b.summaries]}, braking "
+          f"{[s['braking_count'] for s in b.summaries]}, ignition {[s['can']['ignition'] for s in b.summaries]}")
+    assert b.codes[0] == b.codes[1] and first["complete"] and second["complete"]
+    for s in b.summaries:  # each judged from its ECU's power-on: ignition on before the run's start, no warning
+        ig = s["can"]["ignition"]
+        assert ig["state"] == "on" and ig["off_s"] == 1.0 and ig["on_s"] < 0.0 and ig["warnings"] == [], ig
+        assert s["can"]["ecu_silent_spans"] == [] and s["can"]["ecu_heard"]
+    # the ECU program was powered down and started afresh at each run's start (its log says so)
+    ecu_log = (b.dir / "ecu0.log").read_text()
+    assert ecu_log.count("on: the ECU starts afresh") == 2 and "Traceback" not in ecu_log
+    # the second run has the first's figures: a fresh ECU's, not the end state of run 1 (derated, braking)
+    assert second["cutback_first_s"] is not None and second["cutback_first_s"] > 5.0
+    assert second["cutback_first_s"] == pytest.approx(first["cutback_first_s"], abs=TOL_CUTBACK_S)
+    assert second["braking_count"] == first["braking_count"]
+    assert [e["passed"] for e in second["expect"]] == [e["passed"] for e in first["expect"]]
+    assert full_demand_torque(b.dir / "plant2") == pytest.approx(full_demand_torque(b.dir / "plant1"), rel=TOL_FULL_REL)
 
 
 @pytest.fixture(scope="module")
