@@ -252,32 +252,43 @@ def two_runs(tmp_path_factory):
     return b
 
 
-def full_demand_torque(out: Path) -> float:
+def at_start(out: Path) -> dict:
     sig, _ = read_signals_csv(out / "signals.csv")
     full = (sig["t"] >= FULL[0]) & (sig["t"] <= FULL[1])
-    return float(np.mean(sig["torque_ds"][full]))
+    return {"full_torque": float(np.mean(sig["torque_ds"][full])), "speed0": float(sig["speed"][0]),
+            # at 0.5 s: the ECU's state from its first steps (a fresh EST42 reports a 0 Nm limit in its very first)
+            **{k: float(sig[k][np.argmin(abs(sig["t"] - 0.5))]) for k in ("derate", "torque_limit", "ip")}}
 
 
 @pytest.mark.wallclock
 def test_second_run_against_the_same_ecu_program_starts_it_fresh(two_runs):
     b = two_runs
     first, second = b.summaries
+    starts = [at_start(b.dir / f"plant{n}") for n in (1, 2)]
     print(f"exit {b.codes}, cutback {[s['cutback_first_s'] for s in b.summaries]}, braking "
-          f"{[s['braking_count'] for s in b.summaries]}, ignition {[s['can']['ignition'] for s in b.summaries]}")
+          f"{[s['braking_count'] for s in b.summaries]}, ignition {[s['can']['ignition'] for s in b.summaries]}, "
+          f"at the start {starts}, skipped {[s['real_time'] for s in b.summaries]}")
     assert b.codes[0] == b.codes[1] and first["complete"] and second["complete"]
     for s in b.summaries:  # each judged from its ECU's power-on: ignition on before the run's start, no warning
         ig = s["can"]["ignition"]
         assert ig["state"] == "on" and ig["off_s"] == 1.0 and ig["on_s"] < 0.0 and ig["warnings"] == [], ig
-        assert s["can"]["ecu_silent_spans"] == [] and s["can"]["ecu_heard"]
+        assert ig["ecu_erc1_while_off"] == 0 and s["can"]["ecu_silent_spans"] == [] and s["can"]["ecu_heard"]
     # the ECU program was powered down and started afresh at each run's start (its log says so)
     ecu_log = (b.dir / "ecu0.log").read_text()
     assert ecu_log.count("on: the ECU starts afresh") == 2 and "Traceback" not in ecu_log
-    # the second run has the first's figures: a fresh ECU's, not the end state of run 1 (derated, braking)
+    # the second run starts with a fresh ECU, not with run 1's end state (derated 0.88 at 3,520 Nm, braking)
+    for st in starts:
+        assert st["derate"] == 1.0 and st["torque_limit"] == pytest.approx(4000.0) and st["ip"] == 0.0, st
     assert second["cutback_first_s"] is not None and second["cutback_first_s"] > 5.0
-    assert second["cutback_first_s"] == pytest.approx(first["cutback_first_s"], abs=TOL_CUTBACK_S)
     assert second["braking_count"] == first["braking_count"]
     assert [e["passed"] for e in second["expect"]] == [e["passed"] for e in first["expect"]]
-    assert full_demand_torque(b.dir / "plant2") == pytest.approx(full_demand_torque(b.dir / "plant1"), rel=TOL_FULL_REL)
+    assert starts[1]["full_torque"] == pytest.approx(starts[0]["full_torque"], rel=TOL_FULL_REL)
+    # the cutback within the real-time tolerance, when neither run lost model time or began late: the harness
+    # steps the plant from slot 0 while it waits for the ECU (2.5-3.5 s from terminal 15 on here), and a plant
+    # graph up before it starts the run slower (58.6 km/h instead of 60 in one run, cutback 1.7 s later)
+    lost = sum(v.get("model_time_skipped_s", 0.0) for s in b.summaries for v in s["real_time"].values())
+    if lost <= 0.25 and all(abs(st["speed0"] - starts[0]["speed0"]) < 0.5 for st in starts):
+        assert second["cutback_first_s"] == pytest.approx(first["cutback_first_s"], abs=TOL_CUTBACK_S)
 
 
 @pytest.fixture(scope="module")
