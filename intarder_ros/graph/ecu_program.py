@@ -138,6 +138,21 @@ class EcuProcess:
         return self.proc.wait()
 
 
+#: interfaces on which the supply's own bus beside the nodes' sees every frame (can_gateway's shared-channel ones)
+LINE_INTERFACES = ("remote", "socketcan")
+
+
+class _NoLine:
+    """The supply's bus where it cannot have one: nothing is ever heard, so the ECU stays powered."""
+
+    def recv(self, timeout=None):
+        time.sleep(timeout or 0.0)
+        return None
+
+    def shutdown(self) -> None:
+        pass
+
+
 def _host_address(config: str | None) -> int:
     """The HIL host's source address: the sender of the HILIO the ECU role reads (config `rx`)."""
     from ..can.config import load_role_config
@@ -149,14 +164,24 @@ def _host_address(config: str | None) -> int:
 
 def power_supply(spec: str, argv: list[str], config: str | None, say) -> int:
     """Run the ECU's nodes as terminal 15 says (the module docstring) until stopped; the exit code."""
-    from ..can.bus import is_bus_lost, open_bus
+    from ..can.bus import is_bus_lost, open_bus, parse_can_spec
     from ..can.dbc import load as load_codec
     from ..can.ignition import EcuPower
 
     stopped: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _frame: stopped.append(signum))
-    bus = open_bus(spec)
+    interface = parse_can_spec(spec)[0]
+    if interface in LINE_INTERFACES:
+        try:
+            bus = open_bus(spec)
+        except Exception as exc:  # as probe_bus: one line
+            say(f"intarder ecu: error: cannot open CAN bus {spec!r}: {' '.join(str(exc).split()) or type(exc).__name__}")
+            return ExitCode.BAD_INPUT
+    else:  # one handle per channel (PCAN, Kvaser, Vector, ...): the nodes' bus would be refused
+        say(f"intarder ecu: note: terminal 15 is not followed on {interface} (a second handle on the channel is "
+            "not assured): the ECU stays powered")
+        bus = _NoLine()
     power = EcuPower(bus, load_codec(), _host_address(config), lambda: EcuProcess(argv))
     try:
         return _supply(power, spec, stopped, say, is_bus_lost)

@@ -6,7 +6,7 @@ one bus served by python-can-remote, a listener process beside them (real time, 
   TX plan seen by the listener; then, in the same run, the ECU SIGKILLed (at 13 s): the plant's command
   goes to zero and /diagnostics says why; the ECU restarted (at 14.3 s): the plant follows it again and the
   summary records the silent span (exit 6);
-- two plant runs against one ECU program (14 s each): the plant switches the ECU's terminal 15 off and on at
+- two plant runs against one ECU program (20 s each): the plant switches the ECU's terminal 15 off and on at
   its start, the ECU program starts it afresh, and the second run has the first's figures (a fresh ECU's:
   the first cutback, the braking count, the torque at full demand), judged from the ECU's power-on;
 - the bus server killed: both sides name the lost bus, no traceback, the plant's command is zero,
@@ -233,7 +233,9 @@ def test_ecu_restarted_plant_resumes_and_summary_has_the_silent_span(two_process
     assert "Traceback" not in "".join(p.read_text() for p in (b.out / "logs").glob("*.log"))
 
 
-TWO_RUNS_S = 14.0  # past the first cutback (about 10.5 s): the ECU ends run 1 braking, derated
+# past the first cutback (about 10.5 s in the engine, 11-13 s in these runs, later when a run begins late): the
+# ECU ends run 1 braking, derated, as in the 20 s runs
+TWO_RUNS_S = 20.0
 
 
 @pytest.fixture(scope="module")
@@ -285,7 +287,8 @@ def test_second_run_against_the_same_ecu_program_starts_it_fresh(two_runs):
     assert starts[1]["full_torque"] == pytest.approx(starts[0]["full_torque"], rel=TOL_FULL_REL)
     # the cutback within the real-time tolerance, when neither run lost model time or began late: the harness
     # steps the plant from slot 0 while it waits for the ECU (2.5-3.5 s from terminal 15 on here), and a plant
-    # graph up before it starts the run slower (58.6 km/h instead of 60 in one run, cutback 1.7 s later)
+    # graph up before it starts the run slower (58.6 km/h instead of 60 in one run, cutback 1.7 s later; no
+    # cutback within 14 s in another): the same figures are then not to be expected, the fresh start still is
     lost = sum(v.get("model_time_skipped_s", 0.0) for s in b.summaries for v in s["real_time"].values())
     if lost <= 0.25 and all(abs(st["speed0"] - starts[0]["speed0"]) < 0.5 for st in starts):
         assert second["cutback_first_s"] == pytest.approx(first["cutback_first_s"], abs=TOL_CUTBACK_S)
