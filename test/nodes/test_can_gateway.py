@@ -443,3 +443,12 @@ def test_bad_frames_between_good_ones_are_not_silence_and_not_available_is_said(
     assert wait_for(lambda: h.probe.effort() == [0.5, 1.0], timeout=2.0)
     d = h.probe.new_diag(lambda lv, msg, v: v.get("ecu not available spans [s]"))
     assert d is not None and d[2]["ecu silent spans [s]"] == "", d[2]
+
+
+def test_role_both_never_switches_terminal_15_and_plant_reports_it(h):
+    """--can virtual (role both): the ECU is the graph's own, so the plant never switches its ignition line;
+    the diagnostics carry the ignition record for the harness's summary."""
+    gw = h.start(interface="virtual", channel=h.channel, role="both")
+    assert gw.roles["plant"].ignition_record()["state"] == "not switched"
+    d = h.probe.new_diag(lambda lv, msg, v: "ignition" in v)
+    assert d is not None and d[2]["ignition"] == "not switched" and d[2]["ignition warnings"] == ""
