@@ -56,6 +56,21 @@ def check_spec(spec: str) -> tuple[str, str | None]:
     return interface, channel
 
 
+def check_config(config: str | None) -> None:
+    """The ECU role's config, checked against the DBC before anything starts (ConfigError: a ValueError)."""
+    import yaml
+
+    from ..can.config import load_role_config
+    from ..can.dbc import load as load_codec
+
+    try:
+        load_role_config("ecu", config).validate(load_codec())
+    except OSError as exc:
+        raise ValueError(f"--config {config}: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"--config {config}: not YAML: {exc}") from None
+
+
 def probe_bus(spec: str) -> None:
     """Open and close the bus once, so that a wrong address is a one-line error before ROS starts."""
     from ..can.bus import open_bus
@@ -99,6 +114,7 @@ def run_ecu(spec: str, scenario: str | None = None, domain_id: int | None = None
         if domain_id is not None and not 0 <= domain_id <= 232:
             raise ValueError(f"--domain-id {domain_id}: valid 0 .. 232")
         domain = domain_id if domain_id is not None else free_domain()
+        check_config(config)
         probe_bus(spec)
     except (ValueError, scenario_mod.ScenarioError, FileNotFoundError) as exc:
         say(f"intarder ecu: error: {' '.join(str(exc).split())}")

@@ -81,3 +81,24 @@ def test_off_then_on_starts_a_new_ecu_and_a_stop_is_exit_0():
     assert code == ExitCode.OK and first.killed and power.ecu is second and power.boots == 2
     assert said == ["intarder ecu: ignition (terminal 15) off: the ECU is powered down",
                     "intarder ecu: ignition (terminal 15) on: the ECU starts afresh"]
+
+
+def test_a_bad_ecu_config_is_one_line_before_anything_starts(tmp_path):
+    import pytest
+    import yaml
+
+    from intarder_ros.can.config import load_config_file
+
+    data = load_config_file()
+    data["roles"]["ecu"]["ignition_off_s"] = 1.0  # the plant's key
+    data["dbc"] = str(__import__("intarder_ros.paths", fromlist=["config_dir"]).config_dir() / data["dbc"])
+    bad = tmp_path / "ecu.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    (tmp_path / "broken.yaml").write_text("roles: [")
+    for cfg, what in ((bad, "ignition_off_s is the plant's"), (tmp_path / "none.yaml", "No such file"),
+                      (tmp_path / "broken.yaml", "not YAML")):
+        with pytest.raises(ValueError, match=what):
+            ecu_program.check_config(str(cfg))
+    said = []
+    assert ecu_program.run_ecu("remote:ws://127.0.0.1:1/", config=str(bad), say=said.append) == ExitCode.BAD_INPUT
+    assert len(said) == 1 and said[0].startswith("intarder ecu: error: ") and "ignition_off_s" in said[0]
