@@ -12,9 +12,11 @@ ROS and no threads of their own:
   ECU's nodes down when it goes off (they are stopped: a powered-down ECU sends nothing) and starts them
   afresh when it goes on (a cold start: new model state, address claims, nothing kept). An old host that
   never switches the line (not available), or none heard yet: the ECU is powered, as before the line existed.
+  A host that drove the line and fell silent for HOST_SILENT_OFF_S (its run ended) leaves it off.
 """
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import can
@@ -32,6 +34,11 @@ POWER_DOWN_GRACE_S = 0.3
 POWER_ON_IP_MAX_A = 0.01
 POWER_ON_TORQUE_MAX_PCT = 0.5
 POWER_ON_TORQUES = ("IntendedRetarderPercentTorque", "ActualRetarderPercentTorque")
+#: [s] the I/O box's watchdog: a host that drove the line (off or on) and then fell silent this long (its run
+#: ended) leaves the line off, so that the ECU does not go on braking between runs. Assumed (a box with a host
+#: watchdog that sets its outputs to their defaults): longer than any stall a run survives (the harness ends a
+#: run whose nodes stop for 5 s) and than the 100 ms of the host's HILIO by far
+HOST_SILENT_OFF_S = 5.0
 
 
 def power_on_warnings(erc1: dict | None, hilio: dict | None) -> list[str]:
@@ -122,10 +129,13 @@ class EcuPower:
     running, else its exit code) and `kill()` (power cut). `step(timeout_s)` reads frames and switches;
     `powered` says whether the ECU runs; `boots` counts its starts."""
 
-    def __init__(self, bus: can.BusABC, codec, host_sa: int, start_ecu: Callable[[], object]):
-        self.bus, self.codec, self.host_sa, self.start_ecu = bus, codec, host_sa, start_ecu
+    def __init__(self, bus: can.BusABC, codec, host_sa: int, start_ecu: Callable[[], object],
+                 clock: Callable[[], float] = time.monotonic):
+        self.bus, self.codec, self.host_sa, self.start_ecu, self.clock = bus, codec, host_sa, start_ecu, clock
         self.pgn = codec.pgn("HILIO")
         self.line: int | None = None  # the host's newest value of the line (None: not driven / not heard)
+        self.heard_at: float | None = None  # the host's newest HILIO [clock s]
+        self.host_silent = False  # the line is off because a host that drove it fell silent (the box's watchdog)
         self.ecu = None
         self.boots = 0
         self.power_offs = 0
@@ -136,6 +146,8 @@ class EcuPower:
 
     def switch(self) -> None:
         """Make the ECU's state follow the line: stopped while off, started (afresh) otherwise."""
+        if self.line is not None and self.heard_at is not None and self.clock() - self.heard_at > HOST_SILENT_OFF_S:
+            self.line, self.host_silent = OFF, True
         if not self.powered and self.ecu is not None:
             self.ecu.kill()
             self.ecu = None
@@ -156,6 +168,7 @@ class EcuPower:
         except Exception:  # a frame that does not decode: the line keeps its value
             return False
         self.line = None if isinstance(v, Mark) or v not in (OFF, ON) else int(v)
+        self.heard_at, self.host_silent = self.clock(), False
         return True
 
     def step(self, timeout_s: float = 0.1, max_frames: int = 1000) -> None:

@@ -219,7 +219,8 @@ def _supply(power, spec: str, stopped: list, say, is_bus_lost) -> int:
         if power.powered != was:
             if was is not None:
                 say("intarder ecu: ignition (terminal 15) " + (
-                    "on: the ECU starts afresh" if power.powered else "off: the ECU is powered down"))
+                    "on: the ECU starts afresh" if power.powered else "off: the ECU is powered down"
+                    + (" (the HIL host fell silent)" if power.host_silent else "")))
             was = power.powered
         code = power.exit_code()
         if code is not None:  # the ECU ended by itself (its bus lost: 6, named in its log)

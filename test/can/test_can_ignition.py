@@ -184,3 +184,49 @@ def test_the_summary_has_when_the_line_went_on_and_the_warnings():
     assert ig == {"state": "on", "off_s": 1.0, "on_s": -1.5, "ecu_erc1_while_off": 7, "warnings": rec["warnings"]}
     old = {"role": "plant", **log.values(20.0)}  # a gateway from before the line: no record, no error
     assert can_record(old, now_s=20.0, t0_s=12.5)["ignition"] is None
+
+
+class FakeBus:
+    def __init__(self, frames):
+        self.frames = list(frames)
+
+    def recv(self, timeout=None):
+        return self.frames.pop(0) if self.frames else None
+
+
+class FakeEcu:
+    def __init__(self):
+        self.killed = False
+
+    def poll(self):
+        return None
+
+    def kill(self):
+        self.killed = True
+
+
+def host_line(value):
+    import can
+
+    data = load_codec().encode("HILIO", {"CoolantSensorResistance": 1000.0, "LeverPosition": 0.0,
+                                         ignition.SIGNAL: value})
+    return can.Message(arbitration_id=HOST_HILIO, is_extended_id=True, data=data)
+
+
+@pytest.mark.parametrize("value,powered_after", [(ignition.ON, False), (3, True)])
+def test_a_host_that_drove_the_line_and_fell_silent_leaves_it_off(value, powered_after):
+    """The box's watchdog: after its run ended, a host that switched the line leaves the ECU off (it does not
+    go on braking between runs); an old host that never switched it (3, not available) leaves it powered."""
+    now = [0.0]
+    ecus = []
+    power = ignition.EcuPower(FakeBus([host_line(value)]), load_codec(), 0xE1,
+                              lambda: ecus.append(FakeEcu()) or ecus[-1], clock=lambda: now[0])
+    power.step(0.0)
+    assert power.powered and len(ecus) == 1
+    now[0] = ignition.HOST_SILENT_OFF_S - 0.1
+    power.step(0.0)
+    assert power.powered  # a stall shorter than the watchdog changes nothing
+    now[0] = ignition.HOST_SILENT_OFF_S + 0.1
+    power.step(0.0)
+    assert power.powered is powered_after and ecus[0].killed is not powered_after
+    assert power.host_silent is not powered_after
