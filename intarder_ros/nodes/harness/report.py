@@ -156,6 +156,8 @@ class RunReport:
         can = integrity.can
         if can is not None:
             summary["can"] = can
+            for w in (can.get("ignition") or {}).get("warnings", []):  # the ECU did not start fresh: say so
+                self.logger.warning(f"ECU power-on: {w}")
         self._add_rt(summary, integrity.rt)
 
     def _add_rt(self, summary: dict, rec: dict | None) -> None:
@@ -278,10 +280,11 @@ def _run_spans(values: dict, kind: str, now_s: float, t0: float) -> list[list[fl
 def can_record(values: dict | None, now_s: float, t0_s: float | None) -> dict | None:
     """summary `can`: the spans [run time s] in which the ECU's command was missing (forced to zero)
     after it had been heard, because it was silent or because its valve current was not available, their
-    totals, a lost bus, each role's receive counts (`rx`: per message, can.rx.RX_KINDS with the cycle
-    figures of the accepted frames, can.cycles; `other`: can.status.SUMMARY_KEYS), the cycle figures of
-    each message it sent (`tx`) and its frame totals (`frames`), from the gateway's newest /diagnostics
-    `values`; None unless a plant-side gateway reported. now_s: ROS time [s] (the end of an ongoing span); t0_s: the run's start in ROS
+    totals, a lost bus, terminal 15 (`ignition`: ecu_silence.parse_ignition, with its warnings), each
+    role's receive counts (`rx`: per message, can.rx.RX_KINDS with the cycle figures of the accepted
+    frames, can.cycles; `other`: can.status.SUMMARY_KEYS), the cycle figures of each message it sent
+    (`tx`) and its frame totals (`frames`), from the gateway's newest /diagnostics `values`; None unless a
+    plant-side gateway reported. now_s: ROS time [s] (the end of an ongoing span); t0_s: the run's start in ROS
     time [s] (None: now)."""
     from ...can.cycles import role_cycles
     from ...can.rx import role_counts
@@ -297,6 +300,7 @@ def can_record(values: dict | None, now_s: float, t0_s: float | None) -> dict | 
             "ecu_silent_spans": silent, "ecu_silent_s": round(sum(b - a for a, b in silent), 3),
             "ecu_unavailable_spans": unavailable, "ecu_unavailable_s": round(sum(b - a for a, b in unavailable), 3),
             "bus_lost": values.get(ecu_silence.BUS_LOST_KEY),
+            "ignition": ecu_silence.parse_ignition(values, t0),
             "rx": {r: {m: {**k, **cycles[r]["rx"].get(m, {})} for m, k in c["rx"].items()} for r, c in roles.items()},
             "tx": {r: cycles[r]["tx"] for r in roles},
             "frames": {r: {k: _int(values.get(f"{r}.{k}")) for k in ("tx_frames", "rx_frames")} for r in roles},
