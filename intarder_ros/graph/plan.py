@@ -176,8 +176,9 @@ def plan_run(scenario_name: str, out_dir: Path, o: GraphOptions) -> Plan:
     if budget_s is None:
         budget_s = 120.0 + duration * (1.5 if sim_time else 1.0)
     fmu = fmu_plan(o.fmu, without)
-    if o.bag and Path(o.bag).expanduser().resolve().exists():
-        raise ValueError(f"--bag {Path(o.bag).expanduser().resolve()}: already exists; give a new path")
+    bag = Path(o.bag).expanduser().resolve() if o.bag else None
+    if bag is not None and bag.exists() and bag.parent != out_dir:  # a bag in --out is set aside (new_run)
+        raise ValueError(f"--bag {bag}: already exists; give a new path")
     if o.bag_process and not o.bag:
         raise ValueError("--bag-process needs --bag")
     return Plan(sc, str(scenario_mod.scenario_path(scenario_name)), out_dir, sim_time,

@@ -116,7 +116,10 @@ class BagRecorder(ProcessNode):
         if self.stamp_source not in STAMP_SOURCES:
             raise BagError(f"parameter timestamp must be one of {STAMP_SOURCES}, got {self.stamp_source!r}")
 
-        refuse_unknown_parameters(self)  # before the bag exists: a misspelt -p is one line, exit 2
+        if self.process.parameter_checks is None:  # alone: before the bag exists (a misspelt -p: exit 2)
+            refuse_unknown_parameters(self)
+        else:  # composed: with the other nodes (a process-wide -p may be theirs), once all are built
+            self.process.parameter_checks.append(self)
         self.path = Path(output or default_output())
         self.writer = BackgroundWriter(BagWriter(self.path, compress=compress))
         self.done = Future()  # result: exit code

@@ -31,6 +31,7 @@ class NodeProcess:
     granted: dict[str, str] = field(default_factory=dict)
     request_stop: Callable[[], None] | None = None
     cycle: Cycle | None = None
+    parameter_checks: list | None = None  # run_nodes: the nodes built so far, checked together (unknown_parameters)
 
     def __post_init__(self) -> None:
         if self.intra is not None:

@@ -20,6 +20,7 @@ from ..exit_codes import ExitCode
 from ..models.params import ParameterError
 from . import realtime_settings
 from .cycle import THREAD_NAME
+from .unknown_parameters import refuse_unknown_in_process
 from .process import NodeProcess
 
 # the spin loop's one call waits at most this long [s] before it looks again (never in practice: a signal
@@ -57,10 +58,13 @@ def run_nodes(factories: list, args=None, settings: dict | None = None, process:
         process.granted.update(realtime_settings.apply(**settings))
         rclpy.init(args=args)
         _stop_on_signals(nodes, stop, signals, process)
+        process.parameter_checks = []  # names no node of the process declares: refused once all are built
         for factory in factories:
             building[0] = factory
             nodes.append(factory(process=process))
         building[0] = None
+        checks, process.parameter_checks = process.parameter_checks, None
+        refuse_unknown_in_process(checks)
         process.granted.update(realtime_settings.apply(**settings))  # the threads made since (DDS's, the executor's)
         if process.intra is not None:
             process.intra.start()

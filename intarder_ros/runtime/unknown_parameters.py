@@ -15,12 +15,14 @@ RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
 RCLPY_PREFIXES = ("qos_overrides.",)
 
 
-def refuse_unknown_parameters(node: Node) -> None:
+def refuse_unknown_parameters(node: Node, elsewhere: frozenset = frozenset()) -> None:
     """After a node declared its parameters: an override (`-p NAME:=...`, a parameter file) of a name it
-    does not declare is a ValueError naming it and the close matches (rclpy would silently drop it)."""
+    does not declare is a ValueError naming it and the close matches (rclpy would silently drop it).
+    `elsewhere`: names another node of the process declares (a process-wide `--ros-args -p` addresses
+    every node of a container: it is for them)."""
     declared = set(node._parameters)  # noqa: SLF001 (rclpy has no public list of the declared names)
     unknown = sorted(n for n in node._parameter_overrides if n not in declared  # noqa: SLF001
-                     and n not in RCLPY_PARAMETERS and not n.startswith(RCLPY_PREFIXES))
+                     and n not in elsewhere and n not in RCLPY_PARAMETERS and not n.startswith(RCLPY_PREFIXES))
     if not unknown:
         return
     parts = []
@@ -38,9 +40,20 @@ class ParametersChecked(type):
 
     def __call__(cls, *args, **kwargs):
         node = super().__call__(*args, **kwargs)
+        if node.process.parameter_checks is not None:  # runner.run_nodes checks its nodes together
+            node.process.parameter_checks.append(node)
+            return node
         try:
             refuse_unknown_parameters(node)
         except ValueError:
             node.destroy_node()
             raise
         return node
+
+
+def refuse_unknown_in_process(nodes: list) -> None:
+    """The nodes of one process (runner.run_nodes, once all are built): each refuses the overrides of
+    names that no node of the process declares."""
+    declared = {id(n): frozenset(n._parameters) for n in nodes}  # noqa: SLF001
+    for n in nodes:
+        refuse_unknown_parameters(n, frozenset().union(*(d for k, d in declared.items() if k != id(n))))

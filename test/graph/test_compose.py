@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
@@ -20,6 +21,7 @@ import sys
 import textwrap
 import threading
 import time
+from pathlib import Path
 
 import pytest
 from helpers.rosutil import MOUNTAIN_S, WALL_KEYS, domain, node_pids, numbers, summary
@@ -55,6 +57,22 @@ def test_composed_sim_time_equals_separate_exactly(sim_runs):
     assert sums["separate"]["cutback_first_s"] is not None  # the run reached the interesting part
     diff = {k: (sep[k], comp[k]) for k in sep if sep[k] != comp[k]}
     assert diff == {}
+
+
+PINNED = Path(__file__).parent / "data" / "composed_mountain_25s_pinned.json"
+
+
+def test_composed_sim_time_is_the_run_before_the_cycle(sim_runs):
+    """Issue 31: the cycle thread steps the composed lockstep (and the 10 Hz vectors go as CDR bytes, the
+    checkpoint in slots): the same run as before it, recorded from ea5ef65's executor-timer loop: every
+    summary figure and signals.csv to the last byte."""
+    pinned = json.loads(PINNED.read_text())
+    out = sim_runs["composed_1"][1]
+    now = {k: v for k, v in numbers(summary(out)).items() if k in pinned["summary"]}
+    assert now == pinned["summary"]
+    sig = (out / "signals.csv").read_bytes()
+    assert (sig.count(b"\n"), hashlib.sha256(sig).hexdigest()) == (pinned["signals_csv_rows"],
+                                                                   pinned["signals_csv_sha256"])
 
 
 def test_composed_sim_time_is_reproducible(sim_runs):

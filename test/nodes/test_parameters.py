@@ -102,3 +102,27 @@ def test_the_live_view_refuses_a_misspelt_parameter_too():
                        timeout=60)
     line = one_error_line(r)
     assert line.startswith("live_view: error: unknown parameter 'portt' (did you mean port?)"), line
+
+
+def test_a_containers_process_wide_parameter_is_for_the_node_that_declares_it(tmp_path):
+    """`intarder_container --nodes ... --ros-args -p NAME:=V` addresses every composed node: a name one of them
+    declares (cooling_system's checkpoint_file) is no error for the other; a name none declares is refused."""
+    import sys
+    import time
+
+    from helpers.rosutil import domain
+
+    base = [sys.executable, "-m", "intarder_ros.runtime.container", "--nodes", "retarder_plant", "cooling_system",
+            "--ros-args", "-p", "use_sim_time:=true"]
+    env = ros_env(domain())
+    bad = subprocess.run(base + ["-p", "checkpoint_fil:=x"], env=env, capture_output=True, text=True, timeout=90)
+    assert bad.returncode == ExitCode.BAD_INPUT and "unknown parameter 'checkpoint_fil'" in bad.stdout + bad.stderr
+    good = subprocess.Popen(base + ["-p", f"checkpoint_file:={tmp_path / 'c.ckpt'}"], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(8.0)  # built and spinning (a refusal ends it within the build, about 3 s here)
+        assert good.poll() is None, good.stdout.read()
+    finally:
+        good.send_signal(2)
+        out = good.communicate(timeout=30)[0]
+    assert "unknown parameter" not in out, out

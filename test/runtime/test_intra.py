@@ -169,8 +169,8 @@ BAD = textwrap.dedent('''
     from intarder_ros.runtime.graph_node import ModelNode
     from intarder_ros.nodes.retarder_plant import RetarderPlant
     from intarder_ros.runtime.runner import make_executor
-    rclpy.init(args=["x", "--ros-args", "-p", "use_sim_time:=true", "-p", "join_running:=false"])
-    rp = RetarderPlant(process=proc)
+    rclpy.init(args=["x", "--ros-args", "-p", "use_sim_time:=true"])
+    rp = RetarderPlant(process=proc, cli_args=["--ros-args", "-p", "join_running:=false"])
     inj = ModelNode("injector", process=proc)
     pub = inj.loop_publisher(JointState, "/retarder/command")
     vpub = inj.loop_publisher(JointState, "/vehicle/joint_states")
