@@ -64,6 +64,10 @@ class CycleStats:
         self._bin_s = (self.cycle_s or 1.0) / BINS_PER_CYCLE
         self._over: list[float] = []  # intervals beyond the histogram [s], exact
 
+    def fresh(self) -> CycleStats:
+        """New figures for the same message (judged from now on: the ECU's power-on, terminal 15)."""
+        return CycleStats(self.cycle_s, self.dbc_cycle_s, self.tolerance)
+
     def add(self, t_s: float) -> bool:
         """A frame at t_s [s] (one clock for every frame of the message); True when it came late."""
         last = self.last_s

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import threading
+import time
 from pathlib import Path
 
 import can
@@ -51,6 +52,14 @@ class CanLogWriter(can.Listener):
             if not self._closed:
                 self._writer.on_message_received(msg)
                 self.frames += 1
+
+    def on_error(self, exc: Exception) -> None:
+        """The recorder's own bus failed (python-can's Notifier asks its listeners; an error nobody takes
+        is raised in the Notifier's thread, a traceback): the log keeps what it has, and the roles, on
+        their own bus, name the lost bus; not spinning on a dead interface."""
+        from .bus import is_bus_lost
+
+        time.sleep(0.2 if is_bus_lost(exc) else 0.05)
 
     def stop(self) -> None:
         with self._lock:

@@ -163,6 +163,8 @@ class PlantSide(Role):
         if self.ignition.due(now):
             self._set_signal("HILIO", IGNITION, 1)
             self.ignition.turned_on(now)
+            for slot in self._rx.values():  # the ECU is judged from its power-on: its cycle figures too
+                slot.cycles = slot.cycles.fresh()
 
     def ignition_record(self) -> dict:
         """Terminal 15: `state` (not switched, off, on), `off_s` [s], `on_age_s` [s] (since it went on; None

@@ -166,10 +166,19 @@ class ProcessNode(Node):
         name = self.resolve_topic_name(topic)
         local = mgr is not None and name not in intra_process.DDS_ONLY
         dds_cb = self.guard(mgr.outside_gate(self, name, callback) if local else callback)
+        self._guard_events(kwargs.get("event_callbacks"))
         sub = super().create_subscription(msg_type, topic, dds_cb, qos_profile, **kwargs)
         if local:
             mgr.subscribe(self, sub, msg_type, callback, _as_qos(qos_profile), bool(kwargs.get("raw", False)))
         return sub
+
+    def _guard_events(self, events) -> None:
+        """A subscription's QoS event callbacks (the recorder's `matched`) run on the executor too: guarded."""
+        if events is None or self.process.cycle is None:
+            return
+        for attr in ("deadline", "incompatible_qos", "liveliness", "message_lost", "matched", "incompatible_type"):
+            if (f := getattr(events, attr, None)) is not None:
+                setattr(events, attr, self.guard(f))
 
     def destroy_subscription(self, subscription) -> bool:
         mgr = self.process.intra

@@ -142,8 +142,9 @@ class LoopNode(ModelNode):
         if not self.sim_time:
             self._required_topics = set(self.required(1))
             wall_timer(self, STALE_CHECK_S, self._watch_inputs)
-        self.health.values["pacing"] = ("sim-time lockstep" if self.sim_time else f"follows {self.follows}"
-                                        if self.follows else "wall timer") + (" (on the cycle thread)" if cycle else "")
+        where = " (on the cycle thread)" if cycle else ""
+        self.health.values["pacing"] = ("sim-time lockstep" + where if self.sim_time else f"follows {self.follows}"
+                                        + where if self.follows else "cycle thread" if cycle else "wall timer")
 
     def step_rate_hz(self) -> float:  # real time, a timer-paced node: its timer's rate (fmu_node: its step's)
         return float(self.get_parameter("rate_hz").value)

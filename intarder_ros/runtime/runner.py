@@ -20,8 +20,8 @@ from ..exit_codes import ExitCode
 from ..models.params import ParameterError
 from . import realtime_settings
 from .cycle import THREAD_NAME
-from .unknown_parameters import refuse_unknown_in_process
 from .process import NodeProcess
+from .unknown_parameters import refuse_unknown_in_process
 
 # the spin loop's one call waits at most this long [s] before it looks again (never in practice: a signal
 # or stop_requested completes its future). EventsExecutor.spin_until_future_complete without a timeout

@@ -1,5 +1,5 @@
 """The fmu_node in real time: the composed graph with the cooling FMU in place of cooling_system runs to
-the end, the node paces itself on its own wall timer at its mapping's step and shows its doStep cost on
+the end, the node paces itself (composed: on the container's cycle) at its mapping's step and shows its doStep cost on
 /diagnostics (the figures themselves are `intarder bench fmu`'s, not asserted here)."""
 from __future__ import annotations
 
@@ -18,6 +18,6 @@ def test_the_fmu_node_paces_itself_in_real_time_and_shows_its_step_cost(fmus, tm
     assert r["exit_code"] in (ExitCode.OK, ExitCode.CHECK_FAILED)  # 1: the 60 s scenario's checks, cut at 4 s
     assert summary(tmp_path / "rt")["complete"] is True
     cooling = r["nodes"]["cooling_system"]
-    assert cooling["pacing"] == "wall timer" and cooling["steps"] >= 1
+    assert cooling["pacing"] == "cycle thread" and cooling["steps"] >= 1  # composed: the container's cycle
     assert all(isinstance(v, float) and v >= 0.0 for v in cooling["fmu_dostep_ms"].values()), cooling["fmu_dostep_ms"]
     assert r["nodes"]["retarder_plant"]["fmu_dostep_ms"] is None  # the native nodes have no FMU
