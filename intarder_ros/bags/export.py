@@ -7,7 +7,8 @@ numeric fields. JointState gives one column per joint and field
 entry (`retarder_outlet_degC`), the harness Joy one column per named axis
 (`grade_rad`), DiagnosticArray one column per status name and numeric key
 (`intarder_ros: retarder_plant.level`), other types their field paths (`header.stamp`, `status[0].level`).
-Strings are left out. Units come from `units.unit_for`.
+Strings are left out. Units come from `units.unit_for`. The CAN topics (can_msgs/msg/Frame: /can/tx,
+/can/rx) are written as frames: time, stamp, ID and data in hex, DLC, flags (can_frames.csv_rows).
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from intarder_ros.bags import can_frames
 from intarder_ros.bags.errors import BagError
 from intarder_ros.bags.reader import Bag, open_bag
 from intarder_ros.bags.units import AXIS_NAMES, header_label, is_named_vector, unit_for
@@ -196,9 +198,18 @@ def write_per_topic(bag_path: str | Path, out_dir: str | Path, topics: Sequence[
         raise BagError(f"cannot write {what} to {out_dir}: {err.strerror or err}") from None
 
 
+def write_frames_csv(table: Table, path: Path) -> None:
+    """A can_msgs/msg/Frame table as one row a frame: `time [s]`, `header.stamp [s]`, `id` (hex), `dlc`,
+    `data` (hex, DLC bytes), `flags` (extended, rtr, error)."""
+    with open(path, "w", newline="") as f:
+        out = csv.writer(f)
+        out.writerow(can_frames.csv_header())
+        out.writerows(can_frames.csv_rows(table.columns, table.data))
+
+
 def _csv_file(table: Table, out_dir: Path) -> list[Path]:
     path = out_dir / topic_filename(table.topic, ".csv")
-    write_csv(table, path)
+    (write_frames_csv if table.msgtype == can_frames.CAN_FRAME_TYPE else write_csv)(table, path)
     return [path]
 
 

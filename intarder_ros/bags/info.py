@@ -1,9 +1,11 @@
-"""`intarder bag info`: what a bag holds (time span, per topic type, count, rate)."""
+"""`intarder bag info`: what a bag holds (time span, per topic type, count, rate; for the CAN topics,
+/can/tx and /can/rx, also per message ID)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from intarder_ros.bags.can_frames import CAN_FRAME_TYPE, per_id
 from intarder_ros.bags.reader import open_bag
 
 
@@ -14,6 +16,7 @@ class TopicInfo:
     count: int = 0
     first_ns: int = 0
     last_ns: int = 0
+    by_id: dict[int, tuple[int, float]] | None = None  # can_msgs/msg/Frame: ID -> (frames, rate [Hz])
 
     @property
     def rate_hz(self) -> float:
@@ -45,7 +48,9 @@ class BagInfo:
             "duration_s": self.duration_s,
             "message_count": self.message_count,
             "topics": [
-                {"name": t.name, "type": t.type, "count": t.count, "rate_hz": t.rate_hz} for t in self.topics
+                {"name": t.name, "type": t.type, "count": t.count, "rate_hz": t.rate_hz}
+                | ({} if t.by_id is None else {"ids": {f"0x{i:X}": {"count": n, "rate_hz": r} for i, (n, r) in t.by_id.items()}})
+                for t in self.topics
             ],
         }
 
@@ -58,12 +63,18 @@ def bag_info(path: str | Path) -> BagInfo:
     """
     with open_bag(path) as bag:
         topics = {name: TopicInfo(name, typ) for name, (typ, _) in bag.topics().items()}
+        frames: dict[str, tuple[list, list]] = {t: ([], []) for t, i in topics.items() if i.type == CAN_FRAME_TYPE}
         for msg in bag.messages():
             info = topics[msg.topic]
             if info.count == 0:
                 info.first_ns = msg.timestamp_ns
             info.last_ns = msg.timestamp_ns
             info.count += 1
+            if msg.topic in frames:
+                frames[msg.topic][0].append(bag.decode(msg).id)
+                frames[msg.topic][1].append(msg.timestamp_ns)
+        for topic, (ids, times) in frames.items():
+            topics[topic].by_id = per_id(ids, times)
         files = [bag.path] if bag.path.is_file() else [p for p in bag.path.iterdir() if p.is_file()]
         counted = sum(t.count for t in topics.values())
         starts = [t.first_ns for t in topics.values() if t.count]
@@ -104,4 +115,6 @@ def format_info(info: BagInfo) -> str:
     ]
     for t in info.topics:
         lines.append(f"{t.name:<{width}}  {t.type:<{twidth}}  {t.count:>9}  {t.rate_hz:>9.2f}")
+        for can_id, (count, rate) in (t.by_id or {}).items():  # a CAN topic: per message ID
+            lines.append(f"{'':<{width}}  {f'  id 0x{can_id:X}':<{twidth}}  {count:>9}  {rate:>9.2f}")
     return "\n".join(lines)

@@ -4,7 +4,7 @@
 single .mcap / .db3 file (what is left when the recorder could not write
 metadata.yaml). Messages come out raw (CDR bytes) in time order; `decode`
 turns them into rosbags message objects using the ROS 2 Jazzy type store,
-plus any type whose definition the bag carries.
+plus any type whose definition the bag carries, and can_msgs/msg/Frame (can_frames.py).
 """
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
+from intarder_ros.bags import can_frames
 from intarder_ros.bags.errors import BagError
 from intarder_ros.yamlfile import UniqueKeyLoader
 
@@ -57,6 +58,7 @@ class Bag:
         self.connections = list(self._reader.connections)
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         self._register_bag_types()
+        can_frames.register(self.typestore)  # /can/tx, /can/rx of a bag that lacks the definition
 
     def _storage_file(self) -> Path:
         if self.path.is_file():

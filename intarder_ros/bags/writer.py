@@ -24,6 +24,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, W
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from intarder_ros.bags import can_frames
 from intarder_ros.bags.errors import BagError
 
 BAG_VERSION = 9  # rosbag2 metadata version written by Jazzy
@@ -55,8 +56,9 @@ DEFAULT_OFFERED_QOS: tuple[Qos, ...] = (make_qos(),)
 
 @lru_cache(maxsize=1)
 def jazzy_typestore() -> Typestore:
-    """The ROS 2 Jazzy message types known to rosbags (common_interfaces and more)."""
-    return get_typestore(Stores.ROS2_JAZZY)
+    """The ROS 2 Jazzy message types known to rosbags (common_interfaces and more), and can_msgs/msg/Frame
+    (the /can/tx and /can/rx topics: can_frames.py)."""
+    return can_frames.register(get_typestore(Stores.ROS2_JAZZY))
 
 
 def has_header(msgtype: str, typestore: Typestore | None = None) -> bool:
@@ -186,7 +188,11 @@ class BackgroundWriter:
 
     def put(self, topic: str, msgtype: str, timestamp_ns: int, data: bytes, clean: bool = False) -> None:
         """Queue one message; clean: it came from rclpy's serialize_message (clean_cdr, on the writer thread)."""
-        self._queue.append((topic, msgtype, timestamp_ns, data, clean))
+        self._queue.append((topic, msgtype, timestamp_ns, data, clean_cdr if clean else None))
+
+    def put_frame(self, topic: str, timestamp_ns: int, frame: tuple) -> None:
+        """Queue one CAN frame as can_frames.FrameSink makes it; its CDR is made on the writer thread."""
+        self._queue.append((topic, can_frames.CAN_FRAME_TYPE, timestamp_ns, frame, can_frames.frame_cdr))
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
@@ -204,11 +210,11 @@ class BackgroundWriter:
         write, ts = self.writer.write, self.writer.typestore
         try:
             while queue:
-                topic, msgtype, t_ns, data, clean = queue.popleft()
-                write(topic, msgtype, t_ns, clean_cdr(data, msgtype, ts) if clean else data)
+                topic, msgtype, t_ns, data, make_cdr = queue.popleft()
+                write(topic, msgtype, t_ns, make_cdr(data, msgtype, ts) if make_cdr else data)
         except BagError as err:
             self.error = err
-        except Exception as err:  # noqa: BLE001 - a message clean_cdr cannot decode: the bag says why
+        except Exception as err:  # noqa: BLE001 - a message clean_cdr or frame_cdr cannot make: the bag says why
             self.error = BagError(f"{self.writer.path}: a message could not be written ({err})")
 
     def close(self) -> None:

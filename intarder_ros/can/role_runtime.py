@@ -81,14 +81,17 @@ class _TxSlot:
 
 class _CountedSend:
     """The bus as a thread-based periodic task of one TX slot sees it: each frame the task got onto the
-    bus is counted in the slot's cycle figures, at the role's clock (a failed send is not)."""
+    bus is counted in the slot's cycle figures, at the role's clock (a failed send is not), and handed to
+    `sent` (the role's on_sent hook)."""
 
-    def __init__(self, bus: can.BusABC, slot: _TxSlot, clock: Callable[[], float]):
-        self._bus, self._slot, self._clock = bus, slot, clock
+    def __init__(self, bus: can.BusABC, slot: _TxSlot, clock: Callable[[], float],
+                 sent: Callable[[can.Message], None]):
+        self._bus, self._slot, self._clock, self._sent = bus, slot, clock, sent
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._bus.send(msg, timeout)
         self._slot.cycles.add(self._clock())
+        self._sent(msg)
 
     def __getattr__(self, name: str):
         return getattr(self._bus, name)
@@ -147,6 +150,9 @@ class Role:
     codec : the DBC codec (default: the package DBC, loaded once).
     listeners : extra python-can listeners (e.g. a log writer) fed every received frame.
     clock : monotonic time source [s].
+    on_sent : called with every frame the role got onto the bus (periodic frames of thread-based tasks,
+        protocol frames), on the thread that sent it (must not block; what it raises is counted); the
+        frames a kernel task sends (SocketCAN BCM) are not seen.
     """
 
     ROLE = ""
@@ -154,8 +160,10 @@ class Role:
     READS: dict = {}  # RX message -> the signals the role uses (held through not available, counted)
 
     def __init__(self, bus: can.BusABC, config=None, *, codec: Codec | None = None,
-                 listeners: Iterable = (), clock: Callable[[], float] = time.monotonic):
+                 listeners: Iterable = (), clock: Callable[[], float] = time.monotonic,
+                 on_sent: Callable[[can.Message], None] | None = None):
         self.codec = codec or load_codec()
+        self._on_sent = on_sent
         cfg = config if isinstance(config, RoleConfig) else load_role_config(self.ROLE, config)
         if cfg.role != self.ROLE:
             raise ConfigError(f"{type(self).__name__} needs the {self.ROLE!r} role config, got {cfg.role!r}")
@@ -373,7 +381,7 @@ class Role:
             task = self.bus.send_periodic(msgs, slot.period_s, autostart=False)
             if isinstance(task, ThreadBasedCyclicSendTask):
                 task.on_error = self._on_periodic_error  # keep sending, count the error
-                task.bus = _CountedSend(task.bus, slot, self._clock)  # tx_frames and the cycle figures
+                task.bus = _CountedSend(task.bus, slot, self._clock, self._sent)  # tx_frames, cycle figures, on_sent
             else:  # the kernel (SocketCAN BCM) times it: counted from the period
                 slot.kernel, slot.kernel_since = True, self._clock()
             task.start()
@@ -430,15 +438,25 @@ class Role:
         self._send_frame(can_id, data)
 
     def _send_frame(self, can_id: int, data: bytes, is_extended_id: bool = True) -> bool:
+        msg = can.Message(arbitration_id=can_id, is_extended_id=is_extended_id, data=data)
         try:
-            self.bus.send(can.Message(arbitration_id=can_id, is_extended_id=is_extended_id, data=data))
+            self.bus.send(msg)
         except Exception as exc:  # CanError, OSError, closed bus
             if is_bus_lost(exc):
                 self._lose_bus(exc)
             self._count("tx_errors", f"send {can_id:#x}: {exc}")
             return False
         self.stats["tx_frames"] += 1
+        self._sent(msg)
         return True
+
+    def _sent(self, msg: can.Message) -> None:
+        """A frame got onto the bus: to the on_sent hook (a bag's /can/tx), which must not stop the sender."""
+        if self._on_sent is not None:
+            try:
+                self._on_sent(msg)
+            except Exception as exc:  # noqa: BLE001 - the sending thread goes on; counted
+                self._count("tx_hook_errors", repr(exc))
 
     def _send_claim(self, ns: _NodeState) -> None:
         self._send_protocol(*j1939.address_claim_frame(ns.node.j1939_name, ns.node.address))

@@ -215,7 +215,19 @@ def start_run(plan, g: GraphRun, o, say) -> Proc:
     if plan.gateway is not None:
         say(f"[graph] CAN {o.can}: can_gateway role {plan.gateway['role']}"
             + (f", frames to {plan.gateway['log']}" if plan.gateway["log"] else ""))
+        if note := can_bag_note(plan):
+            say(note)
     return harness
+
+
+def can_bag_note(plan) -> str | None:
+    """The console's note when a CAN run's bag cannot hold the frames (/can/tx, /can/rx): they reach the bag
+    only from a recorder composed beside the gateway (the default), never through DDS."""
+    if plan.gateway is None or not plan.bag or plan.bag_composed:
+        return None
+    why = "--separate" if not plan.compose else "--bag-process"
+    return (f"[graph] note: the CAN frames are not in the bag ({why}: the recorder runs in a process of its own); "
+            f"/can/tx and /can/rx need it composed beside the gateway (the default)")
 
 
 def start_processes(plan, g: GraphRun, extra_nodes) -> Proc:

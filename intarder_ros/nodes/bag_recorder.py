@@ -51,6 +51,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
+from intarder_ros.bags.can_frames import CAN_TOPICS, FrameSink
 from intarder_ros.bags.errors import BagError
 from intarder_ros.bags.player import message_class
 from intarder_ros.bags.recording import (
@@ -92,7 +93,8 @@ class BagRecorder(ProcessNode):
     def __init__(self, **kwargs):
         super().__init__("bag_recorder", **kwargs)
         output = self._param("output", "", ParameterType.PARAMETER_STRING, "bag folder to create")
-        topics = self._param("topics", default_topics(), ParameterType.PARAMETER_STRING_ARRAY, "topics to record")
+        topics = self._param("topics", default_topics() + list(CAN_TOPICS), ParameterType.PARAMETER_STRING_ARRAY,
+                             "topics to record")
         self.stamp_source = self._param(
             "timestamp", "receive", ParameterType.PARAMETER_STRING,
             "bag time stamp: 'receive' (node clock when received) or 'header' (header.stamp)",
@@ -117,12 +119,15 @@ class BagRecorder(ProcessNode):
 
         self.path = Path(output or default_output())
         self.writer = BackgroundWriter(BagWriter(self.path, compress=compress))
+        self.frames = self._offer_frames(topics)
         self.done = Future()  # result: exit code
         self._deadline = time.monotonic() + duration if duration > 0 else None
         self._subs: dict[str, tuple[object, str, bool]] = {}  # topic -> (subscription, type, reliable)
         types = known_types()
         self._pending = []
         for topic in dict.fromkeys(topics):
+            if topic in CAN_TOPICS:  # no DDS topic: a CAN gateway composed into this process hands them over
+                continue
             if topic in types:
                 self._subscribe(topic, types[topic])
             else:
@@ -133,6 +138,20 @@ class BagRecorder(ProcessNode):
             f"recording {len(topics)} topics to {self.path} (time stamps: {self.stamp_source}"
             f"{', sim time' if self.get_parameter('use_sim_time').value else ''})"
         )
+
+    def _offer_frames(self, topics) -> FrameSink | None:
+        """/can/tx, /can/rx (if among `topics`): the frames of a CAN gateway composed into this process, which
+        finds the sink as process.bag (built after the recorder) and hands each frame over from its CAN threads."""
+        if not any(t in CAN_TOPICS for t in topics):
+            return None
+        clock = self.get_clock()
+        sim_time = self.get_parameter("use_sim_time").value
+
+        def now() -> int:  # the receive clock of the other topics: the system clock in real time, else /clock
+            return clock.now().nanoseconds if sim_time else period_stats.ros_ns(period_stats.mono_ns())
+
+        self.process.bag = FrameSink(self.writer, now, topics)
+        return self.process.bag
 
     def _param(self, name, default, ptype, description):
         return self.declare_parameter(name, default, ParameterDescriptor(type=ptype, description=description)).value
@@ -272,6 +291,9 @@ class BagRecorder(ProcessNode):
         if getattr(self, "_closed", False):
             return 0
         self._closed = True
+        frames = getattr(self, "frames", None)
+        if frames is not None:
+            frames.close()
         try:
             self.writer.close()
         except BagError as err:
@@ -281,7 +303,8 @@ class BagRecorder(ProcessNode):
         summary = ", ".join(f"{t}: {n}" for t, n in sorted(counts.items())) or "no messages"
         print(
             f"bag_recorder: closed {self.path}: {sum(counts.values())} messages ({summary}); "
-            f"at most {self.writer.max_backlog} messages waited for the writer thread",
+            f"at most {self.writer.max_backlog} messages waited for the writer thread"
+            + (f"; {frames.late} CAN frames came after the bag was closed" if frames is not None and frames.late else ""),
             file=sys.stderr,
         )
         return 0

@@ -51,6 +51,7 @@ from ..runtime.graph_node import WARN, Condition, GraphNode
 from ..runtime.messages import InputError
 from ..runtime.runner import run
 from .gateway import ecu_silence
+from .gateway.bag_frames import BagFrames
 from .gateway.callbacks import SilenceWarnings, guarded, subscribe
 from .gateway.ecu_topics import EcuTopics
 from .gateway.parse import AX, parse_raw
@@ -117,6 +118,7 @@ class CanGateway(GraphNode):
         self.buses: list = []
         self.recorder = None
         self.log_writer = None
+        self.bag_frames: BagFrames | None = None
         self.plant_topics: PlantTopics | None = None
         self.ecu_topics: EcuTopics | None = None
         self.interface = str(p["interface"]).strip().lower()
@@ -163,6 +165,10 @@ class CanGateway(GraphNode):
         self.get_logger().info(
             f"CAN {self.interface}:{channel or '-'} role {self.role_name}: " + ", ".join(
                 f"{n} claims {', '.join(f'{a:#04x}' for a in r.addresses.values())}" for n, r in self.roles.items()))
+        if self.bag_frames is not None:
+            self.health.values["bag frames"] = f"{self.bag_frames.path}: {', '.join(sorted(self.bag_frames.sink.topics))}"
+            self.get_logger().info(f"CAN frames to the bag {self.bag_frames.path} on "
+                                   f"{', '.join(sorted(self.bag_frames.sink.topics))}")
 
     # --- bus and roles -------------------------------------------------------------
     def _open(self, channel: str, bitrate: int, config: str | None, timeout_s: float, allow_raw: bool,
@@ -174,6 +180,7 @@ class CanGateway(GraphNode):
         except (OSError, ConfigError) as exc:
             raise ValueError(f"CAN config {config or '(package default)'}: {exc}") from None
         listeners = []
+        self.bag_frames = BagFrames.of(self.process)  # a recorder composed into this process: every frame to its bag
         try:
             if can_log:
                 path = Path(can_log).expanduser().resolve()
@@ -187,7 +194,7 @@ class CanGateway(GraphNode):
             for n in names:
                 bus = open_bus(spec, bitrate=bitrate)
                 self.buses.append(bus)
-                self.roles[n] = make_role(n, bus, cfgs[n], listeners=listeners if n == names[-1] else ())
+                self.roles[n] = make_role(n, bus, cfgs[n], **self._role_hooks(n, listeners if n == names[-1] else []))
         except ConfigError as exc:
             self._close()
             raise ValueError(f"CAN role config: {exc}") from None
@@ -198,6 +205,14 @@ class CanGateway(GraphNode):
             r.start()
         if "plant" in self.roles:
             self.roles["plant"].request_retarder_config()
+
+    def _role_hooks(self, name: str, listeners: list) -> dict:
+        """make_role's listeners (`listeners`, and the bag's receive listener) and on_sent (the bag's) for role
+        `name`; without a composed recorder only `listeners`."""
+        frames = self.bag_frames
+        if frames is None:
+            return {"listeners": listeners}
+        return {"listeners": [*listeners, frames.listener(name)], "on_sent": frames.on_sent(name)}
 
     def _close(self) -> None:
         self._log_counts()
@@ -292,6 +307,8 @@ class CanGateway(GraphNode):
             self.health.values["reference torque [Nm]"] = f"{self.reference_torque_Nm():.0f}"
         if self.recorder is not None or self.log_writer is not None:
             self.health.values["can_log frames"] = str((self.recorder or self.log_writer).frames)
+        if self.bag_frames is not None and (self.bag_frames.errors or self.bag_frames.skipped):
+            self.health.values["bag frames lost"] = f"errors={self.bag_frames.errors} fd={self.bag_frames.skipped}"
         if self.sim_time and level == Level.OK:
             level = Level.WARN
             messages.append("use_sim_time ignored: CAN runs in real time")

@@ -11,12 +11,16 @@ one interpreter (a test) never share a manager, an account or a stop.
 - granted: what the OS granted of the real-time settings (realtime_settings.apply), on /diagnostics;
 - request_stop: ends the spin loop (set by run_nodes; a node's stop_requested calls it);
 - cycle: the container's real-time cycle (cycle.Cycle: the 1 kHz nodes stepped on a thread of its
-  own), or None (a node alone: its own wall timer).
+  own), or None (a node alone: its own wall timer);
+- bag: the bag recorder's frame sink (bags/can_frames.FrameSink), set by a recorder of this process
+  that records /can/tx or /can/rx; a CAN gateway built after it hands it every frame it sends and
+  receives (no DDS topic for them). None: no recorder here (its own process, --bag-process, --separate).
 """
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from .cost_split import Account, Off
 from .cycle import Cycle
@@ -31,6 +35,7 @@ class NodeProcess:
     granted: dict[str, str] = field(default_factory=dict)
     request_stop: Callable[[], None] | None = None
     cycle: Cycle | None = None
+    bag: Any = None  # bags/can_frames.FrameSink (not imported: runtime/ does not know the bags)
 
     def __post_init__(self) -> None:
         if self.intra is not None:
