@@ -70,7 +70,8 @@ setup(
         # pip-only installs take ROS 2 Jazzy's Python packages from PyPI;
         # on a real ROS install rclpy and the messages come from the system.
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "pytest-xdist>=3.2", "colcon-core", "colcon-ros"],
+        # mcap-ros2-support: the tests read the bags' CAN frames (/can/tx, /can/rx) through mcap's ROS 2 decoder
+        "test": ["pytest", "pytest-xdist>=3.2", "colcon-core", "colcon-ros", "mcap-ros2-support>=0.5"],
         # FMI both ways (doc/fmi.md): `intarder fmu build` packs the models with pythonfmu; the fmu_node
         # and `intarder graph --fmu` step FMUs through fmpy
         "fmi": ["pythonfmu>=0.7,<0.8", "fmpy>=0.3.20"],
