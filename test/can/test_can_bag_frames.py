@@ -25,8 +25,10 @@ def _run(frames: BagFrames | None):
     after the last; returns the sniffed frames and the roles' own sent-frame counts (tx_frames)."""
     channel = f"intarder-test-{uuid.uuid4().hex[:8]}"
     sniffer = Sniffer(channel)
-    hooks = (lambda side: {} if frames is None else {"listeners": [frames.listener(side)],
-                                                     "on_sent": frames.on_sent(side)})
+
+    def hooks(side):  # what the gateway hands make_role with a composed recorder (can_gateway._role_hooks)
+        return {} if frames is None else {"listeners": [frames.listener(side)], "on_sent": frames.on_sent(side)}
+
     ecu_bus, plant_bus = VirtualBus(channel=channel), VirtualBus(channel=channel)
     ecu, plant = EcuSide(ecu_bus, **hooks("ecu")), PlantSide(plant_bus, **hooks("plant"))
     ecu.start()

@@ -7,7 +7,8 @@ graph takes about half a core, so two keep real time on the 2-core build
 machine: the comparison below fails if either skipped model time), about
 25 s of wall time (marked `slow`; they run by default and in CI). What is asserted always: both runs complete,
 the full-torque driveshaft torque agrees, the CAN log holds the frames, and
-the ECU cuts back at its threshold in every run that got hot enough. The
+the ECU cuts back at its threshold in every run that got hot enough, and the CAN run's bag (`--bag`,
+the recorder composed beside the gateway) holds every frame the gateway sent and received. The
 run-to-run comparison of the cutback time and of the mean torque needs both
 runs to have kept real time: a node that stalls longer than its catch-up
 skips model time (summary.json "real_time"), and a retarder or cooling
@@ -78,7 +79,7 @@ def closed_loop(tmp_path_factory):
     # composed, as `intarder graph` runs them by default (the gateway in the container with --can)
     runs = {"direct": (direct, GraphOptions(plots=False, sim_time=False, quiet=True, domain_id=dom_d, compose=True)),
             "can": (via_can, GraphOptions(plots=False, can="virtual", can_log=str(via_can / "frames.blf"), quiet=True,
-                                          domain_id=dom_c, compose=True))}
+                                          domain_id=dom_c, compose=True, bag=str(via_can / "bag")))}
     codes, walls = {}, {}
 
     def go(name):
@@ -237,6 +238,85 @@ def test_can_verdict_in_the_summary_and_the_report(closed_loop, capsys):
     text = (folder / "report.md").read_text()
     assert "## Real time" in text and "## CAN" in text and "| can_gateway |" in text
     assert "| plant | received | ERC1 |" in text and "| ecu | sent | HILIO |" in text
+
+
+def _bag_frames(bag_path: Path):
+    """{topic: [(bag time [ns], side, id, data)]} of /can/tx and /can/rx, and the (bag time [ns], Ip [A]) of
+    /retarder/command, through the project's reader."""
+    from intarder_ros.bags.reader import open_bag
+
+    frames, commands = {"/can/tx": [], "/can/rx": []}, []
+    with open_bag(bag_path) as bag:
+        for m in bag.messages(["/can/tx", "/can/rx", "/retarder/command"]):
+            msg = bag.decode(m)
+            if m.topic == "/retarder/command":
+                commands.append((m.timestamp_ns, float(msg.effort[0])))
+                continue
+            assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == m.timestamp_ns
+            frames[m.topic].append((m.timestamp_ns, msg.header.frame_id, msg.id, bytes(msg.data[:msg.dlc])))
+    return frames, commands
+
+
+@pytest.mark.slow
+@pytest.mark.wallclock  # real-time graph runs
+def test_can_frames_in_the_bag(closed_loop, capsys, tmp_path):
+    """--bag with --can: /can/tx holds every frame the gateway sent (its CAN log's frames, ID for ID and byte
+    for byte), /can/rx what its sides received (at least what the roles counted), stamped on the bag's clock
+    inside the log's span and after the cause: the plant's first braking /retarder/command follows the first
+    braking HILIO it received. mcap's ROS 2 decoder reads the same frames; bag info and export show them."""
+    from collections import Counter
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from intarder_ros.cli import main
+
+    code, folder = closed_loop["can"]
+    frames, commands = _bag_frames(folder / "bag")
+    tx, rx = frames["/can/tx"], frames["/can/rx"]
+    logged = list(can.LogReader(str(folder / "frames.blf")))
+    assert Counter((r[2], r[3]) for r in tx) == Counter((m.arbitration_id, bytes(m.data)) for m in logged)
+    assert Counter((r[2], r[3]) for r in rx) <= Counter((r[2], r[3]) for r in tx)  # a side hears the other's
+    counted = json.loads(next(ln for ln in (folder / "logs" / "container.log").read_text().splitlines()
+                              if "CAN counts: " in ln).split("CAN counts: ", 1)[1])
+    assert len(rx) >= sum(side["other"]["rx_frames"] for side in counted.values()) > 1000
+    first, last = logged[0].timestamp * 1e9, logged[-1].timestamp * 1e9
+    assert all(first - 5e7 <= r[0] <= last + 5e7 for r in tx + rx)  # the system clock, inside the run
+    hilio = load_codec().frame_id("HILIO", sa=0xE0)
+    t_rx = next(r[0] for r in rx if r[1] == "plant" and r[2] == hilio
+                and (load_codec().decode(r[2], r[3]).values["ProportionalValveCurrent"] or 0.0) > 0.1)
+    t_cmd = next(t for t, ip in commands if ip > 0.1)
+    print(f"\n{len(tx)} frames sent, {len(rx)} received; the first braking command {1e3 * (t_cmd - t_rx):.1f} ms "
+          f"after the first braking HILIO")
+    assert 0 <= t_cmd - t_rx <= 0.25e9
+    decoded = Counter()
+    with open(folder / "bag" / "bag.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=["/can/tx", "/can/rx"]):
+            decoded[(channel.topic, msg.id, bytes(msg.data[:msg.dlc]))] += 1
+    assert decoded == Counter((t, r[2], r[3]) for t, rows in frames.items() for r in rows)
+    capsys.readouterr()
+    assert main(["bag", "info", str(folder / "bag"), "--json"]) == 0
+    info = {t["name"]: t for t in json.loads(capsys.readouterr().out)["topics"]}
+    assert info["/can/tx"]["type"] == "can_msgs/msg/Frame" and info["/can/tx"]["count"] == len(tx)
+    assert info["/can/rx"]["ids"][f"0x{hilio:X}"]["rate_hz"] == pytest.approx(100.0, rel=0.1)
+    assert main(["bag", "export", str(folder / "bag"), "--csv", str(tmp_path), "--topics", "/can/tx"]) == 0
+    rows = (tmp_path / "can_tx.csv").read_text().splitlines()
+    assert rows[0] == "time [s],header.stamp [s],id,dlc,data,flags" and len(rows) == len(tx) + 1
+
+
+def test_a_bag_apart_from_the_gateway_says_it_has_no_frames(tmp_path):
+    """--bag-process or --separate: the frames cannot reach the bag, and the console says so at the start."""
+    from intarder_ros.graph.plan import plan_run
+    from intarder_ros.graph.processes import can_bag_note
+
+    def note(**o):
+        return can_bag_note(plan_run("mountain_sine", tmp_path / "o", GraphOptions(bag=str(tmp_path / "b"), **o)))
+
+    assert note(can="virtual", compose=True) is None  # composed: the frames are in the bag
+    assert "--bag-process" in note(can="virtual", compose=True, bag_process=True)
+    assert "--separate" in note(can="virtual", compose=False) and "/can/tx" in note(can="virtual", compose=False)
+    assert note(compose=False) is None  # no CAN, nothing to say
 
 
 def test_plan_for_virtual_and_for_a_real_ecu(tmp_path):
