@@ -11,7 +11,8 @@ and metadata.yaml are written and the bag is complete.
 
 Parameters (type, default, unit):
 - output (string, "" = bag_<date>_<time> in the current folder): bag folder; must not exist.
-- topics (string[], graph topics + /diagnostics + /clock): topics to record.
+- topics (string[], graph topics + /diagnostics + /clock + /can/tx + /can/rx): topics to record; the CAN
+  topics are the frames of a CAN gateway composed into this process (process.bag), never subscribed.
 - timestamp (string, "receive"): bag time of a message: "receive" = when the
   recorder got it, on the node clock (wall time, or /clock time with
   use_sim_time:=true, as `ros2 bag record --use-sim-time`); "header" = the
