@@ -7,6 +7,7 @@ class even for raw publishing) and the /clock publisher.
 from __future__ import annotations
 
 import importlib
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -15,6 +16,7 @@ from pathlib import Path
 from rosbags.interfaces import QosDurability, QosReliability
 
 from intarder_ros.bags import timeline
+from intarder_ros.bags.can_frames import CAN_FRAME_TYPE
 from intarder_ros.bags.errors import BagError
 from intarder_ros.bags.reader import open_bag
 
@@ -42,6 +44,22 @@ def message_class(msgtype: str, topic: str, bag_file: Path):
             f"unknown message type {msgtype} (topic {topic} in {bag_file}): its Python package is not "
             f"installed, so it cannot be published; leave the topic out with --topics"
         ) from None
+
+
+def _without_unplayable_frames(conns: list, bag_file: Path) -> list:
+    """The connections without /can/tx, /can/rx (can_msgs/msg/Frame, doc/bags.md "CAN frames") when can_msgs
+    is not installed for rclpy (it is not on PyPI): left out with a line on stderr, not an error, so a
+    `--can` run's bag plays as it is; naming them with --topics still asks for them (and says why not)."""
+    frames = sorted({c.topic for c in conns if c.msgtype == CAN_FRAME_TYPE})
+    if not frames:
+        return conns
+    try:
+        message_class(CAN_FRAME_TYPE, frames[0], bag_file)
+        return conns
+    except BagError:
+        print(f"bag play: not playing {', '.join(frames)} ({CAN_FRAME_TYPE}: can_msgs is not installed)",
+              file=sys.stderr)
+        return [c for c in conns if c.msgtype != CAN_FRAME_TYPE]
 
 
 def publisher_qos(offered):
@@ -83,6 +101,8 @@ def play(
             raise BagError(f"topic(s) {', '.join(missing)} not in bag {bag.file}")
         if clock_hz > 0:  # our /clock replaces a recorded one
             conns = [c for c in conns if c.topic != CLOCK_TOPIC]
+        if topics is None:  # every topic: the CAN frames only where can_msgs is installed
+            conns = _without_unplayable_frames(conns, bag.file)
         selected = sorted({c.topic for c in conns})
         classes = {c.topic: message_class(c.msgtype, c.topic, bag.file) for c in conns}
         node = rclpy.create_node(node_name)

@@ -101,3 +101,28 @@ def test_info_export_and_plot_handle_the_can_topics(tmp_path, capsys):
     assert float(rows[2][0]) - float(rows[1][0]) == pytest.approx(0.01)
     assert main(["bag", "plot", str(tmp_path / "bag"), "--out", str(tmp_path / "png")]) == 0
     assert sorted(p.name for p in (tmp_path / "png").iterdir()) == ["can_rx.png", "can_tx.png"]
+
+
+def test_bag_play_leaves_the_frames_out_where_can_msgs_is_missing(tmp_path):
+    """A `--can` run's bag plays as it is: rclpy has no can_msgs/msg/Frame here, so /can/tx and /can/rx are left
+    out with a line; asked for by name they are an error, as any type that is not installed."""
+    import subprocess
+    import sys
+
+    from intarder_ros.bags.writer import joint_state, to_cdr
+
+    clocks = Clocks()
+    writer = BackgroundWriter(BagWriter(tmp_path / "bag"))
+    sink = FrameSink(writer, lambda: clocks.bag_ns, [TX_TOPIC, RX_TOPIC])
+    for k in range(20):
+        sink.put(TX_TOPIC, None, ("ecu", ERC1, False, True, False, 8, bytes(8)))
+        writer.put("/vehicle/state", "sensor_msgs/msg/JointState", clocks.bag_ns,
+                   to_cdr(joint_state(clocks.bag_ns, ["speed_mps"], position=[k]), "sensor_msgs/msg/JointState"))
+        clocks.advance(10_000_000)
+    writer.close()
+    cli = [sys.executable, "-m", "intarder_ros.cli", "bag", "play", str(tmp_path / "bag"), "--rate", "10", "--delay", "0"]
+    r = subprocess.run(cli, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "not playing /can/tx (can_msgs/msg/Frame" in r.stderr and "published 20 messages on 1 topics" in r.stderr
+    r = subprocess.run(cli + ["--topics", TX_TOPIC], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "unknown message type can_msgs/msg/Frame" in r.stderr, r.stderr
