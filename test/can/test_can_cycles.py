@@ -8,6 +8,7 @@ import pytest
 from conftest import wait_for
 
 from intarder_ros.can import j1939
+from intarder_ros.can.config import load_role_config
 from intarder_ros.can.cycles import BINS_PER_CYCLE, CycleStats, parse_figures
 from intarder_ros.can.dbc import load as load_codec
 from intarder_ros.can.roles import EcuSide, PlantSide
@@ -70,7 +71,9 @@ def test_cycle_figures_of_known_frames(cycle_s):
 def test_tx_frames_are_the_frames_on_the_bus(buses, roles, sniffer):
     """tx_frames used to count the one-off frames only (6 of about 9,000): now every frame a role put on
     the bus, and per message the cycle figures of what it sent and received."""
-    plant, ecu = PlantSide(buses()), EcuSide(buses())
+    cfg = load_role_config("plant")
+    cfg.ignition_off_s = 0.0  # not switched: the ECU role here does not follow terminal 15 (test_can_ignition)
+    plant, ecu = PlantSide(buses(), cfg), EcuSide(buses())
     roles.extend([plant, ecu])
     ecu.start()
     plant.start()

@@ -230,3 +230,21 @@ def test_a_host_that_drove_the_line_and_fell_silent_leaves_it_off(value, powered
     power.step(0.0)
     assert power.powered is powered_after and ecus[0].killed is not powered_after
     assert power.host_silent is not powered_after
+
+
+def test_the_plant_judges_the_ecus_cycles_from_ignition_on(buses, roles):
+    """The ECU's RX cycle figures start again when terminal 15 goes on: the ECU's silence while it was off
+    (and its boot) is not counted as missing frames of a run that begins at its power-on."""
+    from intarder_ros.can.roles import PlantSide
+
+    plant = PlantSide(buses(), plant_config(0.6))
+    roles.append(plant)
+    slot = next(iter(plant._rx.values()))
+    slot.cycles.add(0.0)
+    slot.cycles.add(5.0)  # a 5 s gap before power-on
+    plant.start()
+    end = time.monotonic() + 3.0
+    while plant.ignition.state != "on" and time.monotonic() < end:
+        time.sleep(0.02)
+    assert plant.ignition.state == "on"
+    assert slot.cycles.count == 0 and slot.cycles.max_s is None
