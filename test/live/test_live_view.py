@@ -165,7 +165,9 @@ def test_fast_topic_at_the_decimated_rate(live_run):
     # 10 Hz as it is: every message of the bag within the served span (best effort: a rare loss allowed)
     served = [m.log_time_ns for m in s.messages["/vehicle/state"]]
     in_bag = [t for t in _bag_by_stamp(live_run["out"] / "bag", "/vehicle/state") if served[0] <= t <= served[-1]]
-    assert len(in_bag) > RUN_S * 8 and len(set(in_bag) & set(served)) >= 0.95 * len(in_bag)
+    # (the span: from the live view's first message; the run no longer waits for a recorder process to
+    # match, so the view, a process of its own, joins up to 2 s into the 9 s run: 72 of 90 rows once)
+    assert len(in_bag) > RUN_S * 5 and len(set(in_bag) & set(served)) >= 0.95 * len(in_bag)
 
 
 @pytest.mark.wallclock  # the real-time run's live view
