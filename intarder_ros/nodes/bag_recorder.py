@@ -72,7 +72,7 @@ from intarder_ros.bags.writer import (
 from .. import topics as graph_topics
 from ..exit_codes import ExitCode
 from ..runtime import period_stats
-from ..runtime.graph_node import ProcessNode
+from ..runtime.process_node import ProcessNode
 from ..runtime.runner import spin_plain_node
 from ..runtime.unknown_parameters import refuse_unknown_parameters
 from ..runtime.wall_timer import wall_timer

@@ -291,7 +291,7 @@ class CanGateway(GraphNode):
             return
         level = Level.OK
         messages = []
-        for k in [k for k in self.health.values if k.startswith(("plant.", "ecu."))]:
+        for k in [k for k in list(self.health.values) if k.startswith(("plant.", "ecu."))]:
             del self.health.values[k]
         for name, r in self.roles.items():
             st = r.status()

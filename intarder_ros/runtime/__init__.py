@@ -1,7 +1,8 @@
 """The node framework and the 1 kHz loop: what every node of the graph shares, and running nodes.
 
-- graph_node.py: GraphNode, every node's base (health, /diagnostics, where publishers and
-  subscriptions go), and ModelNode, a node with a model (its parameters); unknown_parameters.py: an
+- process_node.py: ProcessNode, a node of the process: where its publishers and subscriptions go, its
+  executor callbacks under the container cycle's lock (the bag recorder is one);
+- graph_node.py: GraphNode(ProcessNode), every graph node's base (health, /diagnostics), and ModelNode, a node with a model (its parameters); unknown_parameters.py: an
   override of a parameter a node does not declare refused at its start;
 - loop_node.py: stepping in lockstep or in real time (pacing, catch-up, staleness);
 - inputs.py: input buffers, the lockstep's rules against floods and garbage;

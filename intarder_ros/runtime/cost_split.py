@@ -18,22 +18,30 @@ counts in the sections too.
 """
 from __future__ import annotations
 
+import threading
 import time
 
 MODEL, INPUTS, DELIVERY, DDS = range(4)
 NAMES = ("model steps", "input parsing and checks", "in-process delivery", "DDS publishing for outside subscribers")
 _now = time.monotonic_ns
+_ident = threading.get_ident
 
 
 class Account:
-    __slots__ = ("ns", "stack", "mark")
+    """The sections of the loop thread. `thread`: its ident once known (runner: the cycle thread); a section
+    another thread enters (the executor building /diagnostics, outside the cycle's lock) is not counted."""
+
+    __slots__ = ("ns", "stack", "mark", "thread")
 
     def __init__(self):
         self.ns = [0] * len(NAMES)
         self.stack: list[int] = []
         self.mark = 0
+        self.thread: int | None = None  # None: every thread (a node alone: the executor is the loop)
 
     def enter(self, section: int) -> None:
+        if self.thread is not None and _ident() != self.thread:
+            return
         now = _now()
         st = self.stack
         if st:
@@ -42,6 +50,8 @@ class Account:
         self.mark = now
 
     def leave(self) -> None:
+        if self.thread is not None and _ident() != self.thread:
+            return
         now = _now()
         self.ns[self.stack.pop()] += now - self.mark
         self.mark = now
@@ -53,10 +63,10 @@ class Account:
 class Off:
     """No accounting (sim time: its split means nothing there, and the clock reads cost 5 % of a step)."""
 
-    __slots__ = ("ns", "stack", "mark")
+    __slots__ = ("ns", "stack", "mark", "thread")
 
     def __init__(self):
-        self.ns, self.stack, self.mark = [0] * len(NAMES), [], 0
+        self.ns, self.stack, self.mark, self.thread = [0] * len(NAMES), [], 0, None
 
     def enter(self, section: int) -> None:
         pass

@@ -1,9 +1,6 @@
 """The graph's node base classes.
 
-- ProcessNode: a node of a NodeProcess (process.py): where its publishers and subscriptions go (DDS,
-  or in-process delivery when the container turned it on: intra_process.py), and its executor
-  callbacks under the container cycle's lock (cycle.py); the bag recorder is one too;
-- GraphNode(ProcessNode): what every node of the graph shares, with or without a model: health (a
+- GraphNode(process_node.ProcessNode: its transport and the cycle's lock): what every node of the graph shares, with or without a model: health (a
   Condition the logic reads, a message for people) and its rejected-input counters, /diagnostics
   once a second, the time mode, its own double parameters; an override of a parameter it does not
   declare refused at its start (unknown_parameters.py);
@@ -27,13 +24,13 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
 
 from ..models import parameter_set
 from ..models.params import ParameterError, as_double, double_value, from_mapping, node_value, vector
 from . import intra_process, period_stats
 from .cost_split import Rates
 from .process import NodeProcess
+from .process_node import ProcessNode
 from .qos import DIAG_QOS, INPUT_DEPTH, loop_qos
 from .unknown_parameters import ParametersChecked
 from .wall_timer import wall_timer
@@ -107,84 +104,16 @@ class Health:
         level, message = self.level, self.message
         if self.rejected and level == OK:
             level = WARN
-            message = "rejected inputs: " + ", ".join(f"{t} x{n}" for t, n in self.rejected.items())
+            message = "rejected inputs: " + ", ".join(f"{t} x{n}" for t, n in dict(self.rejected).items())
         st.level = level
         st.message = message
-        vals = dict(self.values)
-        for t, n in self.rejected.items():
+        vals = dict(self.values)  # copies (atomic): the loop thread may add a key meanwhile
+        reasons = dict(self.last_reason)
+        for t, n in dict(self.rejected).items():
             vals[f"rejected {t}"] = str(n)
-            vals[f"last rejection {t}"] = self.last_reason[t]
+            vals[f"last rejection {t}"] = reasons.get(t, "")
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         return st
-
-
-class ProcessNode(Node):
-    """A node of a NodeProcess (process.py): its publishers and subscriptions go where the process says
-    (DDS, or in-process delivery when the container turned it on: intra_process.py), and the callbacks
-    the executor runs hold the container cycle's lock (cycle.py). The base of every node of the graph
-    (GraphNode) and of the bag recorder, which is composed into the container beside them."""
-
-    def __init__(self, name: str, *, process: NodeProcess | None = None, **node_kwargs):
-        """process: what the nodes of this process share (runner.run_nodes hands it in; None: a process
-        of its own, DDS only). node_kwargs go to rclpy's Node (cli_args: a composed node's own --ros-args)."""
-        # before rclpy's Node.__init__, which already creates a publisher (/parameter_events) through ours
-        self.process = NodeProcess() if process is None else process
-        super().__init__(name, **node_kwargs)
-
-    def guard(self, callback):
-        """A callback the executor runs, under the container cycle's lock (cycle.py): never at the same time
-        as the cycle thread steps the composed nodes. Without a cycle (a node alone) the callback itself."""
-        cycle = self.process.cycle
-        return callback if cycle is None else cycle.guard(callback)
-
-    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
-        """rclpy's timer; its callback guarded (guard)."""
-        return super().create_timer(timer_period_sec, self.guard(callback), *args, **kwargs)
-
-    def loop_timer(self, period_s: float, callback, name: str) -> None:
-        """A real-time 1 kHz task: in a container, on the cycle thread (cycle.py, in the order the
-        nodes add theirs); a node alone, on a wall timer of its own."""
-        cycle = self.process.cycle
-        if cycle is None:
-            wall_timer(self, period_s, callback)
-        else:
-            cycle.every(period_s, callback, f"{self.get_name()}: {name}")
-
-    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
-        """rclpy's publisher; in a container with in-process delivery, behind intra_process.Publisher."""
-        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
-        mgr = self.process.intra
-        if mgr is None or pub.topic_name in intra_process.DDS_ONLY:
-            return pub
-        return mgr.publisher(self, pub, msg_type, _as_qos(qos_profile))
-
-    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
-        """rclpy's subscription (it hears publishers outside the process); in a container with
-        in-process delivery, also a local subscription of the composed nodes' publishers (and the DDS
-        one refuses what comes from outside on a topic a composed node writes: intra_process.outside_gate)."""
-        mgr = self.process.intra
-        name = self.resolve_topic_name(topic)
-        local = mgr is not None and name not in intra_process.DDS_ONLY
-        dds_cb = self.guard(mgr.outside_gate(self, name, callback) if local else callback)
-        self._guard_events(kwargs.get("event_callbacks"))
-        sub = super().create_subscription(msg_type, topic, dds_cb, qos_profile, **kwargs)
-        if local:
-            mgr.subscribe(self, sub, msg_type, callback, _as_qos(qos_profile), bool(kwargs.get("raw", False)))
-        return sub
-
-    def _guard_events(self, events) -> None:
-        """A subscription's QoS event callbacks (the recorder's `matched`) run on the executor too: guarded."""
-        if events is None or self.process.cycle is None:
-            return
-        for attr in ("deadline", "incompatible_qos", "liveliness", "message_lost", "matched", "incompatible_type"):
-            if (f := getattr(events, attr, None)) is not None:
-                setattr(events, attr, self.guard(f))
-
-    def destroy_subscription(self, subscription) -> bool:
-        mgr = self.process.intra
-        if mgr is not None:
-            mgr.unsubscribe(subscription)
-        return super().destroy_subscription(subscription)
 
 
 class GraphNode(ProcessNode, metaclass=ParametersChecked):
@@ -206,7 +135,7 @@ class GraphNode(ProcessNode, metaclass=ParametersChecked):
         self.add_on_set_parameters_callback(self.guard(self._validate_parameters))
         self.add_post_set_parameters_callback(self.guard(self._apply_parameters))
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAG_QOS)
-        wall_timer(self, 1.0, self._publish_diagnostics)
+        wall_timer(self, 1.0, self._publish_diagnostics, guarded=False)  # built outside the cycle's lock
         self.steps = 0
         self._rate_t0 = time.monotonic()
         self._rate_steps = 0
@@ -308,6 +237,9 @@ class GraphNode(ProcessNode, metaclass=ParametersChecked):
         self._rate_steps += 1
 
     def _publish_diagnostics(self) -> None:
+        """Once a second, on the executor, not holding the container cycle's lock (a status took 0.8-1.2 ms
+        to build and publish; under the lock that was a late millisecond of the loop every second a node):
+        what it reads of the loop's state are numbers and atomic copies; the local delivery takes the lock."""
         now = time.monotonic()
         rate = self._rate_steps / max(now - self._rate_t0, 1e-9)
         self._rate_t0, self._rate_steps = now, 0
@@ -332,7 +264,10 @@ class GraphNode(ProcessNode, metaclass=ParametersChecked):
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [self.health.status()]
-        self.diag_pub.publish(arr)
+        if isinstance(self.diag_pub, intra_process.Publisher):
+            self.diag_pub.publish_unlocked(arr, self.lock)
+        else:
+            self.diag_pub.publish(arr)
 
     def update_diagnostics(self) -> None:
         """Hook: add node-specific values to self.health.values."""
@@ -440,7 +375,3 @@ class ModelNode(GraphNode):
         if changes:
             self.get_logger().info(f"model parameters changed: {sorted(k for o in changes.values() for k in o)}")
         super()._apply_parameters(others)
-
-
-def _as_qos(qos) -> QoSProfile:
-    return qos if isinstance(qos, QoSProfile) else QoSProfile(depth=int(qos))

@@ -168,6 +168,22 @@ class Publisher:
         if self.targets:
             mgr.deliver(self, msg)
 
+    def publish_unlocked(self, msg, lock) -> None:
+        """publish() from a thread that does not hold the container cycle's lock (the /diagnostics): the DDS
+        write (the dear part: rclpy turns the message into C) outside it, the local delivery under it."""
+        if self.outside and not self.unsent:
+            self.dds.publish(msg)
+            self.dds_published += 1
+            if self.targets or self.keeps:
+                with lock:
+                    if self.keeps:
+                        self.history.append(msg)
+                    if self.targets:
+                        self.mgr.deliver(self, msg)
+            return
+        with lock:
+            self.publish(msg)
+
     def _flush(self) -> None:
         """Send the kept messages nobody outside has had (publish order), as a DDS writer's history would."""
         n, self.unsent = self.unsent, 0

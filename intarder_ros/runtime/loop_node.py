@@ -119,7 +119,7 @@ class LoopNode(ModelNode):
             out[f"{LATENCY_KEY} samples"] = str(lat["n"])
         if not self.sim_time:
             out[STALE_KEY] = f"{self.stale_any_steps * self.period_ns * 1e-9:.3f}"
-            for topic, n in self.stale_steps.items():
+            for topic, n in dict(self.stale_steps).items():
                 out[f"stale {topic} [s]"] = f"{n * self.period_ns * 1e-9:.3f}"
         return out
 
@@ -440,7 +440,7 @@ class LoopNode(ModelNode):
                 continue
             if len(pubs) > 1:
                 extra[topic] = sorted(f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs)
-        for k in [k for k in self.health.values if k.startswith("publishers ")]:
+        for k in [k for k in list(self.health.values) if k.startswith("publishers ")]:
             del self.health.values[k]
         for topic, names in extra.items():
             self.health.values[f"publishers {topic}"] = ", ".join(names)

@@ -103,6 +103,7 @@ def _start_cycle(process: NodeProcess, settings: dict) -> None:
     cycle = process.cycle
     if cycle is None or not cycle.start(on_error=process.request_stop):
         return
+    process.account.thread = cycle.thread.ident  # the cost split is the cycle thread's
     if settings.get("rt_priority") or settings.get("cpus"):
         process.granted["rt threads"] = realtime_settings.threads_report()
     process.granted["loop"] = f"cycle thread {THREAD_NAME}: " + ", ".join(t.name for t in cycle.tasks)

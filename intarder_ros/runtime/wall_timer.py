@@ -15,6 +15,9 @@ from __future__ import annotations
 from rclpy.clock import Clock, ClockType
 
 
-def wall_timer(node, period_s: float, callback):
-    """node.create_timer on the monotonic clock (never sim time), alone on that clock (module doc)."""
-    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+def wall_timer(node, period_s: float, callback, guarded: bool = True):
+    """node.create_timer on the monotonic clock (never sim time), alone on that clock (module doc).
+    guarded False: a ProcessNode's timer whose callback takes the container cycle's lock itself, for the
+    part that needs it (the /diagnostics, built outside it)."""
+    kw = {} if guarded else {"guarded": False}
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME), **kw)
