@@ -112,12 +112,12 @@ LISTENER = textwrap.dedent('''
 
 
 PARAM_CLIENT = textwrap.dedent('''
-    import json, sys, time
+    import json, os, sys, time
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
-    out, seconds = sys.argv[1], float(sys.argv[2])
+    out, seconds, stop_file = sys.argv[1], float(sys.argv[2]), sys.argv[3]
     rclpy.init()
     node = rclpy.create_node("outside_param_client")
     seen = {}
@@ -138,9 +138,13 @@ PARAM_CLIENT = textwrap.dedent('''
         return future.result() if future.done() else None
 
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    ready_at = None
+    print("listening", flush=True)
+    while time.monotonic() < end and not os.path.exists(stop_file):
         rclpy.spin_once(node, timeout_sec=0.05)
-        if "set" not in result and time.monotonic() > end - seconds + 1.0 and client.services_are_ready():
+        if ready_at is None and client.services_are_ready():
+            ready_at = time.monotonic()
+        if "set" not in result and ready_at is not None and time.monotonic() > ready_at + 4.0:
             r = spin_until(client.set_parameters([Parameter("model.prop_valve_tau_s", value=0.041)]), 5.0)
             result["set"] = [x.successful for x in r.results] if r else None
             g = spin_until(client.get_parameters(["model.prop_valve_tau_s", "rate_hz"]), 5.0)
@@ -182,10 +186,15 @@ def composed_real_time(tmp_path_factory):
     tmp_path = tmp_path_factory.mktemp("composed_real_time")
     dom = domain()
     early = _listen(tmp_path, "early", dom)
+    # the parameter client from the start too: a Python process starting (rclpy's import, a second of
+    # CPU) in the middle of the run starved the recorder process on 2 cores (the bag lost 54 ms once)
+    params = subprocess.Popen([sys.executable, "-c", PARAM_CLIENT, str(tmp_path / "params.json"), "90",
+                               str(tmp_path / "stop")], env=ros_env(dom), stdout=subprocess.PIPE, text=True)
     procs, result = {}, {}
     late = None
     try:
         assert early.stdout.readline().strip() == "listening"
+        assert params.stdout.readline().strip() == "listening"
         th = threading.Thread(target=lambda: result.update(code=run_graph("bench_descent_60s", tmp_path / "run", GraphOptions(plots=False, sim_time=False,
             duration_s=RT_S, bag=str(tmp_path / "bag"), quiet=True, domain_id=dom, compose=True, bag_process=True,
             on_started=lambda g: (procs.update({p.name: p for p in g.procs}), _freeze(procs["bag_recorder"]))))))
@@ -195,15 +204,12 @@ def composed_real_time(tmp_path_factory):
             time.sleep(0.1)
         time.sleep(5.0)
         late = _listen(tmp_path, "late", dom)
-        params = subprocess.Popen([sys.executable, "-c", PARAM_CLIENT, str(tmp_path / "params.json"), "6"],
-                                  env=ros_env(dom))
         th.join(timeout=180)
-        params.wait(timeout=60)
         (tmp_path / "stop").touch()
-        for p in (early, late):
+        for p in (early, late, params):
             p.wait(timeout=30)
     finally:
-        for p in (early, late):
+        for p in (early, late, params):
             if p is not None and p.poll() is None:
                 p.kill()
     return result.get("code"), tmp_path
@@ -251,7 +257,7 @@ def test_parameters_and_diagnostics_while_the_cycle_runs(composed_real_time):
     assert r["loop"].startswith("cycle thread intarder-cycle: vehicle_dynamics: tick"), r.get("loop")
     for name in ("retarder_plant", "vehicle_dynamics", "bremsomatic_controller", "cooling_system"):
         t = r["diagnostics"].get(f"intarder_ros: {name}", [])
-        assert len(t) >= 4, (name, len(t))  # 6 s of listening
+        assert len(t) >= 8, (name, len(t))  # the 12 s run
         gaps = [b - a for a, b in zip(t, t[1:])]
         assert max(gaps) < 2.5 and sum(gaps) / len(gaps) == pytest.approx(1.0, abs=0.25), (name, gaps)
 
