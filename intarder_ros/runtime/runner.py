@@ -98,15 +98,15 @@ def run_nodes(factories: list, args=None, settings: dict | None = None, process:
 
 
 def _start_cycle(process: NodeProcess, settings: dict) -> None:
-    """The container's cycle thread (cycle.py), when a node gave it a task (real time). It inherits
-    the real-time settings of the thread that starts it (this one, given them by apply)."""
+    """The container's cycle thread (cycle.py), when a node gave it a task (real time) or its advance (sim
+    time). It inherits the real-time settings of the thread that starts it (this one, given them by apply)."""
     cycle = process.cycle
     if cycle is None or not cycle.start(on_error=process.request_stop):
         return
     process.account.thread = cycle.thread.ident  # the cost split is the cycle thread's
     if settings.get("rt_priority") or settings.get("cpus"):
         process.granted["rt threads"] = realtime_settings.threads_report()
-    process.granted["loop"] = f"cycle thread {THREAD_NAME}: " + ", ".join(t.name for t in cycle.tasks)
+    process.granted["loop"] = f"cycle thread {THREAD_NAME}: " + ", ".join(t.name for t in cycle.tasks or cycle.steppers)
 
 
 def _end_cycle(process: NodeProcess) -> None:
