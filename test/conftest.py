@@ -107,3 +107,14 @@ def graph_bags(run_once):
     for key in GRAPH_BAG_RUNS:
         assert (root / key / "bag" / "metadata.yaml").exists()
     return {k: root / k / "bag" for k in GRAPH_BAG_RUNS}
+
+
+@pytest.fixture(scope="module")
+def ros_context():
+    """An rclpy context of its own for the module's nodes (test/runtime, test/nodes, test/fmi)."""
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()

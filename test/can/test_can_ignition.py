@@ -101,6 +101,16 @@ def power_supply(channel, factory):
     return power, bus, stop, t
 
 
+def stop_power(stop, t, ecus, bus):
+    """End power_supply's thread, the ECUs it started and its bus."""
+    stop.set()
+    t.join(2.0)
+    for e in ecus:
+        if e.alive:
+            e.kill()
+    bus.shutdown()
+
+
 def test_ecu_sends_nothing_while_off_and_starts_afresh_on(channel, buses, roles, sniffer):
     ecus = []
 
@@ -126,12 +136,7 @@ def test_ecu_sends_nothing_while_off_and_starts_afresh_on(channel, buses, roles,
         assert plant.command().ip_A == 0.0  # not the 0.832 A of the ECU before
         assert plant.ignition_record()["warnings"] == []
     finally:
-        stop.set()
-        t.join(2.0)
-        for e in ecus:
-            if e.alive:
-                e.kill()
-        bus.shutdown()
+        stop_power(stop, t, ecus, bus)
 
 
 def test_an_old_host_that_never_switches_leaves_the_ecu_powered(channel, buses, roles):
@@ -143,12 +148,7 @@ def test_an_old_host_that_never_switches_leaves_the_ecu_powered(channel, buses, 
         time.sleep(0.5)
         assert power.boots == 1 and power.power_offs == 0 and power.powered
     finally:
-        stop.set()
-        t.join(2.0)
-        for e in ecus:
-            if e.alive:
-                e.kill()
-        bus.shutdown()
+        stop_power(stop, t, ecus, bus)
 
 
 def test_an_ecu_that_ignores_the_line_is_warned_about(buses, roles):

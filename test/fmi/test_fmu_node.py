@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 import time
 
-import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -20,14 +19,6 @@ from intarder_ros.runtime.qos import loop_qos
 
 TAU_S = 0.5
 POWER_W = [0.0, 1e5, 2e5, 2e5, -5e4, 3e5, 3e5, 3e5, 1e4, 0.0]  # the engine's power, step 1 .. 10
-
-
-@pytest.fixture(scope="module")
-def ros_context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
 
 
 def test_a_supplier_fmu_driven_through_a_mapping_steps_in_the_lockstep(ros_context, tmp_path):

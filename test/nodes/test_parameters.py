@@ -7,7 +7,6 @@ import importlib
 import subprocess
 
 import pytest
-import rclpy
 import yaml
 from rclpy.parameter import Parameter
 
@@ -28,14 +27,6 @@ def flat_keys(d: dict, prefix: str = "") -> set[str]:
         name = f"{prefix}{k}"
         out |= flat_keys(v, name + ".") if isinstance(v, dict) else {name}
     return out
-
-
-@pytest.fixture(scope="module")
-def ros_context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
 
 
 def declared_names(name: str, ctx, tmp_path) -> set[str]:

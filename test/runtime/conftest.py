@@ -6,7 +6,6 @@ from __future__ import annotations
 import itertools
 
 import pytest
-import rclpy
 from rclpy.parameter import Parameter
 
 from intarder_ros.runtime import period_stats
@@ -33,14 +32,6 @@ def clock(monkeypatch):
     monkeypatch.setattr(period_stats, "mono_ns", lambda: c.now)
     monkeypatch.setattr(period_stats, "ros_ns", lambda mono: mono)
     return c
-
-
-@pytest.fixture(scope="module")
-def ros_context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
 
 
 @pytest.fixture
